@@ -1,0 +1,1 @@
+"""Database: the grasp database (SQLite), ingest, import of external data, PCA synergies."""

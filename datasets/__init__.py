@@ -1,0 +1,1 @@
+"""Datasets: the grasp-type catalogue, the synthetic session generator, package data."""

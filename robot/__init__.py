@@ -1,0 +1,1 @@
+"""Robot: arm kinematics, CLIK, trajectories, hand control, simulation, trajectory export."""

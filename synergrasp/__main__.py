@@ -1,0 +1,3 @@
+from synergrasp.cli import main
+
+main()

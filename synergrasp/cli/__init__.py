@@ -1,0 +1,43 @@
+"""The ``synergrasp`` command: one entry point, a subcommand per job.
+
+Bad input never shows a traceback: library errors (:class:`synergrasp.errors.SynergraspError`)
+and OS errors become one line on stderr and exit code 1; usage errors exit 2.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+from synergrasp.cli.app import app
+from synergrasp.errors import SynergraspError
+
+# Each module registers its commands on the app when imported; missing ones are skipped so a
+# partial checkout still offers the rest.
+_COMMAND_MODULES = ["capture", "estimation", "database", "synthesis", "robot", "datasets", "demo", "bench", "view"]
+for _name in _COMMAND_MODULES:
+    try:
+        importlib.import_module(f"synergrasp.cli.{_name}")
+    except ModuleNotFoundError as _exc:
+        if _exc.name != f"synergrasp.cli.{_name}":
+            raise
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI. With ``argv`` given (tests), return the exit code; otherwise exit with it."""
+    from synergrasp.cli.common import err_console
+
+    try:
+        app(args=argv, prog_name="synergrasp")
+        code = 0
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    except KeyboardInterrupt:
+        err_console.print("interrupted", style="red")
+        code = 130
+    except (SynergraspError, OSError, MemoryError) as exc:
+        sys.stderr.write(f"error: {exc}\n")
+        code = 1
+    if argv is None:
+        sys.exit(code)
+    return code

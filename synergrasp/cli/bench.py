@@ -1,0 +1,39 @@
+"""``synergrasp bench STAGE``: measure one stage on generated data with known truth."""
+
+from __future__ import annotations
+
+import importlib
+import os
+
+import typer
+
+from synergrasp.cli.app import app
+from synergrasp.cli.common import console, emit_json, key_value_table
+from synergrasp.errors import SynergraspError
+
+STAGES = ["capture", "detect", "track", "ingest", "synth", "robot"]
+
+
+@app.command("bench")
+def bench(
+    stage: str = typer.Argument(..., help="One of: " + ", ".join(STAGES)),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object of figures."),
+    quick: bool = typer.Option(False, "--quick", help="A reduced run (smaller data, fewer repeats)."),
+) -> None:
+    """Measure a stage on generated data and report its figures (see DESIGN.md for the keys)."""
+    if stage not in STAGES:
+        raise SynergraspError(f"unknown bench stage {stage!r}; choose one of {', '.join(STAGES)}")
+    module = importlib.import_module(f"synergrasp.bench.{stage}")
+    figures = {"stage": stage, **module.run(quick=quick), "cores": os.cpu_count()}
+    if json_out:
+        emit_json(figures)
+    else:
+        console.print(key_value_table(f"bench {stage}", {k: _fmt(v) for k, v in figures.items()}))
+
+
+def _fmt(value):
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    if isinstance(value, dict):
+        return ", ".join(f"{k}={_fmt(v)}" for k, v in value.items())
+    return value

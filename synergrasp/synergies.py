@@ -1,0 +1,119 @@
+"""The synergies file (``"format": "synergrasp.synergies/1"``): what the database hands synthesis.
+
+Eigengrasps are unit vectors in the hand's joint space (variance order); amplitudes are in
+radians along them; ``wrist_rpy_start`` is the mean wrist orientation of the source grasps in
+their task frames (the seed's Table II).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from synergrasp.atomic import write_json
+from synergrasp.errors import FormatError
+
+FORMAT = "synergrasp.synergies/1"
+ROBOT_HAND = "dlr_hit_hand_ii"
+HUMAN_HAND = "human_17"
+
+
+@dataclass
+class Synergies:
+    """A synergy set: mean posture (J,), eigengrasps (K, J) unit rows, limits (K, 2) rad."""
+
+    hand: str
+    joint_names: list[str]
+    mean: np.ndarray
+    eigengrasps: np.ndarray
+    explained_variance_ratio: np.ndarray
+    amplitude_limits: np.ndarray
+    wrist_rpy_start: np.ndarray
+    source: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.mean = np.asarray(self.mean, dtype=float)
+        self.eigengrasps = np.atleast_2d(np.asarray(self.eigengrasps, dtype=float))
+        self.explained_variance_ratio = np.asarray(self.explained_variance_ratio, dtype=float)
+        self.amplitude_limits = np.atleast_2d(np.asarray(self.amplitude_limits, dtype=float))
+        self.wrist_rpy_start = np.asarray(self.wrist_rpy_start, dtype=float)
+        self.validate()
+
+    @property
+    def n_components(self) -> int:
+        return self.eigengrasps.shape[0]
+
+    def validate(self) -> None:
+        j = len(self.joint_names)
+        k = self.eigengrasps.shape[0]
+        checks = [
+            (self.mean.shape == (j,), f"mean has shape {self.mean.shape}, expected ({j},)"),
+            (self.eigengrasps.shape == (k, j), f"eigengrasps have shape {self.eigengrasps.shape}, expected (K, {j})"),
+            (self.explained_variance_ratio.shape == (k,), "explained_variance_ratio must have one value per eigengrasp"),
+            (self.amplitude_limits.shape == (k, 2), "amplitude_limits must be [[lo, hi], ...] per eigengrasp"),
+            (self.wrist_rpy_start.shape == (3,), "wrist_rpy_start must be [roll, pitch, yaw]"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise FormatError(f"synergies: {message}")
+        arrays = [self.mean, self.eigengrasps, self.explained_variance_ratio, self.amplitude_limits, self.wrist_rpy_start]
+        if not all(np.all(np.isfinite(a)) for a in arrays):
+            raise FormatError("synergies: non-finite numbers")
+        norms = np.linalg.norm(self.eigengrasps, axis=1)
+        if np.any(np.abs(norms - 1.0) > 1e-6):
+            raise FormatError(f"synergies: eigengrasps must be unit vectors (norms {np.round(norms, 6).tolist()})")
+        if np.any(self.amplitude_limits[:, 0] > self.amplitude_limits[:, 1]):
+            raise FormatError("synergies: an amplitude limit has lower > upper")
+
+    def posture(self, amplitudes: np.ndarray) -> np.ndarray:
+        """Joint postures p = mean + Σ a_i e_i (eq. 4), unclamped. amplitudes (..., K) rad → (..., J) rad."""
+        return self.mean + np.asarray(amplitudes, dtype=float) @ self.eigengrasps
+
+    def to_dict(self) -> dict:
+        return {
+            "format": FORMAT,
+            "hand": self.hand,
+            "joint_names": list(self.joint_names),
+            "mean": self.mean.tolist(),
+            "eigengrasps": self.eigengrasps.tolist(),
+            "explained_variance_ratio": self.explained_variance_ratio.tolist(),
+            "amplitude_limits": self.amplitude_limits.tolist(),
+            "wrist_rpy_start": self.wrist_rpy_start.tolist(),
+            "source": self.source,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "Synergies":
+        if not isinstance(data, dict) or data.get("format") != FORMAT:
+            raise FormatError(f"not a synergies file (expected \"format\": \"{FORMAT}\")")
+        try:
+            return cls(
+                hand=str(data["hand"]),
+                joint_names=[str(n) for n in data["joint_names"]],
+                mean=data["mean"],
+                eigengrasps=data["eigengrasps"],
+                explained_variance_ratio=data["explained_variance_ratio"],
+                amplitude_limits=data["amplitude_limits"],
+                wrist_rpy_start=data["wrist_rpy_start"],
+                source=data.get("source", {}),
+            )
+        except KeyError as exc:
+            raise FormatError(f"synergies file lacks the field {exc.args[0]!r}") from None
+        except (TypeError, ValueError) as exc:
+            raise FormatError(f"synergies file has a malformed field: {exc}") from None
+
+    def save(self, path: str | Path) -> None:
+        write_json(path, self.to_dict())
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Synergies":
+        try:
+            data = json.loads(Path(path).read_text())
+        except FileNotFoundError:
+            raise FormatError(f"{path}: no such file") from None
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise FormatError(f"{path}: not JSON ({exc})") from None
+        return cls.from_dict(data)

@@ -1,0 +1,1 @@
+"""Synthesis: robot-hand model, objects and their catalogue, quality, collisions, annealing, closing."""
