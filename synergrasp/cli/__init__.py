@@ -7,20 +7,16 @@ and OS errors become one line on stderr and exit code 1; usage errors exit 2.
 from __future__ import annotations
 
 import importlib
+import pkgutil
 import sys
 
 from synergrasp.cli.app import app
 from synergrasp.errors import SynergraspError
 
-# Each module registers its commands on the app when imported; missing ones are skipped so a
-# partial checkout still offers the rest.
-_COMMAND_MODULES = ["capture", "estimation", "database", "synthesis", "robot", "datasets", "demo", "bench", "view"]
-for _name in _COMMAND_MODULES:
-    try:
-        importlib.import_module(f"synergrasp.cli.{_name}")
-    except ModuleNotFoundError as _exc:
-        if _exc.name != f"synergrasp.cli.{_name}":
-            raise
+# Every other module of this package registers its commands on the app when imported.
+for _module in pkgutil.iter_modules(__path__):
+    if _module.name not in ("app", "common"):
+        importlib.import_module(f"{__name__}.{_module.name}")
 
 
 def main(argv: list[str] | None = None) -> int:
