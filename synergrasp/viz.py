@@ -1,0 +1,48 @@
+"""Rerun recordings (``--rrd FILE``): one place that opens, closes and reads them back.
+
+A recording is written to a temporary name beside the target and renamed when it is closed, so
+an interrupted command never leaves a half-written ``.rrd`` under the requested name.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from pathlib import Path
+from typing import Iterator
+
+from synergrasp.errors import FormatError
+
+
+@contextlib.contextmanager
+def recording(path: str | os.PathLike, application_id: str = "synergrasp") -> Iterator["object"]:
+    """Yield a ``rerun.RecordingStream`` saving to ``path``; the file appears when the block ends."""
+    import rerun as rr
+
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(f".{target.name}.tmp")
+    rec = rr.RecordingStream(application_id)
+    rec.save(str(tmp))
+    try:
+        yield rec
+        rec.flush()
+        rec.disconnect()
+        os.replace(tmp, target)
+    finally:
+        if tmp.exists():
+            rec.disconnect()
+            tmp.unlink()
+
+
+def entity_paths(path: str | os.PathLike) -> set[str]:
+    """The entity paths logged in a recording (read back with rerun's own reader)."""
+    from rerun.chunk import RrdReader
+
+    if not Path(path).is_file():
+        raise FormatError(f"{path}: no such recording")
+    try:
+        chunks = RrdReader(str(path)).stream().to_chunks()
+    except (ValueError, OSError, RuntimeError) as exc:
+        raise FormatError(f"{path}: not a rerun recording ({exc})") from None
+    return {c.entity_path for c in chunks if not c.entity_path.startswith("/__")}
