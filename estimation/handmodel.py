@@ -118,40 +118,44 @@ def _directions(splay: np.ndarray, abd: np.ndarray, flex: np.ndarray) -> np.ndar
     return np.stack([np.cos(psi) * cf, np.sin(flex) * np.ones_like(psi), np.sin(psi) * cf], axis=-1)
 
 
+#: Marker indices of the segment ends, thumb first (CMC→MCP→IP→tip), then the long fingers.
+_SEGMENT_ENDS = np.array([[2, 3, 4]] + [[4 * i + 6, 4 * i + 7, 4 * i + 8] for i in range(4)])
+
+
 def markers_in_hand(joints: np.ndarray, geometry: HandGeometry) -> np.ndarray:
     """Marker positions in the hand frame.
 
     joints: (..., 17) rad in JOINT_NAMES order. Returns (..., 21, 3) m.
+
+    All 15 segment directions come from one :func:`_directions` call: per finger (thumb first) the
+    abduction of its segments and their cumulative flexion.
     """
     q = np.asarray(joints, dtype=float)
     batch = q.shape[:-1]
-    out = np.zeros(batch + (N_MARKERS, 3))
-    # Thumb: CMC (flex, abd), MCP (flex, abd), IP flex.
     t_cmc_f, t_cmc_a, t_mcp_f, t_mcp_a, t_ip = (q[..., i] for i in range(5))
-    out[..., 1, :] = geometry.thumb_cmc
-    d1 = _directions(geometry.thumb_splay, t_cmc_a, t_cmc_f)
-    d2 = _directions(geometry.thumb_splay, t_cmc_a + t_mcp_a, t_cmc_f + t_mcp_f)
-    d3 = _directions(geometry.thumb_splay, t_cmc_a + t_mcp_a, t_cmc_f + t_mcp_f + t_ip)
-    out[..., 2, :] = out[..., 1, :] + geometry.thumb_lengths[0] * d1
-    out[..., 3, :] = out[..., 2, :] + geometry.thumb_lengths[1] * d2
-    out[..., 4, :] = out[..., 3, :] + geometry.thumb_lengths[2] * d3
-    # Long fingers, vectorised over the four: (..., 4).
     flex_mcp = q[..., [5, 8, 11, 14]]
     abd = q[..., [6, 9, 12, 15]]
     pip = q[..., [7, 10, 13, 16]]
-    dip = pip * geometry.dip_ratio
-    e1 = _directions(geometry.splay, abd, flex_mcp)
-    e2 = _directions(geometry.splay, abd, flex_mcp + pip)
-    e3 = _directions(geometry.splay, abd, flex_mcp + pip + dip)
-    base = np.broadcast_to(geometry.mcp, batch + (4, 3))
-    p1 = base + geometry.lengths[:, 0, None] * e1
-    p2 = p1 + geometry.lengths[:, 1, None] * e2
-    p3 = p2 + geometry.lengths[:, 2, None] * e3
-    idx = np.array([5, 9, 13, 17])
-    out[..., idx, :] = base
-    out[..., idx + 1, :] = p1
-    out[..., idx + 2, :] = p2
-    out[..., idx + 3, :] = p3
+    # (..., 5, 3) abduction and cumulative flexion of each finger's three segments
+    ab = np.empty(batch + (5, 3))
+    fl = np.empty(batch + (5, 3))
+    ab[..., 0, 0] = t_cmc_a
+    ab[..., 0, 1] = ab[..., 0, 2] = t_cmc_a + t_mcp_a
+    fl[..., 0, 0] = t_cmc_f
+    fl[..., 0, 1] = t_cmc_f + t_mcp_f
+    fl[..., 0, 2] = fl[..., 0, 1] + t_ip
+    ab[..., 1:, :] = abd[..., None]
+    fl[..., 1:, 0] = flex_mcp
+    fl[..., 1:, 1] = flex_mcp + pip
+    fl[..., 1:, 2] = fl[..., 1:, 1] + pip * geometry.dip_ratio
+    splay = np.concatenate([[geometry.thumb_splay], geometry.splay])[:, None]
+    lengths = np.vstack([geometry.thumb_lengths, geometry.lengths])[..., None]
+    steps = _directions(splay, ab, fl) * lengths  # (..., 5, 3, 3)
+    base = np.vstack([geometry.thumb_cmc, geometry.mcp])  # (5, 3)
+    chain = base[:, None, :] + np.cumsum(steps, axis=-2)
+    out = np.zeros(batch + (N_MARKERS, 3))
+    out[..., [1, 5, 9, 13, 17], :] = base
+    out[..., _SEGMENT_ENDS.ravel(), :] = chain.reshape(batch + (15, 3))
     return out
 
 

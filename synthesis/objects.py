@@ -7,9 +7,12 @@ obstacles around it (the ball's stand); the table is the plane z = 0.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from synergrasp.errors import SynthesisError
 
@@ -26,6 +29,8 @@ class Solid:
 
     kind: str = ""
     centre: np.ndarray
+    #: Convex solids let a segment's clearance be found by a 1-D convex search (collisions.py).
+    convex: bool = True
 
     def sdf_and_gradient(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Signed distance (...,) m (negative inside) and its unit gradient (..., 3)."""
@@ -206,6 +211,100 @@ class Box(Solid):
         return {"kind": "box", "size": self.size.tolist(), "centre": self.centre.tolist()}
 
 
+@dataclass(frozen=True, eq=False)
+class Mesh(Solid):
+    """A closed triangle mesh (metres, world frame); ``centre`` is the centre of its bounding box.
+
+    Signed distance, closest point and normal come from trimesh's exact point-triangle queries
+    (negative inside, by its containment test). Meshes are not assumed convex.
+    """
+
+    mesh: object  # trimesh.Trimesh
+    source: str = ""
+    kind: str = "mesh"
+    convex: bool = False
+
+    def __post_init__(self):
+        m = self.mesh
+        if m is None or len(getattr(m, "faces", ())) == 0:
+            raise SynthesisError(f"mesh {self.source or ''} has no triangles".replace("  ", " "))
+        if not np.all(np.isfinite(m.vertices)):
+            raise SynthesisError(f"mesh {self.source}: non-finite vertices")
+        if not m.is_watertight:
+            raise SynthesisError(f"mesh {self.source}: not a closed (watertight) surface, so inside and outside are undefined")
+        if not np.all(m.extents > 1e-4):
+            raise SynthesisError(f"mesh {self.source}: degenerate (flat) extents {np.round(m.extents, 6).tolist()} m")
+
+    @property
+    def centre(self) -> np.ndarray:
+        return np.asarray(self.mesh.bounds.mean(axis=0), dtype=float)
+
+    def sdf_and_gradient(self, points):
+        import trimesh
+
+        shape = points.shape[:-1]
+        flat = points.reshape(-1, 3)
+        if flat.shape[0] == 0:
+            return np.zeros(shape), np.zeros(shape + (3,))
+        closest, dist, tri = trimesh.proximity.closest_point(self.mesh, flat)
+        inside = self.mesh.contains(flat)
+        sign = np.where(inside, -1.0, 1.0)
+        diff = flat - closest
+        norm = np.linalg.norm(diff, axis=-1)
+        face_n = self.mesh.face_normals[tri]
+        g = np.where((norm > 1e-9)[:, None], sign[:, None] * diff / np.maximum(norm, 1e-12)[:, None], face_n)
+        return (sign * dist).reshape(shape), g.reshape(shape + (3,))
+
+    @property
+    def radius(self):
+        return float(max(self.mesh.extents[0], self.mesh.extents[1]) / 2)
+
+    @property
+    def bottom(self):
+        return float(self.mesh.bounds[0, 2])
+
+    @property
+    def top(self):
+        return float(self.mesh.bounds[1, 2])
+
+    def at(self, centre):
+        moved = self.mesh.copy()
+        moved.apply_translation(np.asarray(centre, dtype=float).reshape(3) - self.centre)
+        return Mesh(moved, self.source)
+
+    def to_dict(self):
+        return {"kind": "mesh", "file": self.source, "extents": self.mesh.extents.tolist(), "centre": self.centre.tolist()}
+
+
+def load_mesh(path: str | Path) -> Mesh:
+    """Read an STL/OBJ/PLY mesh in metres, placed standing on the table with its centre over the origin."""
+    import trimesh
+
+    path = Path(path)
+    if not path.is_file():
+        raise SynthesisError(f"{path}: no such mesh file")
+    try:
+        loaded = trimesh.load_mesh(path, process=True)
+    except Exception as exc:  # trimesh raises many types for unreadable files
+        raise SynthesisError(f"{path}: not a readable mesh ({type(exc).__name__}: {exc})".rstrip()) from None
+    if isinstance(loaded, trimesh.Scene):
+        geoms = list(loaded.geometry.values())
+        loaded = trimesh.util.concatenate(geoms) if geoms else None
+    if loaded is None or not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
+        raise SynthesisError(f"{path}: the mesh is empty (no triangles)")
+    if float(np.max(loaded.extents)) > 2.0:
+        raise SynthesisError(f"{path}: extents {np.round(loaded.extents, 3).tolist()} — meshes must be in metres")
+    mesh = Mesh(loaded, str(path))
+    low = mesh.mesh.bounds[0]
+    return mesh.at([0.0, 0.0, mesh.centre[2] - low[2]])
+
+
+def mesh_scene(path: str | Path, at=None) -> "Scene":
+    """A scene holding the mesh in ``path`` (on the table at the origin, or centred at ``at``)."""
+    mesh = load_mesh(path)
+    return Scene(Path(path).stem, mesh if at is None else mesh.at(at))
+
+
 @dataclass(frozen=True)
 class Scene:
     """The object to grasp, the obstacles beside it (stand), and the table plane z = 0."""
@@ -265,3 +364,73 @@ def catalogue_scene(name: str, at=None) -> Scene:
     except KeyError:
         raise SynthesisError(f"unknown object {name!r}; the catalogue has {', '.join(CATALOGUE)}") from None
     return scene if at is None else scene.moved_to(at)
+
+
+# --- Compiled signed distance for the analytic solids (the annealing kernels' inner loop) ---------
+#: Row layout of a packed solid: kind, centre (3), three shape numbers, bounding radius about the centre.
+SPHERE, CYLINDER, BOX = 0, 1, 2
+
+
+def pack_solids(solids) -> np.ndarray:
+    """The analytic solids as an (n, 8) array for the compiled kernels (see :func:`solid_sdf`).
+
+    Sphere: (r, 0, 0); cylinder: (r, h/2, 0); box: half sizes. Meshes cannot be packed.
+    """
+    rows = []
+    for s in solids:
+        c = s.centre
+        if isinstance(s, Sphere):
+            rows.append([SPHERE, *c, s.radius_m, 0.0, 0.0, s.radius_m])
+        elif isinstance(s, Cylinder):
+            rows.append([CYLINDER, *c, s.radius_m, s.height / 2, 0.0, math.hypot(s.radius_m, s.height / 2)])
+        elif isinstance(s, Box):
+            h = s.size / 2
+            rows.append([BOX, *c, *h, float(np.linalg.norm(h))])
+        else:
+            raise SynthesisError(f"a {s.kind} has no compiled signed distance")
+    return np.asarray(rows, dtype=float).reshape(-1, 8)
+
+
+@njit(cache=True)
+def solid_sdf(s, px, py, pz):
+    """Signed distance (m) and unit gradient of packed solid ``s`` (8,) at one point; mirrors ``sdf_and_gradient``."""
+    vx = px - s[1]
+    vy = py - s[2]
+    vz = pz - s[3]
+    kind = int(s[0])
+    if kind == SPHERE:
+        r = math.sqrt(vx * vx + vy * vy + vz * vz)
+        if r > 1e-12:
+            return r - s[4], vx / r, vy / r, vz / r
+        return -s[4], 0.0, 0.0, 1.0
+    if kind == CYLINDER:
+        rho = math.sqrt(vx * vx + vy * vy)
+        rx, ry = 1.0, 0.0
+        if rho > 1e-12:
+            rx, ry = vx / rho, vy / rho
+        az = 1.0 if vz >= 0 else -1.0
+        dr = rho - s[4]
+        dz = abs(vz) - s[5]
+        if dr > 0 or dz > 0:
+            a = max(dr, 0.0)
+            b = max(dz, 0.0)
+            o = math.sqrt(a * a + b * b)
+            return o, rx * a / o, ry * a / o, az * b / o
+        if dr >= dz:
+            return dr, rx, ry, 0.0
+        return dz, 0.0, 0.0, az
+    qx = abs(vx) - s[4]
+    qy = abs(vy) - s[5]
+    qz = abs(vz) - s[6]
+    sx = 1.0 if vx >= 0 else -1.0
+    sy = 1.0 if vy >= 0 else -1.0
+    sz = 1.0 if vz >= 0 else -1.0
+    if qx > 0 or qy > 0 or qz > 0:
+        ax, ay, az2 = max(qx, 0.0), max(qy, 0.0), max(qz, 0.0)
+        o = math.sqrt(ax * ax + ay * ay + az2 * az2)
+        return o, sx * ax / o, sy * ay / o, sz * az2 / o
+    if qx >= qy and qx >= qz:
+        return qx, sx, 0.0, 0.0
+    if qy >= qz:
+        return qy, 0.0, sy, 0.0
+    return qz, 0.0, 0.0, sz

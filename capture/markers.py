@@ -1,0 +1,624 @@
+"""Blue-marker detection in RGB-D frames: colour-histogram thresholding + connected components.
+
+Per frame (or per region of interest the tracker passes):
+
+1. Proposals at reduced resolution: the colour image is averaged down (2× by default), converted to
+   HSV, gated by the colour model's box and looked up in its hue–saturation table
+   (:mod:`synergrasp.capture.colour_model`); ``cv2.connectedComponentsWithStats`` gives blobs, and
+   blobs too big to be a marker at any plausible depth (a blue object) are dropped at once.
+2. Refinement at full resolution: a small window around each proposal is copied into one mosaic
+   image, which is classified at full resolution, cleaned (enclosed holes, e.g. specular
+   highlights, are filled) and labelled again, so markers merged at the coarse scale separate. Every blob gets a sub-pixel
+   centroid (weighted by colour probability × saturation, so mixed edge pixels count partly), its
+   area, its second moments (aspect, fill) and its depth: the median of the valid depths of its
+   pixels on the nearest surface, or of a ring around it when it has none, or NaN (2-D only).
+3. Filters by what a marker of diameter d looks like at depth z: about π/4·(f·d/z)² px, with slack
+   for partial occlusion, oblique views and motion blur; the shape must be compact and not too
+   elongated. Each detection gets a score in [0, 1] from its colour, size and shape agreement.
+
+The colour model is learnt from the session's opening frames (:meth:`MarkerDetector.learn`) and
+follows slow lighting changes from confident detections (``adapt_rate``). Detections are unlabelled:
+assigning marker identities is the tracker's job.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from synergrasp.capture.colour_model import SAT_STEP, ColourModel, ColourSettings, colour_histogram
+from synergrasp.errors import DetectionError
+
+_DILATE_KERNEL = np.ones((3, 3), np.uint8)
+_MOSAIC_GAP = 2  # px of black between mosaic windows
+
+
+@dataclass
+class DetectorSettings:
+    """Parameters of the marker detector (lengths in m, image sizes in full-resolution px).
+
+    marker_diameter_m: physical diameter of a marker (the seed's paper markers: 10–15 mm).
+    depth_range_m: depths at which markers can be (valid depth outside it is ignored).
+    downsample: factor of the proposal stage (1 = full resolution throughout).
+    proposal_prob, mask_prob: colour probability thresholds of the coarse and the fine stage.
+    area_ratio: accepted range of observed / expected area at the blob's depth (partial
+        occlusion shrinks a marker; blur and obliquity change it).
+    max_aspect: largest accepted ratio of the blob's principal axes (a disc seen at 80° from its
+        normal is a 1:6 ellipse; motion blur elongates too).
+    max_length_ratio: largest accepted major-axis length / expected diameter (an oblique disc is
+        never longer than its diameter; blur adds a little): long thin blue things are not markers.
+    split_length_ratio: blobs longer than this × the expected diameter are split at a waist
+        when they have one (two markers touching).
+    min_fill: smallest accepted area / area of the moment-equivalent ellipse (rings, L shapes and
+        fragments score low; a filled disc or ellipse scores 1).
+    min_area_px: smaller blobs are noise.
+    min_isolation: smallest accepted 1 − (mean colour probability in a ``surround_px`` band around
+        the blob's box) / (mean inside): a marker is a blue island, not a speckle of a large
+        region whose colour hovers at the threshold.
+    margin_px: window margin around a proposal for the full-resolution stage.
+    ring_px: width of the ring around a blob searched for depth when the blob has none.
+    surface_band_m: depths further than this behind the nearest surface of a blob belong to
+        what is behind the hand (silhouette edges) and are left out of its median.
+    duplicate_px: detections closer than this are one.
+    min_score: detections scoring less are dropped (speckle; a clear marker scores ≈ 0.9).
+    learn_min_score: blobs used to learn the colour model must score at least this.
+    adapt_rate, adapt_every, adapt_min_score: the colours of detections scoring at least
+        ``adapt_min_score`` are blended into the model with weight ``adapt_rate`` every
+        ``adapt_every`` frames (0 disables); only once the model has been learnt.
+    """
+
+    marker_diameter_m: float = 0.012
+    depth_range_m: tuple[float, float] = (0.25, 2.0)
+    downsample: int = 2
+    proposal_prob: float = 0.3
+    mask_prob: float = 0.4
+    area_ratio: tuple[float, float] = (0.04, 3.5)
+    max_aspect: float = 8.0
+    max_length_ratio: float = 2.0
+    split_length_ratio: float = 1.5
+    min_fill: float = 0.55
+    min_area_px: int = 3
+    min_isolation: float = 0.85
+    surround_px: int = 2
+    margin_px: int = 3
+    ring_px: int = 4
+    surface_band_m: float = 0.02
+    duplicate_px: float = 1.5
+    min_score: float = 0.2
+    learn_min_score: float = 0.5
+    adapt_rate: float = 0.02
+    adapt_every: int = 10
+    adapt_min_score: float = 0.7
+    colour: ColourSettings = field(default_factory=ColourSettings)
+
+
+@dataclass
+class Detections:
+    """The markers found in one frame (unlabelled, N of them).
+
+    uv: (N, 2) px sub-pixel centroids (full-frame coordinates).
+    depth_m: (N,) m depth along the optical axis, NaN when no valid depth.
+    xyz: (N, 3) m camera frame, NaN rows for 2-D-only detections.
+    area_px: (N,) blob area in full-resolution px.
+    score: (N,) in [0, 1].
+    """
+
+    uv: np.ndarray
+    depth_m: np.ndarray
+    xyz: np.ndarray
+    area_px: np.ndarray
+    score: np.ndarray
+
+    @classmethod
+    def empty(cls) -> "Detections":
+        return cls(np.zeros((0, 2)), np.zeros(0), np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros(0))
+
+    def __len__(self) -> int:
+        return len(self.score)
+
+    @property
+    def has_depth(self) -> np.ndarray:
+        """(N,) bool: the detection has a 3-D position."""
+        return np.isfinite(self.depth_m)
+
+
+DETECTION_COLUMNS = ["frame", "u", "v", "depth_m", "x", "y", "z", "area_px", "score"]
+
+
+def detections_table(per_frame: list[Detections], frames: list[int] | None = None):
+    """The detections file (DESIGN.md): one row per detection, columns DETECTION_COLUMNS.
+
+    per_frame: one Detections per frame; frames: their frame indices (default 0, 1, 2, ...).
+    """
+    import pandas as pd
+
+    frames = list(range(len(per_frame))) if frames is None else list(frames)
+    if len(frames) != len(per_frame):
+        raise DetectionError(f"{len(per_frame)} frames of detections but {len(frames)} frame indices")
+    counts = [len(d) for d in per_frame]
+    cat = (lambda arrays, shape: np.concatenate(arrays) if arrays else np.zeros(shape))
+    uv = cat([d.uv for d in per_frame], (0, 2))
+    xyz = cat([d.xyz for d in per_frame], (0, 3))
+    return pd.DataFrame(
+        {
+            "frame": np.repeat(np.asarray(frames, dtype=np.int64), counts),
+            "u": uv[:, 0].astype(float),
+            "v": uv[:, 1].astype(float),
+            "depth_m": cat([d.depth_m for d in per_frame], (0,)).astype(float),
+            "x": xyz[:, 0].astype(float),
+            "y": xyz[:, 1].astype(float),
+            "z": xyz[:, 2].astype(float),
+            "area_px": cat([d.area_px for d in per_frame], (0,)).astype(np.int64),
+            "score": cat([d.score for d in per_frame], (0,)).astype(float),
+        },
+        columns=DETECTION_COLUMNS,
+    )
+
+
+@dataclass
+class _Blobs:
+    """Accepted blobs of one image (crop coordinates) and, for learning, their pixels' colours."""
+
+    uv: np.ndarray
+    depth: np.ndarray
+    area: np.ndarray
+    score: np.ndarray
+    pixel_hue: np.ndarray
+    pixel_sat: np.ndarray
+    pixel_blob: np.ndarray
+
+    def marker_histogram(self, min_score: float) -> np.ndarray:
+        good = self.score[self.pixel_blob] >= min_score if self.pixel_blob.size else np.zeros(0, bool)
+        return colour_histogram(self.pixel_hue[good], self.pixel_sat[good])
+
+
+def _empty_blobs() -> _Blobs:
+    z = np.zeros(0)
+    zi = np.zeros(0, np.intp)
+    return _Blobs(np.zeros((0, 2)), z, np.zeros(0, np.int64), z, np.zeros(0, np.uint8), np.zeros(0, np.uint8), zi)
+
+
+class MarkerDetector:
+    """Finds blue markers in colour + registered depth frames of one camera."""
+
+    def __init__(self, intrinsics, settings: DetectorSettings | None = None):
+        self.intrinsics = intrinsics
+        self.settings = settings or DetectorSettings()
+        s = self.settings
+        if s.marker_diameter_m <= 0 or not 0 < s.depth_range_m[0] < s.depth_range_m[1]:
+            raise DetectionError(
+                f"marker diameter must be > 0 and the depth range increasing and positive, got "
+                f"{s.marker_diameter_m} m and {s.depth_range_m}"
+            )
+        if s.downsample < 1:
+            raise DetectionError(f"downsample must be ≥ 1, got {s.downsample}")
+        self.model = ColourModel(s.colour)
+        self._focal = 0.5 * (float(intrinsics.fx) + float(intrinsics.fy))
+        self._frames_seen = 0
+        self._pending = None
+
+    # ----------------------------------------------------------------------------------- learning
+    def learn(self, colors: list[np.ndarray]) -> None:
+        """Learn the colour model from the session's opening frames (RGB uint8, markers visible).
+
+        Blobs accepted under the current model (the blue prior at first) give the marker colours,
+        pixels far from anything bluish give the background's; two rounds, so the second sees
+        with the session's own model. Frames where nothing is found leave the model unchanged.
+        """
+        if len(colors) == 0:
+            raise DetectionError("learn() needs at least one colour frame")
+        checked = [self._check(c, None)[0] for c in colors]
+        for _ in range(2):
+            fg = np.zeros_like(self.model.prob)
+            bg = np.zeros_like(self.model.prob)
+            for color in checked:
+                blobs = self._find(color, None)
+                fg += blobs.marker_histogram(self.settings.learn_min_score)
+                bg += self._background_histogram(color)
+            if fg.sum() == 0:
+                return
+            self.model.fit(fg, bg)
+
+    def _background_histogram(self, color: np.ndarray) -> np.ndarray:
+        """Colours (reduced resolution) of pixels neither dark nor near anything the gate passes."""
+        hsv = cv2.cvtColor(self._downsampled(color), cv2.COLOR_RGB2HSV)
+        near_blue = cv2.dilate(cv2.inRange(hsv, self.model.gate_low, self.model.gate_high), np.ones((7, 7), np.uint8))
+        keep = (near_blue == 0) & (hsv[..., 2] >= self.model.settings.min_value)
+        return colour_histogram(hsv[..., 0][keep], hsv[..., 1][keep])
+
+    # ---------------------------------------------------------------------------------- detection
+    def detect(self, color: np.ndarray, depth: np.ndarray | None,
+               roi: tuple[int, int, int, int] | None = None) -> Detections:
+        """Markers in one frame.
+
+        color: (H, W, 3) uint8 RGB; depth: (H, W) float m registered to colour, NaN (or ≤ 0)
+        invalid, or None (2-D only); roi: (u0, v0, u1, v1) px, the region to search (clipped to
+        the image), the whole frame when None.
+        """
+        color, depth = self._check(color, depth)
+        h, w = color.shape[:2]
+        u0, v0, u1, v1 = self._roi(roi, w, h)
+        blobs = self._find(color[v0:v1, u0:u1], None if depth is None else depth[v0:v1, u0:u1],
+                           inner=(u0 > 0, v0 > 0, u1 < w, v1 < h))
+        uv = blobs.uv + np.array([u0, v0], dtype=float)
+        xyz = np.asarray(self.intrinsics.backproject(uv, blobs.depth), dtype=float).reshape(-1, 3)
+        self._adapt(blobs)
+        return Detections(uv=uv, depth_m=blobs.depth, xyz=xyz, area_px=blobs.area, score=blobs.score)
+
+    def _adapt(self, blobs: _Blobs) -> None:
+        s = self.settings
+        if s.adapt_rate <= 0 or s.adapt_every <= 0 or not self.model.learnt:
+            return
+        hist = blobs.marker_histogram(s.adapt_min_score)
+        self._pending = hist if self._pending is None else self._pending + hist
+        self._frames_seen += 1
+        if self._frames_seen % s.adapt_every == 0:
+            self.model.adapt(self._pending, s.adapt_rate)
+            self._pending = None
+
+    def _check(self, color, depth) -> tuple[np.ndarray, np.ndarray | None]:
+        if not isinstance(color, np.ndarray) or color.ndim != 3 or color.shape[2] != 3:
+            shape = getattr(color, "shape", None)
+            raise DetectionError(f"colour image must be an (H, W, 3) RGB array, got shape {shape}")
+        if color.dtype != np.uint8:
+            raise DetectionError(f"colour image must be uint8 RGB, got dtype {color.dtype}")
+        h, w = color.shape[:2]
+        if h == 0 or w == 0:
+            raise DetectionError("colour image is empty")
+        intr = self.intrinsics
+        if int(intr.width) > 0 and int(intr.height) > 0 and (w, h) != (int(intr.width), int(intr.height)):
+            raise DetectionError(f"colour image is {w}×{h} but the camera intrinsics are {intr.width}×{intr.height}")
+        color = np.ascontiguousarray(color)
+        if depth is None:
+            return color, None
+        if not isinstance(depth, np.ndarray) or depth.ndim != 2:
+            raise DetectionError(f"depth image must be an (H, W) array, got shape {getattr(depth, 'shape', None)}")
+        if depth.shape != (h, w):
+            raise DetectionError(f"depth image is {depth.shape[1]}×{depth.shape[0]} but colour is {w}×{h}")
+        if depth.dtype not in (np.float32, np.float64):
+            raise DetectionError(
+                f"depth image must be float metres (NaN invalid), got dtype {depth.dtype}; "
+                "convert 16UC1 millimetres with depth / 1000 and 0 -> NaN"
+            )
+        return color, depth
+
+    def _roi(self, roi, w: int, h: int) -> tuple[int, int, int, int]:
+        if roi is None:
+            return 0, 0, w, h
+        try:
+            u0, v0, u1, v1 = (int(np.floor(float(roi[0]))), int(np.floor(float(roi[1]))),
+                              int(np.ceil(float(roi[2]))), int(np.ceil(float(roi[3]))))
+        except (TypeError, ValueError, IndexError):
+            raise DetectionError(f"roi must be (u0, v0, u1, v1) px, got {roi!r}") from None
+        ds = self.settings.downsample
+        # Align to the coarse grid so a region sees exactly the proposals the whole frame sees.
+        u0, v0 = max(0, u0 - u0 % ds), max(0, v0 - v0 % ds)
+        u1, v1 = min(w, u1), min(h, v1)
+        if u1 <= u0 or v1 <= v0:
+            raise DetectionError(f"roi {tuple(roi)} does not overlap the {w}×{h} image")
+        return u0, v0, u1, v1
+
+    def _downsampled(self, color: np.ndarray) -> np.ndarray:
+        ds = self.settings.downsample
+        if ds == 1:
+            return color
+        h, w = color.shape[0] // ds, color.shape[1] // ds
+        return cv2.resize(color[: h * ds, : w * ds], (w, h), interpolation=cv2.INTER_AREA)
+
+    def _expected_diameter(self, z: np.ndarray) -> np.ndarray:
+        """(N,) px diameter of a marker at depth z (m)."""
+        return self._focal * self.settings.marker_diameter_m / z
+
+    def _surface_depth(self, lab: np.ndarray, k: int, dvals: np.ndarray | None) -> np.ndarray:
+        """(k,) depth of each blob's nearest surface from its pixels' depths (NaN when none)."""
+        if dvals is None:
+            return np.full(k, np.nan)
+        return _grouped_surface_median(lab, dvals, k, self.settings.depth_range_m, self.settings.surface_band_m)
+
+    def _find(self, color: np.ndarray, depth: np.ndarray | None,
+              inner: tuple[bool, bool, bool, bool] = (False, False, False, False)) -> _Blobs:
+        """Accepted blobs in one image (crop coordinates). ``inner`` says which sides (left, top,
+        right, bottom) of the crop cut through the frame: blobs touching them are partial."""
+        s = self.settings
+        model = self.model
+        ds = s.downsample
+        h, w = color.shape[:2]
+        small = self._downsampled(color)
+        if small.size == 0:
+            return _empty_blobs()
+
+        # 1. proposals at reduced resolution
+        hsv = cv2.cvtColor(small, cv2.COLOR_RGB2HSV)
+        classified = _classify(hsv, model, s.proposal_prob)
+        if classified is None:
+            return _empty_blobs()
+        mask = classified[0]
+        # Dilating joins fragments of one marker and widens each window by a coarse pixel.
+        mask = cv2.dilate(mask, _DILATE_KERNEL)
+        n, _, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        stats = stats[1:]
+        d_near = float(self._expected_diameter(np.array(s.depth_range_m[0])))
+        too_big = (stats[:, cv2.CC_STAT_AREA] * ds * ds > 1.5 * s.area_ratio[1] * np.pi / 4 * d_near**2) | (
+            np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]) * ds > 1.5 * s.max_aspect * d_near
+        )
+        stats = stats[~too_big]
+        if len(stats) == 0:
+            return _empty_blobs()
+
+        # 2. full-resolution windows packed side by side into one mosaic
+        m = s.margin_px
+        x0 = np.maximum(stats[:, 0] * ds - m, 0)
+        y0 = np.maximum(stats[:, 1] * ds - m, 0)
+        x1 = np.minimum((stats[:, 0] + stats[:, 2]) * ds + m, w)
+        y1 = np.minimum((stats[:, 1] + stats[:, 3]) * ds + m, h)
+        widths = x1 - x0
+        mx0 = np.concatenate([[0], np.cumsum(widths + _MOSAIC_GAP)[:-1]])
+        mosaic = np.zeros((int((y1 - y0).max()), int(mx0[-1] + widths[-1]), 3), np.uint8)
+        mdepth = None if depth is None else np.full(mosaic.shape[:2], np.nan, np.float32)
+        for i in range(len(stats)):
+            mosaic[: y1[i] - y0[i], mx0[i] : mx0[i] + widths[i]] = color[y0[i] : y1[i], x0[i] : x1[i]]
+            if mdepth is not None:
+                mdepth[: y1[i] - y0[i], mx0[i] : mx0[i] + widths[i]] = depth[y0[i] : y1[i], x0[i] : x1[i]]
+        mhsv = cv2.cvtColor(mosaic, cv2.COLOR_RGB2HSV)
+        classified = _classify(mhsv, model, s.mask_prob)
+        if classified is None:
+            return _empty_blobs()
+        fine, pmap = _fill_holes(classified[0]), classified[1]
+        nb, labels, bstats, _ = cv2.connectedComponentsWithStats(fine, connectivity=8)
+        pts = cv2.findNonZero(fine).reshape(-1, 2)
+        px, py = pts[:, 0], pts[:, 1]
+        lab = labels[py, px] - 1
+        hue, sat = mhsv[py, px, 0], mhsv[py, px, 1]
+        prob = pmap[py, px] / 255.0
+        k = nb - 1
+
+        # 3. blob measurements: weighted centroid, moments, colour, isolation
+        mom = _moments(lab, k, px, py, prob, sat)
+        # isolation: a marker is a blue island; speckle of a large near-threshold region is not
+        surround = _surround_mean(pmap, bstats[1:], mom.area * mom.colour * 255.0, s.surround_px) / 255.0
+        isolation = np.clip(1.0 - surround / np.maximum(mom.colour, 1e-6), 0.0, 1.0)
+
+        # window of each blob; blobs cut by an inner window edge are seen whole in another window,
+        # blobs cut by a region-of-interest edge are partial (a biased centroid): both are dropped
+        win = np.searchsorted(mx0, bstats[1:, cv2.CC_STAT_LEFT], side="right") - 1
+        bl = bstats[1:, cv2.CC_STAT_LEFT] - mx0[win]
+        bt = bstats[1:, cv2.CC_STAT_TOP]
+        br = bl + bstats[1:, cv2.CC_STAT_WIDTH]
+        bb = bt + bstats[1:, cv2.CC_STAT_HEIGHT]
+        cut = ((bl == 0) & ((x0[win] > 0) | inner[0])) | ((bt == 0) & ((y0[win] > 0) | inner[1])) | (
+            (br == widths[win]) & ((x1[win] < w) | inner[2])) | ((bb == y1[win] - y0[win]) & ((y1[win] < h) | inner[3]))
+        dvals = None if mdepth is None else mdepth[py, px]
+        z = self._surface_depth(lab, k, dvals)
+
+        # two markers touching (fingers together) form one blob with a waist: split it
+        d_blob = self._expected_diameter(np.where(np.isfinite(z), z, np.inf))
+        pairs = np.nonzero(~cut & (mom.length > s.split_length_ratio * d_blob)
+                           & (mom.length < 2.0 * s.max_length_ratio * d_blob))[0]
+        if len(pairs):
+            lab, parent = _split_at_waist(lab, k, px, py, mom, pairs)
+            if len(parent) > k:
+                k = len(parent)
+                mom = _moments(lab, k, px, py, prob, sat)
+                z = self._surface_depth(lab, k, dvals)
+                isolation, cut, win = isolation[parent], cut[parent], win[parent]
+
+        u = mom.cx - mx0[win] + x0[win]
+        v = mom.cy + y0[win]
+        area, length, aspect, fill, colour = mom.area, mom.length, mom.aspect, mom.fill, mom.colour
+        # blobs without depth of their own: the surface in a ring around them, else NaN
+        if depth is not None:
+            for i in np.nonzero(np.isnan(z) & ~cut & (area >= s.min_area_px))[0]:
+                z[i] = _ring_depth(depth, u[i], v[i], np.sqrt(area[i] / np.pi), s)
+
+        # 4. plausibility at the blob's depth (or at any plausible depth when it has none)
+        d_exp = self._expected_diameter(np.where(np.isfinite(z), z, 1.0))
+        d_far = float(self._expected_diameter(np.array(s.depth_range_m[1])))
+        a_lo = s.area_ratio[0] * np.pi / 4 * np.where(np.isfinite(z), d_exp, d_far) ** 2
+        a_hi = s.area_ratio[1] * np.pi / 4 * np.where(np.isfinite(z), d_exp, d_near) ** 2
+        # an oblique disc keeps its length (the diameter) while its width shrinks: size by length
+        size_score = np.where(np.isfinite(z), np.exp(-0.5 * (np.log(length / d_exp) / np.log(2.0)) ** 2), 0.75)
+        small_blob = area < 12  # moments of a few pixels say little about shape
+        shape_score = np.minimum(np.where(small_blob, np.maximum(fill, 0.8), fill), 1.0)
+        score = np.clip(colour * size_score * shape_score * isolation, 0.0, 1.0)
+        ok = (
+            ~cut
+            & (area >= max(s.min_area_px, 1))
+            & (area >= a_lo)
+            & (area <= a_hi)
+            & (small_blob | ((aspect <= s.max_aspect) & (fill >= s.min_fill)))
+            & (length <= s.max_length_ratio * np.where(np.isfinite(z), d_exp, d_near))
+            & (isolation >= s.min_isolation)
+            & (score >= s.min_score)
+        )
+        keep = np.nonzero(ok)[0]
+        keep = keep[_suppress_duplicates(np.stack([u[keep], v[keep]], axis=1), score[keep], s.duplicate_px)]
+        index = np.full(k, -1, np.intp)
+        index[keep] = np.arange(len(keep))
+        on = index[lab] >= 0
+        return _Blobs(
+            uv=np.stack([u[keep], v[keep]], axis=1),
+            depth=z[keep],
+            area=area[keep].astype(np.int64),
+            score=score[keep],
+            pixel_hue=hue[on],
+            pixel_sat=sat[on],
+            pixel_blob=index[lab[on]],
+        )
+
+
+@dataclass
+class _Moments:
+    """Per-blob measurements (k,): area (px), weighted centroid (cx, cy), unit major axis (ex, ey),
+    the pixel mean (mx, my), major-axis length of the moment-equivalent ellipse (px), aspect
+    (major / minor), fill (area / ellipse area) and mean colour probability."""
+
+    area: np.ndarray
+    cx: np.ndarray
+    cy: np.ndarray
+    mx: np.ndarray
+    my: np.ndarray
+    ex: np.ndarray
+    ey: np.ndarray
+    length: np.ndarray
+    aspect: np.ndarray
+    fill: np.ndarray
+    colour: np.ndarray
+
+
+def _moments(lab: np.ndarray, k: int, px: np.ndarray, py: np.ndarray, prob: np.ndarray, sat: np.ndarray) -> _Moments:
+    """Blob measurements from pixels: lab (n,) blob index 0..k-1 of each pixel, px, py (n,) their
+    coordinates, prob (n,) colour probability, sat (n,) saturation (uint8).
+
+    The centroid is weighted by probability × saturation, so mixed pixels at a marker's edge
+    count in proportion to how blue they are; the shape uses binary moments (+1/12 px² per pixel
+    for its own extent).
+    """
+    x, y = px.astype(float), py.astype(float)
+    wgt = prob * (sat / 255.0)
+    sw = np.bincount(lab, wgt, k)
+    sw = np.where(sw > 0, sw, 1e-12)
+    area = np.bincount(lab, minlength=k).astype(float)
+    n = np.maximum(area, 1.0)
+    mx, my = np.bincount(lab, x, k) / n, np.bincount(lab, y, k) / n
+    cxx = np.bincount(lab, x * x, k) / n - mx**2 + 1 / 12
+    cyy = np.bincount(lab, y * y, k) / n - my**2 + 1 / 12
+    cxy = np.bincount(lab, x * y, k) / n - mx * my
+    half_tr = 0.5 * (cxx + cyy)
+    disc = np.sqrt(np.maximum(half_tr**2 - (cxx * cyy - cxy**2), 0.0))
+    lam1, lam2 = half_tr + disc, np.maximum(half_tr - disc, 1e-6)
+    # major axis: (λ1 − cyy, cxy), or an image axis for an axis-aligned blob
+    ex, ey = lam1 - cyy, cxy
+    norm = np.hypot(ex, ey)
+    aligned = norm < 1e-9
+    ex = np.where(aligned, (cxx >= cyy).astype(float), ex / np.where(aligned, 1.0, norm))
+    ey = np.where(aligned, (cxx < cyy).astype(float), ey / np.where(aligned, 1.0, norm))
+    return _Moments(
+        area=area, cx=np.bincount(lab, wgt * x, k) / sw, cy=np.bincount(lab, wgt * y, k) / sw, mx=mx, my=my,
+        ex=ex, ey=ey, length=4.0 * np.sqrt(lam1), aspect=np.sqrt(lam1 / lam2),
+        fill=area / (4 * np.pi * np.sqrt(lam1 * lam2)), colour=np.bincount(lab, prob, k) / n,
+    )
+
+
+def _split_at_waist(lab: np.ndarray, k: int, px: np.ndarray, py: np.ndarray, mom: _Moments,
+                    candidates: np.ndarray, waist: float = 0.6) -> tuple[np.ndarray, np.ndarray]:
+    """Split candidate blobs in two where their width profile along the major axis has a waist
+    (narrower than ``waist`` × the thinner of the two sides' widest sections).
+
+    Returns the new per-pixel blob index and (k',) the original blob of every blob.
+    """
+    lab = lab.copy()
+    parent = list(range(k))
+    order = np.argsort(lab, kind="stable")
+    starts = np.concatenate([[0], np.cumsum(np.bincount(lab, minlength=k))])
+    for i in candidates:
+        idx = order[starts[i] : starts[i + 1]]
+        t = (px[idx] - mom.mx[i]) * mom.ex[i] + (py[idx] - mom.my[i]) * mom.ey[i]
+        bins = np.floor(t - t.min()).astype(np.intp)
+        profile = np.bincount(bins)
+        lo, hi = len(profile) // 4, len(profile) - len(profile) // 4
+        if hi - lo < 1 or lo < 1:
+            continue
+        cut_at = lo + int(np.argmin(profile[lo:hi]))
+        sides = min(profile[:cut_at].max(), profile[cut_at + 1 :].max()) if cut_at + 1 < len(profile) else 0
+        if profile[cut_at] <= waist * sides:
+            lab[idx[bins > cut_at]] = len(parent)
+            parent.append(i)
+    return lab, np.asarray(parent, dtype=np.intp)
+
+
+def _classify(hsv: np.ndarray, model: ColourModel, threshold: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """uint8 mask (1 = marker colour) and uint8 probability map (0–255) of an HSV image, or None
+    when no pixel passes the threshold. Only pixels inside the model's gate box are looked up."""
+    pts = cv2.findNonZero(cv2.inRange(hsv, model.gate_low, model.gate_high))
+    if pts is None:
+        return None
+    pts = pts.reshape(-1, 2)
+    xs, ys = pts[:, 0], pts[:, 1]
+    p = model.lut[hsv[ys, xs, 0], hsv[ys, xs, 1] // SAT_STEP]
+    hit = p >= int(np.ceil(threshold * 255))
+    if not hit.any():
+        return None
+    mask = np.zeros(hsv.shape[:2], np.uint8)
+    mask[ys[hit], xs[hit]] = 1
+    pmap = np.zeros(hsv.shape[:2], np.uint8)
+    pmap[ys, xs] = p
+    return mask, pmap
+
+
+def _surround_mean(pmap: np.ndarray, stats: np.ndarray, inside_sum: np.ndarray, pad: int) -> np.ndarray:
+    """(k,) mean of ``pmap`` over each blob's bounding box grown by ``pad`` px, blob excluded.
+
+    stats: (k, 5) cv2 component stats; inside_sum: (k,) sum of pmap over each blob's pixels.
+    """
+    integral = cv2.integral(pmap, sdepth=cv2.CV_64F)
+    h, w = pmap.shape
+    x0 = np.clip(stats[:, 0] - pad, 0, w)
+    y0 = np.clip(stats[:, 1] - pad, 0, h)
+    x1 = np.clip(stats[:, 0] + stats[:, 2] + pad, 0, w)
+    y1 = np.clip(stats[:, 1] + stats[:, 3] + pad, 0, h)
+    box = integral[y1, x1] - integral[y0, x1] - integral[y1, x0] + integral[y0, x0]
+    n_out = (x1 - x0) * (y1 - y0) - stats[:, 4]
+    return np.where(n_out > 0, (box - inside_sum) / np.maximum(n_out, 1), 0.0)
+
+
+def _fill_holes(mask: np.ndarray) -> np.ndarray:
+    """The mask with its enclosed holes filled (specular highlights inside a marker): the
+    morphological clean-up that, unlike a closing, never bridges two markers a pixel apart."""
+    n, labels, stats, _ = cv2.connectedComponentsWithStats((mask == 0).view(np.uint8), connectivity=4)
+    h, w = mask.shape
+    x, y = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_TOP]
+    enclosed = (x > 0) & (y > 0) & (x + stats[:, cv2.CC_STAT_WIDTH] < w) & (y + stats[:, cv2.CC_STAT_HEIGHT] < h)
+    if not enclosed.any():
+        return mask
+    return (mask | enclosed[labels]).astype(np.uint8)
+
+
+def _grouped_surface_median(group: np.ndarray, values: np.ndarray, k: int,
+                            valid_range: tuple[float, float], band: float) -> np.ndarray:
+    """(k,) per group: median of the valid values within ``band`` above the group's 10th
+    percentile (the nearest surface), NaN for groups without valid values."""
+    out = np.full(k, np.nan)
+    good = np.isfinite(values) & (values >= valid_range[0]) & (values <= valid_range[1])
+    if not good.any():
+        return out
+    g, val = group[good], values[good].astype(float)
+    order = np.lexsort((val, g))
+    g, val = g[order], val[order]
+    counts = np.bincount(g, minlength=k)
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    has = counts > 0
+    p10 = val[start[has] + ((counts[has] - 1) * 0.1).astype(np.intp)]
+    key = g * 16.0 + val  # depths are < 16 m: groups stay apart in one sorted key
+    end = np.searchsorted(key, np.nonzero(has)[0] * 16.0 + p10 + band, side="right")
+    lo, hi = start[has], end - 1
+    out[has] = 0.5 * (val[(lo + hi) // 2] + val[(lo + hi + 1) // 2])
+    return out
+
+
+def _ring_depth(depth: np.ndarray, u: float, v: float, radius: float, s: DetectorSettings) -> float:
+    """Depth of the surface around a blob without depth: the nearest-surface median of the
+    valid depths in a ring of width ``ring_px`` around its equivalent disc; NaN if none."""
+    r_out = radius + 1.0 + s.ring_px
+    h, w = depth.shape
+    a0, a1 = max(int(u - r_out), 0), min(int(u + r_out) + 2, w)
+    b0, b1 = max(int(v - r_out), 0), min(int(v + r_out) + 2, h)
+    patch = depth[b0:b1, a0:a1]
+    yy, xx = np.mgrid[b0:b1, a0:a1]
+    rr = np.hypot(xx - u, yy - v)
+    vals = patch[(rr > radius + 1.0) & (rr <= r_out)]
+    return float(_grouped_surface_median(np.zeros(len(vals), np.intp), vals, 1, s.depth_range_m, s.surface_band_m)[0])
+
+
+def _suppress_duplicates(uv: np.ndarray, score: np.ndarray, radius: float) -> np.ndarray:
+    """Indices of detections kept when those within ``radius`` px of a better one are dropped."""
+    if len(uv) < 2:
+        return np.arange(len(uv))
+    order = np.argsort(-score, kind="stable")
+    d = np.linalg.norm(uv[order, None, :] - uv[None, order, :], axis=2)
+    keep = np.ones(len(uv), bool)
+    for i in range(len(uv)):
+        if keep[i]:
+            keep[i + 1 :] &= d[i, i + 1 :] >= radius
+    return np.sort(order[keep])

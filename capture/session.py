@@ -1,0 +1,218 @@
+"""Reading RGB-D sessions (MCAP): channel discovery, colour/depth pairing, frames as numpy arrays.
+
+``open_session(path)`` scans the file once (stamps and positions only; chunks are decompressed but no
+image is decoded), finds the colour, depth and camera-info channels (:mod:`synergrasp.capture.channels`),
+pairs colour and depth by nearest header stamp within half the colour frame period
+(:mod:`synergrasp.capture.pairing`), and reads the intrinsics from the first camera info.
+``frames()`` then decodes the paired images: colour (H, W, 3) uint8 RGB, depth (H, W) float32 m with
+NaN where invalid, both writable arrays the caller owns.
+
+A truncated file (cut anywhere, also mid-chunk) gives the frames wholly before the cut, a warning and
+an entry in ``problems`` naming how many; with none it is a :class:`SessionError`, as is every other
+unreadable input (no image channels, unknown encodings, colour and depth of different sizes, no camera
+info and no ``intrinsics``), each with a one-line message.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+from synergrasp.capture import channels as ch
+from synergrasp.capture import encodings, foxglove, ros2msg
+from synergrasp.capture.camera import Intrinsics
+from synergrasp.capture.mcapscan import Channel, McapFile, MessageRef
+from synergrasp.capture.pairing import frame_period_ns, pair_nearest
+from synergrasp.capture.writer import METADATA_NAME
+from synergrasp.errors import SessionError
+
+
+@dataclass
+class Frame:
+    """One paired colour/depth frame."""
+
+    index: int          # 0-based index of the paired colour/depth frame
+    t: float            # s from the first paired frame
+    stamp_ns: int       # colour timestamp (ns)
+    color: np.ndarray   # (H, W, 3) uint8 RGB
+    depth: np.ndarray   # (H, W) float32 metres, NaN where invalid
+
+
+def open_session(path, *, color_topic: str | None = None, depth_topic: str | None = None,
+                 info_topic: str | None = None, intrinsics: Intrinsics | None = None) -> "SessionReader":
+    """Open a session file; topics override the discovery, ``intrinsics`` replaces its camera info."""
+    return SessionReader(path, color_topic=color_topic, depth_topic=depth_topic, info_topic=info_topic,
+                         intrinsics=intrinsics)
+
+
+def _unstamped(refs: list[MessageRef]) -> bool:
+    return len(refs) > 1 and all(r.stamp_ns == refs[0].stamp_ns for r in refs)
+
+
+class SessionReader:
+    """An open session (context manager). See the module docstring.
+
+    Attributes: ``path``; ``intrinsics``; ``metadata`` (the ``synergrasp.session`` record, {} if none);
+    ``channels`` (one dict per channel: topic, schema, message_encoding, encoding, messages, role);
+    ``frame_count`` (paired frames); ``rate_hz`` (paired frames per second, from the median stamp
+    spacing); ``duration_s`` (frame_count / rate_hz); ``problems`` (unpaired images, truncation, ...).
+    """
+
+    def __init__(self, path, *, color_topic=None, depth_topic=None, info_topic=None, intrinsics=None):
+        self.path = Path(path)
+        self._file = McapFile(self.path)
+        try:
+            self._open(color_topic, depth_topic, info_topic, intrinsics)
+        except BaseException:
+            self._file.close()
+            raise
+
+    def _open(self, color_topic, depth_topic, info_topic, intrinsics) -> None:
+        self.problems: list[str] = []
+        found: dict[int, ch.Found] = {}
+
+        def stamp(channel: Channel, data: memoryview) -> int | None:
+            f = found.get(channel.id)
+            if f is None:
+                f = found[channel.id] = ch.Found(channel, *ch.kind_of(channel))
+            f.messages += 1
+            if f.kind is None:
+                return None
+            if f.encoding is None and f.kind != ch.INFO:
+                f.encoding = ch.encoding_of(f.kind, f.codec, data)
+            return ros2msg.stamp_of(data) if f.codec == "ros2" else foxglove.stamp_of(data)
+
+        scan = self._file.scan(stamp)
+        for channel in scan.channels.values():
+            if channel.id not in found:
+                found[channel.id] = ch.Found(channel, *ch.kind_of(channel))
+        listed = sorted(found.values(), key=lambda f: f.topic)
+        self.metadata: dict = dict(scan.metadata.get(METADATA_NAME, {}))
+
+        color = ch.choose(listed, "color", color_topic)
+        depth = ch.choose(listed, "depth", depth_topic)
+        if color is None or depth is None:
+            if scan.truncated:
+                raise SessionError(f"{self.path.name} is truncated ({scan.truncated}) and holds no complete frame")
+            silent = [f.topic for f in listed if f.kind in (ch.RAW, ch.COMPRESSED) and not f.messages]
+            if silent:
+                raise SessionError(f"{self.path.name}: image channels without messages: {', '.join(silent)}")
+            missing = " and ".join(r for r, f in (("colour", color), ("depth", depth)) if f is None)
+            raise SessionError(f"{self.path.name} has no {missing} image channel; channels: {ch.describe(listed)}")
+        if depth.kind == ch.COMPRESSED:
+            raise SessionError(f"depth channel {depth.topic} is compressed ({depth.encoding}); "
+                               "only raw 16UC1 / 32FC1 depth is supported")
+        info = None if intrinsics is not None and info_topic is None else ch.choose(listed, "info", info_topic, color.topic)
+        roles = {color.channel.id: "color", depth.channel.id: "depth"}
+        if info is not None:
+            roles[info.channel.id] = "info"
+        self.channels = [
+            {"topic": f.topic, "schema": f.schema, "message_encoding": f.channel.message_encoding,
+             "encoding": f.encoding, "messages": f.messages, "role": roles.get(f.channel.id)}
+            for f in listed
+        ]
+        self._color, self._depth = color, depth
+
+        self._pairs = self._pair(scan.messages.get(color.channel.id, []), scan.messages.get(depth.channel.id, []))
+        self.frame_count = len(self._pairs)
+        if scan.truncated:
+            if self.frame_count == 0:
+                raise SessionError(f"{self.path.name} is truncated ({scan.truncated}) and holds no complete frame")
+            note = f"truncated: {scan.truncated}; {self.frame_count} frames before the cut are readable"
+            self.problems.append(note)
+            warnings.warn(f"{self.path.name}: {note}", stacklevel=4)
+        if self.frame_count == 0:
+            raise SessionError(
+                f"{self.path.name} has no colour/depth pair ({color.messages} colour on {color.topic}, "
+                f"{depth.messages} depth on {depth.topic})"
+            )
+        paired = np.array([c.stamp_ns for c, _ in self._pairs], dtype=np.int64)
+        self._t0 = int(paired[0])
+        self.rate_hz = 1e9 / frame_period_ns(paired)
+        self.duration_s = self.frame_count / self.rate_hz
+
+        first_color, first_depth = self._decode(*self._pairs[0])
+        (h, w), (dh, dw) = first_color.shape[:2], first_depth.shape
+        if (h, w) != (dh, dw):
+            raise SessionError(f"colour is {w}x{h} but depth is {dw}x{dh} ({color.topic}, {depth.topic})")
+        self._size = (h, w)
+        self.intrinsics = self._intrinsics(scan, info, intrinsics, listed, w, h)
+
+    def _pair(self, color_refs: list[MessageRef], depth_refs: list[MessageRef]) -> list[tuple[MessageRef, MessageRef]]:
+        """Colour and depth messages paired by nearest stamp within half the colour frame period."""
+        if _unstamped(color_refs) or _unstamped(depth_refs):
+            for ref in color_refs + depth_refs:
+                ref.stamp_ns = ref.log_time
+            self.problems.append("the images carry no header stamps (all equal): paired and timed by log time")
+        color_refs = sorted(color_refs, key=lambda r: r.stamp_ns)
+        depth_refs = sorted(depth_refs, key=lambda r: r.stamp_ns)
+        c_ns = np.array([r.stamp_ns for r in color_refs], dtype=np.int64)
+        d_ns = np.array([r.stamp_ns for r in depth_refs], dtype=np.int64)
+        period = frame_period_ns(c_ns)
+        ci, di = pair_nearest(c_ns, d_ns, period / 2)
+        if len(c_ns) > len(ci) or len(d_ns) > len(di):
+            self.problems.append(
+                f"{len(c_ns) - len(ci)} colour and {len(d_ns) - len(di)} depth images have no partner "
+                f"within half a frame period ({period / 2e6:.1f} ms)"
+            )
+        return [(color_refs[i], depth_refs[j]) for i, j in zip(ci, di)]
+
+    def _intrinsics(self, scan, info, given: Intrinsics | None, listed, w: int, h: int) -> Intrinsics:
+        if given is not None:
+            if given.width == 0 and given.height == 0:
+                given = dataclasses.replace(given, width=w, height=h)
+            if (given.width, given.height) != (w, h):
+                raise SessionError(f"the given intrinsics are for {given.width}x{given.height}, the images are {w}x{h}")
+            return given
+        refs = scan.messages.get(info.channel.id, []) if info is not None else []
+        if not refs:
+            what = f"camera info channel {info.topic} has no messages" if info is not None else "no camera info channel"
+            raise SessionError(f"{self.path.name}: {what}; pass intrinsics (--intrinsics fx,fy,cx,cy); "
+                               f"channels: {ch.describe(listed)}")
+        (data,) = self._file.read(refs[:1])
+        decode = ros2msg.decode_camera_info if info.codec == "ros2" else foxglove.decode_camera_calibration
+        k = decode(data)
+        if k.fx <= 0 or k.fy <= 0:
+            raise SessionError(f"camera info on {info.topic} is uncalibrated (fx={k.fx}, fy={k.fy}); pass --intrinsics")
+        if (k.width, k.height) != (w, h):
+            raise SessionError(f"camera info on {info.topic} is for {k.width}x{k.height}, the images are {w}x{h}")
+        return k
+
+    def _decode(self, color_ref: MessageRef, depth_ref: MessageRef) -> tuple[np.ndarray, np.ndarray]:
+        c_data, d_data = self._file.read([color_ref, depth_ref])
+        color, depth = self._color, self._depth
+        if color.kind == ch.RAW:
+            m = ros2msg.decode_image(c_data) if color.codec == "ros2" else foxglove.decode_raw_image(c_data)
+            rgb = encodings.color_from_raw(m.data, m.width, m.height, m.encoding, m.step)
+        else:
+            m = ros2msg.decode_compressed_image(c_data) if color.codec == "ros2" else foxglove.decode_compressed_image(c_data)
+            rgb = encodings.color_from_compressed(m.data, m.format)
+        if not rgb.flags.writeable:
+            rgb = rgb.copy()
+        m = ros2msg.decode_image(d_data) if depth.codec == "ros2" else foxglove.decode_raw_image(d_data)
+        return rgb, encodings.depth_from_raw(m.data, m.width, m.height, m.encoding, m.step, m.is_bigendian)
+
+    def frames(self, start: int = 0, stop: int | None = None) -> Iterator[Frame]:
+        """The paired frames ``start`` .. ``stop - 1`` in time order."""
+        self._file.forget()
+        for index in range(*slice(start, stop).indices(self.frame_count)):
+            color_ref, depth_ref = self._pairs[index]
+            color, depth = self._decode(color_ref, depth_ref)
+            if color.shape[:2] != self._size or depth.shape != self._size:
+                raise SessionError(f"frame {index} is {color.shape[1]}x{color.shape[0]} / {depth.shape[1]}x"
+                                   f"{depth.shape[0]}, the session started at {self._size[1]}x{self._size[0]}")
+            yield Frame(index, (color_ref.stamp_ns - self._t0) / 1e9, color_ref.stamp_ns, color, depth)
+
+    def close(self) -> None:
+        self._file.close()
+
+    def __enter__(self) -> "SessionReader":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,343 @@
+"""Parallel ingest of recorded sessions: decode → detect → track → extract, one transaction each.
+
+Worker processes only compute (the session processor is injectable; the CLI uses
+:func:`synergrasp.estimation.pipeline.process_session`); the parent alone writes the database.
+
+A session's life in the ``sessions`` table, keyed by the sha256 of its file:
+
+1. *claim* (one short transaction): a new hash is inserted as ``processing`` and owned by this
+   process (``host:pid``); ``done`` is skipped; ``failed``, or ``processing`` whose owner is dead
+   (a run killed with ``kill -9``), is claimed again and redone; ``processing`` by a live process
+   (a concurrent ingest) is left to it.
+2. *commit* (one transaction): trajectory, grasp and the ``done`` status together, or the
+   ``failed`` status with its error. A crash before the commit leaves only the ``processing``
+   claim, which the next run redoes; SQLite's journal makes a crash inside the commit roll back.
+
+Claims are taken lazily, one per free worker, so two ingests of the same batch share the work.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import multiprocessing
+import os
+import socket
+import time
+from collections import deque
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Iterator
+
+import numpy as np
+import pandas as pd
+
+from synergrasp.database.mapping import human_to_robot
+from synergrasp.database.schema import (
+    ROBOT_COLUMNS,
+    TRAJECTORY_COLUMNS,
+    WRIST_CAMERA_COLUMNS,
+    WRIST_TASK_COLUMNS,
+)
+from synergrasp.database.store import GraspDatabase, StoreSettings, utc_now
+from synergrasp.errors import SynergraspError
+from synergrasp.estimation.handmodel import JOINT_NAMES
+
+#: A session processor: path → a ProcessedSession (metadata, frames, trajectory, grasp, task_frame).
+Processor = Callable[[Path], Any]
+
+
+@dataclass(frozen=True)
+class IngestSettings:
+    """workers: processes computing sessions (1 = in this process); start_method: forkserver (the
+    server imports the processor's module once and forks ready workers) or spawn."""
+
+    workers: int = 1
+    start_method: str = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+    store: StoreSettings = field(default_factory=StoreSettings)
+
+
+@dataclass
+class SessionOutcome:
+    """What happened to one session path: status is done, skipped, busy (another ingest has it) or failed."""
+
+    path: str
+    status: str
+    session_id: int | None = None
+    message: str = ""
+    frames: int = 0
+    grasps: int = 0
+
+
+@dataclass
+class IngestReport:
+    outcomes: list[SessionOutcome]
+    elapsed_s: float
+
+    def count(self, status: str) -> int:
+        return sum(o.status == status for o in self.outcomes)
+
+    def summary(self) -> dict:
+        return {
+            "done": self.count("done"),
+            "skipped": self.count("skipped"),
+            "busy": self.count("busy"),
+            "failed": self.count("failed"),
+            "grasps": sum(o.grasps for o in self.outcomes),
+            "elapsed_s": self.elapsed_s,
+            "sessions": [o.__dict__ for o in self.outcomes],
+        }
+
+
+def file_sha256(path: str | Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+DEFAULT_PROCESSOR = "synergrasp.estimation.pipeline:process_session"
+
+
+@dataclass(frozen=True)
+class NamedProcessor:
+    """A processor named ``module:function``, imported where it first runs (so a parent process
+    that only commits never imports the heavy estimation stack)."""
+
+    name: str
+
+    @property
+    def module(self) -> str:
+        return self.name.partition(":")[0]
+
+    def __call__(self, path: Path) -> Any:
+        import importlib
+
+        module, _, function = self.name.partition(":")
+        return getattr(importlib.import_module(module), function)(path)
+
+
+def _owner_alive(owner: str | None) -> bool:
+    """Whether the process that claimed a session may still be working on it."""
+    if not owner or ":" not in owner:
+        return False
+    host, _, pid = owner.rpartition(":")
+    if host != socket.gethostname():
+        return True  # cannot see another machine's processes: assume it is alive
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, ValueError):
+        return True
+    return True
+
+
+def _run(processor: Processor, path: str) -> tuple[str, Any]:
+    """Worker side: process one session; every failure comes back as a message, never raised."""
+    try:
+        return "ok", processor(Path(path))
+    except SynergraspError as exc:
+        return "error", str(exc)
+    except Exception as exc:  # a bug in a stage must not stop the batch; the message is recorded
+        return "error", f"{type(exc).__name__}: {exc}"
+
+
+class _Ingester:
+    def __init__(self, db: GraspDatabase):
+        self.db = db
+        self.owner = f"{socket.gethostname()}:{os.getpid()}"
+
+    def claim(self, path: str, hashing: Future) -> tuple[int | None, SessionOutcome | None]:
+        """(session id, None) when this process should process ``path``, else (None, outcome).
+
+        hashing: the future of the file's sha256 (computed ahead in a thread)."""
+        try:
+            content_hash = hashing.result()
+        except OSError as exc:
+            return None, SessionOutcome(path, "failed", message=f"cannot read: {exc.strerror or exc}")
+        now = utc_now()
+        with self.db.transaction() as cur:
+            row = cur.execute(
+                "SELECT id, status, claimed_by, source_path FROM sessions WHERE content_hash = ?", (content_hash,)
+            ).fetchone()
+            if row is None:
+                cur.execute(
+                    "INSERT INTO sessions(content_hash, source_path, status, claimed_by, created_at, started_at) "
+                    "VALUES (?, ?, 'processing', ?, ?, ?)",
+                    (content_hash, str(path), self.owner, now, now),
+                )
+                return int(cur.lastrowid), None
+            sid, status, owner, source = row
+            if status == "done":
+                same = "" if source == str(path) else f" (same content as {source})"
+                return None, SessionOutcome(path, "skipped", sid, f"already in the database{same}")
+            if status == "processing" and owner == self.owner:
+                return None, SessionOutcome(path, "skipped", sid, "given twice in this batch")
+            if status == "processing" and _owner_alive(owner):
+                return None, SessionOutcome(path, "busy", sid, f"being ingested by another process ({owner})")
+            cur.execute(
+                "UPDATE sessions SET status = 'processing', claimed_by = ?, source_path = ?, error = NULL, "
+                "started_at = ?, finished_at = NULL WHERE id = ?",
+                (self.owner, str(path), now, sid),
+            )
+            return sid, None
+
+    def commit(self, path: str, sid: int, kind: str, payload: Any) -> SessionOutcome:
+        with self.db.transaction() as cur:
+            row = cur.execute("SELECT status, claimed_by FROM sessions WHERE id = ?", (sid,)).fetchone()
+            if row is None or row[1] != self.owner or row[0] != "processing":
+                return SessionOutcome(path, "skipped", sid, "finished by another process meanwhile")
+            if kind == "ok":
+                cur.execute("SAVEPOINT result")
+                try:
+                    outcome = self._write(cur, path, sid, payload)
+                    cur.execute("RELEASE result")
+                    return outcome
+                except (SynergraspError, ValueError, TypeError, KeyError, AttributeError) as exc:
+                    # a malformed result fails this session only; its partial rows are undone
+                    cur.execute("ROLLBACK TO result")
+                    cur.execute("RELEASE result")
+                    kind, payload = "error", f"bad processing result: {exc}"
+            cur.execute(
+                "UPDATE sessions SET status = 'failed', error = ?, finished_at = ? WHERE id = ?",
+                (str(payload), utc_now(), sid),
+            )
+            return SessionOutcome(path, "failed", sid, str(payload))
+
+    def _write(self, cur, path: str, sid: int, result: Any) -> SessionOutcome:
+        metadata = dict(getattr(result, "metadata", {}) or {})
+        subject_id = self.db.ensure(cur, "subjects", metadata.get("subject"))
+        description = metadata.get("object_description")
+        object_id = self.db.ensure(
+            cur, "objects", metadata.get("object"),
+            kind=(description or {}).get("kind"), description=description or {},
+        )
+        grasp_type_id = self.db.ensure(cur, "grasp_types", metadata.get("grasp_type"))
+        trial = metadata.get("trial")
+        cur.execute("DELETE FROM trajectories WHERE session_id = ?", (sid,))
+        cur.execute("DELETE FROM grasps WHERE session_id = ?", (sid,))
+        frames = self._write_trajectory(cur, sid, result.trajectory)
+        grasps = 0
+        if result.grasp is not None:
+            self.db.insert(cur, "grasps", grasp_row(
+                result.grasp, source="session", session_id=sid, subject_id=subject_id, object_id=object_id,
+                grasp_type_id=grasp_type_id, trial=trial,
+            ))
+            grasps = 1
+        task = np.asarray(result.task_frame, dtype=float).tolist() if result.task_frame is not None else None
+        cur.execute(
+            "UPDATE sessions SET status = 'done', error = ?, metadata = ?, subject_id = ?, object_id = ?, "
+            "grasp_type_id = ?, trial = ?, frames = ?, task_frame = ?, finished_at = ? WHERE id = ?",
+            (None if grasps else "no grasp instant found", json.dumps(metadata, default=str), subject_id, object_id,
+             grasp_type_id, None if trial is None else str(trial), int(getattr(result, "frames", frames)),
+             json.dumps(task), utc_now(), sid),
+        )
+        message = "" if grasps else "no grasp instant found"
+        return SessionOutcome(path, "done", sid, message, frames=frames, grasps=grasps)
+
+    @staticmethod
+    def _write_trajectory(cur, sid: int, trajectory: pd.DataFrame) -> int:
+        missing = [c for c in ("frame", "t", *JOINT_NAMES) if c not in trajectory.columns]
+        if missing:
+            raise SynergraspError(f"trajectory lacks the columns {', '.join(missing)}")
+        table = trajectory.reindex(columns=TRAJECTORY_COLUMNS)
+        table = table.astype(object).where(pd.notna(table), None)
+        rows = [(sid, *r) for r in table.itertuples(index=False, name=None)]
+        cur.executemany(
+            f"INSERT INTO trajectories(session_id, {', '.join(TRAJECTORY_COLUMNS)}) "
+            f"VALUES ({', '.join('?' * (len(TRAJECTORY_COLUMNS) + 1))})",
+            rows,
+        )
+        return len(rows)
+
+
+def grasp_row(grasp: Any, **columns) -> dict:
+    """A grasps-table row from a GraspInstant-like object (joints (17,), wrist_camera/wrist_task (6,))."""
+    joints = np.asarray(grasp.joints, dtype=float).reshape(17)
+    row = dict(columns)
+    row.update(frame_start=int(grasp.frame_start), frame_end=int(grasp.frame_end))
+    row.update(zip(JOINT_NAMES, joints.tolist()))
+    row.update(zip(ROBOT_COLUMNS, human_to_robot(joints).tolist()))
+    for names, values in ((WRIST_CAMERA_COLUMNS, grasp.wrist_camera), (WRIST_TASK_COLUMNS, grasp.wrist_task)):
+        if values is not None:
+            row.update(zip(names, np.asarray(values, dtype=float).reshape(6).tolist()))
+    row.update(stability=float(grasp.stability), created_at=utc_now())
+    return row
+
+
+def iter_ingest(
+    paths: Iterable[str | Path],
+    db_path: str | Path,
+    processor: Processor | None = None,
+    settings: IngestSettings | None = None,
+) -> Iterator[SessionOutcome]:
+    """Ingest sessions, yielding each one's outcome as it is committed (or skipped)."""
+    settings = settings or IngestSettings()
+    processor = processor or NamedProcessor(DEFAULT_PROCESSOR)
+    paths = [str(p) for p in paths]
+    hasher = ThreadPoolExecutor(1)
+    with GraspDatabase(db_path, settings=settings.store) as db, contextlib.ExitStack() as cleanup:
+        cleanup.callback(hasher.shutdown, wait=True, cancel_futures=True)
+        # Hash ahead in a thread (hashlib releases the GIL) so claiming never waits on reading a file.
+        pending = deque((p, hasher.submit(file_sha256, p)) for p in paths)
+        ingester = _Ingester(db)
+        if settings.workers <= 1:
+            while pending:
+                path, hashing = pending.popleft()
+                sid, outcome = ingester.claim(path, hashing)
+                yield outcome or ingester.commit(path, sid, *_run(processor, path))
+            return
+        context = multiprocessing.get_context(settings.start_method)
+        if settings.start_method == "forkserver":
+            module = processor.module if isinstance(processor, NamedProcessor) else getattr(processor, "__module__", None)
+            context.set_forkserver_preload([m for m in (module,) if m and m != "__main__"])
+        pool = ProcessPoolExecutor(max_workers=settings.workers, mp_context=context)
+        inflight: dict = {}
+        try:
+            while pending or inflight:
+                while pending and len(inflight) < settings.workers:
+                    path, hashing = pending.popleft()
+                    sid, outcome = ingester.claim(path, hashing)
+                    if outcome is not None:
+                        yield outcome
+                        continue
+                    inflight[pool.submit(_run, processor, path)] = (path, sid)
+                if not inflight:
+                    continue
+                finished, _ = wait(inflight, return_when=FIRST_COMPLETED)
+                for future in finished:
+                    path, sid = inflight.pop(future)
+                    try:
+                        kind, payload = future.result()
+                    except BrokenProcessPool:
+                        kind, payload = "error", "the worker process died while processing this session"
+                    except Exception as exc:  # e.g. a result that cannot be sent back
+                        kind, payload = "error", f"{type(exc).__name__}: {exc}"
+                    yield ingester.commit(path, sid, kind, payload)
+                if any(isinstance(f.exception(), BrokenProcessPool) for f in finished if f.done()):
+                    pool.shutdown(wait=False, cancel_futures=True)
+                    pool = ProcessPoolExecutor(max_workers=settings.workers, mp_context=context)
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def ingest(
+    paths: Iterable[str | Path],
+    db_path: str | Path,
+    processor: Processor | None = None,
+    settings: IngestSettings | None = None,
+    on_outcome: Callable[[SessionOutcome], None] | None = None,
+) -> IngestReport:
+    """Ingest sessions into the database at ``db_path`` (created when missing); see the module doc."""
+    start = time.perf_counter()
+    outcomes = []
+    for outcome in iter_ingest(paths, db_path, processor, settings):
+        outcomes.append(outcome)
+        if on_outcome:
+            on_outcome(outcome)
+    return IngestReport(outcomes, time.perf_counter() - start)

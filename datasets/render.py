@@ -1,0 +1,512 @@
+"""A small RGB-D renderer for synthetic sessions: a static scene ray-cast once, a hand rasterised
+per frame, and the sensor's colour and depth effects.
+
+Static scene (table, floor, wall, object, stand, distractor) — :func:`render_static`, numpy, once
+per session: per-pixel rays against analytic solids (planes, spheres, vertical capped cylinders,
+axis-aligned boxes), Lambertian shading of textured albedo. Result: shaded colour (uint8) and the
+z-depth of the front surface (m, inf where the ray meets nothing).
+
+Hand — :func:`draw_hand`, numba, per frame, only inside each primitive's screen bounding box:
+capsules (bones, palm edges, forearm), triangles (palm faces) and one-sided discs (the paper
+markers), z-buffered against the static scene. Every pixel also records which marker, if any, is its
+front surface, so a marker is visible exactly when its centre pixel shows it.
+
+Sensor — :func:`apply_sensor`, numba, per frame: a global (per-channel) gain, additive colour noise;
+depth with the Xtion axial noise σ(z) = 0.0012 + 0.0019·(z − 0.4)² m, quantised in disparity to
+1/8 px (baseline 0.075 m), invalid (NaN) outside the range, at depth discontinuities and where a
+dropout field says so. Noise and dropout fields are drawn once per session and read at a random
+offset each frame.
+
+Rays: pixel (u, v) has direction ((u − cx)/fx, (v − cy)/fy, 1) in the camera frame, so the ray
+parameter is the z-depth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+NO_SURFACE = -1
+SKIN_ID = 64
+
+
+# --------------------------------------------------------------------------------------------
+# Static scene (numpy)
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Surface:
+    """One analytic surface of the static scene, in the task frame (m).
+
+    kind: "plane" (params: normal (3), offset d with n·p = d), "sphere" (centre, radius),
+    "cylinder" (centre, radius, height; vertical axis, capped), "box" (centre, size; axis-aligned).
+    albedo: (3,) in [0, 1]; texture: "none", "wood", "tiles", "wall", "speckle".
+    """
+
+    kind: str
+    params: tuple
+    albedo: tuple[float, float, float]
+    texture: str = "none"
+
+
+_KINDS = {"plane": 0, "sphere": 1, "cylinder": 2, "box": 3}
+_TEXTURES = {"none": 0, "wood": 1, "tiles": 2, "wall": 3, "speckle": 4}
+
+
+def _pack(surfaces: list[Surface]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Surfaces as arrays for the kernel: kinds (S,), params (S, 8), albedo (S, 3), textures (S,)."""
+    kinds = np.array([_KINDS[s.kind] for s in surfaces], np.int64)
+    params = np.zeros((len(surfaces), 8))
+    for i, s in enumerate(surfaces):
+        flat = np.concatenate([np.atleast_1d(np.asarray(p, float)) for p in s.params])
+        params[i, : len(flat)] = flat
+    albedo = np.array([s.albedo for s in surfaces], float).reshape(-1, 3)
+    textures = np.array([_TEXTURES[s.texture] for s in surfaces], np.int64)
+    return kinds, params, albedo, textures
+
+
+@njit(cache=True, inline="always")
+def _ray_surface(kind, q, ox, oy, oz, dx, dy, dz):
+    """(t, nx, ny, nz) of the ray o + t·d against one surface; t = inf when missed."""
+    inf = np.inf
+    if kind == 0:
+        den = q[0] * dx + q[1] * dy + q[2] * dz
+        if den == 0.0:
+            return inf, 0.0, 0.0, 1.0
+        t = (q[3] - (q[0] * ox + q[1] * oy + q[2] * oz)) / den
+        return (t if t > 1e-6 else inf), q[0], q[1], q[2]
+    if kind == 1:
+        cx, cy, cz = ox - q[0], oy - q[1], oz - q[2]
+        a = dx * dx + dy * dy + dz * dz
+        b = dx * cx + dy * cy + dz * cz
+        c = cx * cx + cy * cy + cz * cz - q[3] * q[3]
+        h = b * b - a * c
+        if h < 0.0:
+            return inf, 0.0, 0.0, 1.0
+        t = (-b - np.sqrt(h)) / a
+        if t <= 1e-6:
+            return inf, 0.0, 0.0, 1.0
+        return t, (cx + t * dx) / q[3], (cy + t * dy) / q[3], (cz + t * dz) / q[3]
+    if kind == 2:
+        cx, cy, cz = ox - q[0], oy - q[1], oz - q[2]
+        r, hh = q[3], q[4] / 2
+        best, nx, ny, nz = inf, 0.0, 0.0, 1.0
+        a = dx * dx + dy * dy
+        if a > 0.0:
+            b = dx * cx + dy * cy
+            c = cx * cx + cy * cy - r * r
+            h = b * b - a * c
+            if h >= 0.0:
+                t = (-b - np.sqrt(h)) / a
+                if t > 1e-6 and abs(cz + t * dz) <= hh:
+                    best, nx, ny, nz = t, (cx + t * dx) / r, (cy + t * dy) / r, 0.0
+        if dz != 0.0:
+            cap = hh if cz > 0.0 else -hh
+            t = (cap - cz) / dz
+            px, py = cx + t * dx, cy + t * dy
+            if t > 1e-6 and t < best and px * px + py * py <= r * r:
+                best, nx, ny, nz = t, 0.0, 0.0, (1.0 if cap > 0.0 else -1.0)
+        return best, nx, ny, nz
+    # axis-aligned box: slabs
+    o3 = (ox, oy, oz)
+    d3 = (dx, dy, dz)
+    enter, leave, axis, sign = -inf, inf, 0, 1.0
+    for k in range(3):
+        lo = q[k] - q[3 + k] / 2
+        hi = q[k] + q[3 + k] / 2
+        if d3[k] == 0.0:
+            if o3[k] < lo or o3[k] > hi:
+                return inf, 0.0, 0.0, 1.0
+            continue
+        t1 = (lo - o3[k]) / d3[k]
+        t2 = (hi - o3[k]) / d3[k]
+        near, far = min(t1, t2), max(t1, t2)
+        if near > enter:
+            enter, axis, sign = near, k, (-1.0 if d3[k] > 0.0 else 1.0)
+        leave = min(leave, far)
+    if enter > leave or enter <= 1e-6:
+        return inf, 0.0, 0.0, 1.0
+    return enter, (sign if axis == 0 else 0.0), (sign if axis == 1 else 0.0), (sign if axis == 2 else 0.0)
+
+
+@njit(cache=True, inline="always")
+def _blotch(grid, x, y, cells_per_m):
+    """Bilinear value noise of a periodic (n, n) grid at (x, y) m."""
+    n = grid.shape[0]
+    fx, fy = x * cells_per_m, y * cells_per_m
+    i0, j0 = int(np.floor(fx)), int(np.floor(fy))
+    ax, ay = fx - i0, fy - j0
+    i0, j0 = i0 % n, j0 % n
+    i1, j1 = (i0 + 1) % n, (j0 + 1) % n
+    return ((1 - ax) * ((1 - ay) * grid[i0, j0] + ay * grid[i0, j1])
+            + ax * ((1 - ay) * grid[i1, j0] + ay * grid[i1, j1]))
+
+
+@njit(cache=True, inline="always")
+def _texture(kind, grid, x, y, z):
+    """Albedo multiplier of a procedural texture at a task-frame point (m)."""
+    if kind == 0:
+        return 1.0
+    if kind == 1:  # wood: warped grain along x, knots of value noise
+        warp = 0.6 * np.sin(x * 7.0 + 1.3 * np.sin(y * 3.0)) + 0.4 * _blotch(grid, x, y, 6.0)
+        return 0.86 + 0.09 * np.sin(2 * np.pi * (y * 28.0 + warp)) + 0.04 * _blotch(grid, x * 0.3, y * 4.0, 60.0)
+    if kind == 2:  # floor tiles 0.3 m with dark joints
+        fx, fy = (x * 3.33) % 1.0, (y * 3.33) % 1.0
+        if abs(fx - 0.5) > 0.48 or abs(fy - 0.5) > 0.48:
+            return 0.55
+        return 0.92 + 0.05 * _blotch(grid, x, y, 30.0)
+    if kind == 3:
+        return 0.9 + 0.05 * np.sin(z * 4.0 + x * 2.0 + y * 2.0) + 0.03 * _blotch(grid, x + y, z, 15.0)
+    return 0.96 + 0.04 * _blotch(grid, x + 0.3 * z, y + 0.7 * z, 80.0)
+
+
+@njit(cache=True, nogil=True)
+def _cast_static(kinds, params, albedo, textures, grid, rot, origin, fx, fy, cx, cy, light, ambient, color, depth):
+    h, w = depth.shape
+    ox, oy, oz = origin[0], origin[1], origin[2]
+    for v in range(h):
+        for u in range(w):
+            ux, uy = (u - cx) / fx, (v - cy) / fy
+            dx = rot[0, 0] * ux + rot[0, 1] * uy + rot[0, 2]
+            dy = rot[1, 0] * ux + rot[1, 1] * uy + rot[1, 2]
+            dz = rot[2, 0] * ux + rot[2, 1] * uy + rot[2, 2]
+            best, hit, bnx, bny, bnz = np.inf, -1, 0.0, 0.0, 1.0
+            for k in range(kinds.shape[0]):
+                t, nx, ny, nz = _ray_surface(kinds[k], params[k], ox, oy, oz, dx, dy, dz)
+                if t < best:
+                    best, hit, bnx, bny, bnz = t, k, nx, ny, nz
+            depth[v, u] = best
+            if hit < 0:
+                for c in range(3):
+                    color[v, u, c] = 13
+                continue
+            lam = bnx * light[0] + bny * light[1] + bnz * light[2]
+            shade = ambient + (1.0 - ambient) * max(lam, 0.0)
+            tex = _texture(textures[hit], grid, ox + best * dx, oy + best * dy, oz + best * dz)
+            for c in range(3):
+                val = 255.0 * albedo[hit, c] * tex * shade
+                color[v, u, c] = np.uint8(min(max(val, 0.0), 255.0))
+
+
+def render_static(
+    surfaces: list[Surface],
+    task_from_camera: np.ndarray,
+    width: int,
+    height: int,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    light_task: np.ndarray,
+    ambient: float,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Ray-cast the static scene once.
+
+    task_from_camera: (4, 4) camera → task transform. light_task: (3,) unit direction towards the
+    light. Returns colour (H, W, 3) uint8 and z-depth (H, W) float32 m (inf where nothing is hit).
+    """
+    kinds, params, albedo, textures = _pack(surfaces)
+    grid = rng.standard_normal((64, 64))
+    color = np.empty((height, width, 3), np.uint8)
+    depth = np.empty((height, width), np.float32)
+    _cast_static(kinds, params, albedo, textures, grid, np.ascontiguousarray(task_from_camera[:3, :3], dtype=float),
+                 np.ascontiguousarray(task_from_camera[:3, 3], dtype=float), fx, fy, cx, cy,
+                 np.asarray(light_task, float), ambient, color, depth)
+    return color, depth
+
+
+# --------------------------------------------------------------------------------------------
+# Hand (numba)
+# --------------------------------------------------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def _bbox(xmin, xmax, ymin, ymax, zmin, zmax, fx, fy, cx, cy, w, h):
+    """Conservative pixel box of a camera-frame axis box; (0, -1, 0, -1) when behind or outside."""
+    if zmin <= 0.01:
+        return 0, -1, 0, -1
+    u0 = cx + fx * min(xmin / zmin, xmin / zmax)
+    u1 = cx + fx * max(xmax / zmin, xmax / zmax)
+    v0 = cy + fy * min(ymin / zmin, ymin / zmax)
+    v1 = cy + fy * max(ymax / zmin, ymax / zmax)
+    a = max(int(np.floor(u0)), 0)
+    b = min(int(np.ceil(u1)), w - 1)
+    c = max(int(np.floor(v0)), 0)
+    d = min(int(np.ceil(v1)), h - 1)
+    return a, b, c, d
+
+
+@njit(cache=True, inline="always")
+def _shade(r, g, b, nx, ny, nz, light, ambient):
+    lam = nx * light[0] + ny * light[1] + nz * light[2]
+    k = ambient + (1.0 - ambient) * max(lam, 0.0)
+    return min(r * k, 255.0), min(g * k, 255.0), min(b * k, 255.0)
+
+
+@njit(cache=True, nogil=True)
+def draw_hand(color, depth, ident, caps, radii, cap_rgb, tris, tri_rgb, discs, disc_n, disc_r, disc_rgb, disc_on,
+              fx, fy, cx, cy, light, ambient):
+    """Rasterise the hand into colour (H, W, 3) uint8, depth (H, W) float32 m and ident (H, W) int8.
+
+    caps (K, 2, 3) m camera frame, radii (K,), cap_rgb (K, 3) 0–255; tris (T, 3, 3), tri_rgb (T, 3);
+    discs (M, 3) centres, disc_n (M, 3) unit normals, disc_r radius m, disc_rgb (3,), disc_on (M,) bool.
+    light (3,) unit direction towards the light in the camera frame. Skin pixels get ident SKIN_ID,
+    marker m's pixels get m.
+    """
+    h, w = depth.shape
+    for k in range(caps.shape[0]):
+        ax, ay, az = caps[k, 0, 0], caps[k, 0, 1], caps[k, 0, 2]
+        bx, by, bz = caps[k, 1, 0], caps[k, 1, 1], caps[k, 1, 2]
+        r = radii[k]
+        u0, u1, v0, v1 = _bbox(min(ax, bx) - r, max(ax, bx) + r, min(ay, by) - r, max(ay, by) + r,
+                               min(az, bz) - r, max(az, bz) + r, fx, fy, cx, cy, w, h)
+        bax, bay, baz = bx - ax, by - ay, bz - az
+        baba = bax * bax + bay * bay + baz * baz
+        oax, oay, oaz = -ax, -ay, -az
+        baoa = bax * oax + bay * oay + baz * oaz
+        oaoa = oax * oax + oay * oay + oaz * oaz
+        for v in range(v0, v1 + 1):
+            dy = (v - cy) / fy
+            for u in range(u0, u1 + 1):
+                dx = (u - cx) / fx
+                rdrd = dx * dx + dy * dy + 1.0
+                bard = bax * dx + bay * dy + baz
+                rdoa = dx * oax + dy * oay + oaz
+                qa = baba * rdrd - bard * bard
+                qb = baba * rdoa - baoa * bard
+                qc = baba * oaoa - baoa * baoa - r * r * baba
+                disc = qb * qb - qa * qc
+                if disc < 0.0:
+                    continue
+                t = -1.0
+                if qa > 1e-18:
+                    t = (-qb - np.sqrt(disc)) / qa
+                    y = baoa + t * bard
+                    if y > 0.0 and y < baba:
+                        px, py, pz = t * dx, t * dy, t
+                        s = y / baba
+                        nx, ny, nz = (px - ax - s * bax) / r, (py - ay - s * bay) / r, (pz - az - s * baz) / r
+                    else:
+                        t = -1.0
+                if t < 0.0:
+                    # the cap sphere on the side the infinite cylinder was hit (or the nearer one)
+                    best = 1e30
+                    for e in range(2):
+                        ex, ey, ez = caps[k, e, 0], caps[k, e, 1], caps[k, e, 2]
+                        sb = dx * ex + dy * ey + ez
+                        sc = ex * ex + ey * ey + ez * ez - r * r
+                        sh = sb * sb - rdrd * sc
+                        if sh >= 0.0:
+                            ts = (sb - np.sqrt(sh)) / rdrd
+                            if ts > 0.0 and ts < best:
+                                best = ts
+                                nx, ny, nz = (ts * dx - ex) / r, (ts * dy - ey) / r, (ts - ez) / r
+                    if best == 1e30:
+                        continue
+                    t = best
+                if t <= 0.0 or t >= depth[v, u]:
+                    continue
+                depth[v, u] = t
+                cr, cg, cb = _shade(cap_rgb[k, 0], cap_rgb[k, 1], cap_rgb[k, 2], nx, ny, nz, light, ambient)
+                color[v, u, 0], color[v, u, 1], color[v, u, 2] = cr, cg, cb
+                ident[v, u] = SKIN_ID
+    for k in range(tris.shape[0]):
+        p0, p1, p2 = tris[k, 0], tris[k, 1], tris[k, 2]
+        e1 = p1 - p0
+        e2 = p2 - p0
+        nx = e1[1] * e2[2] - e1[2] * e2[1]
+        ny = e1[2] * e2[0] - e1[0] * e2[2]
+        nz = e1[0] * e2[1] - e1[1] * e2[0]
+        nn = np.sqrt(nx * nx + ny * ny + nz * nz)
+        if nn < 1e-15:
+            continue
+        nx, ny, nz = nx / nn, ny / nn, nz / nn
+        u0, u1, v0, v1 = _bbox(min(p0[0], p1[0], p2[0]), max(p0[0], p1[0], p2[0]), min(p0[1], p1[1], p2[1]),
+                               max(p0[1], p1[1], p2[1]), min(p0[2], p1[2], p2[2]), max(p0[2], p1[2], p2[2]),
+                               fx, fy, cx, cy, w, h)
+        for v in range(v0, v1 + 1):
+            dy = (v - cy) / fy
+            for u in range(u0, u1 + 1):
+                dx = (u - cx) / fx
+                # Möller–Trumbore with the ray origin at the camera centre
+                px = dy * e2[2] - e2[1]
+                py = e2[0] - dx * e2[2]
+                pz = dx * e2[1] - dy * e2[0]
+                det = e1[0] * px + e1[1] * py + e1[2] * pz
+                if abs(det) < 1e-15:
+                    continue
+                tx, ty, tz = -p0[0], -p0[1], -p0[2]
+                a = (tx * px + ty * py + tz * pz) / det
+                if a < 0.0 or a > 1.0:
+                    continue
+                qx = ty * e1[2] - tz * e1[1]
+                qy = tz * e1[0] - tx * e1[2]
+                qz = tx * e1[1] - ty * e1[0]
+                b = (dx * qx + dy * qy + qz) / det
+                if b < 0.0 or a + b > 1.0:
+                    continue
+                t = (e2[0] * qx + e2[1] * qy + e2[2] * qz) / det
+                if t <= 0.0 or t >= depth[v, u]:
+                    continue
+                depth[v, u] = t
+                s = -1.0 if (nx * dx + ny * dy + nz) > 0.0 else 1.0
+                cr, cg, cb = _shade(tri_rgb[k, 0], tri_rgb[k, 1], tri_rgb[k, 2], s * nx, s * ny, s * nz, light, ambient)
+                color[v, u, 0], color[v, u, 1], color[v, u, 2] = cr, cg, cb
+                ident[v, u] = SKIN_ID
+    for m in range(discs.shape[0]):
+        if not disc_on[m]:
+            continue
+        qx, qy, qz = discs[m, 0], discs[m, 1], discs[m, 2]
+        nx, ny, nz = disc_n[m, 0], disc_n[m, 1], disc_n[m, 2]
+        if nx * qx + ny * qy + nz * qz >= 0.0:
+            continue  # seen from behind: the paper's back is glued to the skin
+        r = disc_r
+        u0, u1, v0, v1 = _bbox(qx - r, qx + r, qy - r, qy + r, qz - r, qz + r, fx, fy, cx, cy, w, h)
+        num = nx * qx + ny * qy + nz * qz
+        cr, cg, cb = _shade(disc_rgb[0], disc_rgb[1], disc_rgb[2], nx, ny, nz, light, ambient)
+        for v in range(v0, v1 + 1):
+            dy = (v - cy) / fy
+            for u in range(u0, u1 + 1):
+                dx = (u - cx) / fx
+                den = nx * dx + ny * dy + nz
+                if den >= 0.0:
+                    continue
+                t = num / den
+                ex, ey, ez = t * dx - qx, t * dy - qy, t - qz
+                if ex * ex + ey * ey + ez * ez > r * r or t <= 0.0 or t >= depth[v, u]:
+                    continue
+                depth[v, u] = t
+                color[v, u, 0], color[v, u, 1], color[v, u, 2] = cr, cg, cb
+                ident[v, u] = m
+
+
+def marker_visibility(ident: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """(21,) bool: marker m is visible when the pixel nearest its projected centre shows it.
+
+    ident: (H, W) int8 from :func:`draw_hand`; uv: (21, 2) projected marker centres (px).
+    """
+    h, w = ident.shape
+    px = np.rint(uv).astype(int)
+    inside = (px[:, 0] >= 0) & (px[:, 0] < w) & (px[:, 1] >= 0) & (px[:, 1] < h)
+    vis = np.zeros(len(uv), bool)
+    idx = np.nonzero(inside)[0]
+    vis[idx] = ident[px[idx, 1], px[idx, 0]] == idx
+    return vis
+
+
+# --------------------------------------------------------------------------------------------
+# Sensor (numba)
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """The Xtion-like sensor's colour and depth effects (defaults from its datasheet and the
+    published axial-noise fit σ(z) = 0.0012 + 0.0019·(z − 0.4)² m).
+
+    color_noise: σ of the additive colour noise (8-bit levels). baseline_m: projector–camera
+    baseline; disparity_step: disparity quantisation (px). depth range (m). edge_jump_m: a depth
+    step larger than this to a 4-neighbour invalidates the pixel (silhouettes). dropout: fraction of
+    pixels randomly invalid (small clusters). noise_pad: extra rows/columns of the noise fields.
+    """
+
+    color_noise: float = 2.5
+    sigma0: float = 0.0012
+    sigma2: float = 0.0019
+    baseline_m: float = 0.075
+    disparity_step: float = 1.0 / 8.0
+    min_depth_m: float = 0.45
+    max_depth_m: float = 3.5
+    edge_jump_m: float = 0.02
+    dropout: float = 0.004
+    noise_pad: int = 64
+
+    def sigma(self, z):
+        """Axial depth noise σ (m) at depth z (m)."""
+        return self.sigma0 + self.sigma2 * (np.asarray(z) - 0.4) ** 2
+
+    def quantisation_step(self, z, fx: float):
+        """Depth step (m) of one disparity quantum at depth z (m)."""
+        return np.asarray(z) ** 2 / (fx * self.baseline_m) * self.disparity_step
+
+
+@dataclass
+class SensorFields:
+    """Per-session random fields read at a random offset each frame."""
+
+    color: np.ndarray   # (H + pad, W + pad, 3) int8, σ = color_noise (rounded to whole levels)
+    depth: np.ndarray   # (H + pad, W + pad) float32, standard normal
+    dropout: np.ndarray  # (H + pad, W + pad) bool
+
+    @classmethod
+    def draw(cls, model: SensorModel, width: int, height: int, rng: np.random.Generator) -> "SensorFields":
+        shape = (height + model.noise_pad, width + model.noise_pad)
+        color = np.clip(np.rint(rng.standard_normal(shape + (3,), dtype=np.float32) * model.color_noise), -127, 127).astype(np.int8)
+        depth = rng.standard_normal(shape, dtype=np.float32)
+        seeds = rng.random(shape, dtype=np.float32) < model.dropout / 3.0
+        drop = seeds.copy()
+        drop[1:] |= seeds[:-1]
+        drop[:, 1:] |= seeds[:, :-1]
+        return cls(color, depth, drop)
+
+
+@njit(cache=True, nogil=True, fastmath=True)
+def _sensor_kernel(color, depth, out_color, out_depth, cnoise, coy, cox, dnoise, doy, dox, drop, poy, pox,
+                   g0, g1, g2, sigma0, sigma2, fb, qstep, zmin, zmax, jump):
+    h, w = depth.shape
+    for i in range(h):
+        crow, nrow, orow = color[i], cnoise[i + coy], out_color[i]
+        for j in range(w):
+            orow[j, 0] = np.uint8(min(max(crow[j, 0] * g0 + nrow[j + cox, 0], 0.0), 255.0))
+            orow[j, 1] = np.uint8(min(max(crow[j, 1] * g1 + nrow[j + cox, 1], 0.0), 255.0))
+            orow[j, 2] = np.uint8(min(max(crow[j, 2] * g2 + nrow[j + cox, 2], 0.0), 255.0))
+    for i in range(h):
+        for j in range(w):
+            z = depth[i, j]
+            ok = z > zmin and z < zmax and not drop[i + poy, j + pox]
+            if ok and i > 0:
+                ok = abs(depth[i - 1, j] - z) <= jump
+            if ok and i < h - 1:
+                ok = abs(depth[i + 1, j] - z) <= jump
+            if ok and j > 0:
+                ok = abs(depth[i, j - 1] - z) <= jump
+            if ok and j < w - 1:
+                ok = abs(depth[i, j + 1] - z) <= jump
+            if not ok:
+                out_depth[i, j] = np.nan
+                continue
+            zn = z + (sigma0 + sigma2 * (z - 0.4) ** 2) * dnoise[i + doy, j + dox]
+            out_depth[i, j] = fb / (np.floor(fb / (zn * qstep) + 0.5) * qstep)
+
+
+def apply_sensor(
+    color: np.ndarray,
+    depth: np.ndarray,
+    model: SensorModel,
+    fields: SensorFields,
+    gain: np.ndarray,
+    fx: float,
+    rng: np.random.Generator,
+    out_color: np.ndarray | None = None,
+    out_depth: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The sensor's view of a rendered frame.
+
+    color (H, W, 3) uint8 shaded radiance, depth (H, W) float32 m (inf: no surface); gain (3,)
+    per-channel lighting gain. Returns colour (H, W, 3) uint8 and depth (H, W) float32 m, NaN invalid.
+    """
+    h, w = depth.shape
+    out_color = np.empty((h, w, 3), np.uint8) if out_color is None else out_color
+    out_depth = np.empty((h, w), np.float32) if out_depth is None else out_depth
+    pad = model.noise_pad
+    o = rng.integers(0, pad + 1, 6)
+    g = np.asarray(gain, float)
+    _sensor_kernel(color, depth, out_color, out_depth, fields.color, o[0], o[1], fields.depth, o[2], o[3],
+                   fields.dropout, o[4], o[5], g[0], g[1], g[2], model.sigma0, model.sigma2,
+                   fx * model.baseline_m, model.disparity_step, model.min_depth_m, model.max_depth_m,
+                   model.edge_jump_m)
+    return out_color, out_depth

@@ -1,0 +1,366 @@
+"""Per-subject calibration from the opening calibration posture (hand flat, palm down, fingers forward).
+
+From unlabelled 3-D detections of the first frames, with no ground truth:
+
+1. the calibration window: it ends when the hand starts to move (:class:`MotionWatch`);
+2. the stable points of the window (:func:`consensus_points`): detections clustered across frames;
+3. which point is which marker (:func:`label_markers`): a reference hand template, oriented by the
+   geometry (palm plane normal away from the camera since the palm faces the table, fingers along
+   the long axis, the wrist the end far from the fingertips, the thumb on +Z of a right hand), is
+   fitted by a similarity ICP whose correspondences come from Hungarian assignment, so distractors
+   stay unlabelled;
+4. the subject's geometry (:func:`fit_geometry`): the hand is flat and every marker rides on a joint
+   centre, so segment lengths are marker distances (averaged over the window's frames) and splay
+   angles are directions in the palm plane; the wrist pose is the hand frame those markers define;
+5. the task frame (:func:`task_frame`): origin under the calibration wrist on the table, X forward
+   along the hand, Z up; the table is a RANSAC plane of the depth image (:func:`fit_table_plane`),
+   or the palm plane lowered by the hand's thickness when no depth supports it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from synergrasp.errors import TrackingError
+from synergrasp.estimation.assignment import assign
+from synergrasp.estimation.handmodel import (
+    FINGER_MARKERS, LONG_FINGERS, N_MARKERS, PALM_MARKERS, HandGeometry, markers_in_hand,
+)
+
+
+@dataclass(frozen=True)
+class CalibrationSettings:
+    """Calibration parameters (m, frames)."""
+
+    min_frames: int = 8              # fewest frames a calibration may use
+    max_frames: int = 120            # the calibration posture is held ≈1–2 s at 30 fps
+    motion_threshold_m: float = 0.004  # median marker displacement that counts as motion
+    motion_frames: int = 3           # consecutive moving frames that end the calibration
+    cluster_radius_m: float = 0.008  # detections of one marker across frames
+    min_presence: float = 0.4        # fraction of frames a stable point must appear in
+    hand_neighbourhood_m: float = 0.12  # hand markers have many neighbours within this radius
+    hand_thickness_m: float = 0.02   # marker plane above the table when depth gives no table
+    table_tolerance_m: float = 0.005  # RANSAC inlier distance for the table plane
+    table_max_tilt_deg: float = 25.0  # table normal vs palm normal
+    ransac_iterations: int = 200
+    seed: int = 0
+
+
+@dataclass
+class Calibration:
+    """A subject's calibration.
+
+    geometry: the hand model fitted to this subject. rotation (3, 3), origin (3,): the hand frame
+    in the camera frame at calibration. markers: (21, 3) mean marker positions (camera, m).
+    frame_end: first frame after the calibration window. task_frame: (4, 4) T_task_camera.
+    table: (4,) plane n·p + d = 0 in the camera frame, n pointing up. problems: what was assumed.
+    """
+
+    geometry: HandGeometry
+    rotation: np.ndarray
+    origin: np.ndarray
+    markers: np.ndarray
+    frame_end: int
+    task_frame: np.ndarray
+    table: np.ndarray
+    problems: list[str] = field(default_factory=list)
+
+
+class MotionWatch:
+    """Detects when the hand leaves the calibration posture, frame by frame.
+
+    The reference is the first frame's 3-D detections; a frame's motion is the median distance
+    from each reference point to its nearest detection (the median ignores static distractors
+    and a few lost markers). Calibration ends ``motion_frames`` consecutive moving frames later,
+    at the first of them.
+    """
+
+    def __init__(self, settings: CalibrationSettings | None = None):
+        self.settings = settings or CalibrationSettings()
+        self.reference: np.ndarray | None = None
+        self.count = 0
+        self._run = 0
+        self.end: int | None = None
+
+    def push(self, xyz: np.ndarray) -> bool:
+        """Add one frame's (N, 3) detections (NaN rows ignored). Returns True once motion started."""
+        s = self.settings
+        pts = xyz[np.isfinite(xyz).all(axis=1)]
+        index = self.count
+        self.count += 1
+        if self.end is not None:
+            return True
+        if self.reference is None or len(self.reference) < 6:
+            self.reference = pts
+            return False
+        if len(pts) == 0:
+            moving = True
+        else:
+            d = np.linalg.norm(self.reference[:, None, :] - pts[None, :, :], axis=2).min(axis=1)
+            moving = float(np.median(d)) > s.motion_threshold_m
+        self._run = self._run + 1 if moving else 0
+        if (self._run >= s.motion_frames and index + 1 - self._run >= s.min_frames) or self.count >= s.max_frames:
+            self.end = index + 1 - self._run if self._run >= s.motion_frames else self.count
+            return True
+        return False
+
+
+def consensus_points(clouds: list[np.ndarray], settings: CalibrationSettings | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Points that stay put over the calibration frames.
+
+    clouds: per frame (N_i, 3) detections (camera, m). Returns (points (P, 3) cluster means,
+    per_frame (F, P, 3) each cluster's detection in each frame, NaN when absent).
+    """
+    s = settings or CalibrationSettings()
+    sums: list[np.ndarray] = []
+    counts: list[int] = []
+    members: list[list[tuple[int, np.ndarray]]] = []
+    for f, cloud in enumerate(clouds):
+        pts = cloud[np.isfinite(cloud).all(axis=1)]
+        centres = np.array([sm / c for sm, c in zip(sums, counts)]) if sums else np.zeros((0, 3))
+        if len(centres) and len(pts):
+            d2 = ((pts[:, None, :] - centres[None, :, :]) ** 2).sum(axis=2)
+            rows, cols = assign(d2, s.cluster_radius_m**2)
+        else:
+            rows = cols = np.zeros(0, dtype=int)
+        taken = np.zeros(len(pts), dtype=bool)
+        for r, c in zip(rows, cols):
+            sums[c] = sums[c] + pts[r]
+            counts[c] += 1
+            members[c].append((f, pts[r]))
+            taken[r] = True
+        for p in pts[~taken]:
+            sums.append(p.copy())
+            counts.append(1)
+            members.append([(f, p)])
+    keep = [k for k, c in enumerate(counts) if c >= s.min_presence * len(clouds)]
+    per_frame = np.full((len(clouds), len(keep), 3), np.nan)
+    for j, k in enumerate(keep):
+        for f, p in members[k]:
+            per_frame[f, j] = p
+    points = np.array([sums[k] / counts[k] for k in keep]).reshape(-1, 3)
+    return points, per_frame
+
+
+def umeyama(src: np.ndarray, dst: np.ndarray, with_scale: bool = True) -> tuple[float, np.ndarray, np.ndarray]:
+    """Least-squares similarity dst ≈ s·R·src + t (Kabsch/Umeyama). src, dst: (K, 3). Returns (s, R, t)."""
+    mu_s, mu_d = src.mean(axis=0), dst.mean(axis=0)
+    a, b = src - mu_s, dst - mu_d
+    u, sig, vt = np.linalg.svd(b.T @ a / len(src), full_matrices=False)
+    d = np.sign(np.linalg.det(u @ vt))
+    e = np.array([1.0, 1.0, d])
+    rot = (u * e) @ vt
+    scale = float((sig * e).sum() / (a**2).sum() * len(src)) if with_scale else 1.0
+    return scale, rot, mu_d - scale * rot @ mu_s
+
+
+def kabsch(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rigid dst ≈ R·src + t. src, dst: (K, 3), K ≥ 3. Returns (R (3, 3), t (3,))."""
+    _, rot, t = umeyama(src, dst, with_scale=False)
+    return rot, t
+
+
+def _template_fit(points: np.ndarray, template: np.ndarray, scale: float, rot: np.ndarray, t: np.ndarray,
+                  iterations: int = 20) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """Similarity ICP of the template onto points with Hungarian correspondences."""
+    rows = cols = np.zeros(0, dtype=int)
+    cost = np.inf
+    for it in range(iterations):
+        pred = scale * template @ rot.T + t
+        gate = (scale * (0.035 if it < 5 else 0.015)) ** 2
+        d2 = ((points[:, None, :] - pred[None, :, :]) ** 2).sum(axis=2)
+        rows, cols = assign(d2, gate)
+        if len(rows) < 6:
+            return scale, rot, t, rows, cols, np.inf
+        scale, rot, t = umeyama(template[cols], points[rows])
+    pred = scale * template @ rot.T + t
+    res = ((points[rows] - pred[cols]) ** 2).sum(axis=1)
+    miss = N_MARKERS - len(rows)
+    cost = float(res.sum() + miss * (0.015 * scale) ** 2)
+    return scale, rot, t, rows, cols, cost
+
+
+def label_markers(points: np.ndarray, settings: CalibrationSettings | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Which stable point is which marker, from geometry alone.
+
+    points: (P, 3) camera frame, the hand flat and palm down (its normal away from the camera).
+    Returns (labels (21,) point index or −1 when a marker was not seen, fitted template (21, 3)).
+    Raises TrackingError when no hand-shaped set of points is found.
+    """
+    s = settings or CalibrationSettings()
+    if len(points) < 10:
+        raise TrackingError(f"calibration found only {len(points)} stable markers (a hand has {N_MARKERS})")
+    d = np.linalg.norm(points[:, None] - points[None], axis=2)
+    dense = (d < s.hand_neighbourhood_m).sum(axis=1) >= 8
+    core = points[dense] if dense.sum() >= 10 else points
+    centre = core.mean(axis=0)
+    _, _, vt = np.linalg.svd(core - centre, full_matrices=False)
+    normal = vt[2] if vt[2] @ centre > 0 else -vt[2]  # the palm faces the table, away from the camera
+    template = markers_in_hand(np.zeros(17), HandGeometry.reference())
+    t_centre = template.mean(axis=0)
+    scale0 = np.sqrt(((core - centre) ** 2).sum(axis=1).mean() / ((template - t_centre) ** 2).sum(axis=1).mean())
+    best = None
+    for sign in (1.0, -1.0):
+        axis = sign * vt[0]
+        for ang in np.radians([-40, -20, 0, 20, 40]):
+            # rotate the long axis about the palm normal (the thumb skews the principal axis)
+            x = np.cos(ang) * axis + np.sin(ang) * np.cross(normal, axis)
+            rot = np.column_stack([x, normal, np.cross(x, normal)])
+            t = centre - scale0 * rot @ t_centre
+            fit = _template_fit(points, template, scale0, rot, t)
+            if best is None or fit[-1] < best[-1]:
+                best = fit
+    scale, rot, t, rows, cols, cost = best
+    if not np.isfinite(cost) or len(rows) < 15:
+        raise TrackingError("calibration could not find a flat right hand among the detections")
+    labels = np.full(N_MARKERS, -1)
+    labels[cols] = rows
+    return labels, scale * template @ rot.T + t
+
+
+def hand_frame(markers: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The hand frame defined by flat-hand markers (21, 3): X wrist → middle MCP in the palm plane,
+    Y the palm normal (sign: the thumb on +Z), origin the wrist marker. Returns (R (3, 3), origin (3,))."""
+    origin = markers[0]
+    centre = markers.mean(axis=0)
+    _, _, vt = np.linalg.svd(markers - centre, full_matrices=False)
+    n = vt[2]
+    x = markers[9] - origin
+    x = x - (x @ n) * n
+    x /= np.linalg.norm(x)
+    z = np.cross(x, n)
+    if ((markers[FINGER_MARKERS["thumb"][1:]] - origin) @ z).mean() < 0:
+        n = -n
+        z = -z
+    return np.column_stack([x, n, z]), origin
+
+
+def fit_geometry(per_frame: np.ndarray) -> tuple[HandGeometry, np.ndarray, np.ndarray, np.ndarray]:
+    """The subject's hand from labelled calibration frames.
+
+    per_frame: (F, 21, 3) camera frame, NaN where a marker was not seen. Segment lengths are the
+    per-frame marker distances averaged over frames; positions and directions come from the mean
+    markers expressed in the hand frame and flattened onto the palm plane.
+    Returns (geometry, R (3, 3), origin (3,), mean markers (21, 3)).
+    """
+    mean = np.nanmean(per_frame, axis=0)
+    if not np.isfinite(mean).all():
+        raise TrackingError("calibration did not see every marker")
+    rot, origin = hand_frame(mean)
+    local = (mean - origin) @ rot
+    local[:, 1] = 0.0
+
+    def seg(a: int, b: int) -> float:
+        dist = np.linalg.norm(per_frame[:, a] - per_frame[:, b], axis=1)
+        return float(np.nanmean(dist))
+
+    def splay(base: int, tip: int) -> float:
+        d = local[tip] - local[base]
+        return float(np.arctan2(d[2], d[0]))
+
+    idx = [FINGER_MARKERS[f] for f in LONG_FINGERS]
+    thumb = FINGER_MARKERS["thumb"]
+    geometry = HandGeometry(
+        mcp=np.array([local[i[0]] for i in idx]),
+        splay=np.array([splay(i[0], i[3]) for i in idx]),
+        lengths=np.array([[seg(i[k], i[k + 1]) for k in range(3)] for i in idx]),
+        thumb_cmc=local[thumb[0]].copy(),
+        thumb_splay=splay(thumb[0], thumb[3]),
+        thumb_lengths=np.array([seg(thumb[k], thumb[k + 1]) for k in range(3)]),
+    )
+    if not 0.10 < geometry.hand_length < 0.32:
+        raise TrackingError(f"calibrated hand length {geometry.hand_length:.3f} m is not a human hand's")
+    return geometry, rot, origin, mean
+
+
+def fit_table_plane(points: np.ndarray, palm_rotation: np.ndarray, palm_origin: np.ndarray,
+                    settings: CalibrationSettings | None = None) -> np.ndarray | None:
+    """RANSAC plane of depth points (N, 3) under the flat hand, or None when none is convincing.
+
+    The plane must be nearly parallel to the palm and lie on the palm's side (the hand's +Y) within
+    0–8 cm of the wrist marker. Returns (4,) [n, d] with n·p + d = 0 and n pointing up (−Y).
+    """
+    s = settings or CalibrationSettings()
+    pts = points[np.isfinite(points).all(axis=1)]
+    if len(pts) < 50:
+        return None
+    rng = np.random.default_rng(s.seed)
+    down = palm_rotation[:, 1]
+    cos_tilt = np.cos(np.radians(s.table_max_tilt_deg))
+    best, best_count = None, 0
+    for _ in range(s.ransac_iterations):
+        a, b, c = pts[rng.choice(len(pts), 3, replace=False)]
+        n = np.cross(b - a, c - a)
+        norm = np.linalg.norm(n)
+        if norm < 1e-9:
+            continue
+        n /= norm
+        if n @ down > 0:
+            n = -n
+        if -(n @ down) < cos_tilt:
+            continue
+        d = -n @ a
+        height = n @ palm_origin + d  # wrist marker above the plane
+        if not 0.0 < height < 0.08:
+            continue
+        count = int((np.abs(pts @ n + d) < s.table_tolerance_m).sum())
+        if count > best_count:
+            best, best_count = (n, d), count
+    if best is None or best_count < 0.2 * len(pts):
+        return None
+    n, d = best
+    inl = pts[np.abs(pts @ n + d) < s.table_tolerance_m]
+    c = inl.mean(axis=0)
+    _, _, vt = np.linalg.svd(inl - c, full_matrices=False)
+    n = vt[2] if vt[2] @ n > 0 else -vt[2]
+    return np.concatenate([n, [-n @ c]])
+
+
+def task_frame(rotation: np.ndarray, origin: np.ndarray, table: np.ndarray) -> np.ndarray:
+    """T_task_camera (4, 4): origin under the calibration wrist on the table, Z up (the table normal),
+    X the hand's X projected on the table, Y = Z × X."""
+    up, d = table[:3], table[3]
+    o = origin - (up @ origin + d) * up
+    x = rotation[:, 0] - (rotation[:, 0] @ up) * up
+    x /= np.linalg.norm(x)
+    rot = np.column_stack([x, np.cross(up, x), up])  # task axes in the camera frame
+    out = np.eye(4)
+    out[:3, :3] = rot.T
+    out[:3, 3] = -rot.T @ o
+    return out
+
+
+def calibrate(clouds: list[np.ndarray], depth_points: np.ndarray | None = None,
+              settings: CalibrationSettings | None = None, frame_end: int | None = None) -> Calibration:
+    """Calibrate a subject from the calibration window's detections.
+
+    clouds: per frame (N_i, 3) 3-D detections (camera, m) of the window. depth_points: optional
+    (M, 3) back-projected depth pixels of one window frame (for the table plane).
+    """
+    s = settings or CalibrationSettings()
+    if len(clouds) < 1:
+        raise TrackingError("no frames to calibrate from")
+    points, per_cluster = consensus_points(clouds, s)
+    labels, fitted = label_markers(points, s)
+    problems: list[str] = []
+    per_frame = np.full((len(clouds), N_MARKERS, 3), np.nan)
+    seen = labels >= 0
+    per_frame[:, seen] = per_cluster[:, labels[seen]]
+    if not seen.all():
+        missing = np.flatnonzero(~seen)
+        problems.append(f"markers {missing.tolist()} unseen at calibration: taken from the template")
+        per_frame[:, missing] = fitted[missing]
+    geometry, rot, origin, mean = fit_geometry(per_frame)
+    table = fit_table_plane(depth_points, rot, origin, s) if depth_points is not None else None
+    if table is None:
+        up = -rot[:, 1]
+        low = mean[PALM_MARKERS].mean(axis=0) - s.hand_thickness_m * up
+        table = np.concatenate([up, [-up @ low]])
+        problems.append("table plane not found in depth: palm plane lowered by the hand thickness")
+    return Calibration(
+        geometry=geometry, rotation=rot, origin=origin, markers=mean,
+        frame_end=len(clouds) if frame_end is None else frame_end,
+        task_frame=task_frame(rot, origin, table), table=table, problems=problems,
+    )

@@ -1,0 +1,169 @@
+"""One session end to end: decode → detect → track → extract the grasp.
+
+A single pass over the file. The opening frames are detected over the whole image while a
+:class:`~synergrasp.estimation.calibration.MotionWatch` waits for the hand to move; then the
+subject is calibrated from those frames, the tracker runs over them (their rows keep the status
+``calibrating``), and every later frame is detected only inside the region around the markers the
+tracker predicts (the whole frame again while it is ``lost``). The trajectory has one row per
+paired frame with the columns of DESIGN.md.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from synergrasp.errors import TrackingError
+from synergrasp.estimation.calibration import Calibration, MotionWatch, calibrate
+from synergrasp.estimation.grasp import GraspInstant, extract_grasp
+from synergrasp.estimation.handmodel import JOINT_NAMES, WRIST_NAMES
+from synergrasp.estimation.tracker import STATUS, TRACKING, Camera, HandTracker, TrackerSettings
+from synergrasp.rotations import matrix_to_rpy
+
+__all__ = ["GraspInstant", "ProcessedSession", "TRAJECTORY_COLUMNS", "process_session", "trajectory_frame"]
+
+TRAJECTORY_COLUMNS: list[str] = ["frame", "t"] + WRIST_NAMES + JOINT_NAMES + ["markers_detected", "residual_m", "status"]
+
+
+@dataclass
+class ProcessedSession:
+    """A processed session (contracts.md); ``calibration``, ``detections`` (per frame (uv, xyz)),
+    ``timings`` (s spent decoding, detecting, tracking) and ``problems`` follow the contract's fields."""
+
+    metadata: dict
+    frames: int
+    trajectory: pd.DataFrame
+    grasp: GraspInstant | None
+    task_frame: np.ndarray
+    calibration: Calibration | None = None
+    detections: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+    timings: dict = field(default_factory=dict)
+    problems: list[str] = field(default_factory=list)
+
+
+def trajectory_frame(tracker: HandTracker, frames: np.ndarray, t: np.ndarray) -> pd.DataFrame:
+    """The DESIGN.md trajectory table from a tracker's arrays (first ``len(frames)`` rows)."""
+    n = len(frames)
+    rpy = matrix_to_rpy(tracker.rotation[:n]) if n else np.zeros((0, 3))
+    data = {"frame": np.asarray(frames, dtype=np.int64), "t": np.asarray(t, dtype=float)}
+    for k, name in enumerate(WRIST_NAMES[:3]):
+        data[name] = tracker.position[:n, k]
+    for k, name in enumerate(WRIST_NAMES[3:]):
+        data[name] = rpy[:, k]
+    for k, name in enumerate(JOINT_NAMES):
+        data[name] = tracker.joints[:n, k]
+    data["markers_detected"] = tracker.detected[:n].astype(np.int64)
+    data["residual_m"] = tracker.residual[:n]
+    data["status"] = np.asarray(STATUS, dtype=object)[tracker.status[:n]]
+    return pd.DataFrame(data, columns=TRAJECTORY_COLUMNS)
+
+
+def _table_points(depth: np.ndarray, intrinsics, stride: int = 6) -> np.ndarray:
+    """Back-projected depth pixels on a coarse grid (M, 3) m, for the table plane."""
+    v, u = np.mgrid[0 : depth.shape[0] : stride, 0 : depth.shape[1] : stride]
+    z = depth[v, u].astype(float)
+    ok = np.isfinite(z) & (z > 0)
+    return np.asarray(intrinsics.backproject(np.stack([u[ok], v[ok]], axis=-1).astype(float), z[ok])).reshape(-1, 3)
+
+
+def process_session(path, settings: TrackerSettings | None = None, *, color_topic: str | None = None,
+                    depth_topic: str | None = None, info_topic: str | None = None, intrinsics=None,
+                    learn_frames: int = 5, keep_detections: bool = False) -> ProcessedSession:
+    """Decode, detect, track and extract the grasp of one session file (see the module docstring).
+
+    Raises SessionError for an unreadable file, TrackingError when no hand can be calibrated.
+    """
+    from synergrasp.capture.markers import MarkerDetector
+    from synergrasp.capture.session import open_session
+
+    s = settings or TrackerSettings()
+    timings = {"decode_s": 0.0, "detect_s": 0.0, "track_s": 0.0}
+    with open_session(Path(path), color_topic=color_topic, depth_topic=depth_topic, info_topic=info_topic,
+                      intrinsics=intrinsics) as reader:
+        intr = reader.intrinsics
+        n = reader.frame_count
+        camera = Camera.from_intrinsics(intr)
+        detector = MarkerDetector(intr, s.detector)
+        watch = MotionWatch(s.calibration)
+        index = np.zeros(n, dtype=np.int64)
+        times = np.zeros(n)
+        kept: list[tuple[np.ndarray, np.ndarray]] = []
+        pending: list[tuple[np.ndarray, np.ndarray]] = []
+        table_points = None
+        tracker: HandTracker | None = None
+        calibration: Calibration | None = None
+        count = 0
+        clock = time.perf_counter()
+        it = reader.frames()
+        opening = []
+        for frame in it:
+            opening.append(frame)
+            if len(opening) >= learn_frames:
+                break
+        timings["decode_s"] += time.perf_counter() - clock
+        clock = time.perf_counter()
+        detector.learn([f.color for f in opening])
+        timings["detect_s"] += time.perf_counter() - clock
+
+        def frames():
+            yield from opening
+            yield from it
+
+        clock = time.perf_counter()
+        for frame in frames():
+            now = time.perf_counter()
+            timings["decode_s"] += now - clock
+            index[count], times[count] = frame.index, frame.t
+            if tracker is None:
+                det = detector.detect(frame.color, frame.depth)
+                if table_points is None:
+                    table_points = _table_points(frame.depth, intr)
+                clock = time.perf_counter()
+                timings["detect_s"] += clock - now
+                pending.append((det.uv, det.xyz))
+                if watch.push(det.xyz):
+                    calibration = calibrate([p[1] for p in pending[: watch.end]], table_points, s.calibration,
+                                            frame_end=watch.end)
+                    tracker = HandTracker(calibration, camera, 1.0 / reader.rate_hz, n, s)
+                    for uv, xyz in pending:
+                        tracker.step(uv, xyz)
+                    kept.extend(pending if keep_detections else [])
+                    pending = []
+                    timings["track_s"] += time.perf_counter() - clock
+            else:
+                tracker.predict()
+                roi = tracker.roi(frame.color.shape[1], frame.color.shape[0])
+                t1 = time.perf_counter()
+                det = detector.detect(frame.color, frame.depth, roi)
+                t2 = time.perf_counter()
+                tracker.update(det.uv, det.xyz)
+                if keep_detections:
+                    kept.append((det.uv, det.xyz))
+                clock = time.perf_counter()
+                timings["detect_s"] += t2 - t1
+                timings["track_s"] += (t1 - now) + (clock - t2)
+            count += 1
+            clock = time.perf_counter()
+        if tracker is None:  # the hand never moved: the whole session is its calibration
+            if count < s.calibration.min_frames:
+                raise TrackingError(f"{Path(path).name}: {count} frames are too few to calibrate the hand")
+            calibration = calibrate([p[1] for p in pending], table_points, s.calibration, frame_end=count)
+            tracker = HandTracker(calibration, camera, 1.0 / reader.rate_hz, n, s)
+            for uv, xyz in pending:
+                tracker.step(uv, xyz)
+            kept.extend(pending if keep_detections else [])
+        metadata = dict(reader.metadata)
+        problems = list(reader.problems) + list(calibration.problems)
+    traj = trajectory_frame(tracker, index[:count], times[:count])
+    usable = tracker.status[:count] == TRACKING
+    grasp = extract_grasp(times[:count], tracker.joints[:count], tracker.position[:count], tracker.rotation[:count],
+                          usable, calibration.task_frame, s.grasp, frames=index[:count])
+    if grasp is None:
+        problems.append("no stable final hold: no grasp extracted")
+    return ProcessedSession(metadata=metadata, frames=count, trajectory=traj, grasp=grasp,
+                            task_frame=calibration.task_frame, calibration=calibration, detections=kept,
+                            timings=timings, problems=problems)

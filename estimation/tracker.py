@@ -1,0 +1,457 @@
+"""Frame-by-frame UKF tracking of the wrist pose and 17 joints from unlabelled marker detections.
+
+State: wrist position (3, m, camera frame), wrist orientation error (3, rotation vector, rad, about
+a reference orientation that absorbs it after each update so the filter never meets an Euler
+singularity), the 17 joints (rad); with the constant-velocity process model, the 23 rates follow.
+
+Each frame: predict (all sigma points through the process model in one call) → predicted marker
+positions and covariances from the prior's sigma points (one batched forward kinematics) → gated
+Mahalanobis + Hungarian identity assignment of the detections → update with only the markers seen
+(3-D detections: camera-frame positions with depth noise growing with z²; 2-D-only detections:
+their pixels through the pinhole projection) → joint-range projection → divergence watch on the
+normalised innovation. A diverged or starved filter is marked ``lost`` and re-acquired by a robust
+least-squares fit (:func:`robust_fit`) instead of drifting.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+
+from synergrasp.capture.markers import DetectorSettings
+from synergrasp.estimation.assignment import assign, gated_cost, mahalanobis_cost
+from synergrasp.estimation.calibration import Calibration, CalibrationSettings
+from synergrasp.estimation.grasp import GraspSettings
+from synergrasp.estimation.handmodel import JOINT_LIMITS, N_JOINTS, N_MARKERS, N_STATE, HandGeometry, markers_in_hand
+from synergrasp.estimation.ukf import BatchUKF, SigmaSettings, make_points
+
+STATUS = ("calibrating", "tracking", "lost")
+CALIBRATING, TRACKING, LOST = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class TrackerSettings:
+    """Settings of the estimation stage (SI units): the filter, calibration, grasp extraction and the
+    detector the pipeline runs. Process noise: spectral densities of white acceleration (constant
+    velocity, per s³) or per-frame standard deviations (random walk)."""
+
+    process: str = "constant_velocity"   # or "random_walk"; chosen by measurement (bench track)
+    accel_pos: float = 1.5        # m²/s³
+    accel_rot: float = 15.0       # rad²/s³
+    accel_joint: float = 30.0     # rad²/s³
+    rate_time_constant_s: float = 0.3  # damping of the rates (constant-velocity model)
+    step_pos: float = 0.008       # m per frame (random walk)
+    step_rot: float = 0.06        # rad per frame
+    step_joint: float = 0.10      # rad per frame
+    depth_sigma0: float = 0.0012  # σ(z) = σ0 + k (z − z0)², axial (Xtion)
+    depth_sigma_k: float = 0.0019
+    depth_sigma_z0: float = 0.4
+    pixel_sigma: float = 0.7      # px, centroid noise
+    model_sigma: float = 0.0025   # m, marker vs model (skin, DIP coupling, calibration)
+    gate_3d: float = 16.3         # χ²(3) 99.9 %
+    gate_2d: float = 13.8         # χ²(2) 99.9 %
+    init_sigma_pos: float = 0.01
+    init_sigma_rot: float = 0.05
+    init_sigma_joint: float = 0.1
+    init_sigma_vel: float = 0.2   # per-unit rates (m/s, rad/s)
+    nis_window: int = 8           # frames of normalised innovation averaged for divergence
+    nis_limit: float = 6.0        # mean NIS per measured dof that means divergence (≈1 when consistent)
+    residual_limit: float = 0.012  # m, mean posterior marker residual over the window that means divergence
+    min_markers: int = 4          # fewer assigned markers than this ...
+    min_explained: float = 0.6    # ... or fewer assigned than this fraction of the detections near the hand ...
+    starve_frames: int = 3        # ... for this many frames means the filter lost the hand
+    near_margin_m: float = 0.04   # detections this far beyond the hand's extent are not the hand's
+    outlier_m: float = 0.010      # posterior residual that marks an assigned pair as wrong
+    max_sigma_pos: float = 0.05   # prediction never spreads wider than this (m) ...
+    max_sigma_rot: float = 0.3    # ... (rad) ...
+    max_sigma_joint: float = 0.3  # ... (rad): an occluded finger stays within its range
+    max_sigma_rate: float = 3.0   # (m/s, rad/s)
+    reacquire_rms: float = 0.007  # m, accepted robust-fit residual
+    reacquire_min: int = 10       # markers the robust fit must explain
+    roi_margin_px: float = 40.0
+    sigma: SigmaSettings = field(default_factory=SigmaSettings)
+    calibration: CalibrationSettings = field(default_factory=CalibrationSettings)
+    grasp: GraspSettings = field(default_factory=GraspSettings)
+    detector: DetectorSettings | None = None   # the marker detector's own defaults when None
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Pinhole parameters used by the measurement model (distortion is removed from 2-D detections)."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    distortion: np.ndarray | None = None
+
+    @classmethod
+    def from_intrinsics(cls, intr) -> "Camera":
+        dist = np.asarray(getattr(intr, "distortion", np.zeros(5)), dtype=float)
+        return cls(intr.fx, intr.fy, intr.cx, intr.cy, dist if np.any(dist) else None)
+
+    def project(self, p: np.ndarray) -> np.ndarray:
+        """(..., 3) m → (..., 2) px (pinhole)."""
+        z = p[..., 2]
+        return np.stack([self.fx * p[..., 0] / z + self.cx, self.fy * p[..., 1] / z + self.cy], axis=-1)
+
+    def undistort(self, uv: np.ndarray) -> np.ndarray:
+        """Raw pixels (N, 2) → ideal pinhole pixels."""
+        if self.distortion is None or len(uv) == 0:
+            return uv
+        import cv2
+
+        k = np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
+        return cv2.undistortPoints(uv.reshape(-1, 1, 2).astype(np.float64), k, self.distortion, P=k).reshape(-1, 2)
+
+
+def pose_markers(state: np.ndarray, reference: np.ndarray, geometry: HandGeometry) -> np.ndarray:
+    """Markers in the camera frame for states (..., ≥23) whose orientation is a rotation vector
+    about ``reference`` (3, 3). Returns (..., 21, 3) m."""
+    flat = state.reshape(-1, state.shape[-1])
+    rot = reference @ Rotation.from_rotvec(flat[:, 3:6]).as_matrix()
+    local = markers_in_hand(flat[:, 6:N_STATE], geometry)
+    out = np.matmul(local, rot.transpose(0, 2, 1)) + flat[:, None, :3]
+    return out.reshape(state.shape[:-1] + (N_MARKERS, 3))
+
+
+def _weighted_cov(w: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Per-marker covariances Σ_s w_s d_s d_sᵀ: w (S,), d (S, M, k) → (M, k, k)."""
+    return np.matmul(d.transpose(1, 2, 0), (d * w[:, None, None]).transpose(1, 0, 2))
+
+
+def robust_fit(points: np.ndarray, guess: np.ndarray, reference: np.ndarray, geometry: HandGeometry,
+               rounds: int = 4) -> tuple[np.ndarray, np.ndarray, int, float]:
+    """Re-acquisition: fit the 23-state to unlabelled 3-D points by alternating nearest-marker
+    Hungarian assignment and a robust (soft-L1) bounded least squares on the assigned pairs.
+
+    points: (N, 3) camera frame; guess: (23,) rotvec about ``reference``. Returns (state (23,),
+    reference (3, 3) with the state's rotation vector folded in, markers explained, RMS residual m).
+    """
+    x = guess[:N_STATE].copy()
+    ref = reference.copy()
+    lo = np.concatenate([np.full(6, -np.inf), JOINT_LIMITS[:, 0]])
+    hi = np.concatenate([np.full(6, np.inf), JOINT_LIMITS[:, 1]])
+    rows = cols = np.zeros(0, dtype=int)
+    for k in range(rounds):
+        pred = pose_markers(x, ref, geometry)
+        gate = (0.04 if k == 0 else 0.015) ** 2
+        rows, cols = assign(((points[:, None] - pred[None]) ** 2).sum(axis=2), gate)
+        if len(rows) < 6:
+            return x, ref, len(rows), np.inf
+        target = points[rows]
+
+        def resid(v, target=target, cols=cols):
+            return (pose_markers(v, ref, geometry)[cols] - target).ravel()
+
+        def jac(v, cols=cols):
+            h = 1e-6
+            batch = v[None, :] + h * np.eye(N_STATE)
+            base = pose_markers(v, ref, geometry)[cols].ravel()
+            return ((pose_markers(batch, ref, geometry)[:, cols].reshape(N_STATE, -1) - base) / h).T
+
+        sol = least_squares(resid, np.clip(x, lo + 1e-9, hi - 1e-9), jac=jac, bounds=(lo, hi),
+                            loss="soft_l1", f_scale=0.005, max_nfev=30)
+        x = sol.x
+        ref = ref @ Rotation.from_rotvec(x[3:6]).as_matrix()
+        x[3:6] = 0.0
+    pred = pose_markers(x, ref, geometry)
+    rows, cols = assign(((points[:, None] - pred[None]) ** 2).sum(axis=2), 0.012**2)
+    rms = float(np.sqrt(((points[rows] - pred[cols]) ** 2).sum(axis=1).mean())) if len(rows) else np.inf
+    return x, ref, len(rows), rms
+
+
+class HandTracker:
+    """The UKF tracker of one session. Call :meth:`predict`, optionally :meth:`roi`, then :meth:`update`
+    once per frame (or :meth:`step`); results accumulate in preallocated arrays."""
+
+    def __init__(self, calibration: Calibration, camera: Camera, dt: float, capacity: int,
+                 settings: TrackerSettings | None = None, initial_joints: np.ndarray | None = None):
+        self.s = s = settings or TrackerSettings()
+        if s.process not in ("constant_velocity", "random_walk"):
+            raise ValueError(f"unknown process model {s.process!r}")
+        self.cv = s.process == "constant_velocity"
+        self.geometry = calibration.geometry
+        self.camera = camera
+        self.dt = dt
+        self.calibration_end = calibration.frame_end
+        self.dim = 2 * N_STATE if self.cv else N_STATE
+        self.ukf = BatchUKF(self.dim, dt, self._fx, make_points(self.dim, s.sigma))
+        self.ukf.Q = self._process_noise(dt)
+        cap = [np.full(3, s.max_sigma_pos), np.full(3, s.max_sigma_rot), np.full(N_JOINTS, s.max_sigma_joint)]
+        if self.cv:
+            cap.append(np.full(N_STATE, s.max_sigma_rate))
+        self.ukf.variance_cap = np.concatenate(cap) ** 2
+        self.reference = calibration.rotation.copy()
+        x0 = np.zeros(N_STATE)
+        x0[:3] = calibration.origin
+        if initial_joints is not None:
+            x0[6:] = initial_joints
+        self._init_filter(x0)
+        self.last_good = (x0.copy(), self.reference.copy())
+        self.lost = False
+        self._nis: deque = deque(maxlen=s.nis_window)
+        self._res: deque = deque(maxlen=s.nis_window)
+        self._starved = 0
+        self.count = 0
+        self.position = np.zeros((capacity, 3))
+        self.rotation = np.zeros((capacity, 3, 3))
+        self.joints = np.zeros((capacity, N_JOINTS))
+        self.detected = np.zeros(capacity, dtype=np.int32)
+        self.residual = np.full(capacity, np.nan)
+        self.status = np.zeros(capacity, dtype=np.int8)
+        self.nis = np.full(capacity, np.nan)
+        #: per frame and marker, the row of the detection assigned to it (−1: none)
+        self.assignment = np.full((capacity, N_MARKERS), -1, dtype=np.int32)
+        self._prior_markers: np.ndarray | None = None
+
+    # --- models -------------------------------------------------------------------------------
+    def _fx(self, sigmas: np.ndarray, dt: float) -> np.ndarray:
+        """Random walk: unchanged. Constant velocity with damped rates (a first-order
+        Gauss–Markov velocity, time constant τ): v ← a·v, x ← x + τ(1 − a)·v, a = exp(−dt/τ), so a
+        joint nobody sees any more (an occluded fingertip) stops instead of running to its limit."""
+        if not self.cv:
+            return sigmas
+        tau = self.s.rate_time_constant_s
+        a = np.exp(-dt / tau)
+        out = sigmas.copy()
+        out[:, :N_STATE] += tau * (1.0 - a) * sigmas[:, N_STATE:]
+        out[:, N_STATE:] *= a
+        return out
+
+    def _process_noise(self, dt: float) -> np.ndarray:
+        s = self.s
+        if not self.cv:
+            per = np.concatenate([np.full(3, s.step_pos), np.full(3, s.step_rot), np.full(N_JOINTS, s.step_joint)])
+            return np.diag(per**2)
+        qc = np.concatenate([np.full(3, s.accel_pos), np.full(3, s.accel_rot), np.full(N_JOINTS, s.accel_joint)])
+        q = np.zeros((self.dim, self.dim))
+        i = np.arange(N_STATE)
+        q[i, i] = qc * dt**3 / 3
+        q[i, i + N_STATE] = q[i + N_STATE, i] = qc * dt**2 / 2
+        q[i + N_STATE, i + N_STATE] = qc * dt
+        return q
+
+    def _init_filter(self, x0: np.ndarray) -> None:
+        s = self.s
+        x = np.zeros(self.dim)
+        x[:N_STATE] = x0
+        sd = [np.full(3, s.init_sigma_pos), np.full(3, s.init_sigma_rot), np.full(N_JOINTS, s.init_sigma_joint)]
+        if self.cv:
+            sd.append(np.full(N_STATE, s.init_sigma_vel))
+        self.ukf.x = x
+        self.ukf.P = np.diag(np.concatenate(sd) ** 2)
+
+    # --- per frame ----------------------------------------------------------------------------
+    def predict(self) -> None:
+        """Propagate the state one frame and compute the prior's marker sigma points."""
+        self.ukf.predict(dt=self.dt)
+        self._prior_markers = pose_markers(self.ukf.sigmas_f, self.reference, self.geometry)
+
+    def roi(self, width: int, height: int) -> tuple[int, int, int, int] | None:
+        """Pixel box (u0, v0, u1, v1) around the predicted markers, or None (whole frame) when lost."""
+        if self.lost or self._prior_markers is None:
+            return None
+        mean = self.ukf.Wm @ self._prior_markers.reshape(len(self.ukf.Wm), -1)
+        uv = self.camera.project(mean.reshape(N_MARKERS, 3))
+        m = self.s.roi_margin_px
+        u0, v0 = np.floor(uv.min(axis=0) - m).astype(int)
+        u1, v1 = np.ceil(uv.max(axis=0) + m).astype(int)
+        box = (max(u0, 0), max(v0, 0), min(u1, width), min(v1, height))
+        return box if box[2] > box[0] and box[3] > box[1] else None
+
+    def _noise_3d(self, xyz: np.ndarray) -> np.ndarray:
+        """(N, 3) detections → (N, 3, 3) covariance: lateral pixel noise, axial depth noise along the ray."""
+        s = self.s
+        z = xyz[:, 2]
+        lat = z * s.pixel_sigma / (0.5 * (self.camera.fx + self.camera.fy))
+        ax = s.depth_sigma0 + s.depth_sigma_k * (z - s.depth_sigma_z0) ** 2
+        ray = xyz / np.linalg.norm(xyz, axis=1, keepdims=True)
+        iso = lat**2 + s.model_sigma**2
+        return iso[:, None, None] * np.eye(3) + (ax**2 - lat**2)[:, None, None] * ray[:, :, None] * ray[:, None, :]
+
+    def _noise_2d(self, depth: np.ndarray) -> np.ndarray:
+        """(M,) marker depths (m) → (M,) pixel variance: centroid noise plus the model error seen at that depth."""
+        f = 0.5 * (self.camera.fx + self.camera.fy)
+        return self.s.pixel_sigma**2 + (f * self.s.model_sigma / depth) ** 2
+
+    def update(self, uv: np.ndarray, xyz: np.ndarray) -> None:
+        """Assign and fuse one frame's detections: uv (N, 2) px, xyz (N, 3) m with NaN rows for 2-D only.
+
+        Pairs the posterior still cannot explain (further than ``outlier_m`` from their marker,
+        typically a detection taken by a neighbouring marker whose own detection dropped out) are
+        removed and the update is redone from the prior without them.
+        """
+        s = self.s
+        uv = np.asarray(uv, dtype=float).reshape(-1, 2)
+        xyz = np.asarray(xyz, dtype=float).reshape(-1, 3)
+        has3 = np.isfinite(xyz).all(axis=1) & (xyz[:, 2] > 0) if len(xyz) else np.zeros(0, dtype=bool)
+        has2 = ~has3 & np.isfinite(uv).all(axis=1)
+        p3, q2 = xyz[has3], self.camera.undistort(uv[has2])
+        rows3, cols3, rows2, cols2 = self._associate(p3, q2)
+        prior = (self.ukf.x.copy(), self.ukf.P.copy())
+        nis = self._fuse(p3, q2, rows3, cols3, rows2, cols2)
+        if len(rows3) + len(rows2):
+            post = pose_markers(self.ukf.x[:N_STATE], self.reference, self.geometry)
+            bad3 = np.linalg.norm(post[cols3] - p3[rows3], axis=1) > s.outlier_m
+            f = 0.5 * (self.camera.fx + self.camera.fy)
+            bad2 = np.linalg.norm(self.camera.project(post[cols2]) - q2[rows2], axis=1) > f * s.outlier_m / post[cols2, 2]
+            if bad3.any() or bad2.any():
+                rows3, cols3, rows2, cols2 = rows3[~bad3], cols3[~bad3], rows2[~bad2], cols2[~bad2]
+                self.ukf.x, self.ukf.P = prior
+                nis = self._fuse(p3, q2, rows3, cols3, rows2, cols2)
+        if self.count < len(self.assignment):
+            self.assignment[self.count, cols3] = np.flatnonzero(has3)[rows3]
+            self.assignment[self.count, cols2] = np.flatnonzero(has2)[rows2]
+        self._fold_orientation()
+        self._finish_frame(len(rows3) + len(rows2), p3[rows3], cols3, nis, p3)
+
+    def _associate(self, p3: np.ndarray, q2: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Gated Hungarian assignment of 3-D detections (N3, 3), then of 2-D ones (N2, 2) to the
+        markers left. Returns (rows3, cols3, rows2, cols2): detection rows and marker indices."""
+        s = self.s
+        H = self._prior_markers
+        wm, wc = self.ukf.Wm, self.ukf.Wc
+        rows3 = cols3 = rows2 = cols2 = np.zeros(0, dtype=int)
+        if len(p3):
+            mean3 = np.tensordot(wm, H, axes=1)
+            cov3 = _weighted_cov(wc, H - mean3)
+            d2, logdet = mahalanobis_cost(mean3, cov3, p3, self._noise_3d(p3))
+            rows3, cols3 = assign(gated_cost(d2, logdet, s.gate_3d), np.inf)
+        if len(q2):
+            free = np.setdiff1d(np.arange(N_MARKERS), cols3)
+            U = self.camera.project(H[:, free])
+            mean2 = np.tensordot(wm, U, axes=1)
+            cov2 = _weighted_cov(wc, U - mean2)
+            noise = self._noise_2d(np.tensordot(wm, H[:, free, 2], axes=1))
+            d2, logdet = mahalanobis_cost(mean2, cov2 + noise[:, None, None] * np.eye(2), q2, np.zeros((len(q2), 2, 2)))
+            rows2, c = assign(gated_cost(d2, logdet, s.gate_2d), np.inf)
+            cols2 = free[c]
+        return rows3, cols3, rows2, cols2
+
+    def _fuse(self, p3, q2, rows3, cols3, rows2, cols2) -> float:
+        """The UKF update with the assigned markers only. Returns NIS per measured dof (NaN if none)."""
+        H = self._prior_markers
+        wm = self.ukf.Wm
+        n_sig = len(wm)
+        n3, n2 = len(rows3), len(rows2)
+        m = 3 * n3 + 2 * n2
+        if not m:
+            self.ukf.update(None)
+            return np.nan
+        z = np.concatenate([p3[rows3].ravel(), q2[rows2].ravel()])
+        hs = np.empty((n_sig, m))
+        hs[:, : 3 * n3] = H[:, cols3].reshape(n_sig, -1)
+        R = np.zeros((m, m))
+        if n3:
+            blk = 3 * np.arange(n3)[:, None, None] + np.arange(3)
+            R[blk.transpose(0, 2, 1), blk] = self._noise_3d(p3[rows3])
+        if n2:
+            hs[:, 3 * n3:] = self.camera.project(H[:, cols2]).reshape(n_sig, -1)
+            idx = 3 * n3 + np.arange(2 * n2)
+            R[idx, idx] = np.repeat(self._noise_2d(np.tensordot(wm, H[:, cols2, 2], axes=1)), 2)
+        self.ukf.update(z, R=R, sigmas_h=hs)
+        return self.ukf.nis / m
+
+    def _fold_orientation(self) -> None:
+        x = self.ukf.x
+        x[6:N_STATE] = np.clip(x[6:N_STATE], JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1])
+        self.reference = self.reference @ Rotation.from_rotvec(x[3:6]).as_matrix()
+        x[3:6] = 0.0
+
+    def _near(self, cloud: np.ndarray, markers: np.ndarray) -> int:
+        """How many 3-D detections (N, 3) lie within the hand's reach around markers (21, 3)."""
+        if not len(cloud):
+            return 0
+        centre = markers.mean(axis=0)
+        radius = np.linalg.norm(markers - centre, axis=1).max() + self.s.near_margin_m
+        return int((np.linalg.norm(cloud - centre, axis=1) < radius).sum())
+
+    def _finish_frame(self, assigned: int, obs: np.ndarray, cols: np.ndarray, nis: float, cloud: np.ndarray) -> None:
+        """Book-keeping after an update: residual, divergence watch, re-acquisition, the output row.
+
+        A frame is poor when fewer than ``min_markers`` markers were assigned or the assigned 3-D
+        detections are fewer than ``min_explained`` of those near the estimated hand (a filter
+        locked onto a wrong configuration explains only part of the hand). ``starve_frames`` poor
+        frames in a row, or a window whose mean NIS or residual is too high, mean divergence:
+        those frames are marked lost and re-acquisition starts.
+        """
+        s = self.s
+        k = self.count
+        x = self.ukf.x
+        pred = pose_markers(x[:N_STATE], self.reference, self.geometry)
+        residual = float(np.sqrt(((pred[cols] - obs) ** 2).sum(axis=1).mean())) if len(cols) else np.nan
+        if not np.isnan(nis):
+            self._nis.append(nis)
+            self._res.append(residual)
+        poor = assigned < s.min_markers or len(obs) < s.min_explained * self._near(cloud, pred)
+        self._starved = self._starved + 1 if poor else 0
+        full = len(self._nis) == s.nis_window
+        diverged = self._starved >= s.starve_frames or (
+            full and (float(np.mean(self._nis)) > s.nis_limit or float(np.mean(self._res)) > s.residual_limit)
+        )
+        if diverged and not self.lost:
+            self.lost = True
+            self.status[max(0, k - self._starved + 1) : k] = LOST
+        self.position[k] = x[:3]
+        self.rotation[k] = self.reference
+        self.joints[k] = x[6:N_STATE]
+        self.detected[k] = assigned
+        self.residual[k] = residual
+        self.nis[k] = nis
+        if self.lost:
+            self._reacquire(cloud)
+        elif self._starved == 0 and not np.isnan(nis):
+            self.last_good = (x[:N_STATE].copy(), self.reference.copy())
+        self.status[k] = LOST if self.lost else (CALIBRATING if k < self.calibration_end else TRACKING)
+        self.count += 1
+
+    def _reacquire(self, cloud: np.ndarray) -> None:
+        """Re-initialise from a robust fit of this frame's 3-D detections (N, 3) when one explains
+        enough of them; otherwise stay lost and try again next frame."""
+        s = self.s
+        if len(cloud) < s.reacquire_min:
+            return
+        good_x, good_ref = self.last_good
+        guesses = [self.last_good, (self.ukf.x[:N_STATE].copy(), self.reference.copy())]
+        markers = pose_markers(good_x, good_ref, self.geometry)
+        centre = markers.mean(axis=0)
+        near = cloud[np.linalg.norm(cloud - centre, axis=1) < 0.25]
+        if len(near):
+            shifted = good_x.copy()
+            shifted[:3] += np.median(near, axis=0) - centre
+            guesses.append((shifted, good_ref))
+        for gx, gref in guesses:
+            x, ref, count, rms = robust_fit(cloud, gx, gref, self.geometry)
+            if not (count >= s.reacquire_min and rms < s.reacquire_rms):
+                continue
+            if count < s.min_explained * self._near(cloud, pose_markers(x, ref, self.geometry)):
+                continue
+            self.reference = ref
+            self._init_filter(x)
+            self._nis.clear()
+            self._res.clear()
+            self._starved = 0
+            self.lost = False
+            self.last_good = (x.copy(), ref.copy())
+            # the row of this frame reports the re-acquired estimate
+            k = self.count
+            self.position[k], self.rotation[k], self.joints[k] = x[:3], ref, x[6:]
+            self.detected[k] = count
+            self.residual[k] = rms
+            return
+
+    def step(self, uv: np.ndarray, xyz: np.ndarray) -> None:
+        """predict + update for one frame."""
+        self.predict()
+        self.update(uv, xyz)
+
+    def state(self) -> np.ndarray:
+        """The current (23,) state with the orientation as a rotation vector in the camera frame."""
+        x = self.ukf.x[:N_STATE].copy()
+        x[3:6] = Rotation.from_matrix(self.reference).as_rotvec()
+        return x

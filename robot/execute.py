@@ -1,0 +1,318 @@
+"""Execution of a grasp plan: reach, preshape, close, lift — planned and checked before any motion.
+
+Phases (the seed's validation on the LWR 4+ with the DLR/HIT Hand II):
+
+1. settle: the arm holds its home configuration (the object settles on its support);
+2. reach: a minimum-jerk Cartesian path of the hand frame from the home pose to the plan's
+   ``wrist_robot_base`` (20 s at 1 kHz by default), inverted by CLIK; the arm tracks the joint path;
+3. preshape: cubic joint paths of the hand from its open start posture to the plan's preshape;
+4. close: the closing command until contact (:mod:`synergrasp.robot.hand_control`);
+5. lift: a minimum-jerk path 10 cm straight up, then a hold; the object is lifted when it rose with
+   the hand and stayed in it.
+
+Everything the arm will do (reach and lift) is inverted and checked first: an unreachable pose, a
+joint position or velocity limit, a singularity, or a hand below the table refuses the plan with
+the reason before the simulation starts.
+
+The report is DESIGN.md's ``synergrasp.execution/1``. ``preshape_joint_error_rad`` is reached − planned
+per hand joint over the last ``error_window_s`` of the preshape phase (mean, sd); ``torques_nm`` the
+hand's joint torques over the last ``error_window_s`` of the closing phase.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from synergrasp.errors import FormatError, RobotError
+from synergrasp.robot.arm import JOINT_NAMES as ARM_JOINTS, forward_kinematics, load_arm
+from synergrasp.robot.clik import ClikSettings, JointPath, plan_joint_path
+from synergrasp.robot.hand import JOINT_NAMES as HAND_JOINTS, default_mount, load_hand, posture_vector
+from synergrasp.robot.hand_control import HandControlSettings
+from synergrasp.robot.mjcf import SceneSettings
+from synergrasp.robot.simulation import ArmControlSettings, Simulation
+from synergrasp.robot.trajectory import cubic_joint_path, minimum_jerk_pose_path
+from synergrasp.rotations import matrix_to_rpy, pose_matrix
+
+FORMAT = "synergrasp.execution/1"
+#: Home: upper arm 30° forward, elbow 90°, hand level with fingers forward and the palm facing +Y,
+#: turned 20° to the arm's right so the reach comes from the object's −Y side (deg in the comment:
+#: A1 −20, A2 −30, E1 0, A3 90, A4 0, A5 30, A6 90).
+HOME = tuple(np.radians([-20.0, -30.0, 0.0, 90.0, 0.0, 30.0, 90.0]).tolist())
+#: The contract's default robot base in the world (used when a plan does not carry one).
+DEFAULT_ROBOT_BASE = {"xyz": [-0.55, -0.10, 0.0], "rpy": [0.0, 0.0, 0.0]}
+
+
+@dataclass
+class ExecuteSettings:
+    """How a plan is executed. Durations in s, rates in Hz, lengths in m."""
+
+    reach_duration_s: float = 20.0
+    rate_hz: float = 1000.0
+    settle_s: float = 0.3
+    lift_height_m: float = 0.10
+    lift_duration_s: float = 3.0
+    hold_s: float = 1.0
+    error_window_s: float = 0.25
+    home: tuple = HOME
+    hand_start: tuple | None = None          # None: the software lower limits (an open hand)
+    table_clearance_m: float = 0.0           # the hand's joints and tips must stay above z = this
+    lift_tolerance: float = 0.8              # the object must rise ≥ this fraction of the lift
+    slip_tolerance_m: float = 0.02           # and move ≤ this relative to the hand
+    clik: ClikSettings = field(default_factory=ClikSettings)
+    hand: HandControlSettings = field(default_factory=HandControlSettings)
+    scene: SceneSettings = field(default_factory=SceneSettings)
+    arm_control: ArmControlSettings = field(default_factory=ArmControlSettings)
+
+
+@dataclass
+class MotionPlan:
+    """What the robot will do, checked: frames, the joint paths of every phase."""
+
+    robot_base_world: np.ndarray   # (4, 4)
+    mount: np.ndarray              # (4, 4) hand on flange
+    wrist_planned: np.ndarray      # (4, 4) hand frame in the base frame
+    reach: JointPath
+    lift: JointPath
+    preshape_t: np.ndarray
+    preshape_q: np.ndarray         # (P, 15)
+    preshape_dq: np.ndarray
+    hand_start: np.ndarray         # (15,)
+    preshape: np.ndarray           # (15,)
+    clik_s: float
+
+
+@dataclass
+class Execution:
+    report: dict
+    motion: MotionPlan
+    log: dict | None               # the simulation's per-step arrays (None for the kinematic mode)
+
+
+def _pose_dict(t: np.ndarray) -> dict:
+    return {"xyz": t[:3, 3].tolist(), "rpy": matrix_to_rpy(t[:3, :3]).tolist()}
+
+
+def _matrix(value, what: str) -> np.ndarray:
+    try:
+        m = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise FormatError(f"plan: {what} is not a 4x4 matrix") from None
+    if m.shape != (4, 4) or not np.all(np.isfinite(m)):
+        raise FormatError(f"plan: {what} must be a 4x4 matrix (row-major nested lists)")
+    if not np.allclose(m[:3, :3] @ m[:3, :3].T, np.eye(3), atol=1e-6) or not np.allclose(m[3], [0, 0, 0, 1]):
+        raise FormatError(f"plan: {what} is not a rigid transform")
+    return m
+
+
+def plan_frames(plan: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(robot base in the world, mount, planned hand pose in the base frame), each (4, 4), checked.
+
+    The plan's ``wrist_robot_base`` must agree with ``wrist_world`` and the base pose (1 mm, 0.1°).
+    """
+    settings = plan.get("settings") or {}
+    if not isinstance(settings, dict):
+        raise FormatError("plan: settings must be an object")
+    base = settings.get("robot_base_world", DEFAULT_ROBOT_BASE)
+    try:
+        base_world = pose_matrix(base["xyz"], base["rpy"])
+    except (KeyError, TypeError, ValueError):
+        raise FormatError("plan: settings.robot_base_world must be {xyz, rpy}") from None
+    mount = _matrix(settings["mount"], "settings.mount") if "mount" in settings else default_mount()
+    wb = plan["wrist_robot_base"]
+    wrist_base = pose_matrix(wb["xyz"], wb["rpy"])
+    ww = plan["wrist_world"]
+    wrist_world = pose_matrix(ww["xyz"], ww["rpy"])
+    implied = base_world @ wrist_base
+    dp = np.linalg.norm(implied[:3, 3] - wrist_world[:3, 3])
+    da = Rotation.from_matrix(implied[:3, :3].T @ wrist_world[:3, :3]).magnitude()
+    if dp > 1e-3 or da > np.radians(0.1):
+        raise RobotError(
+            f"plan: wrist_robot_base disagrees with wrist_world and settings.robot_base_world "
+            f"by {dp * 1e3:.1f} mm, {np.degrees(da):.2f}°"
+        )
+    if wrist_world[2, 3] < 0:
+        raise RobotError(f"plan: the wrist is below the table (z = {wrist_world[2, 3]:.3f} m in the world)")
+    return base_world, mount, wrist_base
+
+
+def _check_hand_above_table(model_args: tuple, q_arm: np.ndarray, q_hand: np.ndarray, clearance: float) -> None:
+    """Refuse a final posture whose hand joints or fingertips lie below the table."""
+    import mujoco
+
+    from synergrasp.robot.mjcf import build_model
+
+    obj, base_world, mount, scene = model_args
+    model = build_model(obj, base_world, mount, scene)
+    data = mujoco.MjData(model)
+    for i, name in enumerate(ARM_JOINTS):
+        data.qpos[model.joint(name).qposadr[0]] = q_arm[i]
+    for i, name in enumerate(HAND_JOINTS):
+        data.qpos[model.joint(name).qposadr[0]] = q_hand[i]
+    mujoco.mj_kinematics(model, data)
+    hand_bodies = [b for b in range(model.nbody) if model.body(b).name.split("_")[0] in
+                   ("hand", "palm", "thumb", "index", "middle", "ring", "little")]
+    sites = [model.site(f"{f}_tip").id for f in ("thumb", "index", "middle", "ring", "little")]
+    z = np.concatenate([data.xpos[hand_bodies, 2], data.site_xpos[sites, 2]])
+    if z.min() < clearance:
+        raise RobotError(f"plan: the hand reaches below the table at the preshape (lowest point z = {z.min():.3f} m)")
+
+
+def plan_motion(plan: dict, settings: ExecuteSettings | None = None) -> MotionPlan:
+    """Validate the plan and plan every arm and hand path; raise before any motion if it cannot be done."""
+    from synergrasp.synthesis.plan import validate_plan
+
+    s = settings or ExecuteSettings()
+    validate_plan(plan)
+    arm = load_arm()
+    hand = load_hand()
+    base_world, mount, wrist = plan_frames(plan)
+    preshape = np.clip(posture_vector(plan["preshape"], hand, "plan: preshape"), hand.lower, hand.upper)
+    hand_start = np.asarray(s.hand_start if s.hand_start is not None else
+                            np.where(np.isin(np.arange(15) % 3, (1, 2)), hand.lower, 0.0), dtype=float)
+    q_home = np.asarray(s.home, dtype=float)
+    home_pose = forward_kinematics(q_home, arm) @ mount
+    t0 = time.perf_counter()
+    reach_path = minimum_jerk_pose_path(home_pose, wrist, s.reach_duration_s, s.rate_hz)
+    reach = plan_joint_path(q_home, reach_path, mount, s.clik, arm, "reach")
+    lifted = wrist.copy()
+    lifted[:3, 3] += np.linalg.inv(base_world[:3, :3]) @ np.array([0.0, 0.0, s.lift_height_m])
+    lift_path = minimum_jerk_pose_path(wrist, lifted, s.lift_duration_s, s.rate_hz)
+    lift = plan_joint_path(reach.q[-1], lift_path, mount, s.clik, arm, "lift")
+    clik_s = time.perf_counter() - t0
+    _check_hand_above_table((plan["object"], base_world, mount, s.scene), reach.q[-1], preshape, s.table_clearance_m)
+    pt, pq, pdq = cubic_joint_path(hand_start, preshape, s.hand.preshape_duration_s, s.rate_hz)
+    if np.abs(pdq).max() > hand.velocity_limit:
+        raise RobotError(f"preshape: a hand joint would exceed {hand.velocity_limit} rad/s; lengthen the preshape")
+    return MotionPlan(base_world, mount, wrist, reach, lift, pt, pq, pdq, hand_start, preshape, clik_s)
+
+
+def _mean_sd(values: np.ndarray, names) -> dict:
+    return {n: {"mean": float(values[:, k].mean()), "sd": float(values[:, k].std())} for k, n in enumerate(names)}
+
+
+def _accelerations(path: JointPath) -> np.ndarray:
+    return np.gradient(path.dq, path.t, axis=0) if len(path.t) > 2 else np.zeros_like(path.dq)
+
+
+def _wrist_errors(reached: np.ndarray, planned: np.ndarray) -> tuple[float, float]:
+    dp = float(np.linalg.norm(reached[:3, 3] - planned[:3, 3]))
+    da = float(Rotation.from_matrix(planned[:3, :3].T @ reached[:3, :3]).magnitude())
+    return dp, da
+
+
+def execute(plan: dict, settings: ExecuteSettings | None = None, sim: str = "mujoco") -> Execution:
+    """Plan, then run the plan in MuJoCo (``sim="mujoco"``) or replay it kinematically (``"kinematic"``)."""
+    if sim not in ("mujoco", "kinematic"):
+        raise RobotError(f"unknown simulation {sim!r}; choose mujoco or kinematic")
+    s = settings or ExecuteSettings()
+    motion = plan_motion(plan, s)
+    if sim == "kinematic":
+        return _kinematic(plan, motion, s)
+    return _simulate(plan, motion, s)
+
+
+def _report(motion: MotionPlan, q_arm_final, wrist_reached, preshape_err, torques, lifted, timings, extra) -> dict:
+    dp, da = _wrist_errors(wrist_reached, motion.wrist_planned)
+    return {
+        "format": FORMAT,
+        "arm_joints": {n: float(v) for n, v in zip(ARM_JOINTS, q_arm_final)},
+        "mount": motion.mount.tolist(),
+        "wrist_reached": _pose_dict(wrist_reached),
+        "wrist_planned": _pose_dict(motion.wrist_planned),
+        "wrist_position_error_m": dp,
+        "wrist_orientation_error_rad": da,
+        "preshape_joint_error_rad": preshape_err,
+        "torques_nm": torques,
+        "lifted": bool(lifted),
+        "timings": timings,
+        **extra,
+    }
+
+
+def _kinematic(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
+    """No physics: the joint paths as planned; the reached pose is the forward kinematics of the reach."""
+    reached = forward_kinematics(motion.reach.q[-1]) @ motion.mount
+    zero = {n: {"mean": 0.0, "sd": 0.0} for n in HAND_JOINTS}
+    timings = {"clik_s": motion.clik_s, "simulate_s": 0.0, "sim_time_s": 0.0, "realtime_factor": None}
+    extra = {"sim": "kinematic", "physics": False,
+             "clik_final_position_error_m": motion.reach.final_position_error,
+             "clik_final_orientation_error_rad": motion.reach.final_orientation_error}
+    report = _report(motion, motion.lift.q[-1], reached, zero, {}, False, timings, extra)
+    return Execution(report, motion, None)
+
+
+def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
+    scene = s.scene
+    if abs(scene.timestep * s.rate_hz - 1.0) > 1e-9:
+        scene = SceneSettings(**{**scene.__dict__, "timestep": 1.0 / s.rate_hz})
+    t0 = time.perf_counter()
+    sim = Simulation(plan["object"], motion.robot_base_world, motion.mount, motion.reach.q[0], motion.hand_start,
+                     scene, s.arm_control, s.hand)
+    build_s = time.perf_counter() - t0
+    z7 = np.zeros(7)
+    hand_hold = motion.hand_start
+    z15 = np.zeros(15)
+    t1 = time.perf_counter()
+    n_settle = int(round(s.settle_s * s.rate_hz))
+    q_home = motion.reach.q[0]
+    for _ in range(n_settle):
+        sim.step(q_home, z7, z7, hand_hold, z15, "settle")
+    object_start = sim.object_position()
+    reach = motion.reach
+    acc = _accelerations(reach)
+    for k in range(len(reach.t)):
+        sim.step(reach.q[k], reach.dq[k], acc[k], hand_hold, z15, "reach")
+    q_reached = reach.q[-1]
+    base_inv = np.linalg.inv(motion.robot_base_world)
+    wrist_reached = base_inv @ sim.hand_pose_world()
+    q_arm_reached = sim.arm_joints()
+    for k in range(len(motion.preshape_t)):
+        sim.step(q_reached, z7, z7, motion.preshape_q[k], motion.preshape_dq[k], "preshape")
+    window = max(int(round(s.error_window_s * s.rate_hz)), 1)
+    lg = sim.log
+    pre = np.asarray(lg.q_hand[-window:]) - motion.preshape
+    command = sim.close_hand(q_reached, motion.preshape, s.hand.closing_duration_s)
+    torques = np.asarray(lg.tau_hand[-window:])
+    closed_links = sim.touching_links()
+    closed_posture = sim.hand_joints()
+    object_closed = sim.object_position()
+    hand_closed = sim.hand_pose_world()
+    q_hold = command.q_ref.copy()
+    lift = motion.lift
+    lacc = _accelerations(lift)
+    for k in range(len(lift.t)):
+        sim.step(lift.q[k], lift.dq[k], lacc[k], q_hold, z15, "lift")
+    for _ in range(int(round(s.hold_s * s.rate_hz))):
+        sim.step(lift.q[-1], z7, z7, q_hold, z15, "hold")
+    simulate_s = time.perf_counter() - t1
+    object_end = sim.object_position()
+    hand_end = sim.hand_pose_world()
+    rise = float(object_end[2] - object_closed[2])
+    rel_closed = hand_closed[:3, :3].T @ (object_closed - hand_closed[:3, 3])
+    rel_end = hand_end[:3, :3].T @ (object_end - hand_end[:3, 3])
+    slip = float(np.linalg.norm(rel_end - rel_closed))
+    lifted = rise >= s.lift_tolerance * s.lift_height_m and slip <= s.slip_tolerance_m and bool(sim.touching_links())
+    sim_time = sim.time
+    timings = {
+        "clik_s": motion.clik_s, "build_s": build_s, "simulate_s": simulate_s, "sim_time_s": sim_time,
+        "realtime_factor": sim_time / simulate_s if simulate_s > 0 else None,
+    }
+    extra = {
+        "sim": "mujoco", "physics": True,
+        "arm_joints_reached": {n: float(v) for n, v in zip(ARM_JOINTS, q_arm_reached)},
+        "closed_posture": {n: float(v) for n, v in zip(HAND_JOINTS, closed_posture)},
+        "closed_links": closed_links,
+        "fingers_in_contact": command.fingers_in_contact,
+        "object_rise_m": rise,
+        "object_slip_m": slip,
+        "object_settle_m": float(np.linalg.norm(object_closed - object_start)),
+        "clik_final_position_error_m": reach.final_position_error,
+        "clik_final_orientation_error_rad": reach.final_orientation_error,
+    }
+    report = _report(motion, sim.arm_joints(), wrist_reached, _mean_sd(pre, HAND_JOINTS),
+                     _mean_sd(torques, HAND_JOINTS), lifted, timings, extra)
+    return Execution(report, motion, lg.arrays())

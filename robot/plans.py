@@ -1,0 +1,69 @@
+"""Hand-built grasp plans for the robot's tests and benchmark (when no synthesised plan is at hand).
+
+A hand-built plan places the hand by hand: the object's centre at a chosen point of the hand frame
+(in front of the palm, below the finger bases), the wrist on the object's −Y side with the palm
+(+Y of the hand frame) towards it and the fingers along +X, and a mildly flexed preshape. It follows
+the plan contract of DESIGN.md; the fields only synthesis can fill (Q, trace, contacts, ε) are
+marked as not computed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from synergrasp.robot.hand import JOINT_NAMES, default_mount
+from synergrasp.rotations import matrix_to_rpy, pose_matrix, rpy_to_matrix
+
+#: The robot base this stage recommends (see the README): 0.25 m further back than the contract's
+#: default, which leaves the LWR's elbow at its 120° limit for grasps of the catalogue objects.
+RECOMMENDED_ROBOT_BASE = {"xyz": [-0.80, -0.10, 0.0], "rpy": [0.0, 0.0, 0.0]}
+
+#: Object centre in the hand frame (m) and preshape per object kind: the object sits in front of the
+#: palm just ahead of the finger bases, the thumb opposing from above.
+GRASPS = {
+    "ball": {"object": {"kind": "sphere", "radius": 0.03, "centre": [0.0, 0.0, 0.13]},
+             "in_hand": [0.09, 0.037, -0.005], "wrist_rpy": [0.0, 0.0, 0.0]},
+    "cylinder": {"object": {"kind": "cylinder", "radius": 0.04, "height": 0.22, "centre": [0.0, 0.0, 0.11]},
+                 "in_hand": [0.13, 0.06, 0.0], "wrist_rpy": [0.0, 0.0, 0.0]},
+}
+
+PRESHAPE = {"abd": 0.0, "mcp": 0.25, "pip": 0.2}
+THUMB_PRESHAPE = {"thumb_abd": 0.0, "thumb_mcp": 0.3, "thumb_pip": 0.2}
+
+
+def handbuilt_plan(name: str, robot_base: dict | None = None, in_hand=None, wrist_rpy=None, centre=None) -> dict:
+    """A plan dict (without ``format``) for the catalogue object ``name`` ('ball' or 'cylinder').
+
+    in_hand: (3,) m object centre in the hand frame; wrist_rpy: (3,) rad hand orientation in the world;
+    centre: (3,) m the object's centre in the world; robot_base: {xyz, rpy} of the arm in the world.
+    """
+    spec = GRASPS[name]
+    obj = dict(spec["object"])
+    if centre is not None:
+        obj["centre"] = [float(v) for v in centre]
+    base = robot_base or RECOMMENDED_ROBOT_BASE
+    rpy = np.asarray(spec["wrist_rpy"] if wrist_rpy is None else wrist_rpy, dtype=float)
+    rot = rpy_to_matrix(rpy)
+    offset = np.asarray(spec["in_hand"] if in_hand is None else in_hand, dtype=float)
+    wrist_xyz = np.asarray(obj["centre"], dtype=float) - rot @ offset
+    wrist_world = pose_matrix(wrist_xyz, rpy)
+    base_world = pose_matrix(base["xyz"], base["rpy"])
+    wrist_base = np.linalg.inv(base_world) @ wrist_world
+    preshape = {n: (THUMB_PRESHAPE[n] if n in THUMB_PRESHAPE else PRESHAPE[n.split("_")[1]]) for n in JOINT_NAMES}
+    return {
+        "object": obj,
+        "amplitudes": [],
+        "wrist_world": {"xyz": wrist_xyz.tolist(), "rpy": rpy.tolist()},
+        "wrist_robot_base": {"xyz": wrist_base[:3, 3].tolist(), "rpy": matrix_to_rpy(wrist_base[:3, :3]).tolist()},
+        "preshape": preshape,
+        "closed": dict(preshape),
+        "quality": None,
+        "alpha": 0.05,
+        "trace": [],
+        "collision_free": True,
+        "preshape_contacts": [],
+        "closed_contacts": [],
+        "epsilon": None,
+        "settings": {"robot_base_world": base, "mount": default_mount().tolist(), "source": "hand-built (robot stage)"},
+        "seed": 0,
+    }

@@ -1,0 +1,203 @@
+"""MuJoCo simulation of an execution: the physics moves the arm, the hand and the object.
+
+Every control step (``mj_step1`` → torques → ``mj_step2``, so the torques see the current state):
+
+- arm: computed-torque control on the motors, τ = M_aa (q̈_r + Kd ė + Kp e) + b_a, with M_aa the
+  arm block of the joint-space inertia (``mj_mulM``) and b_a the bias forces (gravity, Coriolis);
+- hand: the PD torques of :mod:`synergrasp.robot.hand_control` with bias feed-forward;
+- the object is a free body moved only by contacts and gravity. Joint positions are written once,
+  at the reset; never afterwards.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from synergrasp.robot.hand import FINGERS, JOINT_NAMES as HAND_JOINTS, load_hand
+from synergrasp.robot.hand_control import ClosingCommand, HandControlSettings, gains, pd_torque
+from synergrasp.robot.mjcf import SceneSettings, build_mjcf
+
+
+@dataclass
+class ArmControlSettings:
+    """Computed-torque gains (1/s², 1/s): a critically damped 30 rad/s error dynamics."""
+
+    kp: float = 900.0
+    kd: float = 60.0
+
+
+@dataclass
+class SimLog:
+    """Per-step records: time (s), arm joints (7), hand joints (15), hand torques (15), object position (3)."""
+
+    t: list = field(default_factory=list)
+    q_arm: list = field(default_factory=list)
+    dq_arm: list = field(default_factory=list)
+    q_hand: list = field(default_factory=list)
+    dq_hand: list = field(default_factory=list)
+    tau_arm: list = field(default_factory=list)
+    tau_hand: list = field(default_factory=list)
+    object_pos: list = field(default_factory=list)
+    phase: list = field(default_factory=list)
+
+    def arrays(self) -> dict:
+        return {k: np.asarray(v) for k, v in self.__dict__.items()}
+
+
+class Simulation:
+    """The scene of one plan, reset to the start joints; step it with references."""
+
+    def __init__(self, obj: dict, robot_base_world: np.ndarray, mount: np.ndarray, q_arm0: np.ndarray,
+                 q_hand0: np.ndarray, scene: SceneSettings | None = None, arm_control: ArmControlSettings | None = None,
+                 hand_control: HandControlSettings | None = None, record_every: int = 1):
+        import mujoco
+
+        self._mj = mujoco
+        self.scene = scene or SceneSettings()
+        self.xml = build_mjcf(obj, robot_base_world, mount, self.scene)
+        self.model = mujoco.MjModel.from_xml_string(self.xml)
+        self.data = mujoco.MjData(self.model)
+        self.dt = float(self.model.opt.timestep)
+        self.arm_control = arm_control or ArmControlSettings()
+        self.hand_settings = hand_control or HandControlSettings()
+        self.kp_hand, self.kd_hand = gains(self.hand_settings)
+        self.hand = load_hand()
+        self.record_every = record_every
+        m = self.model
+        jq = lambda name: int(m.joint(name).qposadr[0])  # noqa: E731
+        jv = lambda name: int(m.joint(name).dofadr[0])  # noqa: E731
+        self.arm_q = np.array([jq(f"a{i}") for i in range(1, 8)])
+        self.arm_v = np.array([jv(f"a{i}") for i in range(1, 8)])
+        self.hand_q = np.array([jq(n) for n in HAND_JOINTS])
+        self.hand_v = np.array([jv(n) for n in HAND_JOINTS])
+        self.pip_v = np.array([jv(f"{f}_pip") for f in FINGERS])
+        self.dip_v = np.array([jv(f"{f}_dip") for f in FINGERS])
+        self.pip_in_hand = np.array([HAND_JOINTS.index(f"{f}_pip") for f in FINGERS])
+        self.arm_u = np.array([m.actuator(f"m_a{i}").id for i in range(1, 8)])
+        self.hand_u = np.array([m.actuator(f"m_{n}").id for n in HAND_JOINTS])
+        self.object_body = m.body("object").id
+        self.object_geom = m.geom("object").id
+        self.hand_site = m.site("hand_frame").id
+        self.base_body = m.body("lwr_base").id
+        # geom id -> (finger index, 0 proximal / 1 medial or distal), palm -> (-1, 0)
+        self.finger_geoms = {}
+        for k, f in enumerate(FINGERS):
+            self.finger_geoms[m.geom(f"{f}_mcp_link").id] = (k, 0)
+            self.finger_geoms[m.geom(f"{f}_pip_link").id] = (k, 1)
+            self.finger_geoms[m.geom(f"{f}_dip_link").id] = (k, 1)
+        self.palm_geoms = {m.geom("palm_box").id}
+        self._vec = np.zeros(m.nv)
+        self._res = np.zeros(m.nv)
+        self.log = SimLog()
+        self._steps = 0
+        self.reset(q_arm0, q_hand0)
+
+    def reset(self, q_arm: np.ndarray, q_hand: np.ndarray) -> None:
+        """Put the robot at its start joints at rest (the only time joint positions are written)."""
+        mj = self._mj
+        mj.mj_resetData(self.model, self.data)
+        self.data.qpos[self.arm_q] = q_arm
+        self.data.qpos[self.hand_q] = q_hand
+        for f in FINGERS:
+            self.data.qpos[self.model.joint(f"{f}_dip").qposadr[0]] = q_hand[HAND_JOINTS.index(f"{f}_pip")]
+        mj.mj_forward(self.model, self.data)
+
+    # state -----------------------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def arm_joints(self) -> np.ndarray:
+        return self.data.qpos[self.arm_q].copy()
+
+    def hand_joints(self) -> np.ndarray:
+        return self.data.qpos[self.hand_q].copy()
+
+    def object_position(self) -> np.ndarray:
+        return self.data.xpos[self.object_body].copy()
+
+    def hand_pose_world(self) -> np.ndarray:
+        """(4, 4) the hand frame in the world."""
+        out = np.eye(4)
+        out[:3, :3] = self.data.site_xmat[self.hand_site].reshape(3, 3)
+        out[:3, 3] = self.data.site_xpos[self.hand_site]
+        return out
+
+    def contacts(self) -> tuple[np.ndarray, np.ndarray, bool]:
+        """Which fingers touch the object with their proximal / medial-distal links (5,) bool, and the palm."""
+        prox = np.zeros(len(FINGERS), dtype=bool)
+        dist = np.zeros(len(FINGERS), dtype=bool)
+        palm = False
+        d = self.data
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if g1 == self.object_geom:
+                other = g2
+            elif g2 == self.object_geom:
+                other = g1
+            else:
+                continue
+            if other in self.finger_geoms:
+                k, part = self.finger_geoms[other]
+                (dist if part else prox)[k] = True
+            elif other in self.palm_geoms:
+                palm = True
+        return prox, dist, palm
+
+    def touching_links(self) -> list[str]:
+        """Names of the hand geoms that touch the object now."""
+        names = []
+        for i in range(self.data.ncon):
+            c = self.data.contact[i]
+            for a, b in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
+                if a == self.object_geom and (b in self.finger_geoms or b in self.palm_geoms):
+                    names.append(self.model.geom(int(b)).name)
+        return sorted(set(names))
+
+    # stepping --------------------------------------------------------------------------------------
+    def step(self, qa_ref, dqa_ref, ddqa_ref, qh_ref, dqh_ref, phase: str = "") -> None:
+        """One control step: torques from the references and the current state, then integrate."""
+        mj, m, d = self._mj, self.model, self.data
+        mj.mj_step1(m, d)
+        qa, dqa = d.qpos[self.arm_q], d.qvel[self.arm_v]
+        acc = ddqa_ref + self.arm_control.kd * (dqa_ref - dqa) + self.arm_control.kp * (qa_ref - qa)
+        self._vec[self.arm_v] = acc
+        mj.mj_mulM(m, d, self._res, self._vec)
+        tau_arm = self._res[self.arm_v] + d.qfrc_bias[self.arm_v]
+        d.ctrl[self.arm_u] = tau_arm
+        ff = d.qfrc_bias[self.hand_v].copy()
+        ff[self.pip_in_hand] += d.qfrc_bias[self.dip_v]
+        tau_hand = pd_torque(d.qpos[self.hand_q], d.qvel[self.hand_v], qh_ref, dqh_ref, self.kp_hand, self.kd_hand,
+                             self.hand.effort, ff)
+        d.ctrl[self.hand_u] = tau_hand
+        mj.mj_step2(m, d)
+        self._steps += 1
+        if self._steps % self.record_every == 0:
+            lg = self.log
+            lg.t.append(d.time)
+            lg.q_arm.append(d.qpos[self.arm_q].copy())
+            lg.dq_arm.append(d.qvel[self.arm_v].copy())
+            lg.q_hand.append(d.qpos[self.hand_q].copy())
+            lg.dq_hand.append(d.qvel[self.hand_v].copy())
+            lg.tau_arm.append(np.clip(tau_arm, m.actuator_ctrlrange[self.arm_u, 0], m.actuator_ctrlrange[self.arm_u, 1]))
+            lg.tau_hand.append(tau_hand)
+            lg.object_pos.append(d.xpos[self.object_body].copy())
+            lg.phase.append(phase)
+
+    def follow(self, qa, dqa, ddqa, qh, dqh, phase: str) -> None:
+        """Step through sampled references (N, 7) / (N, 15), one sample per control step."""
+        for k in range(len(qa)):
+            self.step(qa[k], dqa[k], ddqa[k], qh[k], dqh[k], phase)
+
+    def close_hand(self, qa_hold: np.ndarray, q_preshape: np.ndarray, duration: float) -> ClosingCommand:
+        """The closing command for ``duration`` s with the arm held at ``qa_hold``; returns the command."""
+        command = ClosingCommand(q_preshape, self.hand_settings, self.hand)
+        zero7 = np.zeros(7)
+        for _ in range(int(round(duration / self.dt))):
+            prox, dist, _ = self.contacts()
+            q_ref, dq_ref = command.update(self.dt, self.data.qpos[self.hand_q], prox, dist)
+            self.step(qa_hold, zero7, zero7, q_ref, dq_ref, "close")
+        return command

@@ -1,0 +1,214 @@
+"""``synergrasp ingest``, ``synergrasp db ...`` and ``synergrasp synergies``: the grasp database's commands."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import typer
+
+from synergrasp.cli.app import app, db_app
+from synergrasp.cli.common import console, emit_json, key_value_table
+from synergrasp.errors import SynergraspError
+
+DB_OPTION = typer.Option(..., "--db", help="The grasp database (SQLite file).")
+JSON_OPTION = typer.Option(False, "--json", help="Print one JSON object.")
+WHERE_HELP = "Filter grasps: key=value[|value...],... with keys subject, object, grasp_type, source, session, import."
+
+
+@app.command("ingest")
+def ingest_command(
+    sessions: list[Path] = typer.Argument(..., help="Session MCAP files."),
+    db: Path = DB_OPTION,
+    workers: int = typer.Option(1, "--workers", "-j", min=1, help="Worker processes."),
+    json_out: bool = JSON_OPTION,
+) -> None:
+    """Process sessions (decode, detect, track, extract the grasp) into the database, in parallel."""
+    from synergrasp.database.ingest import IngestSettings, iter_ingest
+
+    outcomes = []
+    stream = iter_ingest(sessions, db, settings=IngestSettings(workers=workers))
+    if sys.stdout.isatty() and not json_out:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+        columns = (TextColumn("ingest"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TextColumn("{task.description}"))
+        with Progress(*columns, console=console, transient=True) as bar:
+            task = bar.add_task("", total=len(sessions))
+            for outcome in stream:
+                outcomes.append(outcome)
+                bar.update(task, advance=1, description=f"{Path(outcome.path).name}: {outcome.status}")
+    else:
+        outcomes = list(stream)
+    from synergrasp.database.ingest import IngestReport
+
+    summary = IngestReport(outcomes, 0.0).summary()
+    summary.pop("elapsed_s")
+    if json_out:
+        emit_json(summary)
+        return
+    for o in outcomes:
+        if o.status != "done" or o.message:
+            style = {"failed": "red", "busy": "yellow"}.get(o.status, "dim")
+            console.print(f"[{style}]{o.status:8s}[/] {o.path}: {o.message}")
+    console.print(key_value_table(f"ingest → {db}", {k: v for k, v in summary.items() if k != "sessions"}))
+
+
+@db_app.command("info")
+def info_command(db: Path = DB_OPTION, json_out: bool = JSON_OPTION) -> None:
+    """Counts of sessions, grasps, synergy sets and more."""
+    from synergrasp.database.store import GraspDatabase
+
+    with GraspDatabase(db, create=False) as store:
+        counts = {"path": str(db), **store.counts()}
+    if json_out:
+        emit_json(counts)
+    else:
+        console.print(key_value_table(f"grasp database {db}", counts))
+
+
+@db_app.command("list")
+def list_command(
+    what: str = typer.Argument("sessions", help="sessions, grasps or synergies."),
+    db: Path = DB_OPTION,
+    where: str = typer.Option("", "--where", help=WHERE_HELP),
+    status: str = typer.Option("", "--status", help="Sessions only: processing, done or failed."),
+    limit: int = typer.Option(50, "--limit", min=0, help="Rows to show (0 = all); --json gives all."),
+    json_out: bool = JSON_OPTION,
+) -> None:
+    """List sessions, grasps or synergy sets."""
+    from synergrasp.database.store import GraspDatabase, parse_where
+
+    with GraspDatabase(db, create=False) as store:
+        if what == "sessions":
+            table = store.sessions(status or None)
+            shown = ["id", "status", "subject", "object", "grasp_type", "trial", "frames", "grasps", "source_path", "error"]
+        elif what == "grasps":
+            table = store.grasps(parse_where(where))
+            shown = ["id", "source", "subject", "object", "grasp_type", "trial", "session_id", "import_id", "stability"]
+        elif what == "synergies":
+            table = store.synergy_sets()
+            shown = ["id", "name", "hand", "n_components", "import_id", "created_at"]
+        else:
+            raise SynergraspError(f"cannot list {what!r}; use sessions, grasps or synergies")
+    if json_out:
+        emit_json({"what": what, "rows": table.astype(object).where(table.notna(), None).to_dict("records")})
+        return
+    from rich.table import Table
+
+    out = Table(title=f"{what} in {db} ({len(table)})")
+    for column in shown:
+        out.add_column(column)
+    rows = table if limit == 0 else table.head(limit)
+    for _, row in rows.iterrows():
+        out.add_row(*("" if v is None or v != v else f"{v:.4g}" if isinstance(v, float) else str(v) for v in row[shown]))
+    console.print(out)
+
+
+@db_app.command("export")
+def export_command(
+    db: Path = DB_OPTION,
+    out: Path = typer.Option(..., "--out", "-o", help="Folder for grasps/trajectories .parquet and .csv."),
+    where: str = typer.Option("", "--where", help=WHERE_HELP),
+    synergy_set: list[int] = typer.Option([], "--synergy-set", help="Also write this set's JSON and GraspIt XML."),
+    json_out: bool = JSON_OPTION,
+) -> None:
+    """Export grasps and trajectories to Parquet and CSV (each file written whole or not at all)."""
+    from synergrasp.database.export import export_database
+    from synergrasp.database.store import GraspDatabase, parse_where
+
+    with GraspDatabase(db, create=False) as store:
+        written = export_database(store, out, parse_where(where), synergy_set)
+    if json_out:
+        emit_json({"files": {k: str(v) for k, v in written.items()}})
+    else:
+        console.print(key_value_table(f"exported {db}", {k: str(v) for k, v in written.items()}))
+
+
+@db_app.command("import-glove")
+def import_glove_command(
+    file: Path = typer.Argument(..., help="West–Hogan X_R2G_SUBJECTbyOBJECT_raw.mat, or a CSV."),
+    fmt: str = typer.Option(..., "--format", help="west-hogan or csv (layout: see synergrasp.database.glove)."),
+    db: Path = DB_OPTION,
+    times: Path = typer.Option(None, "--times", help="West–Hogan time stamps (default: the t_… file beside FILE)."),
+    json_out: bool = JSON_OPTION,
+) -> None:
+    """Import glove recordings of real grasps (one grasp posture per repetition)."""
+    from synergrasp.database.glove import import_glove
+    from synergrasp.database.store import GraspDatabase
+
+    with GraspDatabase(db) as store:
+        result = import_glove(store, file, fmt, times)
+    if json_out:
+        emit_json(result)
+    elif result["skipped"]:
+        console.print(f"{file}: already imported (import {result['import_id']}), nothing added")
+    else:
+        console.print(f"{file}: imported {result['grasps']} grasps (import {result['import_id']})")
+
+
+@db_app.command("import-synergies")
+def import_synergies_command(
+    files: list[Path] = typer.Argument(..., help="SynGrasp S_matrix.mat + qm.mat, or GraspIt! eigengrasp XML files."),
+    fmt: str = typer.Option(..., "--format", help="syngrasp or graspit."),
+    db: Path = DB_OPTION,
+    json_out: bool = JSON_OPTION,
+) -> None:
+    """Import published synergy sets (kept in their own layout and mapped onto the DLR/HIT Hand II)."""
+    from synergrasp.database.published import import_synergies
+    from synergrasp.database.store import GraspDatabase
+
+    with GraspDatabase(db) as store:
+        records = import_synergies(store, files, fmt)
+    if json_out:
+        emit_json({"imports": records})
+        return
+    for r in records:
+        state = "already imported" if r["skipped"] else "imported"
+        console.print(f"{r['name']}: {state}, synergy sets {', '.join(map(str, r['synergy_sets']))}")
+
+
+@app.command("synergies")
+def synergies_command(
+    db: Path = DB_OPTION,
+    out: Path = typer.Option(..., "--out", "-o", help="The synergies JSON to write (a .scree.png goes beside it)."),
+    where: str = typer.Option("", "--where", help=WHERE_HELP),
+    space: str = typer.Option("robot", "--space", help="robot (15 DLR/HIT Hand II joints) or human (17)."),
+    n_components: int = typer.Option(2, "-n", "--components", min=1, help="Eigengrasps to keep."),
+    graspit_xml: Path = typer.Option(None, "--graspit-xml", help="Also write the set as GraspIt! eigengrasp XML."),
+    json_out: bool = JSON_OPTION,
+) -> None:
+    """Postural synergies (PCA) of the selected grasps, stored in the database and written to a file."""
+    from synergrasp.database.pca import SynergySettings, extract_synergies, scree_path, store_synergies
+    from synergrasp.database.store import GraspDatabase, parse_where
+
+    if space not in ("robot", "human"):
+        raise SynergraspError(f"unknown --space {space!r}; use robot or human")
+    with GraspDatabase(db, create=False) as store:
+        fit, grasps = extract_synergies(store, parse_where(where), SynergySettings(n_components=n_components, space=space))
+        set_id = store_synergies(store, fit, grasps["id"].tolist(), out, graspit_xml)
+    s = fit.synergies
+    summary = {
+        "synergy_set": set_id,
+        "hand": s.hand,
+        "grasps": int(len(grasps)),
+        "explained_variance_ratio": s.explained_variance_ratio.tolist(),
+        "amplitude_limits": s.amplitude_limits.tolist(),
+        "wrist_rpy_start": s.wrist_rpy_start.tolist(),
+        "out": str(out),
+        "scree_plot": str(scree_path(out)),
+        "graspit_xml": str(graspit_xml) if graspit_xml else None,
+    }
+    if json_out:
+        emit_json(summary)
+        return
+    import numpy as np
+
+    rows = {
+        "synergy set": set_id, "hand": s.hand, "grasps": len(grasps),
+        "explained variance": ", ".join(f"{v:.3f}" for v in s.explained_variance_ratio),
+        "cumulative": f"{s.explained_variance_ratio.sum():.3f}",
+        "amplitude limits (rad)": ", ".join(f"[{lo:.2f}, {hi:.2f}]" for lo, hi in s.amplitude_limits),
+        "wrist rpy start (deg)": ", ".join(f"{v:.1f}" for v in np.degrees(s.wrist_rpy_start)),
+        "written": ", ".join(str(p) for p in (out, scree_path(out), graspit_xml) if p),
+    }
+    console.print(key_value_table("synergies", rows))

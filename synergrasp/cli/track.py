@@ -1,0 +1,126 @@
+"""``synergrasp track SESSION -o trajectory.parquet [--rrd FILE]``: the hand's wrist pose and 17 joints per frame."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from synergrasp.cli.app import app
+from synergrasp.cli.capture import COLOR_TOPIC, DEPTH_TOPIC, INFO_TOPIC, INTRINSICS
+from synergrasp.cli.common import console, emit_json, key_value_table
+
+
+@app.command("track")
+def track(
+    session: Path = typer.Argument(..., help="The session file (MCAP)."),
+    output: Path = typer.Option(..., "-o", "--output", help="Trajectory Parquet to write (one row per frame)."),
+    rrd: Path = typer.Option(None, "--rrd", help="Also write a rerun recording: colour, detections, tracked skeleton."),
+    process: str = typer.Option("constant_velocity", "--process", help="Process model: constant_velocity or random_walk."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    color_topic: str = COLOR_TOPIC,
+    depth_topic: str = DEPTH_TOPIC,
+    info_topic: str = INFO_TOPIC,
+    intrinsics: str = INTRINSICS,
+) -> None:
+    """Calibrate the subject's hand from the opening posture, track it with the UKF, find the grasp."""
+    import time
+
+    import numpy as np
+
+    from synergrasp.atomic import write_parquet
+    from synergrasp.capture.camera import Intrinsics
+    from synergrasp.errors import TrackingError
+    from synergrasp.estimation.handmodel import JOINT_NAMES
+    from synergrasp.estimation.pipeline import process_session
+    from synergrasp.estimation.tracker import TrackerSettings
+
+    if process not in ("constant_velocity", "random_walk"):
+        raise TrackingError(f"--process must be constant_velocity or random_walk, got {process!r}")
+    if not session.is_file():
+        raise TrackingError(f"{session}: no such session file")
+    given = Intrinsics.from_string(intrinsics) if intrinsics else None
+    t0 = time.perf_counter()
+    result = process_session(session, TrackerSettings(process=process), color_topic=color_topic,
+                             depth_topic=depth_topic, info_topic=info_topic, intrinsics=given,
+                             keep_detections=rrd is not None)
+    elapsed = time.perf_counter() - t0
+    write_parquet(output, result.trajectory)
+    if rrd is not None:
+        _write_recording(rrd, session, result, color_topic, depth_topic, info_topic, given)
+
+    status = result.trajectory["status"].to_numpy()
+    after = status != "calibrating"
+    grasp = result.grasp
+    summary = {
+        "session": str(session),
+        "output": str(output),
+        "frames": result.frames,
+        "calibration_frames": int((status == "calibrating").sum()),
+        "tracked_fraction": float((status[after] == "tracking").mean()) if after.any() else 0.0,
+        "lost_frames": int((status == "lost").sum()),
+        "hand_length_m": result.calibration.geometry.hand_length,
+        "fps": result.frames / elapsed if elapsed > 0 else None,
+        "grasp": None if grasp is None else {
+            "frame_start": grasp.frame_start, "frame_end": grasp.frame_end,
+            "joints": dict(zip(JOINT_NAMES, np.asarray(grasp.joints).tolist())),
+            "wrist_camera": np.asarray(grasp.wrist_camera).tolist(), "wrist_task": np.asarray(grasp.wrist_task).tolist(),
+            "stability_rad_s": grasp.stability,
+        },
+        "task_frame": result.task_frame.tolist(),
+        "problems": result.problems,
+        "rrd": str(rrd) if rrd is not None else None,
+    }
+    if json_out:
+        emit_json(summary)
+        return
+    rows = {
+        "frames": f"{summary['frames']} ({summary['calibration_frames']} calibrating)",
+        "tracked": f"{100 * summary['tracked_fraction']:.1f} % of the frames after calibration ({summary['lost_frames']} lost)",
+        "hand length": f"{1000 * summary['hand_length_m']:.0f} mm",
+        "speed": f"{summary['fps']:.0f} frames/s (decode + detect + track)",
+        "grasp": "none found" if grasp is None else (
+            f"frames {grasp.frame_start}–{grasp.frame_end}, stability {np.degrees(grasp.stability):.1f} deg/s, "
+            f"wrist in task frame {np.round(1000 * grasp.wrist_task[:3]).astype(int).tolist()} mm"),
+        "written": str(output) + (f", {rrd}" if rrd is not None else ""),
+    }
+    for problem in result.problems:
+        rows.setdefault("problems", problem)
+    console.print(key_value_table(f"track {session.name}", rows))
+
+
+def _write_recording(path: Path, session: Path, result, color_topic, depth_topic, info_topic, given) -> None:
+    """A rerun recording: per frame the colour image with the detections and the tracked skeleton
+    drawn on it, and the detections and skeleton in 3-D (camera frame), on timelines frame and time."""
+    import numpy as np
+    import rerun as rr
+
+    from synergrasp.capture.session import open_session
+    from synergrasp.estimation.handmodel import JOINT_NAMES, SKELETON_EDGES, WRIST_NAMES, markers_in_camera
+    from synergrasp.viz import recording
+
+    traj = result.trajectory
+    states = traj[WRIST_NAMES + JOINT_NAMES].to_numpy()
+    markers = markers_in_camera(states, result.calibration.geometry)
+    edges = np.asarray(SKELETON_EDGES)
+    colours = {"calibrating": [80, 160, 255], "tracking": [40, 220, 90], "lost": [255, 60, 60]}
+    with open_session(session, color_topic=color_topic, depth_topic=depth_topic, info_topic=info_topic,
+                      intrinsics=given) as reader, recording(path, "synergrasp-track") as rec:
+        k = reader.intrinsics
+        rec.log("camera", rr.Pinhole(image_from_camera=k.matrix(), width=k.width, height=k.height,
+                                     camera_xyz=rr.ViewCoordinates.RDF), static=True)
+        for row, frame in enumerate(reader.frames(0, result.frames)):
+            rec.set_time("frame", sequence=int(frame.index))
+            rec.set_time("time", duration=float(frame.t))
+            colour = colours[traj["status"].iat[row]]
+            uv_det, xyz_det = result.detections[row]
+            m = markers[row]
+            uv = k.project(m)
+            rec.log("camera/color", rr.Image(frame.color).compress(jpeg_quality=85))
+            rec.log("camera/detections", rr.Points2D(uv_det, radii=2.0, colors=[255, 220, 0]))
+            rec.log("camera/skeleton", rr.LineStrips2D(uv[edges], radii=1.0, colors=colour))
+            ok = np.isfinite(xyz_det).all(axis=1)
+            rec.log("detections", rr.Points3D(xyz_det[ok], radii=0.003, colors=[255, 220, 0]))
+            rec.log("hand/skeleton", rr.LineStrips3D(m[edges], radii=0.0015, colors=colour))
+            rec.log("hand/markers", rr.Points3D(m, radii=0.003, colors=colour))
+            rec.log("hand/status", rr.TextLog(traj["status"].iat[row]))

@@ -1,0 +1,367 @@
+"""Simulated annealing over x = (a₁, a₂, x, y, z, roll, pitch, yaw), the seed's search.
+
+Schedule (Ingber's very fast simulated re-annealing, VFSR):
+
+- start temperature eq. 5, T_in = (Q_start/2 − Q_start)/ln(0.1/0.9): a move that worsens Q by half
+  of Q_start is accepted with probability 0.1/0.9 at the start; or a fixed 100; or ``vector``
+  (eq. 5 for acceptance plus per-variable generating temperatures from the sensitivity of Q at the
+  start, Ingber's re-annealing rule: insensitive variables get broader steps);
+- cooling T_k = T_in·exp(−c·k^(1/D)) with D the number of free variables (8; 2 with a fixed wrist)
+  and c = ln(1000)/N^(1/D), so T falls to 1e-3·T_in exactly at the last iteration N. GraspIt!'s
+  c = 7 is tuned for 40,000+ steps: with it T_1 = e^−7·T_in ≈ 9e-4·T_in, below the final target
+  already at the first step, so a 1000-iteration chain would freeze at once (a greedy descent).
+  For N = 1000, D = 8, c = ln(1000)/1000^(1/8) ≈ 2.91;
+- neighbours from Ingber's generating distribution per variable, y = sgn(u−½)·t·((1+1/t)^|2u−1| − 1),
+  scaled by the variable's range, with generating temperature t_k = t₀·exp(−c·k^(1/D)), t₀ = 1;
+  a component that leaves its bounds is redrawn, so every sample lies inside the bounds;
+- a colliding neighbour is redrawn up to ``max_redraws`` times (GraspIt! does the same); if all
+  draws collide the chain stays put. The chain never enters a colliding state. One iteration is one
+  collision-free candidate whose Q is evaluated (colliding draws only cost a collision check).
+
+The sequential chain is compiled (numba) for analytic objects. :func:`anneal_batched` runs many
+chains at once with numpy (and serves meshes, whose signed distance is not compiled).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from synergrasp.errors import SynthesisError
+from synergrasp.synergies import Synergies
+from synergrasp.synthesis.bounds import Bounds
+from synergrasp.synthesis.collisions import CollisionSettings, check, collides_nb
+from synergrasp.synthesis.hand import HandModel, forward_nb, posture_nb, rpy_matrix_nb
+from synergrasp.synthesis.objects import Scene, pack_solids
+from synergrasp.synthesis.quality import quality, quality_nb
+
+TEMPERATURES = ("eq5", "100", "vector")
+#: Ingber's generating distribution is drawn again for a component that leaves its bounds, at most this often.
+BOUND_REDRAWS = 50
+
+
+@dataclass(frozen=True)
+class AnnealSettings:
+    iterations: int = 1000
+    temperature: str = "eq5"         # eq5 | 100 | vector
+    final_ratio: float = 1e-3        # T_N / T_in
+    cooling_c: float | None = None   # None: ln(1/final_ratio)/N^(1/D)
+    dimension: int | None = None     # D; None: the number of free variables
+    max_redraws: int = 10            # colliding neighbours redrawn per iteration
+    energy_scale: float = 1.0        # Q is multiplied by this in the acceptance test (GraspIt!: 1e-6)
+    fixed_t0: float | None = None    # start temperature overriding eq. 5 (GraspIt!: 1e6)
+    start_tries: int = 2000          # uniform draws to find a collision-free start
+
+
+def start_temperature(q_start: float) -> float:
+    """Eq. 5: T_in = (Q_start/2 − Q_start)/ln(0.1/0.9)."""
+    return (q_start / 2 - q_start) / math.log(0.1 / 0.9)
+
+
+def cooling_constant(iterations: int, dimension: int, final_ratio: float = 1e-3) -> float:
+    """c such that exp(−c·N^(1/D)) = final_ratio."""
+    return math.log(1.0 / final_ratio) / iterations ** (1.0 / dimension)
+
+
+@dataclass
+class Problem:
+    """What a chain searches: the hand, the synergies, the scene, the bounds and which variables move."""
+
+    hand: HandModel
+    synergies: Synergies
+    scene: Scene
+    bounds: Bounds
+    free: np.ndarray                 # (8,) bool
+    x0: np.ndarray                   # (8,) start (fixed variables keep their value)
+    alpha: float = 0.05
+    collision: CollisionSettings = field(default_factory=CollisionSettings)
+
+    def __post_init__(self):
+        self.free = np.asarray(self.free, dtype=bool)
+        self.x0 = np.asarray(self.x0, dtype=float)
+        self.mean = np.ascontiguousarray(self.synergies.mean, dtype=float)
+        self.eig = np.ascontiguousarray(self.synergies.eigengrasps[:2], dtype=float)
+        self.compiled = all(s.kind != "mesh" for s in self.scene.solids())
+        self.packed = pack_solids(self.scene.solids()) if self.compiled else None
+
+    def evaluate(self, X) -> tuple[np.ndarray, np.ndarray]:
+        """(Q (N,), collides (N,)) of candidates X (N, 8), vectorised with numpy."""
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        q = self.hand.clamp(self.mean + X[:, :2] @ self.eig)
+        pose = self.hand.forward(q, X[:, 2:5], X[:, 5:8])
+        hit = check(self.hand, pose, self.scene, self.collision).collides
+        return quality(self.scene.target, pose.contacts, pose.normals, self.alpha), hit
+
+    def kernel(self) -> tuple:
+        h = self.hand
+        return (self.mean, self.eig, h.lower, h.upper, h.base_R, h.base_p, h.lengths, float(h.radius),
+                h.palm_contact, h.palm_centre, h.palm_half, h.palm_samples, self.packed, float(self.alpha),
+                float(self.collision.tolerance))
+
+
+@dataclass
+class AnnealResult:
+    x: np.ndarray          # (8,) best candidate
+    q: float               # its Q
+    trace: np.ndarray      # (N,) best Q after each iteration
+    q_start: float
+    t_in: float
+    cooling_c: float
+    dimension: int
+    collision_draws: int   # colliding neighbours drawn (and redrawn)
+    accepted: int
+    chain_q: np.ndarray | None = None  # (chains,) best Q of each chain (batched mode)
+
+
+# --- compiled one-candidate evaluation and the sequential chain ---------------------------------------
+
+
+@njit(cache=True)
+def _evaluate_nb(x, mean, eig, lower, upper, base_R, base_p, lengths, radius, palm_contact, palm_centre,
+                 palm_half, palm_samples, solids, alpha, tol, q, R, seg, contacts, normals):
+    """Q of one candidate x (8,), or +inf when it collides (scratch arrays q, R, seg, contacts, normals)."""
+    posture_nb(mean, eig, x[:2], lower, upper, q)
+    rpy_matrix_nb(x[5], x[6], x[7], R)
+    t = x[2:5]
+    forward_nb(q, R, t, base_R, base_p, lengths, radius, palm_contact, seg, contacts, normals)
+    if collides_nb(seg, R, t, radius, palm_centre, palm_half, palm_samples, solids, tol):
+        return np.inf
+    return quality_nb(solids[0], contacts, normals, alpha)
+
+
+@njit(cache=True)
+def evaluate_nb(X, mean, eig, lower, upper, base_R, base_p, lengths, radius, palm_contact, palm_centre,
+                palm_half, palm_samples, solids, alpha, tol):
+    """Q (N,) of candidates X (N, 8), +inf where they collide (the compiled twin of Problem.evaluate)."""
+    out = np.empty(X.shape[0])
+    q, R, seg = np.empty(15), np.empty((3, 3)), np.empty((15, 2, 3))
+    contacts, normals = np.empty((11, 3)), np.empty((11, 3))
+    for i in range(X.shape[0]):
+        out[i] = _evaluate_nb(X[i], mean, eig, lower, upper, base_R, base_p, lengths, radius, palm_contact,
+                              palm_centre, palm_half, palm_samples, solids, alpha, tol, q, R, seg, contacts, normals)
+    return out
+
+
+@njit(cache=True)
+def _ingber_step(t, u):
+    y = t * ((1.0 + 1.0 / t) ** abs(2.0 * u - 1.0) - 1.0)
+    return -y if u < 0.5 else y
+
+
+@njit(cache=True)
+def _neighbour(x, lo, hi, free, gen_t, out):
+    for i in range(x.shape[0]):
+        out[i] = x[i]
+        if not free[i]:
+            continue
+        span = hi[i] - lo[i]
+        for _ in range(BOUND_REDRAWS):
+            v = x[i] + _ingber_step(gen_t[i], np.random.random()) * span
+            if lo[i] <= v <= hi[i]:
+                out[i] = v
+                break
+        else:
+            out[i] = min(max(v, lo[i]), hi[i])
+
+
+@njit(cache=True)
+def _chain_nb(x0, q0, lo, hi, free, n_iter, t_in, gen_t0, c, dim, max_redraws, energy_scale, seed,
+              mean, eig, lower, upper, base_R, base_p, lengths, radius, palm_contact, palm_centre, palm_half,
+              palm_samples, solids, alpha, tol):
+    np.random.seed(seed)
+    q, R, seg = np.empty(15), np.empty((3, 3)), np.empty((15, 2, 3))
+    contacts, normals = np.empty((11, 3)), np.empty((11, 3))
+    cur = x0.copy()
+    cur_q = q0
+    best = x0.copy()
+    best_q = q0
+    cand = np.empty_like(x0)
+    gen_t = np.empty_like(gen_t0)
+    trace = np.empty(n_iter)
+    hits = 0
+    accepted = 0
+    for k in range(1, n_iter + 1):
+        decay = math.exp(-c * k ** (1.0 / dim))
+        temp = t_in * decay
+        for i in range(gen_t.shape[0]):
+            gen_t[i] = gen_t0[i] * decay
+        qn = np.inf
+        for _ in range(max_redraws + 1):
+            _neighbour(cur, lo, hi, free, gen_t, cand)
+            qn = _evaluate_nb(cand, mean, eig, lower, upper, base_R, base_p, lengths, radius, palm_contact,
+                              palm_centre, palm_half, palm_samples, solids, alpha, tol, q, R, seg, contacts, normals)
+            if qn < np.inf:
+                break
+            hits += 1
+        if qn < np.inf:
+            dq = (qn - cur_q) * energy_scale
+            if dq <= 0.0 or np.random.random() < math.exp(-dq / temp):
+                cur[:] = cand
+                cur_q = qn
+                accepted += 1
+                if qn < best_q:
+                    best[:] = cand
+                    best_q = qn
+        trace[k - 1] = best_q
+    return best, best_q, trace, hits, accepted
+
+
+# --- set-up shared by both modes ------------------------------------------------------------------------
+
+
+def _schedule(problem: Problem, settings: AnnealSettings) -> tuple[int, float]:
+    dim = settings.dimension or int(problem.free.sum())
+    if dim < 1:
+        raise SynthesisError("nothing to search: every variable is fixed")
+    c = settings.cooling_c if settings.cooling_c is not None else cooling_constant(settings.iterations, dim, settings.final_ratio)
+    return dim, c
+
+
+def _evaluate_one(problem: Problem, x: np.ndarray) -> float:
+    if problem.compiled:
+        return float(evaluate_nb(x[None, :], *problem.kernel())[0])
+    q, hit = problem.evaluate(x[None, :])
+    return float(np.inf if hit[0] else q[0])
+
+
+def collision_free_start(problem: Problem, settings: AnnealSettings, rng: np.random.Generator) -> tuple[np.ndarray, float]:
+    """The start x0 clipped into the bounds, or if it collides the first collision-free uniform draw."""
+    lo, hi = problem.bounds.lower, problem.bounds.upper
+    x = np.clip(problem.x0, lo, hi)
+    q0 = _evaluate_one(problem, x)
+    if np.isfinite(q0):
+        return x, q0
+    batch = 200
+    for start in range(0, settings.start_tries, batch):
+        X = np.where(problem.free, rng.uniform(lo, hi, (batch, 8)), x)
+        if problem.compiled:
+            Q = evaluate_nb(X, *problem.kernel())
+        else:
+            Qn, hit = problem.evaluate(X)
+            Q = np.where(hit, np.inf, Qn)
+        ok = np.flatnonzero(np.isfinite(Q))
+        if ok.size:
+            return X[ok[0]], float(Q[ok[0]])
+    raise SynthesisError(f"no collision-free start found in {settings.start_tries} draws inside the bounds")
+
+
+def _temperatures(problem: Problem, settings: AnnealSettings, x0: np.ndarray, q0: float) -> tuple[float, np.ndarray]:
+    if settings.temperature not in TEMPERATURES:
+        raise SynthesisError(f"unknown start temperature {settings.temperature!r}; choose eq5, 100 or vector")
+    if settings.fixed_t0 is not None:
+        t_in = settings.fixed_t0
+    elif settings.temperature == "100":
+        t_in = 100.0
+    else:
+        t_in = start_temperature(q0)
+    gen_t0 = np.ones(8)
+    if settings.temperature == "vector":
+        gen_t0 = sensitivity_temperatures(problem, x0)
+    return max(t_in, 1e-9), gen_t0
+
+
+def sensitivity_temperatures(problem: Problem, x0: np.ndarray, step: float = 0.01) -> np.ndarray:
+    """Ingber's re-annealing rule at x0: t_i ∝ s_max/s_i (insensitive variables step wider), at most 1.
+
+    s_i = |∂Q/∂x_i|·(range_i), by central differences of ``step`` of each range; colliding probes
+    and zero sensitivities count as the least sensitive.
+    """
+    span = problem.bounds.upper - problem.bounds.lower
+    s = np.zeros(8)
+    for i in np.flatnonzero(problem.free):
+        h = np.zeros(8)
+        h[i] = step * span[i]
+        X = np.stack([problem.bounds.clip(x0 + h), problem.bounds.clip(x0 - h)])
+        Q, hit = problem.evaluate(X)
+        if not hit.any():
+            s[i] = abs(Q[0] - Q[1]) / (2 * step)
+    pos = s[s > 0]
+    if pos.size == 0:
+        return np.ones(8)
+    s = np.where(s > 0, s, pos.min())
+    # s_max/s_i rescaled so the least sensitive variable has t = 1 (Ingber's t ≤ 1 range)
+    return np.clip(s.min() / s, 0.05, 1.0)
+
+
+def anneal(problem: Problem, settings: AnnealSettings = AnnealSettings(), seed: int = 0) -> AnnealResult:
+    """One sequential chain (compiled for analytic objects); deterministic for a seed."""
+    if not problem.compiled:
+        return anneal_batched(problem, settings, chains=1, seed=seed)
+    rng = np.random.default_rng(seed)
+    dim, c = _schedule(problem, settings)
+    x0, q0 = collision_free_start(problem, settings, rng)
+    t_in, gen_t0 = _temperatures(problem, settings, x0, q0)
+    best, best_q, trace, hits, accepted = _chain_nb(
+        x0, q0, problem.bounds.lower, problem.bounds.upper, problem.free, int(settings.iterations), t_in, gen_t0,
+        c, float(dim), int(settings.max_redraws), float(settings.energy_scale), int(rng.integers(2**31 - 1)),
+        *problem.kernel(),
+    )
+    return AnnealResult(best, float(best_q), trace, q0, t_in, c, dim, int(hits), int(accepted))
+
+
+def _ingber_np(t: np.ndarray, u: np.ndarray) -> np.ndarray:
+    y = t * ((1.0 + 1.0 / t) ** np.abs(2.0 * u - 1.0) - 1.0)
+    return np.where(u < 0.5, -y, y)
+
+
+def _neighbours_np(X, lo, hi, free, gen_t, rng):
+    span = hi - lo
+    out = X.copy()
+    todo = np.broadcast_to(free, X.shape).copy()
+    for _ in range(BOUND_REDRAWS):
+        if not todo.any():
+            break
+        v = X + _ingber_np(np.broadcast_to(gen_t, X.shape), rng.random(X.shape)) * span
+        ok = todo & (v >= lo) & (v <= hi)
+        out[ok] = v[ok]
+        todo &= ~ok
+    if todo.any():
+        out[todo] = np.clip(v, lo, hi)[todo]
+    return out
+
+
+def anneal_batched(problem: Problem, settings: AnnealSettings = AnnealSettings(), chains: int = 64, seed: int = 0) -> AnnealResult:
+    """``chains`` independent chains run in lock-step, each iteration one numpy call over all of them.
+
+    Same schedule, neighbours, redraw and acceptance rules as :func:`anneal`; the result is the best
+    chain's. Deterministic for a seed.
+    """
+    rng = np.random.default_rng(seed)
+    dim, c = _schedule(problem, settings)
+    x0, q0 = collision_free_start(problem, settings, rng)
+    t_in, gen_t0 = _temperatures(problem, settings, x0, q0)
+    lo, hi = problem.bounds.lower, problem.bounds.upper
+    cur = np.repeat(x0[None, :], chains, 0)
+    cur_q = np.full(chains, q0)
+    best, best_q = cur.copy(), cur_q.copy()
+    trace = np.empty(settings.iterations)
+    hits = accepted = 0
+    for k in range(1, settings.iterations + 1):
+        decay = math.exp(-c * k ** (1.0 / dim))
+        temp = t_in * decay
+        cand = _neighbours_np(cur, lo, hi, problem.free, gen_t0 * decay, rng)
+        qn = np.full(chains, np.inf)
+        todo = np.ones(chains, dtype=bool)
+        for _ in range(settings.max_redraws + 1):
+            idx = np.flatnonzero(todo)
+            if idx.size == 0:
+                break
+            if _ > 0:
+                cand[idx] = _neighbours_np(cur[idx], lo, hi, problem.free, gen_t0 * decay, rng)
+            Q, hit = problem.evaluate(cand[idx])
+            qn[idx] = np.where(hit, np.inf, Q)
+            hits += int(hit.sum())
+            todo[idx] = hit
+        dq = (qn - cur_q) * settings.energy_scale
+        with np.errstate(over="ignore", invalid="ignore"):
+            take = np.isfinite(qn) & ((dq <= 0) | (rng.random(chains) < np.exp(-np.maximum(dq, 0) / temp)))
+        cur[take], cur_q[take] = cand[take], qn[take]
+        accepted += int(take.sum())
+        better = cur_q < best_q
+        best[better], best_q[better] = cur[better], cur_q[better]
+        trace[k - 1] = best_q.min()
+    i = int(np.argmin(best_q))
+    return AnnealResult(best[i], float(best_q[i]), trace, q0, t_in, c, dim, hits, accepted, chain_q=best_q)

@@ -1,0 +1,49 @@
+"""The seed's eq. 2: how well the 11 contact points lie on the object, summed over the contacts.
+
+Q = Σ_i |o_i|/α + (1 − n̂_i·o_i/|o_i|), with o_i the vector from contact i to the nearest point of
+the object's surface and n̂_i the contact's palmar normal; the cosine term is 0 where |o_i| = 0.
+A contact on the surface contributes 0; one whose normal faces the object contributes |o_i|/α.
+GraspIt! uses the same weighting (α = 50 mm) but averages over the contacts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from synergrasp.synthesis.objects import Solid, solid_sdf
+
+
+@dataclass(frozen=True)
+class QualitySettings:
+    alpha: float = 0.05  # m, the distance that weighs as much as a normal at right angles
+
+
+def contact_terms(solid: Solid, contacts: np.ndarray, normals: np.ndarray, alpha: float) -> np.ndarray:
+    """Per-contact terms (..., C) of eq. 2 for contacts and unit normals (..., C, 3) against ``solid``."""
+    o = solid.closest_point(contacts) - contacts
+    dist = np.linalg.norm(o, axis=-1)
+    cos = np.einsum("...i,...i->...", normals, o) / np.maximum(dist, 1e-15)
+    return dist / alpha + np.where(dist > 0, 1.0 - cos, 0.0)
+
+
+def quality(solid: Solid, contacts: np.ndarray, normals: np.ndarray, alpha: float = QualitySettings.alpha) -> np.ndarray:
+    """Q (...,) of eq. 2 summed over the contacts (..., C, 3)."""
+    return contact_terms(solid, contacts, normals, alpha).sum(axis=-1)
+
+
+@njit(cache=True)
+def quality_nb(target, contacts, normals, alpha):
+    """Q of one candidate: target packed solid (8,), contacts and normals (C, 3)."""
+    q = 0.0
+    for i in range(contacts.shape[0]):
+        d, gx, gy, gz = solid_sdf(target, contacts[i, 0], contacts[i, 1], contacts[i, 2])
+        dist = abs(d)
+        if dist > 0:
+            # o = -d·g, so ô = -sign(d)·g
+            s = -1.0 if d > 0 else 1.0
+            cos = s * (normals[i, 0] * gx + normals[i, 1] * gy + normals[i, 2] * gz)
+            q += dist / alpha + 1.0 - cos
+    return q

@@ -1,0 +1,264 @@
+"""Blue-marker detection on synthetic frames built here (markers drawn at known pixels and depths)."""
+
+from __future__ import annotations
+
+import copy
+
+import cv2
+import numpy as np
+import pytest
+
+from synergrasp.capture.camera import Intrinsics
+from synergrasp.capture.markers import DETECTION_COLUMNS, Detections, DetectorSettings, MarkerDetector, detections_table
+from synergrasp.errors import DetectionError
+
+W, H = 640, 480
+INTR = Intrinsics(width=W, height=H, fx=525.0, fy=525.0, cx=319.5, cy=239.5)
+DIAMETER = 0.012
+BLUE = (40, 75, 195)
+
+
+def make_frame(markers, seed=0, *, distractor=None, gain=1.0, tint=(1.0, 1.0, 1.0), blur=0, highlights=False,
+               hand_z=0.7, noise=3.0):
+    """A cluttered scene: textured table, coloured clutter, a skin-coloured hand region, markers.
+
+    markers: (N, 3) of (u px, v px, z m) disc centres; distractor: (u, v, radius px, z) of a big
+    blue disc; gain / tint: a global lighting change (scale, per-channel RGB factors); blur:
+    horizontal motion-blur length in px. Returns (color RGB uint8, depth float32 m).
+    """
+    rng = np.random.default_rng(seed)
+    low = cv2.resize(rng.normal(0, 1, (12, 16, 4)).astype(np.float32), (W, H), interpolation=cv2.INTER_CUBIC)
+    # texture: mostly brightness, a little chroma (wood, cloth, paper under one light)
+    img = np.array([150.0, 118.0, 85.0])[None, None] + 18 * low[..., 3:] + 6 * low[..., :3]
+    depth = np.full((H, W), 1.15, np.float32) + np.linspace(-0.05, 0.05, W, dtype=np.float32)[None]
+    clutter = [(200, 60, 50), (60, 150, 70), (230, 210, 70), (235, 235, 235), (70, 80, 100), (90, 60, 140)]
+    for i, col in enumerate(clutter):
+        x, y = int(rng.uniform(0, W - 90)), int(rng.uniform(0, H - 70))
+        cv2.rectangle(img, (x, y), (x + int(rng.uniform(40, 90)), y + int(rng.uniform(30, 70))), col, -1)
+    hand = np.zeros((H, W), np.uint8)
+    cv2.ellipse(hand, (320, 250), (170, 120), 10, 0, 360, 1, -1)
+    shade = 0.85 + 0.15 * (low[..., 3:] + 1) / 2
+    img = np.where(hand[..., None] > 0, np.array([212.0, 160.0, 130.0]) * shade, img)
+    depth[hand > 0] = hand_z
+    if distractor is not None:
+        du, dv, dr, dz = distractor
+        cv2.circle(img, (int(du), int(dv)), int(dr), (30, 60, 180), -1, cv2.LINE_AA)
+        disc = np.zeros((H, W), np.uint8)
+        cv2.circle(disc, (int(du), int(dv)), int(dr), 1, -1)
+        depth[disc > 0] = dz
+    for u, v, z in np.asarray(markers, dtype=float).reshape(-1, 3):
+        r = INTR.fx * DIAMETER / z / 2
+        centre = (int(round(u * 16)), int(round(v * 16)))
+        cv2.circle(img, centre, int(round(r * 16)), BLUE, -1, cv2.LINE_AA, shift=4)
+        disc = np.zeros((H, W), np.uint8)
+        cv2.circle(disc, centre, int(round((r + 2) * 16)), 1, -1, shift=4)
+        depth[disc > 0] = z
+        if highlights:
+            cv2.circle(img, (int(round(u + r / 3)), int(round(v - r / 3))), 1, (245, 245, 250), -1)
+    if blur:
+        kernel = np.zeros((1, blur), np.float32)
+        kernel[:] = 1.0 / blur
+        img = cv2.filter2D(img.astype(np.float32), -1, kernel)
+    img = img * gain * np.asarray(tint)[None, None] + rng.normal(0, noise, img.shape)
+    depth = depth + rng.normal(0, 0.0012 + 0.0019 * (depth - 0.4) ** 2).astype(np.float32)
+    return np.clip(img, 0, 255).astype(np.uint8), depth.astype(np.float32)
+
+
+def marker_grid(n=12, seed=1, z=0.7, spread=(0.6, 0.85)):
+    rng = np.random.default_rng(seed)
+    pts, uv = [], []
+    while len(pts) < n:
+        u, v = rng.uniform(200, 440), rng.uniform(170, 330)
+        if all(np.hypot(u - a, v - b) > 25 for a, b in uv):
+            uv.append((u, v))
+            pts.append((u, v, rng.uniform(*spread) if z is None else z))
+    return np.array(pts)
+
+
+def match(dets: Detections, truth: np.ndarray, tol=2.0):
+    """Indices into dets of each truth marker (−1 when none within tol px)."""
+    out = np.full(len(truth), -1)
+    if len(dets) == 0:
+        return out
+    d = np.linalg.norm(dets.uv[None] - truth[:, None, :2], axis=2)
+    for i in range(len(truth)):
+        j = int(np.argmin(d[i]))
+        if d[i, j] <= tol:
+            out[i] = j
+    return out
+
+
+@pytest.fixture(scope="module")
+def learnt():
+    """A detector whose colour model was learnt from three opening frames."""
+    det = MarkerDetector(INTR, DetectorSettings(marker_diameter_m=DIAMETER, adapt_rate=0.0))
+    det.learn([make_frame(marker_grid(seed=s, z=None), seed=10 + s)[0] for s in range(3)])
+    assert det.model.learnt
+    return det
+
+
+def test_known_markers_positions_and_depths(learnt):
+    truth = marker_grid(n=14, seed=3, z=None)
+    color, depth = make_frame(truth, seed=4)
+    dets = learnt.detect(color, depth)
+    idx = match(dets, truth)
+    assert (idx >= 0).all()
+    assert len(dets) == len(truth)
+    err = np.linalg.norm(dets.uv[idx] - truth[:, :2], axis=1)
+    assert err.max() < 0.3
+    np.testing.assert_allclose(dets.depth_m[idx], truth[:, 2], atol=0.004)
+    np.testing.assert_allclose(dets.xyz[idx], INTR.backproject(truth[:, :2], truth[:, 2]), atol=0.005)
+    assert ((dets.score > 0.5) & (dets.score <= 1)).all()
+    expected_area = np.pi / 4 * (INTR.fx * DIAMETER / truth[:, 2]) ** 2
+    np.testing.assert_allclose(dets.area_px[idx], expected_area, rtol=0.35)
+
+
+def test_prior_alone_finds_markers():
+    truth = marker_grid(n=10, seed=5)
+    color, depth = make_frame(truth, seed=6)
+    dets = MarkerDetector(INTR).detect(color, depth)
+    assert (match(dets, truth) >= 0).all() and len(dets) == len(truth)
+
+
+def test_no_markers_gives_none(learnt):
+    color, depth = make_frame(np.zeros((0, 3)), seed=7)
+    dets = learnt.detect(color, depth)
+    assert len(dets) == 0
+    assert dets.uv.shape == (0, 2) and dets.xyz.shape == (0, 3)
+
+
+def test_blue_distractor_rejected(learnt):
+    truth = marker_grid(n=8, seed=8)
+    color, depth = make_frame(truth, seed=9, distractor=(560, 400, 45, 0.9))
+    dets = learnt.detect(color, depth)
+    assert (match(dets, truth) >= 0).all()
+    assert len(dets) == len(truth)
+    assert not (np.linalg.norm(dets.uv - [560, 400], axis=1) < 60).any()
+
+
+def test_depth_holes_give_2d_only(learnt):
+    truth = marker_grid(n=6, seed=11)
+    color, depth = make_frame(truth, seed=12)
+    u, v = truth[0, :2]
+    depth[int(v) - 15 : int(v) + 16, int(u) - 15 : int(u) + 16] = np.nan
+    u1, v1 = truth[1, :2]
+    depth[int(v1) - 4 : int(v1) + 5, int(u1) - 4 : int(u1) + 5] = np.nan  # the ring still has depth
+    dets = learnt.detect(color, depth)
+    idx = match(dets, truth)
+    assert (idx >= 0).all()
+    assert np.isnan(dets.depth_m[idx[0]]) and np.isnan(dets.xyz[idx[0]]).all()
+    assert np.isfinite(dets.uv[idx[0]]).all()
+    assert abs(dets.depth_m[idx[1]] - truth[1, 2]) < 0.01
+    assert np.isfinite(dets.xyz[idx[2:]]).all()
+
+
+def test_all_nan_depth_is_2d_only(learnt):
+    truth = marker_grid(n=6, seed=13)
+    color, depth = make_frame(truth, seed=14)
+    for d in (np.full_like(depth, np.nan), None):
+        dets = learnt.detect(color, d)
+        assert (match(dets, truth) >= 0).all()
+        assert np.isnan(dets.depth_m).all() and np.isnan(dets.xyz).all()
+
+
+@pytest.mark.parametrize("gain,tint", [(0.55, (1.0, 1.0, 1.0)), (1.3, (1.0, 1.0, 1.0)), (0.8, (1.1, 1.0, 0.85))])
+def test_lighting_change_after_learning(learnt, gain, tint):
+    truth = marker_grid(n=10, seed=15)
+    color, depth = make_frame(truth, seed=16, gain=gain, tint=tint)
+    dets = learnt.detect(color, depth)
+    assert (match(dets, truth) >= 0).all()
+    assert len(dets) == len(truth)
+
+
+def test_motion_blur_and_highlights(learnt):
+    truth = marker_grid(n=10, seed=17)
+    for kwargs in ({"blur": 7}, {"highlights": True}):
+        color, depth = make_frame(truth, seed=18, **kwargs)
+        dets = learnt.detect(color, depth)
+        idx = match(dets, truth, tol=3.0)
+        assert (idx >= 0).all(), kwargs
+        assert len(dets) == len(truth), kwargs
+
+
+def test_partial_occlusion(learnt):
+    truth = marker_grid(n=6, seed=19)
+    color, depth = make_frame(truth, seed=20)
+    u, v, z = truth[0]
+    r = INTR.fx * DIAMETER / z / 2
+    cv2.rectangle(color, (int(u - 2 * r), int(v)), (int(u + 2 * r), int(v + 2 * r)), (212, 160, 130), -1)
+    dets = learnt.detect(color, depth)
+    d = np.linalg.norm(dets.uv - [u, v - 0.42 * r], axis=1)
+    assert d.min() < 1.5
+
+
+def test_roi_equals_full_frame_inside(learnt):
+    truth = marker_grid(n=12, seed=21)
+    color, depth = make_frame(truth, seed=22, distractor=(560, 400, 45, 0.9))
+    full = learnt.detect(color, depth)
+    roi = (257, 181, 401, 311)
+    part = learnt.detect(color, depth, roi=roi)
+    inside = ((full.uv[:, 0] > roi[0] + 6) & (full.uv[:, 0] < roi[2] - 6)
+              & (full.uv[:, 1] > roi[1] + 6) & (full.uv[:, 1] < roi[3] - 6))
+    assert inside.sum() >= 3
+    assert ((part.uv[:, 0] >= roi[0] - 1) & (part.uv[:, 0] < roi[2])).all()
+    assert len(part) <= inside.sum() + 2
+    near = np.linalg.norm(full.uv[inside][:, None] - part.uv[None], axis=2)
+    j = near.argmin(axis=1)
+    np.testing.assert_allclose(part.uv[j], full.uv[inside], atol=1e-9)
+    np.testing.assert_allclose(part.depth_m[j], full.depth_m[inside], atol=1e-9)
+    np.testing.assert_allclose(part.score[j], full.score[inside], atol=1e-9)
+
+
+def test_adaptation_follows_slow_lighting_drift():
+    det = MarkerDetector(INTR, DetectorSettings(adapt_rate=0.2, adapt_every=1))
+    det.learn([make_frame(marker_grid(seed=s, z=None), seed=30 + s)[0] for s in range(2)])
+    truth = marker_grid(n=10, seed=23)
+    for step, f in enumerate(np.linspace(1.0, 0.7, 8)):
+        color, depth = make_frame(truth, seed=40 + step, gain=f, tint=(1.0 + 0.4 * (1 - f), 1.0, 1.0))
+        dets = det.detect(color, depth)
+        assert (match(dets, truth) >= 0).all(), step
+
+
+def test_bad_input_errors(learnt):
+    color, depth = make_frame(np.zeros((0, 3)), seed=24)
+    with pytest.raises(DetectionError, match="uint8"):
+        learnt.detect(color.astype(np.float32), depth)
+    with pytest.raises(DetectionError, match="RGB"):
+        learnt.detect(color[..., 0], depth)
+    with pytest.raises(DetectionError, match="depth image is"):
+        learnt.detect(color, depth[:-2])
+    with pytest.raises(DetectionError, match="float metres"):
+        learnt.detect(color, (depth * 1000).astype(np.uint16))
+    with pytest.raises(DetectionError, match="intrinsics"):
+        learnt.detect(color[:-2], depth[:-2])
+    with pytest.raises(DetectionError, match="roi"):
+        learnt.detect(color, depth, roi=(700, 0, 800, 10))
+    with pytest.raises(DetectionError, match="roi"):
+        learnt.detect(color, depth, roi=(1, 2))
+    with pytest.raises(DetectionError, match="at least one"):
+        MarkerDetector(INTR).learn([])
+
+
+def test_detections_table_columns(learnt):
+    truth = marker_grid(n=5, seed=25)
+    frames = [learnt.detect(*make_frame(truth, seed=26)), Detections.empty(), learnt.detect(*make_frame(truth[:3], seed=27))]
+    table = detections_table(frames, frames=[4, 5, 6])
+    assert list(table.columns) == DETECTION_COLUMNS
+    assert len(table) == 8
+    assert table["frame"].tolist() == [4] * 5 + [6] * 3
+    assert table["frame"].dtype == np.int64 and table["area_px"].dtype == np.int64
+    assert list(detections_table([]).columns) == DETECTION_COLUMNS
+
+
+def test_learning_does_not_mutate_on_empty_frames():
+    det = MarkerDetector(INTR)
+    prior = det.model.lut.copy()
+    det.learn([make_frame(np.zeros((0, 3)), seed=28)[0]])
+    assert not det.model.learnt
+    np.testing.assert_array_equal(det.model.lut, prior)
+
+
+def test_detector_copy_is_independent(learnt):
+    other = copy.deepcopy(learnt)
+    other.model.adapt(np.ones_like(other.model.fg), 0.5)
+    assert not np.array_equal(other.model.lut, learnt.model.lut)

@@ -1,0 +1,137 @@
+"""The UKF hand tracker on synthetic detections with known truth (helpers in test_estimation.py)."""
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from synergrasp.estimation.handmodel import HandGeometry
+from synergrasp.estimation.tracker import CALIBRATING, LOST, TRACKING, HandTracker, TrackerSettings
+from test_estimation import CAM, DISTRACTOR, calibrated, detections, motion, true_markers
+
+
+def run(tracker, dets):
+    for uv, xyz, _ in dets:
+        tracker.step(uv, xyz)
+    return tracker
+
+
+def rmse_deg(a, b):
+    return float(np.degrees(np.sqrt(((a - b) ** 2).mean())))
+
+
+def test_filter_converges_to_the_truth_on_noiseless_data(rng):
+    g = HandGeometry.reference()
+    cal = calibrated(g, rng)
+    q_true = np.array([0.3, 0.1, 0.2, 0.0, 0.3, 0.5, 0.05, 0.6, 0.4, 0.0, 0.5, 0.5, 0.0, 0.5, 0.4, -0.05, 0.6])
+    pos, rot, _ = motion(n_cal=40, n_reach=1, n_hold=0)
+    truth = true_markers(pos[:40], rot[:40], np.tile(q_true, (40, 1)), g)
+    tracker = HandTracker(cal, CAM, 1 / 30, 40, TrackerSettings(), initial_joints=q_true + 0.08)
+    run(tracker, detections(truth, rng, noise=False))
+    assert rmse_deg(tracker.joints[-1], q_true) < 0.3
+    assert np.linalg.norm(tracker.position[-1] - pos[-1]) < 5e-4
+    assert Rotation.from_matrix(tracker.rotation[-1].T @ rot[-1]).magnitude() < np.radians(0.3)
+    assert tracker.residual[-1] < 5e-4
+
+
+def test_tracks_a_reach_with_noise_dropouts_2d_detections_and_a_distractor(rng):
+    for scale in (0.85, 1.15):
+        g = HandGeometry.reference().scaled(scale)
+        cal = calibrated(g, rng)
+        pos, rot, q = motion()
+        dets = detections(true_markers(pos, rot, q, g), rng, dropout=0.2, two_d=0.1, distractor=DISTRACTOR)
+        tracker = run(HandTracker(cal, CAM, 1 / 30, len(dets), TrackerSettings()), dets)
+        after = slice(cal.frame_end, None)
+        assert (tracker.status[: cal.frame_end] == CALIBRATING).all()
+        assert (tracker.status[after] == TRACKING).all()
+        assert rmse_deg(tracker.joints[after], q[after]) < 3.0
+        assert np.sqrt(((tracker.position[after] - pos[after]) ** 2).sum(axis=1).mean()) < 0.003
+        assert tracker.detected.max() <= 21
+
+
+def test_missing_markers_nans_and_empty_frames_are_handled(rng):
+    g = HandGeometry.reference()
+    cal = calibrated(g, rng)
+    pos, rot, q = motion(n_cal=30, n_reach=40, n_hold=40)
+    dets = detections(true_markers(pos, rot, q, g), rng, dropout=0.3, distractor=DISTRACTOR)
+    # a hidden finger for 15 frames, NaN garbage rows, and 6 frames with nothing at all
+    for k in range(40, 55):
+        uv, xyz, lab = dets[k]
+        keep = ~np.isin(lab, [5, 6, 7, 8])
+        dets[k] = (uv[keep], xyz[keep], lab[keep])
+    for k in range(55, 60):
+        uv, xyz, lab = dets[k]
+        dets[k] = (np.vstack([uv, [np.nan, np.nan]]), np.vstack([xyz, [np.nan] * 3]), np.append(lab, -1))
+    for k in range(75, 81):
+        dets[k] = (np.zeros((0, 2)), np.zeros((0, 3)), np.zeros(0, int))
+    tracker = run(HandTracker(cal, CAM, 1 / 30, len(dets), TrackerSettings()), dets)
+    assert np.isfinite(tracker.joints).all() and np.isfinite(tracker.position).all()
+    assert (tracker.status[75:81] != CALIBRATING).all()
+    assert (tracker.status[85:] == TRACKING).all()  # back after the blackout
+    # away from the hidden finger and the blackout (where joints cannot be observed) it is accurate
+    ok = tracker.status == TRACKING
+    ok[40:56] = ok[75:90] = False
+    assert rmse_deg(tracker.joints[ok], q[ok]) < 3.0
+
+
+def test_forced_divergence_is_detected_and_recovered(rng):
+    g = HandGeometry.reference()
+    cal = calibrated(g, rng)
+    pos, rot, q = motion(n_cal=30, n_reach=40, n_hold=40)
+    dets = detections(true_markers(pos, rot, q, g), rng, distractor=DISTRACTOR)
+    tracker = HandTracker(cal, CAM, 1 / 30, len(dets), TrackerSettings())
+    for k, (uv, xyz, _) in enumerate(dets):
+        if k == 80:  # knock the estimate off the hand: 12 cm and 70° away
+            tracker.ukf.x[:3] += [0.10, -0.06, 0.03]
+            tracker.reference = tracker.reference @ Rotation.from_rotvec([0.0, 0.3, 1.2]).as_matrix()
+        tracker.step(uv, xyz)
+    assert (tracker.status[:80] != LOST).all()
+    lost = np.flatnonzero(tracker.status == LOST)
+    assert len(lost) > 0 and lost[0] <= 90  # noticed within a few frames, not drifting silently
+    assert (tracker.status[100:] == TRACKING).all()  # re-acquired
+    assert rmse_deg(tracker.joints[100:], q[100:]) < 3.0
+    assert np.abs(tracker.position[100:] - pos[100:]).max() < 0.005
+
+
+def test_random_walk_process_model_tracks_too(rng):
+    g = HandGeometry.reference()
+    cal = calibrated(g, rng)
+    pos, rot, q = motion()
+    dets = detections(true_markers(pos, rot, q, g), rng, dropout=0.1)
+    tracker = run(HandTracker(cal, CAM, 1 / 30, len(dets), TrackerSettings(process="random_walk")), dets)
+    after = slice(cal.frame_end, None)
+    assert rmse_deg(tracker.joints[after], q[after]) < 3.0
+
+
+def test_track_cli_writes_the_design_columns(tmp_path):
+    import pandas as pd
+
+    from synergrasp.cli import main
+    from synergrasp.datasets.generator import GeneratorSettings, SessionSpec, generate_session
+    from synergrasp.estimation.pipeline import TRAJECTORY_COLUMNS
+    from synergrasp.viz import entity_paths
+
+    settings = GeneratorSettings(calibration_s=1.0, reach_s=0.7, close_s=0.3, hold_s=0.6, compression="lz4")
+    gen = generate_session(SessionSpec(2, "cylinder", "power", 1, seed=5, hand_scale=0.9), tmp_path, settings)
+    out, rrd = tmp_path / "traj.parquet", tmp_path / "track.rrd"
+    assert main(["track", str(gen.mcap), "-o", str(out), "--rrd", str(rrd), "--json"]) == 0
+    traj = pd.read_parquet(out)
+    truth = pd.read_parquet(gen.truth)
+    assert list(traj.columns) == TRAJECTORY_COLUMNS
+    assert len(traj) == len(truth) and traj["frame"].tolist() == list(range(len(truth)))
+    assert set(traj["status"]) <= {"calibrating", "tracking", "lost"}
+    assert traj["status"].iloc[0] == "calibrating" and (traj["status"].iloc[-10:] == "tracking").all()
+    ok = traj["status"] == "tracking"
+    err = traj.loc[ok, ["wrist_x", "wrist_y", "wrist_z"]].to_numpy() - truth.loc[ok, ["wrist_x", "wrist_y", "wrist_z"]].to_numpy()
+    assert np.sqrt((err**2).sum(axis=1).mean()) < 0.01
+    assert {"/camera/color", "/camera/detections", "/hand/skeleton"} <= entity_paths(rrd)
+
+
+def test_track_cli_bad_input_is_one_line(tmp_path, capsys):
+    from synergrasp.cli import main
+
+    bad = tmp_path / "nothing.mcap"
+    bad.write_bytes(b"not an mcap")
+    assert main(["track", str(bad), "-o", str(tmp_path / "t.parquet")]) == 1
+    assert main(["track", str(tmp_path / "missing.mcap"), "-o", str(tmp_path / "t.parquet")]) == 1
+    assert not (tmp_path / "t.parquet").exists()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(line.startswith("error:") for line in err)
