@@ -2,7 +2,9 @@
 
 Channels carry ``foxglove.RawImage``, ``foxglove.CompressedImage`` and ``foxglove.CameraCalibration``
 (foxglove-schemas-protobuf); their MCAP schema is the message's FileDescriptorSet
-(mcap-protobuf-support builds it), so Foxglove Studio and other tools read what we write.
+(mcap-protobuf-support builds it), so Foxglove Studio and other tools read what we write. Protobuf's
+parser copies a message's bytes twice, so the big ``RawImage`` is read by a small wire-format walker
+that leaves its pixels in place; the other messages go through protobuf.
 """
 
 from __future__ import annotations
@@ -42,26 +44,30 @@ def _varint(buf, pos: int) -> tuple[int, int]:
         shift += 7
 
 
+def _timestamp_ns(buf) -> int:
+    """ns of a ``google.protobuf.Timestamp`` message (1: int64 seconds, 2: int32 nanos)."""
+    sec = nanos = 0
+    pos, end = 0, len(buf)
+    while pos < end:
+        tag, pos = _varint(buf, pos)
+        value, pos = _varint(buf, pos)
+        if tag == 0x08:
+            sec = value - (1 << 64) if value >= 1 << 63 else value
+        elif tag == 0x10:
+            nanos = value
+    return sec * 1_000_000_000 + nanos
+
+
 def stamp_of(buf) -> int:
-    """The ``timestamp`` (field 1, ns) of a Foxglove message, from its first bytes when it leads."""
+    """The ``timestamp`` (field 1, ns) of a Foxglove message; cheap when it leads, as serialisers write it."""
     try:
         if len(buf) and buf[0] == 0x0A:
             n, pos = _varint(buf, 1)
-            sec = nanos = 0
-            end = pos + n
-            while pos < end:
-                tag, pos = _varint(buf, pos)
-                value, pos = _varint(buf, pos)
-                if tag == 0x08:
-                    sec = value - (1 << 64) if value >= 1 << 63 else value
-                elif tag == 0x10:
-                    nanos = value
-            return sec * 1_000_000_000 + nanos
-        if len(buf) == 0 or buf[0] >> 3 != 1:
-            return 0  # field 1 is absent (a zero timestamp is not serialised)
+            return _timestamp_ns(buf[pos : pos + n])
+        stamp = _fields(buf).get(1)
+        return _timestamp_ns(stamp) if isinstance(stamp, memoryview) else 0
     except IndexError:
         raise SessionError("a protobuf message ends inside its timestamp") from None
-    raise SessionError("a Foxglove message does not start with its timestamp field")
 
 
 def _parse(name: str, buf):
@@ -77,9 +83,49 @@ def _ns(msg) -> int:
     return msg.timestamp.seconds * 1_000_000_000 + msg.timestamp.nanos
 
 
+def _fields(buf) -> dict[int, int | memoryview]:
+    """Top-level fields of a protobuf message: number -> integer, or a view of its bytes (no copy)."""
+    view = memoryview(buf)
+    out: dict[int, int | memoryview] = {}
+    pos, end = 0, len(view)
+    while pos < end:
+        tag, pos = _varint(view, pos)
+        wire = tag & 7
+        if wire == 0:
+            out[tag >> 3], pos = _varint(view, pos)
+        elif wire == 5:
+            out[tag >> 3] = int.from_bytes(view[pos : pos + 4], "little")
+            pos += 4
+        elif wire == 1:
+            out[tag >> 3] = int.from_bytes(view[pos : pos + 8], "little")
+            pos += 8
+        elif wire == 2:
+            n, pos = _varint(view, pos)
+            if pos + n > end:
+                raise SessionError("a protobuf message ends inside a field")
+            out[tag >> 3] = view[pos : pos + n]
+            pos += n
+        else:
+            raise SessionError(f"a protobuf message has an unsupported wire type {wire}")
+    return out
+
+
 def decode_raw_image(buf) -> ros2msg.RawImage:
-    m = _parse(RAW_IMAGE, buf)
-    return ros2msg.RawImage(_ns(m), m.frame_id, m.width, m.height, m.encoding, False, m.step, memoryview(m.data))
+    """A ``foxglove.RawImage`` with its pixels as a view of ``buf``: protobuf's parser would copy them.
+
+    Fields: 1 timestamp, 2 width, 3 height (fixed32), 4 encoding, 5 step (fixed32), 6 data, 7 frame_id.
+    """
+    try:
+        f = _fields(buf)
+        stamp = _timestamp_ns(f[1]) if isinstance(f.get(1), memoryview) else 0
+    except IndexError:
+        raise SessionError("a foxglove.RawImage message is cut short") from None
+    return ros2msg.RawImage(stamp, _text(f, 7), int(f.get(2, 0)), int(f.get(3, 0)), _text(f, 4), False,
+                            int(f.get(5, 0)), f.get(6, memoryview(b"")))
+
+
+def _text(fields: dict, number: int) -> str:
+    return bytes(fields.get(number, b"")).decode("utf-8", "replace")
 
 
 def decode_compressed_image(buf) -> ros2msg.CompressedImage:

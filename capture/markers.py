@@ -44,7 +44,10 @@ class DetectorSettings:
     downsample: factor of the proposal stage (1 = full resolution throughout).
     proposal_prob, mask_prob: colour probability thresholds of the coarse and the fine stage.
     area_ratio: accepted range of observed / expected area at the blob's depth (partial
-        occlusion shrinks a marker; blur and obliquity change it).
+        occlusion and obliquity shrink a marker; blur spreads it).
+    sliver_ratio, sliver_colour: blobs smaller than ``sliver_ratio`` × the expected area (a
+        disc seen edge-on, a marker mostly hidden) must be clearly marker-coloured (mean colour
+        probability ≥ ``sliver_colour``): a few pixels of a near-blue surface are not enough.
     max_aspect: largest accepted ratio of the blob's principal axes (a disc seen at 80° from its
         normal is a 1:6 ellipse; motion blur elongates too).
     max_length_ratio: largest accepted major-axis length / expected diameter (an oblique disc is
@@ -61,6 +64,9 @@ class DetectorSettings:
     ring_px: width of the ring around a blob searched for depth when the blob has none.
     surface_band_m: depths further than this behind the nearest surface of a blob belong to
         what is behind the hand (silhouette edges) and are left out of its median.
+    occlusion_band_m, max_occluded: a blob with more than ``max_occluded`` of the depth around
+        it more than ``occlusion_band_m`` in front of it is a piece of something behind the hand
+        seen through a gap (a marker sits on the hand, not behind it).
     duplicate_px: detections closer than this are one.
     min_score: detections scoring less are dropped (speckle; a clear marker scores ≈ 0.9).
     learn_min_score: blobs used to learn the colour model must score at least this.
@@ -75,6 +81,8 @@ class DetectorSettings:
     proposal_prob: float = 0.3
     mask_prob: float = 0.4
     area_ratio: tuple[float, float] = (0.04, 3.5)
+    sliver_ratio: float = 0.15
+    sliver_colour: float = 0.8
     max_aspect: float = 8.0
     max_length_ratio: float = 2.0
     split_length_ratio: float = 1.5
@@ -85,6 +93,8 @@ class DetectorSettings:
     margin_px: int = 3
     ring_px: int = 4
     surface_band_m: float = 0.02
+    occlusion_band_m: float = 0.03
+    max_occluded: float = 0.5
     duplicate_px: float = 1.5
     min_score: float = 0.2
     learn_min_score: float = 0.5
@@ -334,11 +344,14 @@ class MarkerDetector:
         classified = _classify(hsv, model, s.proposal_prob)
         if classified is None:
             return _empty_blobs()
-        mask = classified[0]
-        # Dilating joins fragments of one marker and widens each window by a coarse pixel.
-        mask = cv2.dilate(mask, _DILATE_KERNEL)
-        n, _, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        stats = stats[1:]
+        # Labelling only the box around the blue pixels (a small part of the frame) saves most
+        # of its cost; dilating joins fragments of one marker and widens each window a little.
+        bx, by, bw, bh = cv2.boundingRect(classified[0])
+        bx0, by0 = max(bx - 1, 0), max(by - 1, 0)
+        mask = cv2.dilate(classified[0][by0 : by + bh + 1, bx0 : bx + bw + 1], _DILATE_KERNEL)
+        stats = cv2.connectedComponentsWithStats(mask, connectivity=8)[2][1:]
+        stats[:, 0] += bx0
+        stats[:, 1] += by0
         d_near = float(self._expected_diameter(np.array(s.depth_range_m[0])))
         too_big = (stats[:, cv2.CC_STAT_AREA] * ds * ds > 1.5 * s.area_ratio[1] * np.pi / 4 * d_near**2) | (
             np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]) * ds > 1.5 * s.max_aspect * d_near
@@ -366,29 +379,41 @@ class MarkerDetector:
         if classified is None:
             return _empty_blobs()
         fine, pmap = _fill_holes(classified[0]), classified[1]
+        layout = _Layout(x0, y0, x1, y1, mx0, w, h, inner)
+        table = self._blob_table(fine, pmap, mhsv, mdepth, layout)
+        if mdepth is not None:
+            far = self._far_pixels(table)
+            if far is not None:
+                # a marker in front of a blue object merges with it: split the blob by depth
+                fy, fx = table.py[far], table.px[far]
+                near_mask, far_mask = fine.copy(), np.zeros_like(fine)
+                near_mask[fy, fx], far_mask[fy, fx] = 0, 1
+                near_p, far_p = pmap.copy(), np.zeros_like(pmap)
+                near_p[fy, fx], far_p[fy, fx] = 0, pmap[fy, fx]
+                table = _BlobTable.concat([self._blob_table(near_mask, near_p, mhsv, mdepth, layout),
+                                           self._blob_table(far_mask, far_p, mhsv, mdepth, layout)])
+        return self._accept(table, depth)
+
+    def _blob_table(self, fine: np.ndarray, pmap: np.ndarray, mhsv: np.ndarray, mdepth: np.ndarray | None,
+                    layout: "_Layout") -> "_BlobTable":
+        """Measure every blob of a mosaic mask (crop coordinates), splitting touching pairs."""
+        s = self.settings
         nb, labels, bstats, _ = cv2.connectedComponentsWithStats(fine, connectivity=8)
-        pts = cv2.findNonZero(fine).reshape(-1, 2)
+        k = nb - 1
+        pts = cv2.findNonZero(fine)
+        if pts is None or k == 0:
+            return _BlobTable.empty()
+        pts = pts.reshape(-1, 2)
         px, py = pts[:, 0], pts[:, 1]
         lab = labels[py, px] - 1
         hue, sat = mhsv[py, px, 0], mhsv[py, px, 1]
         prob = pmap[py, px] / 255.0
-        k = nb - 1
-
-        # 3. blob measurements: weighted centroid, moments, colour, isolation
+        bstats = bstats[1:]
         mom = _moments(lab, k, px, py, prob, sat)
         # isolation: a marker is a blue island; speckle of a large near-threshold region is not
-        surround = _surround_mean(pmap, bstats[1:], mom.area * mom.colour * 255.0, s.surround_px) / 255.0
+        surround = _surround_mean(pmap, bstats, mom.area * mom.colour * 255.0, s.surround_px) / 255.0
         isolation = np.clip(1.0 - surround / np.maximum(mom.colour, 1e-6), 0.0, 1.0)
-
-        # window of each blob; blobs cut by an inner window edge are seen whole in another window,
-        # blobs cut by a region-of-interest edge are partial (a biased centroid): both are dropped
-        win = np.searchsorted(mx0, bstats[1:, cv2.CC_STAT_LEFT], side="right") - 1
-        bl = bstats[1:, cv2.CC_STAT_LEFT] - mx0[win]
-        bt = bstats[1:, cv2.CC_STAT_TOP]
-        br = bl + bstats[1:, cv2.CC_STAT_WIDTH]
-        bb = bt + bstats[1:, cv2.CC_STAT_HEIGHT]
-        cut = ((bl == 0) & ((x0[win] > 0) | inner[0])) | ((bt == 0) & ((y0[win] > 0) | inner[1])) | (
-            (br == widths[win]) & ((x1[win] < w) | inner[2])) | ((bb == y1[win] - y0[win]) & ((y1[win] < h) | inner[3]))
+        win, cut = layout.windows(bstats)
         dvals = None if mdepth is None else mdepth[py, px]
         z = self._surface_depth(lab, k, dvals)
 
@@ -403,49 +428,164 @@ class MarkerDetector:
                 mom = _moments(lab, k, px, py, prob, sat)
                 z = self._surface_depth(lab, k, dvals)
                 isolation, cut, win = isolation[parent], cut[parent], win[parent]
+        return _BlobTable(
+            u=mom.cx - layout.mx0[win] + layout.x0[win], v=mom.cy + layout.y0[win], z=z, area=mom.area,
+            length=mom.length, aspect=mom.aspect, fill=mom.fill, colour=mom.colour, isolation=isolation, cut=cut,
+            lab=lab, px=px, py=py, hue=hue, sat=sat,
+            pixel_depth=np.full(len(px), np.nan) if dvals is None else dvals,
+        )
 
-        u = mom.cx - mx0[win] + x0[win]
-        v = mom.cy + y0[win]
-        area, length, aspect, fill, colour = mom.area, mom.length, mom.aspect, mom.fill, mom.colour
-        # blobs without depth of their own: the surface in a ring around them, else NaN
+    def _too_big(self, t: "_BlobTable") -> np.ndarray:
+        """(k,) blobs larger or longer than any marker at their depth."""
+        s = self.settings
+        d_exp = self._expected_diameter(t.z)
+        return (t.area > s.area_ratio[1] * np.pi / 4 * d_exp**2) | (t.length > s.max_length_ratio * d_exp)
+
+    def _far_pixels(self, t: "_BlobTable") -> np.ndarray | None:
+        """Pixels (bool over t's pixels) of too-big blobs lying behind a depth gap of more than
+        ``surface_band_m`` (a hand in front of a blue object) or without depth, or None when no
+        blob has such a gap.
+
+        A gap, not a spread: a blue box seen at a slant covers many depths without one."""
+        s = self.settings
+        big = np.nonzero(np.isfinite(t.z) & self._too_big(t))[0]
+        if len(big) == 0:
+            return None
+        far = np.zeros(len(t.lab), bool)
+        order = np.argsort(t.lab, kind="stable")
+        starts = np.concatenate([[0], np.cumsum(np.bincount(t.lab, minlength=len(t.z)))])
+        lo, hi = s.depth_range_m
+        for i in big:
+            idx = order[starts[i] : starts[i + 1]]
+            d = t.pixel_depth[idx]
+            vals = np.sort(d[np.isfinite(d) & (d >= lo) & (d <= hi)])
+            gaps = np.nonzero(np.diff(vals) > s.surface_band_m)[0]
+            if len(gaps) and gaps[0] + 1 >= s.min_area_px:
+                # pixels without depth go behind too: along a silhouette they would bridge markers
+                far[idx[~(d <= vals[gaps[0]])]] = True
+        return far if far.any() else None
+
+    def _accept(self, t: "_BlobTable", depth: np.ndarray | None) -> _Blobs:
+        """Depth for blobs without their own, plausibility at the blob's depth, score, duplicates."""
+        s = self.settings
+        k = len(t.z)
+        if k == 0:
+            return _empty_blobs()
+        z = t.z.copy()
         if depth is not None:
-            for i in np.nonzero(np.isnan(z) & ~cut & (area >= s.min_area_px))[0]:
-                z[i] = _ring_depth(depth, u[i], v[i], np.sqrt(area[i] / np.pi), s)
-
-        # 4. plausibility at the blob's depth (or at any plausible depth when it has none)
-        d_exp = self._expected_diameter(np.where(np.isfinite(z), z, 1.0))
-        d_far = float(self._expected_diameter(np.array(s.depth_range_m[1])))
-        a_lo = s.area_ratio[0] * np.pi / 4 * np.where(np.isfinite(z), d_exp, d_far) ** 2
-        a_hi = s.area_ratio[1] * np.pi / 4 * np.where(np.isfinite(z), d_exp, d_near) ** 2
+            # blobs without depth of their own: the surface in a ring around them, else NaN
+            for i in np.nonzero(np.isnan(z) & ~t.cut & (t.area >= s.min_area_px))[0]:
+                z[i] = _ring_depth(depth, t.u[i], t.v[i], np.sqrt(t.area[i] / np.pi), s)
+        known = np.isfinite(z)
+        # a piece of a blue object seen through a gap in the hand has the hand in front of it
+        behind = np.zeros(k) if depth is None else _occluded_fraction(
+            depth, t.u, t.v, 0.5 * t.length + 2.0, np.where(np.isfinite(t.z), t.z, np.nan), s.occlusion_band_m)
+        d_exp = self._expected_diameter(np.where(known, z, 1.0))
+        d_near, d_far = (float(self._expected_diameter(np.array(r))) for r in s.depth_range_m)
+        # at the blob's depth, or at any plausible depth when it has none
+        a_lo = s.area_ratio[0] * np.pi / 4 * np.where(known, d_exp, d_far) ** 2
+        a_hi = s.area_ratio[1] * np.pi / 4 * np.where(known, d_exp, d_near) ** 2
         # an oblique disc keeps its length (the diameter) while its width shrinks: size by length
-        size_score = np.where(np.isfinite(z), np.exp(-0.5 * (np.log(length / d_exp) / np.log(2.0)) ** 2), 0.75)
-        small_blob = area < 12  # moments of a few pixels say little about shape
-        shape_score = np.minimum(np.where(small_blob, np.maximum(fill, 0.8), fill), 1.0)
-        score = np.clip(colour * size_score * shape_score * isolation, 0.0, 1.0)
+        size_score = np.where(known, np.exp(-0.5 * (np.log(t.length / d_exp) / np.log(2.0)) ** 2), 0.75)
+        small_blob = t.area < 12  # moments of a few pixels say little about shape
+        shape_score = np.minimum(np.where(small_blob, np.maximum(t.fill, 0.8), t.fill), 1.0)
+        score = np.clip(t.colour * size_score * shape_score * t.isolation, 0.0, 1.0)
         ok = (
-            ~cut
-            & (area >= max(s.min_area_px, 1))
-            & (area >= a_lo)
-            & (area <= a_hi)
-            & (small_blob | ((aspect <= s.max_aspect) & (fill >= s.min_fill)))
-            & (length <= s.max_length_ratio * np.where(np.isfinite(z), d_exp, d_near))
-            & (isolation >= s.min_isolation)
+            ~t.cut
+            & (t.area >= max(s.min_area_px, 1))
+            & (t.area >= a_lo)
+            & ((t.area >= s.sliver_ratio * a_lo / s.area_ratio[0]) | (t.colour >= s.sliver_colour))
+            & (t.area <= a_hi)
+            & (small_blob | ((t.aspect <= s.max_aspect) & (t.fill >= s.min_fill)))
+            & (t.length <= s.max_length_ratio * np.where(known, d_exp, d_near))
+            & (t.isolation >= s.min_isolation)
+            & (behind <= s.max_occluded)
             & (score >= s.min_score)
         )
         keep = np.nonzero(ok)[0]
-        keep = keep[_suppress_duplicates(np.stack([u[keep], v[keep]], axis=1), score[keep], s.duplicate_px)]
+        keep = keep[_suppress_duplicates(np.stack([t.u[keep], t.v[keep]], axis=1), score[keep], s.duplicate_px)]
         index = np.full(k, -1, np.intp)
         index[keep] = np.arange(len(keep))
-        on = index[lab] >= 0
+        on = index[t.lab] >= 0
         return _Blobs(
-            uv=np.stack([u[keep], v[keep]], axis=1),
+            uv=np.stack([t.u[keep], t.v[keep]], axis=1),
             depth=z[keep],
-            area=area[keep].astype(np.int64),
+            area=t.area[keep].astype(np.int64),
             score=score[keep],
-            pixel_hue=hue[on],
-            pixel_sat=sat[on],
-            pixel_blob=index[lab[on]],
+            pixel_hue=t.hue[on],
+            pixel_sat=t.sat[on],
+            pixel_blob=index[t.lab[on]],
         )
+
+
+@dataclass
+class _Layout:
+    """Where the mosaic's windows come from: window i spans crop columns x0..x1, rows y0..y1 and
+    starts at mosaic column mx0; the crop is w × h; ``inner`` as in ``MarkerDetector._find``."""
+
+    x0: np.ndarray
+    y0: np.ndarray
+    x1: np.ndarray
+    y1: np.ndarray
+    mx0: np.ndarray
+    w: int
+    h: int
+    inner: tuple[bool, bool, bool, bool]
+
+    def windows(self, stats: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Window index of each blob (cv2 stats rows) and whether it is cut: blobs touching an
+        inner window edge are seen whole in another window, blobs touching a region-of-interest
+        edge are partial (a biased centroid)."""
+        left, top = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_TOP]
+        win = np.searchsorted(self.mx0, left, side="right") - 1
+        bl = left - self.mx0[win]
+        br = bl + stats[:, cv2.CC_STAT_WIDTH]
+        bb = top + stats[:, cv2.CC_STAT_HEIGHT]
+        x0, y0, x1, y1 = self.x0[win], self.y0[win], self.x1[win], self.y1[win]
+        inner = self.inner
+        cut = (((bl == 0) & ((x0 > 0) | inner[0])) | ((top == 0) & ((y0 > 0) | inner[1]))
+               | ((br == x1 - x0) & ((x1 < self.w) | inner[2])) | ((bb == y1 - y0) & ((y1 < self.h) | inner[3])))
+        return win, cut
+
+
+@dataclass
+class _BlobTable:
+    """Blobs of one mosaic (k,) in crop coordinates and their pixels (n,): ``lab`` the blob of
+    each pixel, its mosaic position, colour and depth."""
+
+    u: np.ndarray
+    v: np.ndarray
+    z: np.ndarray
+    area: np.ndarray
+    length: np.ndarray
+    aspect: np.ndarray
+    fill: np.ndarray
+    colour: np.ndarray
+    isolation: np.ndarray
+    cut: np.ndarray
+    lab: np.ndarray
+    px: np.ndarray
+    py: np.ndarray
+    hue: np.ndarray
+    sat: np.ndarray
+    pixel_depth: np.ndarray
+
+    BLOB_FIELDS = ("u", "v", "z", "area", "length", "aspect", "fill", "colour", "isolation", "cut")
+    PIXEL_FIELDS = ("px", "py", "hue", "sat", "pixel_depth")
+
+    @classmethod
+    def empty(cls) -> "_BlobTable":
+        f = {name: np.zeros(0) for name in cls.BLOB_FIELDS + cls.PIXEL_FIELDS}
+        f["cut"] = np.zeros(0, bool)
+        f["hue"] = f["sat"] = np.zeros(0, np.uint8)
+        f["px"] = f["py"] = np.zeros(0, np.intp)
+        return cls(lab=np.zeros(0, np.intp), **f)
+
+    @classmethod
+    def concat(cls, tables: list["_BlobTable"]) -> "_BlobTable":
+        offsets = np.cumsum([0] + [len(t.z) for t in tables[:-1]])
+        fields = {name: np.concatenate([getattr(t, name) for t in tables]) for name in cls.BLOB_FIELDS + cls.PIXEL_FIELDS}
+        return cls(lab=np.concatenate([t.lab + o for t, o in zip(tables, offsets)]), **fields)
 
 
 @dataclass
@@ -597,6 +737,23 @@ def _grouped_surface_median(group: np.ndarray, values: np.ndarray, k: int,
     return out
 
 
+_RING_DIRECTIONS = np.stack([np.cos(np.arange(16) * np.pi / 8), np.sin(np.arange(16) * np.pi / 8)], axis=1)
+
+
+def _occluded_fraction(depth: np.ndarray, u: np.ndarray, v: np.ndarray, radius: np.ndarray, z: np.ndarray,
+                       band: float) -> np.ndarray:
+    """(k,) fraction of 16 depth samples on a circle of ``radius`` px around each blob that lie
+    more than ``band`` m in front of the blob's depth z (0 where z is NaN or no sample is valid)."""
+    h, w = depth.shape
+    su = np.clip(np.rint(u[:, None] + radius[:, None] * _RING_DIRECTIONS[None, :, 0]), 0, w - 1).astype(np.intp)
+    sv = np.clip(np.rint(v[:, None] + radius[:, None] * _RING_DIRECTIONS[None, :, 1]), 0, h - 1).astype(np.intp)
+    d = depth[sv, su]
+    valid = np.isfinite(d)
+    with np.errstate(invalid="ignore"):
+        front = valid & (d < z[:, None] - band)
+    return np.where(np.isfinite(z), front.sum(axis=1) / np.maximum(valid.sum(axis=1), 1), 0.0)
+
+
 def _ring_depth(depth: np.ndarray, u: float, v: float, radius: float, s: DetectorSettings) -> float:
     """Depth of the surface around a blob without depth: the nearest-surface median of the
     valid depths in a ring of width ``ring_px`` around its equivalent disc; NaN if none."""
@@ -617,6 +774,9 @@ def _suppress_duplicates(uv: np.ndarray, score: np.ndarray, radius: float) -> np
         return np.arange(len(uv))
     order = np.argsort(-score, kind="stable")
     d = np.linalg.norm(uv[order, None, :] - uv[None, order, :], axis=2)
+    np.fill_diagonal(d, np.inf)
+    if d.min() >= radius:
+        return np.arange(len(uv))
     keep = np.ones(len(uv), bool)
     for i in range(len(uv)):
         if keep[i]:

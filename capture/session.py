@@ -31,6 +31,8 @@ from synergrasp.capture.pairing import frame_period_ns, pair_nearest
 from synergrasp.capture.writer import METADATA_NAME
 from synergrasp.errors import SessionError
 
+OPENCV_MODELS = ("plumb_bob", "rational_polynomial")  # distortion models Intrinsics applies as given
+
 
 @dataclass
 class Frame:
@@ -181,6 +183,9 @@ class SessionReader:
             raise SessionError(f"camera info on {info.topic} is uncalibrated (fx={k.fx}, fy={k.fy}); pass --intrinsics")
         if (k.width, k.height) != (w, h):
             raise SessionError(f"camera info on {info.topic} is for {k.width}x{k.height}, the images are {w}x{h}")
+        if k.distorted and k.model not in OPENCV_MODELS:
+            self.problems.append(f"distortion model {k.model!r} is not OpenCV's pinhole model: "
+                                 "projections apply its coefficients as plumb_bob / rational_polynomial")
         return k
 
     def _decode(self, color_ref: MessageRef, depth_ref: MessageRef) -> tuple[np.ndarray, np.ndarray]:

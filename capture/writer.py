@@ -7,8 +7,21 @@ info, all stamped with the same time. Profiles: ``ros2`` (``sensor_msgs/msg/Imag
 ``synergrasp.session`` metadata record is written first, so a truncated file keeps it. The file appears
 whole at the end or not at all.
 
-Chunk compression, measured with ``synergrasp.bench.capture`` (300 noisy 640×480 frames, rgb8 +
-16UC1, this 2-core machine, read = decode to numpy): see :data:`DEFAULT_COMPRESSION`.
+Chunk compression is chosen by measurement (``synergrasp bench capture``: 300 sensor-like 640×480
+frames, rgb8 + 16UC1, open + decode of every frame to numpy, 2 cores shared with other jobs):
+
+==========  ==============  =====================  ========
+chunks      read frames/s   read, machine loaded   file MB
+==========  ==============  =====================  ========
+none        1590            720                    461
+lz4          660            240                    413
+zstd         230            140                    317
+==========  ==============  =====================  ========
+
+Camera noise leaves lz4 little to find (11 % smaller) for 2.4× the read time, and zstd's 31 % cost
+7×; reading speed is what the tracker's end-to-end budget needs, so files are written uncompressed
+by default (``compression="zstd"`` for archiving). Chunks of 1 MiB (about one image each) wrote
+fastest. Writing runs at 150–240 frames/s on a quiet machine.
 """
 
 from __future__ import annotations

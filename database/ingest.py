@@ -6,9 +6,10 @@ Worker processes only compute (the session processor is injectable; the CLI uses
 A session's life in the ``sessions`` table, keyed by the sha256 of its file:
 
 1. *claim* (one short transaction): a new hash is inserted as ``processing`` and owned by this
-   process (``host:pid``); ``done`` is skipped; ``failed``, or ``processing`` whose owner is dead
+   run; ``done`` is skipped; ``failed``, or ``processing`` whose owner is dead
    (a run killed with ``kill -9``), is claimed again and redone; ``processing`` by a live process
-   (a concurrent ingest) is left to it.
+   (a concurrent ingest) is left to it. The owner is ``host:pid:run``; liveness is checked with
+   the pid on the same host (another host's claim is assumed alive).
 2. *commit* (one transaction): trajectory, grasp and the ``done`` status together, or the
    ``failed`` status with its error. A crash before the commit leaves only the ``processing``
    claim, which the next run redoes; SQLite's journal makes a crash inside the commit roll back.
@@ -25,6 +26,7 @@ import multiprocessing
 import os
 import socket
 import time
+import uuid
 from collections import deque
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -122,12 +124,15 @@ class NamedProcessor:
 
 
 def _owner_alive(owner: str | None) -> bool:
-    """Whether the process that claimed a session may still be working on it."""
-    if not owner or ":" not in owner:
+    """Whether the ingest run that claimed a session (``host:pid:run``) may still be working on it."""
+    parts = (owner or "").rsplit(":", 2)
+    if len(parts) != 3:
         return False
-    host, _, pid = owner.rpartition(":")
+    host, pid, _ = parts
     if host != socket.gethostname():
         return True  # cannot see another machine's processes: assume it is alive
+    if pid == str(os.getpid()):
+        return False  # an earlier run in this very process that did not finish
     try:
         os.kill(int(pid), 0)
     except ProcessLookupError:
@@ -150,7 +155,7 @@ def _run(processor: Processor, path: str) -> tuple[str, Any]:
 class _Ingester:
     def __init__(self, db: GraspDatabase):
         self.db = db
-        self.owner = f"{socket.gethostname()}:{os.getpid()}"
+        self.owner = f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:12]}"
 
     def claim(self, path: str, hashing: Future) -> tuple[int | None, SessionOutcome | None]:
         """(session id, None) when this process should process ``path``, else (None, outcome).

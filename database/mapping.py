@@ -148,6 +148,11 @@ def human_to_robot(human: np.ndarray) -> np.ndarray:
     return np.clip(robot, ROBOT_LIMITS[:, 0], ROBOT_LIMITS[:, 1])
 
 
+def layout_to_robot(values: np.ndarray, layout: str) -> np.ndarray:
+    """External joint vectors (..., n) rad → robot postures (..., 15) rad inside ROBOT_LIMITS."""
+    return human_to_robot(layout_to_human(values, layout))
+
+
 def human_direction_to_robot(direction: np.ndarray) -> np.ndarray:
     """Joint-space directions (..., 17) → (..., 15): the linear part of the mapping, unclamped."""
     return np.nan_to_num(np.asarray(direction, dtype=float)) @ HUMAN_TO_ROBOT.T

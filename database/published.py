@@ -35,7 +35,7 @@ from synergrasp.database.mapping import (
     layout_direction_to_human,
     layout_to_human,
 )
-from synergrasp.database.matfile import load_mat, only_variable
+from synergrasp.database.matfile import load_mat
 from synergrasp.database.store import GraspDatabase
 from synergrasp.errors import FormatError
 from synergrasp.estimation.handmodel import JOINT_NAMES

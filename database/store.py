@@ -63,11 +63,13 @@ class GraspDatabase:
             raise DatabaseError(f"{self.path}: no such database")
         if self.path.is_dir():
             raise DatabaseError(f"{self.path}: is a directory, not a database")
+        if create:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
         self.conn = sqlite3.connect(
             str(self.path), timeout=self.settings.busy_timeout_s, isolation_level=None, check_same_thread=False
         )
         try:
-            self._check_identity()
+            self._retry(self._check_identity)
             self._retry(lambda: self.conn.execute("PRAGMA journal_mode=WAL"))
             self.conn.execute("PRAGMA foreign_keys=ON")
             self.conn.execute(f"PRAGMA busy_timeout={int(self.settings.busy_timeout_s * 1000)}")

@@ -27,7 +27,7 @@ import numpy as np
 from synergrasp.datasets.handskin import PART_FOREARM, HandSkin, bone_radii, finger_axes, skin
 from synergrasp.errors import SynergraspError
 from synergrasp.estimation.handmodel import FINGERS, JOINT_LIMITS, JOINT_NAMES, HandGeometry, clip_joints, markers_in_hand
-from synergrasp.rotations import pose_matrix, rpy_to_matrix
+from synergrasp.rotations import rpy_to_matrix
 from synergrasp.synthesis.objects import Scene, catalogue_scene
 
 GRASP_TYPES: tuple[str, ...] = ("power", "tridigital", "lateral")
@@ -118,19 +118,17 @@ class GraspTarget:
     contacts: dict[str, bool]
 
 
-def _scene_clearance(points: np.ndarray, scene: Scene) -> np.ndarray:
-    """Distance (...,) m of points (..., 3) world to the nearest of the scene's solids and the table."""
-    d = points[..., 2]
-    for solid in scene.solids():
-        d = np.minimum(d, solid.signed_distance(points))
-    return d
-
-
 def _object_distance(points: np.ndarray, scene: Scene) -> np.ndarray:
+    """Signed distance (...,) m of world points (..., 3) to the nearest of the scene's solids."""
     d = np.full(points.shape[:-1], np.inf)
     for solid in scene.solids():
         d = np.minimum(d, solid.signed_distance(points))
     return d
+
+
+def _scene_clearance(points: np.ndarray, scene: Scene) -> np.ndarray:
+    """Distance (...,) m of world points (..., 3) to the solids and the table (z = 0)."""
+    return np.minimum(points[..., 2], _object_distance(points, scene))
 
 
 class _Closer:
@@ -157,6 +155,9 @@ class _Closer:
         return path[k], clear[k]
 
     def close(self, style: GraspStyle) -> tuple[np.ndarray, dict[str, bool]]:
+        """Each finger sweeps all its joints together (the thumb along ``via`` then ``closed``) until
+        its skin would enter the scene; when only its first bone touches, its distal joints go on.
+        A thumb that touches nothing is then put onto the object."""
         q = style.open.copy()
         for f, finger in enumerate(FINGERS):
             joints = FINGER_JOINTS[finger]
@@ -208,12 +209,18 @@ class _Closer:
         return float(fs[np.argmax(ok)]) if ok.any() else 0.0
 
 
-def _hand_contact_point(style: GraspStyle, geometry: HandGeometry, skin_dims: HandSkin) -> tuple[np.ndarray, np.ndarray]:
-    """The hand point (3,) that meets the object and the direction (3,) from it to the object, hand frame."""
+def _hand_contact_point(style: GraspStyle, geometry: HandGeometry, skin_dims: HandSkin,
+                        object_radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """The hand point (3,) that meets the object and the direction (3,) from it to the object, hand frame.
+
+    A power grasp puts the palm on the object with its centre just short of the finger bases, so
+    the proximal phalanges wrap it whatever its size.
+    """
     palm_x = geometry.mcp[1, 0]
     t = skin_dims.palm_thickness
     if style.name == "power":
-        return np.array([0.8 * palm_x, t, 0.0]), np.array([0.0, 1.0, 0.0])
+        x = max(0.5 * palm_x, palm_x - 0.3 * object_radius)
+        return np.array([x, t, 0.0]), np.array([0.0, 1.0, 0.0])
     if style.name == "tridigital":
         reach = 0.3 * geometry.lengths[1].sum()
         return np.array([palm_x + reach, t + style.palm_gap, 0.5 * geometry.mcp[0, 2]]), np.array([0.0, 1.0, 0.0])
@@ -242,7 +249,7 @@ def grasp_target(
     """The grasp of ``object_name`` (catalogue, default placement) of type ``grasp_type``.
 
     geometry: the subject's hand; skin_dims: its skin (default: the reference skin scaled like the
-    hand, judged by the middle finger's length). rng: when given, the wrist pose is jittered by up
+    hand, by the ratio of hand lengths). rng: when given, the wrist pose is jittered by up
     to ``jitter_m`` along the object's surface and ``jitter_rad`` in orientation (trial-to-trial
     variation), and the fingers close on the object from there.
     """
@@ -252,20 +259,21 @@ def grasp_target(
     style = STYLES[grasp_type]
     if skin_dims is None:
         skin_dims = HandSkin().scaled(hand_scale_of(geometry))
-    low = scene.target.top < style.low_object_m
-    rot = rpy_to_matrix(np.array(style.rpy_low if low else style.rpy))
+    from_above = scene.target.top < style.low_object_m
+    rot = rpy_to_matrix(np.array(style.rpy_low if from_above else style.rpy))
     shift = np.zeros(3)
     if rng is not None:
         rot = rpy_to_matrix(rng.uniform(-jitter_rad, jitter_rad, 3)) @ rot
         shift = rng.uniform(-jitter_m, jitter_m, 3)
-    contact_hand, towards = _hand_contact_point(style, geometry, skin_dims)
+    contact_hand, towards = _hand_contact_point(style, geometry, skin_dims, scene.target.radius)
     n_world = rot @ towards
     shift -= (shift @ n_world) * n_world  # slide along the surface only: never into the object
     centre = scene.target.centre
     probe = np.array([centre[0], centre[1], _contact_height(style, scene)]) - n_world
     surface = scene.target.closest_point(probe)
-    wrist = pose_matrix(surface - rot @ contact_hand + shift, np.zeros(3))
+    wrist = np.eye(4)
     wrist[:3, :3] = rot
+    wrist[:3, 3] = surface - rot @ contact_hand + shift
     for _ in range(4):
         closer = _Closer(geometry, skin_dims, wrist, scene)
         posture, contacts = closer.close(style)

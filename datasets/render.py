@@ -441,6 +441,13 @@ class SensorFields:
     color: np.ndarray   # (H + pad, W + pad, 3) int8, σ = color_noise (rounded to whole levels)
     depth: np.ndarray   # (H + pad, W + pad) float32, standard normal
     dropout: np.ndarray  # (H + pad, W + pad) bool
+    _lut: tuple = ()
+
+    def quantised_depth(self, model: SensorModel, fx: float) -> np.ndarray:
+        """The disparity quantisation table of :func:`_quantisation_table`, built once."""
+        if not self._lut or self._lut[0] != (model, fx):
+            self._lut = ((model, fx), _quantisation_table(model, fx))
+        return self._lut[1]
 
     @classmethod
     def draw(cls, model: SensorModel, width: int, height: int, rng: np.random.Generator) -> "SensorFields":
@@ -454,16 +461,25 @@ class SensorFields:
         return cls(color, depth, drop)
 
 
+#: Resolution of the depth quantisation table (m).
+_LUT_STEP = 1e-4
+
+
 @njit(cache=True, nogil=True, fastmath=True)
 def _sensor_kernel(color, depth, out_color, out_depth, cnoise, coy, cox, dnoise, doy, dox, drop, poy, pox,
-                   g0, g1, g2, sigma0, sigma2, fb, qstep, zmin, zmax, jump):
+                   g0, g1, g2, sigma0, sigma2, lut, zmin, zmax, jump):
     h, w = depth.shape
     for i in range(h):
         crow, nrow, orow = color[i], cnoise[i + coy], out_color[i]
         for j in range(w):
-            orow[j, 0] = np.uint8(min(max(crow[j, 0] * g0 + nrow[j + cox, 0], 0.0), 255.0))
-            orow[j, 1] = np.uint8(min(max(crow[j, 1] * g1 + nrow[j + cox, 1], 0.0), 255.0))
-            orow[j, 2] = np.uint8(min(max(crow[j, 2] * g2 + nrow[j + cox, 2], 0.0), 255.0))
+            # fixed-point gain (1/256) keeps this loop in integers
+            a = ((np.int32(crow[j, 0]) * g0) >> 8) + nrow[j + cox, 0]
+            b = ((np.int32(crow[j, 1]) * g1) >> 8) + nrow[j + cox, 1]
+            c = ((np.int32(crow[j, 2]) * g2) >> 8) + nrow[j + cox, 2]
+            orow[j, 0] = min(max(a, 0), 255)
+            orow[j, 1] = min(max(b, 0), 255)
+            orow[j, 2] = min(max(c, 0), 255)
+    top = lut.shape[0] - 1
     for i in range(h):
         for j in range(w):
             z = depth[i, j]
@@ -480,7 +496,16 @@ def _sensor_kernel(color, depth, out_color, out_depth, cnoise, coy, cox, dnoise,
                 out_depth[i, j] = np.nan
                 continue
             zn = z + (sigma0 + sigma2 * (z - 0.4) ** 2) * dnoise[i + doy, j + dox]
-            out_depth[i, j] = fb / (np.floor(fb / (zn * qstep) + 0.5) * qstep)
+            k = int(zn / _LUT_STEP + 0.5)
+            out_depth[i, j] = lut[min(max(k, 0), top)]
+
+
+def _quantisation_table(model: "SensorModel", fx: float) -> np.ndarray:
+    """Depth after disparity quantisation for depths 0, 0.1 mm, 0.2 mm, … up past the range."""
+    z = np.arange(1, int((model.max_depth_m + 0.5) / _LUT_STEP) + 1) * _LUT_STEP
+    fb = fx * model.baseline_m
+    q = model.disparity_step
+    return np.concatenate([[np.nan], fb / (np.floor(fb / (z * q) + 0.5) * q)]).astype(np.float32)
 
 
 def apply_sensor(
@@ -504,9 +529,9 @@ def apply_sensor(
     out_depth = np.empty((h, w), np.float32) if out_depth is None else out_depth
     pad = model.noise_pad
     o = rng.integers(0, pad + 1, 6)
-    g = np.asarray(gain, float)
+    g = np.rint(np.asarray(gain, float) * 256).astype(np.int32)
+    lut = fields.quantised_depth(model, fx)
     _sensor_kernel(color, depth, out_color, out_depth, fields.color, o[0], o[1], fields.depth, o[2], o[3],
-                   fields.dropout, o[4], o[5], g[0], g[1], g[2], model.sigma0, model.sigma2,
-                   fx * model.baseline_m, model.disparity_step, model.min_depth_m, model.max_depth_m,
-                   model.edge_jump_m)
+                   fields.dropout, o[4], o[5], g[0], g[1], g[2], model.sigma0, model.sigma2, lut,
+                   model.min_depth_m, model.max_depth_m, model.edge_jump_m)
     return out_color, out_depth

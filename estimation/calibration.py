@@ -53,7 +53,7 @@ class Calibration:
     """A subject's calibration.
 
     geometry: the hand model fitted to this subject. rotation (3, 3), origin (3,): the hand frame
-    in the camera frame at calibration. markers: (21, 3) mean marker positions (camera, m).
+    in the camera frame during calibration (Kabsch fit of the model's palm markers). markers: (21, 3) mean marker positions (camera, m).
     frame_end: first frame after the calibration window. task_frame: (4, 4) T_task_camera.
     table: (4,) plane n·p + d = 0 in the camera frame, n pointing up. problems: what was assumed.
     """
@@ -353,6 +353,9 @@ def calibrate(clouds: list[np.ndarray], depth_points: np.ndarray | None = None,
         problems.append(f"markers {missing.tolist()} unseen at calibration: taken from the template")
         per_frame[:, missing] = fitted[missing]
     geometry, rot, origin, mean = fit_geometry(per_frame)
+    # the wrist pose the tracker starts from: the model's palm markers fitted (Kabsch) to the palm
+    # markers averaged over the window (the hand is still while calibrating)
+    rot, origin = kabsch(markers_in_hand(np.zeros(17), geometry)[PALM_MARKERS], mean[PALM_MARKERS])
     table = fit_table_plane(depth_points, rot, origin, s) if depth_points is not None else None
     if table is None:
         up = -rot[:, 1]

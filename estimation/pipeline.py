@@ -1,6 +1,7 @@
 """One session end to end: decode → detect → track → extract the grasp.
 
-A single pass over the file. The opening frames are detected over the whole image while a
+A single pass over the file. The first frame is detected over the whole image, the next ones
+inside a box around its detections (the hand holds the calibration posture) while a
 :class:`~synergrasp.estimation.calibration.MotionWatch` waits for the hand to move; then the
 subject is calibrated from those frames, the tracker runs over them (their rows keep the status
 ``calibrating``), and every later frame is detected only inside the region around the markers the
@@ -21,7 +22,7 @@ from synergrasp.errors import TrackingError
 from synergrasp.estimation.calibration import Calibration, MotionWatch, calibrate
 from synergrasp.estimation.grasp import GraspInstant, extract_grasp
 from synergrasp.estimation.handmodel import JOINT_NAMES, WRIST_NAMES
-from synergrasp.estimation.tracker import STATUS, TRACKING, Camera, HandTracker, TrackerSettings
+from synergrasp.estimation.tracker import STATUS, TRACKING, HandTracker, TrackerSettings, pixel_box
 from synergrasp.rotations import matrix_to_rpy
 
 __all__ = ["GraspInstant", "ProcessedSession", "TRAJECTORY_COLUMNS", "process_session", "trajectory_frame"]
@@ -86,7 +87,6 @@ def process_session(path, settings: TrackerSettings | None = None, *, color_topi
                       intrinsics=intrinsics) as reader:
         intr = reader.intrinsics
         n = reader.frame_count
-        camera = Camera.from_intrinsics(intr)
         detector = MarkerDetector(intr, s.detector)
         watch = MotionWatch(s.calibration)
         index = np.zeros(n, dtype=np.int64)
@@ -94,6 +94,7 @@ def process_session(path, settings: TrackerSettings | None = None, *, color_topi
         kept: list[tuple[np.ndarray, np.ndarray]] = []
         pending: list[tuple[np.ndarray, np.ndarray]] = []
         table_points = None
+        calibration_roi = None  # after the first frame: around its detections (the hand holds still)
         tracker: HandTracker | None = None
         calibration: Calibration | None = None
         count = 0
@@ -119,16 +120,17 @@ def process_session(path, settings: TrackerSettings | None = None, *, color_topi
             timings["decode_s"] += now - clock
             index[count], times[count] = frame.index, frame.t
             if tracker is None:
-                det = detector.detect(frame.color, frame.depth)
+                det = detector.detect(frame.color, frame.depth, calibration_roi)
                 if table_points is None:
                     table_points = _table_points(frame.depth, intr)
+                    calibration_roi = pixel_box(det.uv, s.calibration_roi_margin_px, intr.width, intr.height)
                 clock = time.perf_counter()
                 timings["detect_s"] += clock - now
                 pending.append((det.uv, det.xyz))
                 if watch.push(det.xyz):
                     calibration = calibrate([p[1] for p in pending[: watch.end]], table_points, s.calibration,
                                             frame_end=watch.end)
-                    tracker = HandTracker(calibration, camera, 1.0 / reader.rate_hz, n, s)
+                    tracker = HandTracker(calibration, intr, 1.0 / reader.rate_hz, n, s)
                     for uv, xyz in pending:
                         tracker.step(uv, xyz)
                     kept.extend(pending if keep_detections else [])
@@ -152,7 +154,7 @@ def process_session(path, settings: TrackerSettings | None = None, *, color_topi
             if count < s.calibration.min_frames:
                 raise TrackingError(f"{Path(path).name}: {count} frames are too few to calibrate the hand")
             calibration = calibrate([p[1] for p in pending], table_points, s.calibration, frame_end=count)
-            tracker = HandTracker(calibration, camera, 1.0 / reader.rate_hz, n, s)
+            tracker = HandTracker(calibration, intr, 1.0 / reader.rate_hz, n, s)
             for uv, xyz in pending:
                 tracker.step(uv, xyz)
             kept.extend(pending if keep_detections else [])

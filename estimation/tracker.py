@@ -8,7 +8,7 @@ Each frame: predict (all sigma points through the process model in one call) →
 positions and covariances from the prior's sigma points (one batched forward kinematics) → gated
 Mahalanobis + Hungarian identity assignment of the detections → update with only the markers seen
 (3-D detections: camera-frame positions with depth noise growing with z²; 2-D-only detections:
-their pixels through the pinhole projection) → joint-range projection → divergence watch on the
+their pixels through the camera's projection, lens model included) → joint-range projection → divergence watch on the
 normalised innovation. A diverged or starved filter is marked ``lost`` and re-acquired by a robust
 least-squares fit (:func:`robust_fit`) instead of drifting.
 """
@@ -22,6 +22,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
+from synergrasp.capture.camera import Intrinsics
 from synergrasp.capture.markers import DetectorSettings
 from synergrasp.estimation.assignment import assign, gated_cost, mahalanobis_cost
 from synergrasp.estimation.calibration import Calibration, CalibrationSettings
@@ -65,6 +66,11 @@ class TrackerSettings:
     min_explained: float = 0.6    # ... or fewer assigned than this fraction of the detections near the hand ...
     starve_frames: int = 3        # ... for this many frames means the filter lost the hand
     near_margin_m: float = 0.04   # detections this far beyond the hand's extent are not the hand's
+    curl_prior: tuple[float, float] = (1.3, 1.5)  # rad, MCP and PIP flexion of a finger curled out of sight
+    curl_sigma: float = 0.25      # rad
+    pip_mcp_ratio: float = 1.15   # PIP ≈ ratio·MCP flexion when only the PIP marker of a finger is seen
+    coupling_sigma: float = 0.15  # rad
+    prior_after_frames: int = 8   # frames a finger must stay partly unseen before its prior applies
     outlier_m: float = 0.010      # posterior residual that marks an assigned pair as wrong
     max_sigma_pos: float = 0.05   # prediction never spreads wider than this (m) ...
     max_sigma_rot: float = 0.3    # ... (rad) ...
@@ -72,41 +78,24 @@ class TrackerSettings:
     max_sigma_rate: float = 3.0   # (m/s, rad/s)
     reacquire_rms: float = 0.007  # m, accepted robust-fit residual
     reacquire_min: int = 10       # markers the robust fit must explain
-    roi_margin_px: float = 40.0
+    roi_margin_px: float = 25.0   # px around the predicted markers searched by the detector
+    calibration_roi_margin_px: float = 60.0  # px around the first frame's detections while calibrating
     sigma: SigmaSettings = field(default_factory=SigmaSettings)
     calibration: CalibrationSettings = field(default_factory=CalibrationSettings)
     grasp: GraspSettings = field(default_factory=GraspSettings)
     detector: DetectorSettings | None = None   # the marker detector's own defaults when None
 
 
-@dataclass(frozen=True)
-class Camera:
-    """Pinhole parameters used by the measurement model (distortion is removed from 2-D detections)."""
-
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    distortion: np.ndarray | None = None
-
-    @classmethod
-    def from_intrinsics(cls, intr) -> "Camera":
-        dist = np.asarray(getattr(intr, "distortion", np.zeros(5)), dtype=float)
-        return cls(intr.fx, intr.fy, intr.cx, intr.cy, dist if np.any(dist) else None)
-
-    def project(self, p: np.ndarray) -> np.ndarray:
-        """(..., 3) m → (..., 2) px (pinhole)."""
-        z = p[..., 2]
-        return np.stack([self.fx * p[..., 0] / z + self.cx, self.fy * p[..., 1] / z + self.cy], axis=-1)
-
-    def undistort(self, uv: np.ndarray) -> np.ndarray:
-        """Raw pixels (N, 2) → ideal pinhole pixels."""
-        if self.distortion is None or len(uv) == 0:
-            return uv
-        import cv2
-
-        k = np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
-        return cv2.undistortPoints(uv.reshape(-1, 1, 2).astype(np.float64), k, self.distortion, P=k).reshape(-1, 2)
+def pixel_box(uv: np.ndarray, margin: float, width: int, height: int) -> tuple[int, int, int, int] | None:
+    """Pixel box (u0, v0, u1, v1) around points (N, 2) plus a margin, clipped to the image; None
+    (the whole frame) when there are no points or the box is empty."""
+    uv = uv[np.isfinite(uv).all(axis=1)]
+    if len(uv) == 0:
+        return None
+    u0, v0 = np.floor(uv.min(axis=0) - margin).astype(int)
+    u1, v1 = np.ceil(uv.max(axis=0) + margin).astype(int)
+    box = (max(int(u0), 0), max(int(v0), 0), min(int(u1), width), min(int(v1), height))
+    return box if box[2] > box[0] and box[3] > box[1] else None
 
 
 def pose_markers(state: np.ndarray, reference: np.ndarray, geometry: HandGeometry) -> np.ndarray:
@@ -169,14 +158,14 @@ class HandTracker:
     """The UKF tracker of one session. Call :meth:`predict`, optionally :meth:`roi`, then :meth:`update`
     once per frame (or :meth:`step`); results accumulate in preallocated arrays."""
 
-    def __init__(self, calibration: Calibration, camera: Camera, dt: float, capacity: int,
+    def __init__(self, calibration: Calibration, intrinsics: Intrinsics, dt: float, capacity: int,
                  settings: TrackerSettings | None = None, initial_joints: np.ndarray | None = None):
         self.s = s = settings or TrackerSettings()
         if s.process not in ("constant_velocity", "random_walk"):
             raise ValueError(f"unknown process model {s.process!r}")
         self.cv = s.process == "constant_velocity"
         self.geometry = calibration.geometry
-        self.camera = camera
+        self.intrinsics = intrinsics
         self.dt = dt
         self.calibration_end = calibration.frame_end
         self.dim = 2 * N_STATE if self.cv else N_STATE
@@ -208,6 +197,7 @@ class HandTracker:
         #: per frame and marker, the row of the detection assigned to it (−1: none)
         self.assignment = np.full((capacity, N_MARKERS), -1, dtype=np.int32)
         self._prior_markers: np.ndarray | None = None
+        self._gone = np.zeros((4, 4), dtype=int)  # frames since each long finger's 4 markers were seen
 
     # --- models -------------------------------------------------------------------------------
     def _fx(self, sigmas: np.ndarray, dt: float) -> np.ndarray:
@@ -257,18 +247,13 @@ class HandTracker:
         if self.lost or self._prior_markers is None:
             return None
         mean = self.ukf.Wm @ self._prior_markers.reshape(len(self.ukf.Wm), -1)
-        uv = self.camera.project(mean.reshape(N_MARKERS, 3))
-        m = self.s.roi_margin_px
-        u0, v0 = np.floor(uv.min(axis=0) - m).astype(int)
-        u1, v1 = np.ceil(uv.max(axis=0) + m).astype(int)
-        box = (max(u0, 0), max(v0, 0), min(u1, width), min(v1, height))
-        return box if box[2] > box[0] and box[3] > box[1] else None
+        return pixel_box(self.intrinsics.project(mean.reshape(N_MARKERS, 3)), self.s.roi_margin_px, width, height)
 
     def _noise_3d(self, xyz: np.ndarray) -> np.ndarray:
         """(N, 3) detections → (N, 3, 3) covariance: lateral pixel noise, axial depth noise along the ray."""
         s = self.s
         z = xyz[:, 2]
-        lat = z * s.pixel_sigma / (0.5 * (self.camera.fx + self.camera.fy))
+        lat = z * s.pixel_sigma / (0.5 * (self.intrinsics.fx + self.intrinsics.fy))
         ax = s.depth_sigma0 + s.depth_sigma_k * (z - s.depth_sigma_z0) ** 2
         ray = xyz / np.linalg.norm(xyz, axis=1, keepdims=True)
         iso = lat**2 + s.model_sigma**2
@@ -276,7 +261,7 @@ class HandTracker:
 
     def _noise_2d(self, depth: np.ndarray) -> np.ndarray:
         """(M,) marker depths (m) → (M,) pixel variance: centroid noise plus the model error seen at that depth."""
-        f = 0.5 * (self.camera.fx + self.camera.fy)
+        f = 0.5 * (self.intrinsics.fx + self.intrinsics.fy)
         return self.s.pixel_sigma**2 + (f * self.s.model_sigma / depth) ** 2
 
     def update(self, uv: np.ndarray, xyz: np.ndarray) -> None:
@@ -291,24 +276,30 @@ class HandTracker:
         xyz = np.asarray(xyz, dtype=float).reshape(-1, 3)
         has3 = np.isfinite(xyz).all(axis=1) & (xyz[:, 2] > 0) if len(xyz) else np.zeros(0, dtype=bool)
         has2 = ~has3 & np.isfinite(uv).all(axis=1)
-        p3, q2 = xyz[has3], self.camera.undistort(uv[has2])
+        p3, q2 = xyz[has3], uv[has2]
         rows3, cols3, rows2, cols2 = self._associate(p3, q2)
+        priors = self._priors(np.concatenate([cols3, cols2]))
         prior = (self.ukf.x.copy(), self.ukf.P.copy())
-        nis = self._fuse(p3, q2, rows3, cols3, rows2, cols2)
+        nis = self._fuse(p3, q2, rows3, cols3, rows2, cols2, priors)
+        if not (np.isfinite(self.ukf.x).all() and np.isfinite(self.ukf.P).all()):  # numerically failed update
+            self.ukf.x, self.ukf.P = prior
+            rows3 = cols3 = rows2 = cols2 = np.zeros(0, dtype=int)
+            nis = np.nan
+        post = pose_markers(self.ukf.x[:N_STATE], self.reference, self.geometry)
         if len(rows3) + len(rows2):
-            post = pose_markers(self.ukf.x[:N_STATE], self.reference, self.geometry)
             bad3 = np.linalg.norm(post[cols3] - p3[rows3], axis=1) > s.outlier_m
-            f = 0.5 * (self.camera.fx + self.camera.fy)
-            bad2 = np.linalg.norm(self.camera.project(post[cols2]) - q2[rows2], axis=1) > f * s.outlier_m / post[cols2, 2]
+            f = 0.5 * (self.intrinsics.fx + self.intrinsics.fy)
+            bad2 = np.linalg.norm(self.intrinsics.project(post[cols2]) - q2[rows2], axis=1) > f * s.outlier_m / post[cols2, 2]
             if bad3.any() or bad2.any():
                 rows3, cols3, rows2, cols2 = rows3[~bad3], cols3[~bad3], rows2[~bad2], cols2[~bad2]
                 self.ukf.x, self.ukf.P = prior
-                nis = self._fuse(p3, q2, rows3, cols3, rows2, cols2)
+                nis = self._fuse(p3, q2, rows3, cols3, rows2, cols2, priors)
+                post = pose_markers(self.ukf.x[:N_STATE], self.reference, self.geometry)
         if self.count < len(self.assignment):
             self.assignment[self.count, cols3] = np.flatnonzero(has3)[rows3]
             self.assignment[self.count, cols2] = np.flatnonzero(has2)[rows2]
         self._fold_orientation()
-        self._finish_frame(len(rows3) + len(rows2), p3[rows3], cols3, nis, p3)
+        self._finish_frame(len(rows3) + len(rows2), p3[rows3], post[cols3], nis, p3, post)
 
     def _associate(self, p3: np.ndarray, q2: np.ndarray) -> tuple[np.ndarray, ...]:
         """Gated Hungarian assignment of 3-D detections (N3, 3), then of 2-D ones (N2, 2) to the
@@ -324,7 +315,7 @@ class HandTracker:
             rows3, cols3 = assign(gated_cost(d2, logdet, s.gate_3d), np.inf)
         if len(q2):
             free = np.setdiff1d(np.arange(N_MARKERS), cols3)
-            U = self.camera.project(H[:, free])
+            U = self.intrinsics.project(H[:, free])
             mean2 = np.tensordot(wm, U, axes=1)
             cov2 = _weighted_cov(wc, U - mean2)
             noise = self._noise_2d(np.tensordot(wm, H[:, free, 2], axes=1))
@@ -333,25 +324,69 @@ class HandTracker:
             cols2 = free[c]
         return rows3, cols3, rows2, cols2
 
-    def _fuse(self, p3, q2, rows3, cols3, rows2, cols2) -> float:
-        """The UKF update with the assigned markers only. Returns NIS per measured dof (NaN if none)."""
+    def _priors(self, seen: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pseudo-measurements for long-finger joints the camera cannot see this frame.
+
+        seen: marker indices assigned this frame. Returns (A (k, 23), b (k,), σ (k,)): measurements
+        A·x ≈ b with standard deviations σ on the pose state.
+
+        - A finger whose MCP marker is seen (within 3 frames) but none of its PIP, DIP and tip
+          markers for ``prior_after_frames`` frames has curled out of sight (the camera faces the back of the
+          hand and a flexed finger disappears under the palm): its MCP and PIP flexion are drawn to
+          ``curl_prior`` and its abduction to 0 (a fist is adducted).
+        - A finger whose PIP marker is seen but neither its DIP nor its tip (for as long) has an
+          unobservable PIP: it follows the MCP, PIP ≈ ``pip_mcp_ratio``·MCP (the flexion coupling of grasping).
+        """
+        s = self.s
+        hit = np.zeros(N_MARKERS, dtype=bool)
+        hit[seen] = True
+        base = np.array([5, 9, 13, 17])
+        # frames since each finger's MCP, PIP, DIP and tip markers were last seen (4, 4)
+        self._gone = np.where(hit[base[:, None] + np.arange(4)], 0, self._gone + 1)
+        mcp_seen, pip_seen = self._gone[:, 0] < 3, self._gone[:, 1] < 3
+        distal_gone = self._gone[:, 2:].min(axis=1) >= s.prior_after_frames
+        curled = mcp_seen & distal_gone & (self._gone[:, 1] >= s.prior_after_frames)
+        coupled = pip_seen & distal_gone & ~curled
+        rows, b, sig = [], [], []
+        for f in np.flatnonzero(curled):
+            mcp, abd, pip = 6 + 5 + 3 * f, 6 + 6 + 3 * f, 6 + 7 + 3 * f
+            for j, target in ((mcp, s.curl_prior[0]), (pip, s.curl_prior[1]), (abd, 0.0)):
+                a = np.zeros(N_STATE)
+                a[j] = 1.0
+                rows.append(a)
+                b.append(target)
+                sig.append(s.curl_sigma)
+        for f in np.flatnonzero(coupled):
+            a = np.zeros(N_STATE)
+            a[6 + 7 + 3 * f], a[6 + 5 + 3 * f] = 1.0, -s.pip_mcp_ratio
+            rows.append(a)
+            b.append(0.0)
+            sig.append(s.coupling_sigma)
+        return np.array(rows).reshape(-1, N_STATE), np.array(b), np.array(sig)
+
+    def _fuse(self, p3, q2, rows3, cols3, rows2, cols2, priors=None) -> float:
+        """The UKF update with the assigned markers only, plus the pseudo-measurements ``priors``
+        (A, b, σ) of :meth:`_priors`. Returns NIS per measured dof (NaN if none)."""
+        A, target, sig = priors if priors is not None else (np.zeros((0, N_STATE)), np.zeros(0), np.zeros(0))
         H = self._prior_markers
         wm = self.ukf.Wm
         n_sig = len(wm)
-        n3, n2 = len(rows3), len(rows2)
-        m = 3 * n3 + 2 * n2
+        n3, n2, nc = len(rows3), len(rows2), len(target)
+        m = 3 * n3 + 2 * n2 + nc
         if not m:
             self.ukf.update(None)
             return np.nan
-        z = np.concatenate([p3[rows3].ravel(), q2[rows2].ravel()])
+        z = np.concatenate([p3[rows3].ravel(), q2[rows2].ravel(), target])
         hs = np.empty((n_sig, m))
         hs[:, : 3 * n3] = H[:, cols3].reshape(n_sig, -1)
+        hs[:, m - nc :] = self.ukf.sigmas_f[:, :N_STATE] @ A.T
         R = np.zeros((m, m))
+        R[np.arange(m - nc, m), np.arange(m - nc, m)] = sig**2
         if n3:
             blk = 3 * np.arange(n3)[:, None, None] + np.arange(3)
             R[blk.transpose(0, 2, 1), blk] = self._noise_3d(p3[rows3])
         if n2:
-            hs[:, 3 * n3:] = self.camera.project(H[:, cols2]).reshape(n_sig, -1)
+            hs[:, 3 * n3 : m - nc] = self.intrinsics.project(H[:, cols2]).reshape(n_sig, -1)
             idx = 3 * n3 + np.arange(2 * n2)
             R[idx, idx] = np.repeat(self._noise_2d(np.tensordot(wm, H[:, cols2, 2], axes=1)), 2)
         self.ukf.update(z, R=R, sigmas_h=hs)
@@ -371,7 +406,8 @@ class HandTracker:
         radius = np.linalg.norm(markers - centre, axis=1).max() + self.s.near_margin_m
         return int((np.linalg.norm(cloud - centre, axis=1) < radius).sum())
 
-    def _finish_frame(self, assigned: int, obs: np.ndarray, cols: np.ndarray, nis: float, cloud: np.ndarray) -> None:
+    def _finish_frame(self, assigned: int, obs: np.ndarray, fitted: np.ndarray, nis: float, cloud: np.ndarray,
+                      pred: np.ndarray) -> None:
         """Book-keeping after an update: residual, divergence watch, re-acquisition, the output row.
 
         A frame is poor when fewer than ``min_markers`` markers were assigned or the assigned 3-D
@@ -383,8 +419,7 @@ class HandTracker:
         s = self.s
         k = self.count
         x = self.ukf.x
-        pred = pose_markers(x[:N_STATE], self.reference, self.geometry)
-        residual = float(np.sqrt(((pred[cols] - obs) ** 2).sum(axis=1).mean())) if len(cols) else np.nan
+        residual = float(np.sqrt(((fitted - obs) ** 2).sum(axis=1).mean())) if len(obs) else np.nan
         if not np.isnan(nis):
             self._nis.append(nis)
             self._res.append(residual)

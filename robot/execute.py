@@ -170,17 +170,16 @@ def plan_motion(plan: dict, settings: ExecuteSettings | None = None) -> MotionPl
     arm = load_arm()
     hand = load_hand()
     base_world, mount, wrist = plan_frames(plan)
-    preshape = np.clip(posture_vector(plan["preshape"], hand, "plan: preshape"), hand.lower, hand.upper)
-    hand_start = np.asarray(s.hand_start if s.hand_start is not None else
-                            np.where(np.isin(np.arange(15) % 3, (1, 2)), hand.lower, 0.0), dtype=float)
+    preshape = np.clip(posture_vector(plan["preshape"], "plan: preshape"), hand.lower, hand.upper)
+    hand_start = np.asarray(s.hand_start if s.hand_start is not None else hand.open_posture(), dtype=float)
     q_home = np.asarray(s.home, dtype=float)
     home_pose = forward_kinematics(q_home, arm) @ mount
     t0 = time.perf_counter()
     reach_path = minimum_jerk_pose_path(home_pose, wrist, s.reach_duration_s, s.rate_hz)
     reach = plan_joint_path(q_home, reach_path, mount, s.clik, arm, "reach")
-    lifted = wrist.copy()
-    lifted[:3, 3] += np.linalg.inv(base_world[:3, :3]) @ np.array([0.0, 0.0, s.lift_height_m])
-    lift_path = minimum_jerk_pose_path(wrist, lifted, s.lift_duration_s, s.rate_hz)
+    lift_goal = wrist.copy()
+    lift_goal[:3, 3] += base_world[:3, :3].T @ np.array([0.0, 0.0, s.lift_height_m])   # straight up in the world
+    lift_path = minimum_jerk_pose_path(wrist, lift_goal, s.lift_duration_s, s.rate_hz)
     lift = plan_joint_path(reach.q[-1], lift_path, mount, s.clik, arm, "lift")
     clik_s = time.perf_counter() - t0
     _check_hand_above_table((plan["object"], base_world, mount, s.scene), reach.q[-1], preshape, s.table_clearance_m)
@@ -253,25 +252,21 @@ def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
     sim = Simulation(plan["object"], motion.robot_base_world, motion.mount, motion.reach.q[0], motion.hand_start,
                      scene, s.arm_control, s.hand)
     build_s = time.perf_counter() - t0
-    z7 = np.zeros(7)
-    hand_hold = motion.hand_start
-    z15 = np.zeros(15)
     t1 = time.perf_counter()
     n_settle = int(round(s.settle_s * s.rate_hz))
-    q_home = motion.reach.q[0]
-    for _ in range(n_settle):
-        sim.step(q_home, z7, z7, hand_hold, z15, "settle")
-    object_start = sim.object_position()
     reach = motion.reach
-    acc = _accelerations(reach)
-    for k in range(len(reach.t)):
-        sim.step(reach.q[k], reach.dq[k], acc[k], hand_hold, z15, "reach")
+    hold_arm = lambda q, n: (np.broadcast_to(q, (n, 7)), np.zeros((n, 7)), np.zeros((n, 7)))  # noqa: E731
+    hold_hand = lambda q, n: (np.broadcast_to(q, (n, 15)), np.zeros((n, 15)))  # noqa: E731
+    sim.follow(*hold_arm(reach.q[0], n_settle), *hold_hand(motion.hand_start, n_settle), "settle")
+    object_start = sim.object_position()
+    n = len(reach.t)
+    sim.follow(reach.q, reach.dq, _accelerations(reach), *hold_hand(motion.hand_start, n), "reach")
     q_reached = reach.q[-1]
     base_inv = np.linalg.inv(motion.robot_base_world)
     wrist_reached = base_inv @ sim.hand_pose_world()
     q_arm_reached = sim.arm_joints()
-    for k in range(len(motion.preshape_t)):
-        sim.step(q_reached, z7, z7, motion.preshape_q[k], motion.preshape_dq[k], "preshape")
+    n = len(motion.preshape_t)
+    sim.follow(*hold_arm(q_reached, n), motion.preshape_q, motion.preshape_dq, "preshape")
     window = max(int(round(s.error_window_s * s.rate_hz)), 1)
     lg = sim.log
     pre = np.asarray(lg.q_hand[-window:]) - motion.preshape
@@ -283,11 +278,10 @@ def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
     hand_closed = sim.hand_pose_world()
     q_hold = command.q_ref.copy()
     lift = motion.lift
-    lacc = _accelerations(lift)
-    for k in range(len(lift.t)):
-        sim.step(lift.q[k], lift.dq[k], lacc[k], q_hold, z15, "lift")
-    for _ in range(int(round(s.hold_s * s.rate_hz))):
-        sim.step(lift.q[-1], z7, z7, q_hold, z15, "hold")
+    n = len(lift.t)
+    sim.follow(lift.q, lift.dq, _accelerations(lift), *hold_hand(q_hold, n), "lift")
+    n = int(round(s.hold_s * s.rate_hz))
+    sim.follow(*hold_arm(lift.q[-1], n), *hold_hand(q_hold, n), "hold")
     simulate_s = time.perf_counter() - t1
     object_end = sim.object_position()
     hand_end = sim.hand_pose_world()

@@ -19,6 +19,8 @@ from importlib import resources
 
 import numpy as np
 
+from synergrasp.errors import RobotError
+
 FINGERS = ("thumb", "index", "middle", "ring", "little")
 SUFFIXES = ("abd", "mcp", "pip")
 JOINT_NAMES = tuple(f"{f}_{s}" for f in FINGERS for s in SUFFIXES)
@@ -50,8 +52,10 @@ class HandData:
     dip_range: tuple[float, float]
     dip_effort: float
 
-    def index(self, name: str) -> int:
-        return JOINT_NAMES.index(name)
+    def open_posture(self) -> np.ndarray:
+        """(15,) rad: no abduction, every flexion at its software lower limit (an open, flat hand)."""
+        flex = np.array([n.split("_")[1] != "abd" for n in JOINT_NAMES])
+        return np.where(flex, self.lower, 0.0)
 
 
 @lru_cache(maxsize=1)
@@ -91,10 +95,8 @@ def modified_dh(d: float, theta: float, a: float, alpha: float) -> np.ndarray:
     ])
 
 
-def posture_vector(joints: dict, hand: HandData | None = None, what: str = "posture") -> np.ndarray:
+def posture_vector(joints: dict, what: str = "posture") -> np.ndarray:
     """(15,) rad in JOINT_NAMES order from a name → rad mapping; every name must be present."""
-    from synergrasp.errors import RobotError
-
     missing = [n for n in JOINT_NAMES if n not in joints]
     if missing:
         raise RobotError(f"{what} lacks the hand joints {', '.join(missing)}")

@@ -46,7 +46,7 @@ def pd_torque(q: np.ndarray, dq: np.ndarray, q_ref: np.ndarray, dq_ref: np.ndarr
     tau = kp * (q_ref - q) + kd * (dq_ref - dq)
     if feedforward is not None:
         tau = tau + feedforward
-    return np.clip(tau, -effort, effort)
+    return np.minimum(np.maximum(tau, -effort), effort)
 
 
 class ClosingCommand:

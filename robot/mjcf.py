@@ -40,7 +40,8 @@ class SceneSettings:
     timestep: float = 0.001            # s (the 1 kHz control rate)
     solver_iterations: int = 30
     ls_iterations: int = 10
-    object_density: float = 400.0      # kg/m³: a hollow plastic or light wooden object
+    object_density: float = 300.0      # kg/m³: a hollow plastic or light wooden object
+    impratio: float = 10.0             # frictional/normal impedance ratio: stiff friction for grasps
     friction: float = 1.0              # sliding friction of finger pads on the object
     torsional_friction: float = 0.005  # m
     finger_radius: float = 0.010       # m, synthesis's capsule radius (the links are ≈ 20 mm wide)
@@ -205,7 +206,7 @@ def build_mjcf(obj: dict, robot_base_world: np.ndarray, mount: np.ndarray, setti
     return f"""<mujoco model="synergrasp_lwr4plus_dlr_hit_ii">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{s.timestep}" iterations="{s.solver_iterations}" ls_iterations="{s.ls_iterations}"
-          integrator="implicitfast" cone="elliptic"/>
+          integrator="implicitfast" cone="elliptic" impratio="{s.impratio}"/>
   <default>
     <motor ctrllimited="true"/>
     <default class="arm"><geom contype="0" conaffinity="0" rgba="0.9 0.5 0.1 1"/></default>

@@ -18,13 +18,16 @@ from synergrasp.rotations import matrix_to_rpy, pose_matrix, rpy_to_matrix
 #: default, which leaves the LWR's elbow at its 120° limit for grasps of the catalogue objects.
 RECOMMENDED_ROBOT_BASE = {"xyz": [-0.80, -0.10, 0.0], "rpy": [0.0, 0.0, 0.0]}
 
-#: Object centre in the hand frame (m) and preshape per object kind: the object sits in front of the
-#: palm just ahead of the finger bases, the thumb opposing from above.
+#: Object centre in the hand frame (m) per object: against the palm (whose surface is at Y = 5 mm),
+#: under the finger bases (X ≈ 0.12) so the fingers wrap it. The ball sits 2 cm towards the thumb so
+#: the thumb closes over it; the cylinder is held near its top, the thumb above its lid, because the
+#: thumb's base stands 6 cm out of the palm where a mid-height grasp would put the cylinder's wall.
+#: Found by simulating a grid of placements (each lifted in a ±5 mm neighbourhood).
 GRASPS = {
     "ball": {"object": {"kind": "sphere", "radius": 0.03, "centre": [0.0, 0.0, 0.13]},
-             "in_hand": [0.09, 0.037, -0.005], "wrist_rpy": [0.0, 0.0, 0.0]},
+             "in_hand": [0.105, 0.042, 0.02], "wrist_rpy": [0.0, 0.0, 0.0]},
     "cylinder": {"object": {"kind": "cylinder", "radius": 0.04, "height": 0.22, "centre": [0.0, 0.0, 0.11]},
-                 "in_hand": [0.13, 0.06, 0.0], "wrist_rpy": [0.0, 0.0, 0.0]},
+                 "in_hand": [0.095, 0.05, -0.075], "wrist_rpy": [0.0, 0.0, 0.0]},
 }
 
 PRESHAPE = {"abd": 0.0, "mcp": 0.25, "pip": 0.2}
@@ -67,3 +70,17 @@ def handbuilt_plan(name: str, robot_base: dict | None = None, in_hand=None, wris
         "settings": {"robot_base_world": base, "mount": default_mount().tolist(), "source": "hand-built (robot stage)"},
         "seed": 0,
     }
+
+
+def handbuilt_plans() -> list[tuple[str, dict]]:
+    """A few realistic plans per object: the default placement, the hand turned ±10° about the
+    vertical, and the object moved 5 cm on the table. Returns (label, plan) pairs."""
+    out = []
+    for name in GRASPS:
+        centre = np.asarray(GRASPS[name]["object"]["centre"], dtype=float)
+        out.append((f"{name}", handbuilt_plan(name)))
+        for yaw in (-10.0, 10.0):
+            out.append((f"{name} yaw {yaw:+.0f}°", handbuilt_plan(name, wrist_rpy=[0.0, 0.0, np.radians(yaw)])))
+        out.append((f"{name} at +5 cm x", handbuilt_plan(name, centre=centre + [0.05, 0.0, 0.0])))
+        out.append((f"{name} at +5 cm y", handbuilt_plan(name, centre=centre + [0.0, 0.05, 0.0])))
+    return out

@@ -2,8 +2,9 @@
 
 Every control step (``mj_step1`` → torques → ``mj_step2``, so the torques see the current state):
 
-- arm: computed-torque control on the motors, τ = M_aa (q̈_r + Kd ė + Kp e) + b_a, with M_aa the
-  arm block of the joint-space inertia (``mj_mulM``) and b_a the bias forces (gravity, Coriolis);
+- arm: computed-torque control on the motors, τ = M_aa (q̈_r + Kd ė + Kp e) + b_a − p_a, with M_aa
+  the arm block of the joint-space inertia (``mj_mulM``), b_a the bias forces (gravity, Coriolis)
+  and p_a the passive joint damping;
 - hand: the PD torques of :mod:`synergrasp.robot.hand_control` with bias feed-forward;
 - the object is a free body moved only by contacts and gravity. Joint positions are written once,
   at the reset; never afterwards.
@@ -30,7 +31,8 @@ class ArmControlSettings:
 
 @dataclass
 class SimLog:
-    """Per-step records: time (s), arm joints (7), hand joints (15), hand torques (15), object position (3)."""
+    """Per-step records: time (s), joints and velocities of the arm (7) and the hand (15), the motor
+    torques applied (after MuJoCo's clamping to the control range), the object's position (3)."""
 
     t: list = field(default_factory=list)
     q_arm: list = field(default_factory=list)
@@ -166,24 +168,24 @@ class Simulation:
         acc = ddqa_ref + self.arm_control.kd * (dqa_ref - dqa) + self.arm_control.kp * (qa_ref - qa)
         self._vec[self.arm_v] = acc
         mj.mj_mulM(m, d, self._res, self._vec)
-        tau_arm = self._res[self.arm_v] + d.qfrc_bias[self.arm_v]
-        d.ctrl[self.arm_u] = tau_arm
-        ff = d.qfrc_bias[self.hand_v].copy()
-        ff[self.pip_in_hand] += d.qfrc_bias[self.dip_v]
-        tau_hand = pd_torque(d.qpos[self.hand_q], d.qvel[self.hand_v], qh_ref, dqh_ref, self.kp_hand, self.kd_hand,
-                             self.hand.effort, ff)
-        d.ctrl[self.hand_u] = tau_hand
+        bias = d.qfrc_bias
+        ff = bias[self.hand_v]
+        ff[self.pip_in_hand] += bias[self.dip_v]
+        d.ctrl[self.arm_u] = self._res[self.arm_v] + bias[self.arm_v] - d.qfrc_passive[self.arm_v]
+        d.ctrl[self.hand_u] = pd_torque(d.qpos[self.hand_q], d.qvel[self.hand_v], qh_ref, dqh_ref, self.kp_hand,
+                                        self.kd_hand, self.hand.effort, ff)
         mj.mj_step2(m, d)
         self._steps += 1
         if self._steps % self.record_every == 0:
             lg = self.log
             lg.t.append(d.time)
-            lg.q_arm.append(d.qpos[self.arm_q].copy())
-            lg.dq_arm.append(d.qvel[self.arm_v].copy())
-            lg.q_hand.append(d.qpos[self.hand_q].copy())
-            lg.dq_hand.append(d.qvel[self.hand_v].copy())
-            lg.tau_arm.append(np.clip(tau_arm, m.actuator_ctrlrange[self.arm_u, 0], m.actuator_ctrlrange[self.arm_u, 1]))
-            lg.tau_hand.append(tau_hand)
+            lg.q_arm.append(d.qpos[self.arm_q])
+            lg.dq_arm.append(d.qvel[self.arm_v])
+            lg.q_hand.append(d.qpos[self.hand_q])
+            lg.dq_hand.append(d.qvel[self.hand_v])
+            force = d.actuator_force
+            lg.tau_arm.append(force[self.arm_u])
+            lg.tau_hand.append(force[self.hand_u])
             lg.object_pos.append(d.xpos[self.object_body].copy())
             lg.phase.append(phase)
 
@@ -195,9 +197,9 @@ class Simulation:
     def close_hand(self, qa_hold: np.ndarray, q_preshape: np.ndarray, duration: float) -> ClosingCommand:
         """The closing command for ``duration`` s with the arm held at ``qa_hold``; returns the command."""
         command = ClosingCommand(q_preshape, self.hand_settings, self.hand)
-        zero7 = np.zeros(7)
+        zero = np.zeros(7)
         for _ in range(int(round(duration / self.dt))):
             prox, dist, _ = self.contacts()
             q_ref, dq_ref = command.update(self.dt, self.data.qpos[self.hand_q], prox, dist)
-            self.step(qa_hold, zero7, zero7, q_ref, dq_ref, "close")
+            self.step(qa_hold, zero, zero, q_ref, dq_ref, "close")
         return command

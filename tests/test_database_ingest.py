@@ -85,8 +85,14 @@ def make_sessions(folder: Path, count: int, *, fail: set[int] = frozenset(), sle
 
 
 def statuses(db_path) -> dict:
-    with sqlite3.connect(db_path) as conn:
-        return dict(conn.execute("SELECT source_path, status FROM sessions").fetchall())
+    """source path → status, read with plain sqlite3 ({} while another process is still creating the file)."""
+    with sqlite3.connect(db_path, timeout=30) as conn:
+        try:
+            return dict(conn.execute("SELECT source_path, status FROM sessions").fetchall())
+        except sqlite3.OperationalError as exc:
+            if "no such table" in str(exc):
+                return {}
+            raise
 
 
 def test_ingest_stores_everything_and_is_idempotent(tmp_path):
@@ -126,6 +132,18 @@ def test_failing_session_does_not_stop_the_batch(tmp_path):
         failed = store.sessions("failed")
     assert len(failed) == 2 and all("synthetic failure" in e for e in failed["error"])
     assert any("cannot read" in o.message for o in report.outcomes)
+    # Failed sessions are not finished: a rerun retries them (here the cause has gone away).
+    rerun = ingest(paths, db, processor=lenient_processor)
+    assert rerun.count("done") == 2 and rerun.count("skipped") == 3
+    assert set(statuses(db).values()) == {"done"}
+
+
+def lenient_processor(path: Path) -> FakeProcessed:
+    spec = json.loads(Path(path).read_text())
+    spec["fail"] = None
+    copy = Path(path).with_suffix(".lenient")
+    copy.write_text(json.dumps(spec))
+    return fake_processor(copy)
 
 
 def _ingest_script(db: Path, paths: list[Path], workers: int) -> list[str]:
@@ -152,7 +170,7 @@ def test_kill_and_resume(tmp_path):
     os.killpg(proc.pid, signal.SIGKILL)  # the ingest and its workers, mid-batch
     proc.wait()
     before = statuses(db)
-    assert "processing" in before.values() and len(before) < 8 + 1
+    assert "processing" in before.values() and sum(v == "done" for v in before.values()) < 8
     report = ingest(paths, db, processor=fake_processor)
     after = statuses(db)
     assert set(after.values()) == {"done"} and len(after) == 8
@@ -199,6 +217,18 @@ def test_ingest_cli_summary(tmp_path, capsys):
     assert len(pd.read_csv(out / "trajectories.csv")) == 40
 
 
+def test_ingest_cli_records_a_bad_session_and_exits_1(tmp_path, capsys):
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"\x89MCAP0\r\n" + bytes(range(256)) * 4)
+    db = tmp_path / "g.sqlite"
+    assert main(["ingest", str(junk), "--db", str(db), "--json"]) == 1
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["failed"] == 1 and "1 of 1 sessions failed" in captured.err
+    with GraspDatabase(db, create=False) as store:
+        failed = store.sessions("failed")
+    assert len(failed) == 1 and failed.loc[0, "error"]
+
+
 @pytest.mark.slow
 def test_end_to_end_ingest_of_a_generated_session(tmp_path):
     try:
@@ -224,3 +254,20 @@ def test_end_to_end_ingest_of_a_generated_session(tmp_path):
     assert main(["ingest", str(session.mcap), "--db", str(db)]) == 0
     with GraspDatabase(db, create=False) as store:
         assert store.counts()["sessions"] == 1
+
+
+def interrupting_processor(path: Path) -> FakeProcessed:
+    if Path(path).name == "s01.json":
+        raise KeyboardInterrupt  # as a user's Ctrl-C mid-session
+    return fake_processor(path)
+
+
+def test_an_interrupted_run_in_the_same_process_is_redone(tmp_path):
+    paths = make_sessions(tmp_path, 3)
+    db = tmp_path / "g.sqlite"
+    with pytest.raises(KeyboardInterrupt):
+        ingest(paths, db, processor=interrupting_processor)
+    assert sorted(statuses(db).values()) == ["done", "processing"]
+    report = ingest(paths, db, processor=fake_processor)
+    assert report.count("done") == 2 and report.count("skipped") == 1
+    assert set(statuses(db).values()) == {"done"}

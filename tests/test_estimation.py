@@ -10,18 +10,18 @@ import pytest
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 from scipy.spatial.transform import Rotation
 
+from synergrasp.capture.camera import Intrinsics
 from synergrasp.errors import TrackingError
 from synergrasp.estimation.assignment import assign, gated_cost, mahalanobis_cost
 from synergrasp.estimation.calibration import (
     MotionWatch, calibrate, fit_table_plane, kabsch, label_markers, task_frame,
 )
 from synergrasp.estimation.grasp import extract_grasp
-from synergrasp.estimation.handmodel import FINGER_MARKERS, HandGeometry, markers_in_hand
-from synergrasp.estimation.tracker import Camera
+from synergrasp.estimation.handmodel import HandGeometry, markers_in_hand
 from synergrasp.estimation.ukf import BatchUKF, make_points
 from synergrasp.rotations import rpy_to_matrix
 
-CAM = Camera(525.0, 525.0, 319.5, 239.5)
+CAM = Intrinsics(640, 480, 525.0, 525.0, 319.5, 239.5)
 _Y = np.array([0.0, 0.5, np.sqrt(0.75)])  # palm normal: away from the camera, tilted
 _X = np.array([1.0, 0.0, 0.0])
 R_CAL = np.column_stack([_X, _Y, np.cross(_X, _Y)])

@@ -51,7 +51,7 @@ def make_frame(markers, seed=0, *, distractor=None, gain=1.0, tint=(1.0, 1.0, 1.
         centre = (int(round(u * 16)), int(round(v * 16)))
         cv2.circle(img, centre, int(round(r * 16)), BLUE, -1, cv2.LINE_AA, shift=4)
         disc = np.zeros((H, W), np.uint8)
-        cv2.circle(disc, centre, int(round((r + 2) * 16)), 1, -1, shift=4)
+        cv2.circle(disc, centre, int(round((r + 6) * 16)), 1, -1, shift=4)  # the skin it sits on
         depth[disc > 0] = z
         if highlights:
             cv2.circle(img, (int(round(u + r / 3)), int(round(v - r / 3))), 1, (245, 245, 250), -1)

@@ -45,6 +45,10 @@ def test_tracks_a_reach_with_noise_dropouts_2d_detections_and_a_distractor(rng):
         assert rmse_deg(tracker.joints[after], q[after]) < 3.0
         assert np.sqrt(((tracker.position[after] - pos[after]) ** 2).sum(axis=1).mean()) < 0.003
         assert tracker.detected.max() <= 21
+        # the identities behind the fit: permuted detections went to their own markers, clutter to none
+        pairs = [(m, lab[row]) for (_, _, lab), rows in zip(dets, tracker.assignment) for m, row in enumerate(rows) if row >= 0]
+        right = sum(m == label for m, label in pairs)
+        assert right >= 0.99 * len(pairs) and len(pairs) > 0.7 * 21 * len(dets)
 
 
 def test_missing_markers_nans_and_empty_frames_are_handled(rng):

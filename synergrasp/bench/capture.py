@@ -75,7 +75,7 @@ def read_figures(frames: int, compressions, repeats: int) -> dict:
     return out
 
 
-def generate_fps(quick: bool) -> float | None:
+def generate_fps() -> float | None:
     """Frames/s of generating one synthetic session (rendering and writing), or None without a generator."""
     try:
         from synergrasp.datasets.generator import SessionSpec, generate_session
@@ -102,7 +102,7 @@ def run(quick: bool = False) -> dict:
     figures = read_figures(frames, compressions, repeats=1 if quick else 3)
     return {
         "read_fps": figures[DEFAULT_COMPRESSION]["read_fps"],
-        "generate_fps": generate_fps(quick),
+        "generate_fps": generate_fps(),
         "frames": frames,
         "default_compression": DEFAULT_COMPRESSION,
         "compression": figures,

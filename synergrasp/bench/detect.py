@@ -5,8 +5,10 @@ read back with the session reader, and every frame is detected with a detector w
 was learnt from the session's first frames. A detection is a true positive when it lies within
 4 px of a visible marker's projected true position (one-to-one, Hungarian matching per frame).
 The 3-D error is that of matched detections with depth, for markers 0.6–1.0 m from the camera.
-``fps`` times ``MarkerDetector.detect`` alone (whole frames); ``roi_fps`` the same with the region
-a tracker would pass (the previous frame's detections, grown by 48 px; whole frame when none).
+``fps`` times ``MarkerDetector.detect`` alone (whole frames, wall clock); ``cpu_fps`` the same in
+process CPU time (less sensitive to other processes on a busy machine); ``roi_fps`` the wall-clock
+rate with the region a tracker would pass (the previous frame's detections grown by 48 px; the
+whole frame when there are none).
 """
 
 from __future__ import annotations
@@ -70,7 +72,7 @@ def run(quick: bool = False) -> dict:
     specs = _specs(quick)
     tp = n_det = n_vis = near_hidden = 0
     err_mm, err_px = [], []
-    busy = busy_roi = 0.0
+    busy = busy_roi = cpu = 0.0
     frames = with_depth = 0
     with tempfile.TemporaryDirectory(prefix="synergrasp-bench-detect-") as tmp:
         for spec in specs:
@@ -86,9 +88,10 @@ def run(quick: bool = False) -> dict:
                 roi_detector.learn(opening)
                 previous = None
                 for frame in reader.frames():
-                    t0 = time.perf_counter()
+                    t0, c0 = time.perf_counter(), time.process_time()
                     dets = detector.detect(frame.color, frame.depth)
                     t1 = time.perf_counter()
+                    cpu += time.process_time() - c0
                     roi = None if previous is None else _roi(previous, k.width, k.height)
                     previous = roi_detector.detect(frame.color, frame.depth, roi=roi)
                     busy += t1 - t0
@@ -120,6 +123,7 @@ def run(quick: bool = False) -> dict:
         "p95_error_mm": float(np.percentile(err_mm, 95)) if err_mm.size else None,
         "fps": frames / busy if busy > 0 else None,
         "roi_fps": frames / busy_roi if busy_roi > 0 else None,
+        "cpu_fps": frames / cpu if cpu > 0 else None,
         "median_error_px": float(np.median(err_px)) if err_px else None,
         "sessions": len(specs),
         "frames": frames,

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
+from rich.table import Table
 
 from synergrasp.cli.app import session_app
 from synergrasp.cli.common import console, emit_json, key_value_table
@@ -65,10 +66,13 @@ def info(
         "size": f"{k.width}x{k.height}",
         "intrinsics": f"fx {k.fx:.1f} fy {k.fy:.1f} cx {k.cx:.1f} cy {k.cy:.1f} px ({k.model})",
     }
-    for c in reader.channels:
-        role = f" [{c['role']}]" if c["role"] else ""
-        rows[c["topic"]] = f"{c['schema']} {c['encoding'] or ''} x{c['messages']}{role}"
     rows.update({f"metadata {key}": value for key, value in reader.metadata.items()})
     for i, problem in enumerate(reader.problems, 1):
         rows[f"problem {i}"] = problem
     console.print(key_value_table(f"session {session.name}", rows))
+    table = Table(title="channels")
+    for column in ("topic", "schema", "encoding", "messages", "role"):
+        table.add_column(column, overflow="fold")
+    for c in reader.channels:
+        table.add_row(c["topic"], c["schema"], c["encoding"] or "", str(c["messages"]), c["role"] or "")
+    console.print(table)

@@ -24,8 +24,11 @@ def ingest_command(
     json_out: bool = JSON_OPTION,
 ) -> None:
     """Process sessions (decode, detect, track, extract the grasp) into the database, in parallel."""
-    from synergrasp.database.ingest import IngestSettings, iter_ingest
+    import time
 
+    from synergrasp.database.ingest import IngestReport, IngestSettings, iter_ingest
+
+    start = time.perf_counter()
     outcomes = []
     stream = iter_ingest(sessions, db, settings=IngestSettings(workers=workers))
     if sys.stdout.isatty() and not json_out:
@@ -39,18 +42,20 @@ def ingest_command(
                 bar.update(task, advance=1, description=f"{Path(outcome.path).name}: {outcome.status}")
     else:
         outcomes = list(stream)
-    from synergrasp.database.ingest import IngestReport
-
-    summary = IngestReport(outcomes, 0.0).summary()
-    summary.pop("elapsed_s")
+    summary = IngestReport(outcomes, time.perf_counter() - start).summary()
     if json_out:
         emit_json(summary)
-        return
-    for o in outcomes:
-        if o.status != "done" or o.message:
-            style = {"failed": "red", "busy": "yellow"}.get(o.status, "dim")
-            console.print(f"[{style}]{o.status:8s}[/] {o.path}: {o.message}")
-    console.print(key_value_table(f"ingest → {db}", {k: v for k, v in summary.items() if k != "sessions"}))
+    else:
+        for o in outcomes:
+            if o.status != "done" or o.message:
+                style = {"failed": "red", "busy": "yellow"}.get(o.status, "dim")
+                console.print(f"[{style}]{o.status:8s}[/] {o.path}: {o.message}")
+        rows = {k: (f"{v:.1f}" if k == "elapsed_s" else v) for k, v in summary.items() if k != "sessions"}
+        console.print(key_value_table(f"ingest → {db}", rows))
+    if summary["failed"]:
+        raise SynergraspError(
+            f"{summary['failed']} of {len(outcomes)} sessions failed (their errors are recorded: synergrasp db list --db {db} --status failed)"
+        )
 
 
 @db_app.command("info")
@@ -81,13 +86,14 @@ def list_command(
     with GraspDatabase(db, create=False) as store:
         if what == "sessions":
             table = store.sessions(status or None)
-            shown = ["id", "status", "subject", "object", "grasp_type", "trial", "frames", "grasps", "source_path", "error"]
+            table["file"] = [Path(p).name for p in table["source_path"]]
+            shown = ["id", "status", "subject", "object", "grasp_type", "trial", "frames", "grasps", "file", "error"]
         elif what == "grasps":
             table = store.grasps(parse_where(where))
-            shown = ["id", "source", "subject", "object", "grasp_type", "trial", "session_id", "import_id", "stability"]
+            shown = ["id", "source", "subject", "object", "grasp_type", "trial", "stability"]
         elif what == "synergies":
             table = store.synergy_sets()
-            shown = ["id", "name", "hand", "n_components", "import_id", "created_at"]
+            shown = ["id", "name", "hand", "n_components", "import_id"]
         else:
             raise SynergraspError(f"cannot list {what!r}; use sessions, grasps or synergies")
     if json_out:
@@ -97,7 +103,8 @@ def list_command(
 
     out = Table(title=f"{what} in {db} ({len(table)})")
     for column in shown:
-        out.add_column(column)
+        wide = column in ("error", "name", "file")
+        out.add_column(column, no_wrap=not wide, overflow="fold" if wide else "ellipsis", min_width=min(len(column), 12))
     rows = table if limit == 0 else table.head(limit)
     for _, row in rows.iterrows():
         out.add_row(*("" if v is None or v != v else f"{v:.4g}" if isinstance(v, float) else str(v) for v in row[shown]))

@@ -1,0 +1,105 @@
+"""``synergrasp bench robot``: CLIK speed and accuracy, MuJoCo speed, lift success on ball and cylinder plans.
+
+- ``clik_plan_s``: wall time to invert and check a 20 s minimum-jerk reach at 1 kHz (20,001 samples)
+  from the home configuration to the ball plan's wrist pose (JIT compiled beforehand; the best of
+  a few runs, since other processes share the machine);
+- ``final_position_error_m`` / ``final_orientation_error_rad``: the worst CLIK end error over the plans;
+- ``realtime_factor``: simulated time / wall time of the MuJoCo executions (median over the plans);
+- ``lift_success_rate``: fraction of the plans whose object was lifted and held.
+
+Plans: synthesised by ``synergrasp synthesize`` when the planner is installed, otherwise the robot
+stage's hand-built plans (``plans_source`` says which). The simulated wrist errors at the end of the
+reach are reported too (``sim_wrist_position_error_m``, ``sim_wrist_orientation_error_rad``).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _synthesised_plans(quick: bool) -> tuple[list[tuple[str, dict]], str]:
+    """Plans from ``synergrasp synthesize`` for the ball and the cylinder, or [] with the reason."""
+    if importlib.util.find_spec("synergrasp.synthesis.planner") is None:
+        return [], "synergrasp.synthesis.planner is not installed"
+    from synergrasp.cli import main
+    from synergrasp.synthesis.plan import load_plan
+
+    out = []
+    seeds = (1,) if quick else (1, 2, 3)
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in ("ball", "cylinder"):
+            for seed in seeds:
+                path = Path(tmp) / f"{name}_{seed}.json"
+                if main(["synthesize", "--object", name, "--seed", str(seed), "-o", str(path)]) != 0:
+                    return [], f"synergrasp synthesize --object {name} failed"
+                out.append((f"{name} seed {seed}", load_plan(path)))
+    return out, ""
+
+
+def run(quick: bool = False) -> dict:
+    from synergrasp.errors import SynergraspError
+    from synergrasp.robot.arm import forward_kinematics
+    from synergrasp.robot.clik import plan_joint_path
+    from synergrasp.robot.execute import ExecuteSettings, execute, plan_frames
+    from synergrasp.robot.plans import handbuilt_plans
+    from synergrasp.robot.trajectory import minimum_jerk_pose_path
+    from synergrasp.synthesis.plan import FORMAT
+
+    settings = ExecuteSettings(reach_duration_s=5.0 if quick else 20.0)
+    plans, why = _synthesised_plans(quick)
+    source = "synthesised (synergrasp synthesize)"
+    if not plans:
+        source = f"hand-built (robot.plans; {why})"
+        plans = [(label, {"format": FORMAT, **p}) for label, p in handbuilt_plans()]
+        if quick:
+            plans = plans[:1] + plans[5:6]
+
+    # CLIK timing: the 20 s reach at 1 kHz of the first plan, whatever the execution setting
+    ref = ExecuteSettings()
+    _, mount, wrist = plan_frames(plans[0][1])
+    q0 = np.asarray(ref.home)
+    path = minimum_jerk_pose_path(forward_kinematics(q0) @ mount, wrist, 20.0, 1000.0)
+    plan_joint_path(q0, path, mount, ref.clik)                     # JIT warm-up
+    clik_times = []
+    for _ in range(2 if quick else 5):
+        t0 = time.perf_counter()
+        plan_joint_path(q0, path, mount, ref.clik)
+        clik_times.append(time.perf_counter() - t0)
+
+    per_plan, rtf, pos_err, ori_err, sim_pos, sim_ori = [], [], [], [], [], []
+    for label, plan in plans:
+        try:
+            report = execute(plan, settings).report
+        except SynergraspError as exc:
+            per_plan.append({"plan": label, "refused": str(exc), "lifted": False})
+            continue
+        rtf.append(report["timings"]["realtime_factor"])
+        pos_err.append(report["clik_final_position_error_m"])
+        ori_err.append(report["clik_final_orientation_error_rad"])
+        sim_pos.append(report["wrist_position_error_m"])
+        sim_ori.append(report["wrist_orientation_error_rad"])
+        per_plan.append({"plan": label, "lifted": report["lifted"], "rise_m": report["object_rise_m"],
+                         "sim_wrist_error_mm": report["wrist_position_error_m"] * 1e3,
+                         "sim_wrist_error_deg": float(np.degrees(report["wrist_orientation_error_rad"])),
+                         "realtime_factor": report["timings"]["realtime_factor"]})
+
+    def worst(values):
+        return float(max(values)) if values else float("nan")
+
+    return {
+        "clik_plan_s": float(min(clik_times)),
+        "final_position_error_m": worst(pos_err),
+        "final_orientation_error_rad": worst(ori_err),
+        "realtime_factor": float(np.median(rtf)) if rtf else float("nan"),
+        "lift_success_rate": float(np.mean([p["lifted"] for p in per_plan])),
+        "plans_source": source,
+        "reach_duration_s": settings.reach_duration_s,
+        "sim_wrist_position_error_m": worst(sim_pos),
+        "sim_wrist_orientation_error_rad": worst(sim_ori),
+        "plans": per_plan,
+    }

@@ -1,0 +1,232 @@
+"""Robot stage: the MuJoCo scene, the hand's control, execution of plans, export and the CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from synergrasp.errors import FormatError, RobotError
+from synergrasp.robot import execute as ex
+from synergrasp.robot.hand import FINGERS, JOINT_NAMES, default_mount, load_hand
+from synergrasp.robot.plans import handbuilt_plan
+from synergrasp.robot.simulation import Simulation
+from synergrasp.rotations import pose_matrix
+from synergrasp.synthesis.plan import FORMAT, load_plan, save_plan
+
+FAST = dict(reach_duration_s=2.0)
+
+
+def _plan(name="ball", **kw) -> dict:
+    return {"format": FORMAT, **handbuilt_plan(name, **kw)}
+
+
+@pytest.fixture(scope="module")
+def ball_execution():
+    """One simulated execution of the hand-built ball plan, shared by the tests that read it."""
+    return ex.execute(_plan("ball"), ex.ExecuteSettings(**FAST))
+
+
+def test_mujoco_fingertips_match_synthesis_hand_model(rng):
+    import mujoco
+
+    from synergrasp.synthesis.hand import forward_hand_frame, load_hand as load_synthesis_hand
+
+    hand = load_hand()
+    obj = {"kind": "sphere", "radius": 0.03, "centre": [0.3, 0.3, 0.13]}
+    base = pose_matrix([-0.8, -0.1, 0.0], [0.0, 0.0, 0.0])
+    sim = Simulation(obj, base, default_mount(), np.asarray(ex.HOME), hand.lower)
+    m, d = sim.model, sim.data
+    for _ in range(3):
+        q = rng.uniform(hand.lower, hand.upper)
+        for k, name in enumerate(JOINT_NAMES):
+            d.qpos[m.joint(name).qposadr[0]] = q[k]
+        for f in FINGERS:
+            d.qpos[m.joint(f"{f}_dip").qposadr[0]] = q[JOINT_NAMES.index(f"{f}_pip")]
+        mujoco.mj_kinematics(m, d)
+        hand_world = sim.hand_pose_world()
+        tips = np.array([d.site_xpos[m.site(f"{f}_tip").id] for f in FINGERS])
+        tips_hand = (tips - hand_world[:3, 3]) @ hand_world[:3, :3]
+        expected = forward_hand_frame(load_synthesis_hand(), q).joints[:, 3]
+        # 1 µm: the datasheet rotations have 6 decimals; MuJoCo makes them orthonormal quaternions
+        np.testing.assert_allclose(tips_hand, expected, atol=1e-6)
+
+
+def test_coupled_distal_joints_move_with_their_pip():
+    hand = load_hand()
+    obj = {"kind": "sphere", "radius": 0.03, "centre": [0.3, 0.3, 0.13]}   # out of the hand's way
+    base = pose_matrix([-0.8, -0.1, 0.0], [0.0, 0.0, 0.0])
+    q_home = np.asarray(ex.HOME)
+    sim = Simulation(obj, base, default_mount(), q_home, hand.lower)
+    target = hand.lower.copy()
+    target[2::3] = 0.9                                                    # every pip to 0.9 rad
+    z7, z15 = np.zeros(7), np.zeros(15)
+    dip = [sim.model.joint(f"{f}_dip").qposadr[0] for f in FINGERS]
+    gaps = []
+    for _ in range(1500):
+        sim.step(q_home, z7, z7, target, z15)
+        gaps.append(np.abs(sim.data.qpos[dip] - sim.hand_joints()[2::3]).max())
+    pip = sim.hand_joints()[2::3]
+    np.testing.assert_allclose(pip, 0.9, atol=0.02)                       # the PD law got there
+    assert max(gaps) < 0.01                                               # dip followed all the way
+
+
+def test_reach_preshape_close_lift_holds_the_ball(ball_execution):
+    report = ball_execution.report
+    assert report["format"] == "synergrasp.execution/1"
+    assert report["wrist_position_error_m"] < 1e-3
+    assert report["wrist_orientation_error_rad"] < np.radians(0.5)
+    assert report["lifted"] is True
+    assert report["object_rise_m"] > 0.08
+    assert report["closed_links"]
+    assert set(report["preshape_joint_error_rad"]) == set(JOINT_NAMES)
+    assert all(abs(v["mean"]) < 0.02 for v in report["preshape_joint_error_rad"].values())
+    assert set(report["torques_nm"]) == set(JOINT_NAMES)
+    hand = load_hand()
+    for k, name in enumerate(JOINT_NAMES):
+        assert abs(report["torques_nm"][name]["mean"]) <= hand.effort[k] + 1e-9
+    assert set(report["arm_joints"]) == {f"a{i}" for i in range(1, 8)}
+    np.testing.assert_allclose(report["mount"], default_mount())
+    json.dumps(report, allow_nan=False)
+
+
+def test_simulated_motion_respects_the_joint_limits(ball_execution):
+    from synergrasp.robot.arm import load_arm
+
+    arm = load_arm()
+    log = ball_execution.log
+    assert np.all(log["q_arm"] >= arm.lower) and np.all(log["q_arm"] <= arm.upper)
+    assert np.all(np.abs(log["dq_arm"]) <= arm.velocity_limit)
+    reach = ball_execution.motion.reach
+    assert np.all(np.abs(reach.dq) <= arm.velocity_limit)
+
+
+def test_the_object_is_free_and_only_pushed_by_contacts(ball_execution):
+    log = ball_execution.log
+    phase = np.asarray(log["phase"])
+    pos = log["object_pos"]
+    # on its stand (at most nudged by a light touch) until the hand closes on it, then carried up
+    before = pos[np.isin(phase, ["settle", "reach", "preshape"])]
+    assert np.ptp(before, axis=0).max() < 5e-3
+    assert pos[-1, 2] - pos[phase == "preshape"][-1, 2] > 0.08
+
+
+def test_without_fingers_the_ball_is_not_lifted():
+    plan = _plan("ball")
+    hand = load_hand()
+    settings = ex.ExecuteSettings(**FAST)
+    settings.hand.squeeze = (0.0, 0.0, 0.0)
+    settings.hand.kp = (6.0, 0.0, 0.0)          # a limp hand cannot hold anything
+    settings.hand.kd = (0.25, 0.0, 0.0)
+    result = ex.execute(plan, settings)
+    assert result.report["lifted"] is False
+    assert hand.effort.shape == (15,)
+
+
+def test_kinematic_mode_reports_without_physics():
+    result = ex.execute(_plan("cylinder"), ex.ExecuteSettings(**FAST), sim="kinematic")
+    report = result.report
+    assert report["physics"] is False and report["lifted"] is False
+    assert report["wrist_position_error_m"] < 1e-5
+    assert report["wrist_orientation_error_rad"] < np.radians(0.01)
+
+
+def test_bad_plans_give_clear_errors(tmp_path):
+    path = tmp_path / "x.json"
+    path.write_text(json.dumps({"format": "something/else"}))
+    with pytest.raises(FormatError, match="not a grasp plan"):
+        ex.execute(load_plan(path))
+    plan = _plan("ball")
+    del plan["preshape"]["thumb_mcp"]
+    with pytest.raises(RobotError, match="thumb_mcp"):
+        ex.plan_motion(plan)
+    below = _plan("ball", centre=[0.0, 0.0, 0.03], in_hand=[0.105, 0.042, 0.05])
+    below["object"]["centre"] = [0.0, 0.0, 0.13]
+    with pytest.raises(RobotError, match="below the table"):
+        ex.plan_motion(below)
+    low = _plan("ball", centre=[0.0, 0.0, 0.035])
+    with pytest.raises(RobotError, match="below the table"):
+        ex.plan_motion(low)
+    far = _plan("ball", centre=[0.6, 0.0, 0.13])
+    with pytest.raises(RobotError, match="unreachable"):
+        ex.plan_motion(far)
+    skew = _plan("ball")
+    skew["wrist_robot_base"]["xyz"][0] += 0.05
+    with pytest.raises(RobotError, match="disagrees"):
+        ex.plan_motion(skew)
+    bad_mount = _plan("ball")
+    bad_mount["settings"]["mount"] = [[1, 0], [0, 1]]
+    with pytest.raises(FormatError, match="mount"):
+        ex.plan_motion(bad_mount)
+
+
+def test_default_base_is_refused_with_the_reason():
+    plan = _plan("ball", robot_base={"xyz": [-0.55, -0.10, 0.0], "rpy": [0.0, 0.0, 0.0]})
+    with pytest.raises(RobotError, match="unreachable|position limit"):
+        ex.plan_motion(plan, ex.ExecuteSettings(**FAST))
+
+
+def test_mcap_and_csv_export_read_back(tmp_path, ball_execution):
+    import pandas as pd
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from synergrasp.robot.export import write_csv, write_mcap
+
+    path = tmp_path / "motion.mcap"
+    counts = write_mcap(path, ball_execution)
+    seen = {}
+    with open(path, "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        assert reader.get_header().profile == "ros2"
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            seen.setdefault(channel.topic, []).append((schema.name, decoded))
+    assert {t: len(v) for t, v in seen.items()} == counts
+    name, traj = seen["/arm/joint_trajectory"][0]
+    assert name == "trajectory_msgs/msg/JointTrajectory"
+    assert list(traj.joint_names) == [f"a{i}" for i in range(1, 8)]
+    reach = ball_execution.motion.reach
+    assert len(traj.points) == len(reach.t)
+    np.testing.assert_allclose(traj.points[-1].positions, reach.q[-1])
+    last = traj.points[-1].time_from_start
+    assert abs(last.sec + last.nanosec * 1e-9 - (reach.t[-1] - reach.t[0])) < 1e-6
+    name, hand_traj = seen["/hand/joint_trajectory"][0]
+    assert list(hand_traj.joint_names) == list(JOINT_NAMES)
+    name, state = seen["/joint_states"][-1]
+    assert name == "sensor_msgs/msg/JointState" and len(state.name) == 22 and len(state.effort) == 22
+    np.testing.assert_allclose(state.position[:7], ball_execution.log["q_arm"][-1], atol=1e-3)
+    rows = write_csv(tmp_path / "motion.csv", ball_execution)
+    frame = pd.read_csv(tmp_path / "motion.csv")
+    assert len(frame) == rows == len(ball_execution.log["t"])
+    assert {"t", "phase", "a1", "thumb_mcp", "thumb_mcp_effort"} <= set(frame.columns)
+
+
+def test_cli_execute_writes_report_mcap_and_rrd(tmp_path, capsys):
+    from synergrasp.cli import main
+    from synergrasp.viz import entity_paths
+
+    plan_path = tmp_path / "plan.json"
+    save_plan(plan_path, handbuilt_plan("ball"))
+    report, mcap, rrd = tmp_path / "r.json", tmp_path / "m.mcap", tmp_path / "m.rrd"
+    assert main(["execute", str(plan_path), "--sim", "kinematic", "--reach-s", "2", "--report", str(report),
+                 "--mcap", str(mcap), "--rrd", str(rrd), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["format"] == "synergrasp.execution/1"
+    assert json.loads(report.read_text())["wrist_planned"] == out["wrist_planned"]
+    assert mcap.stat().st_size > 0
+    assert {"/robot/arm", "/robot/hand", "/object"} <= entity_paths(rrd)
+
+
+def test_cli_refuses_a_bad_plan_in_one_line(tmp_path, capsys):
+    from synergrasp.cli import main
+
+    path = tmp_path / "plan.json"
+    path.write_text("{not json")
+    assert main(["execute", str(path)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not JSON" in err[0]
+    save_plan(path, handbuilt_plan("ball", centre=[0.6, 0.0, 0.13]))
+    assert main(["execute", str(path), "--reach-s", "2"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unreachable" in err[0]
