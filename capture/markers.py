@@ -4,17 +4,23 @@ Per frame (or per region of interest the tracker passes):
 
 1. Proposals at reduced resolution: the colour image is averaged down (2× by default), converted to
    HSV, gated by the colour model's box and looked up in its hue–saturation table
-   (:mod:`synergrasp.capture.colour_model`); ``cv2.connectedComponentsWithStats`` gives blobs, and
-   blobs too big to be a marker at any plausible depth (a blue object) are dropped at once.
+   (:mod:`synergrasp.capture.colour_model`); ``cv2.connectedComponentsWithStats`` gives blobs
+   (only a blue wall is dropped at once: a marker in front of a blue object merges with it).
 2. Refinement at full resolution: a small window around each proposal is copied into one mosaic
    image, which is classified at full resolution, cleaned (enclosed holes, e.g. specular
-   highlights, are filled) and labelled again, so markers merged at the coarse scale separate. Every blob gets a sub-pixel
+   highlights, are filled) and labelled again, so markers merged at the coarse scale separate.
+   Blobs too big for a marker at their depth that span a depth gap (a hand in front of a blue
+   object) are split into their near and far parts; blobs made of touching discs (fingers
+   together) are split at the necks of their distance transform. Every blob gets a sub-pixel
    centroid (weighted by colour probability × saturation, so mixed edge pixels count partly), its
-   area, its second moments (aspect, fill) and its depth: the median of the valid depths of its
-   pixels on the nearest surface, or of a ring around it when it has none, or NaN (2-D only).
-3. Filters by what a marker of diameter d looks like at depth z: about π/4·(f·d/z)² px, with slack
-   for partial occlusion, oblique views and motion blur; the shape must be compact and not too
-   elongated. Each detection gets a score in [0, 1] from its colour, size and shape agreement.
+   area, its second moments (length, aspect, fill) and its depth: the median of the valid depths
+   of its pixels on the nearest surface, or of a ring around it when it has none, or NaN (2-D
+   only, never dropped for that).
+3. Filters by what a marker of diameter d looks like at depth z: f·d/z px long and up to
+   π/4·(f·d/z)² px in area, with slack for partial occlusion, oblique views (a disc seen edge-on
+   is a thin ellipse as long as the disc) and motion blur; a compact shape; an island of colour,
+   not a speckle of a large near-blue region; not seen through a gap in a nearer surface. Each
+   detection gets a score in [0, 1] from its colour, length, shape and isolation.
 
 The colour model is learnt from the session's opening frames (:meth:`MarkerDetector.learn`) and
 follows slow lighting changes from confident detections (``adapt_rate``). Detections are unlabelled:
@@ -52,14 +58,16 @@ class DetectorSettings:
         normal is a 1:6 ellipse; motion blur elongates too).
     max_length_ratio: largest accepted major-axis length / expected diameter (an oblique disc is
         never longer than its diameter; blur adds a little): long thin blue things are not markers.
-    split_length_ratio: blobs longer than this × the expected diameter are split at a waist
-        when they have one (two markers touching).
+    split_length_ratio, split_area_ratio: blobs longer than this × the expected diameter or
+        larger than this × the expected area are split into their discs when they are several
+        (markers touching).
     min_fill: smallest accepted area / area of the moment-equivalent ellipse (rings, L shapes and
         fragments score low; a filled disc or ellipse scores 1).
     min_area_px: smaller blobs are noise.
     min_isolation: smallest accepted 1 − (mean colour probability in a ``surround_px`` band around
         the blob's box) / (mean inside): a marker is a blue island, not a speckle of a large
         region whose colour hovers at the threshold.
+    max_proposal_px: coarse blobs larger than this (px) are not examined at all.
     margin_px: window margin around a proposal for the full-resolution stage.
     ring_px: width of the ring around a blob searched for depth when the blob has none.
     surface_band_m: depths further than this behind the nearest surface of a blob belong to
@@ -85,12 +93,14 @@ class DetectorSettings:
     sliver_colour: float = 0.8
     max_aspect: float = 8.0
     max_length_ratio: float = 2.0
-    split_length_ratio: float = 1.5
+    split_length_ratio: float = 1.4
+    split_area_ratio: float = 1.6
     min_fill: float = 0.55
     min_area_px: int = 3
     min_isolation: float = 0.85
     surround_px: int = 2
-    margin_px: int = 3
+    max_proposal_px: int = 20000
+    margin_px: int = 5
     ring_px: int = 4
     surface_band_m: float = 0.02
     occlusion_band_m: float = 0.03
@@ -349,14 +359,12 @@ class MarkerDetector:
         bx, by, bw, bh = cv2.boundingRect(classified[0])
         bx0, by0 = max(bx - 1, 0), max(by - 1, 0)
         mask = cv2.dilate(classified[0][by0 : by + bh + 1, bx0 : bx + bw + 1], _DILATE_KERNEL)
-        stats = cv2.connectedComponentsWithStats(mask, connectivity=8)[2][1:]
+        stats = _components(mask, 8)[2][1:]
         stats[:, 0] += bx0
         stats[:, 1] += by0
-        d_near = float(self._expected_diameter(np.array(s.depth_range_m[0])))
-        too_big = (stats[:, cv2.CC_STAT_AREA] * ds * ds > 1.5 * s.area_ratio[1] * np.pi / 4 * d_near**2) | (
-            np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]) * ds > 1.5 * s.max_aspect * d_near
-        )
-        stats = stats[~too_big]
+        # Blue objects much larger than a marker still go on: a marker in front of one merges
+        # with it and only depth can take them apart. A blue wall does not.
+        stats = stats[stats[:, cv2.CC_STAT_AREA] * ds * ds <= s.max_proposal_px]
         if len(stats) == 0:
             return _empty_blobs()
 
@@ -396,9 +404,9 @@ class MarkerDetector:
 
     def _blob_table(self, fine: np.ndarray, pmap: np.ndarray, mhsv: np.ndarray, mdepth: np.ndarray | None,
                     layout: "_Layout") -> "_BlobTable":
-        """Measure every blob of a mosaic mask (crop coordinates), splitting touching pairs."""
+        """Measure every blob of a mosaic mask (crop coordinates), splitting touching markers."""
         s = self.settings
-        nb, labels, bstats, _ = cv2.connectedComponentsWithStats(fine, connectivity=8)
+        nb, labels, bstats = _components(fine, 8)
         k = nb - 1
         pts = cv2.findNonZero(fine)
         if pts is None or k == 0:
@@ -417,12 +425,12 @@ class MarkerDetector:
         dvals = None if mdepth is None else mdepth[py, px]
         z = self._surface_depth(lab, k, dvals)
 
-        # two markers touching (fingers together) form one blob with a waist: split it
+        # markers touching (fingers together) form one blob: split it into its discs
         d_blob = self._expected_diameter(np.where(np.isfinite(z), z, np.inf))
-        pairs = np.nonzero(~cut & (mom.length > s.split_length_ratio * d_blob)
-                           & (mom.length < 2.0 * s.max_length_ratio * d_blob))[0]
-        if len(pairs):
-            lab, parent = _split_at_waist(lab, k, px, py, mom, pairs)
+        touching = np.nonzero(~cut & (mom.area < 3.0 * s.area_ratio[1] * np.pi / 4 * d_blob**2) & (
+            (mom.length > s.split_length_ratio * d_blob) | (mom.area > s.split_area_ratio * np.pi / 4 * d_blob**2)))[0]
+        if len(touching):
+            lab, parent = _split_touching(lab, k, px, py, touching)
             if len(parent) > k:
                 k = len(parent)
                 mom = _moments(lab, k, px, py, prob, sat)
@@ -460,7 +468,9 @@ class MarkerDetector:
             d = t.pixel_depth[idx]
             vals = np.sort(d[np.isfinite(d) & (d >= lo) & (d <= hi)])
             gaps = np.nonzero(np.diff(vals) > s.surface_band_m)[0]
-            if len(gaps) and gaps[0] + 1 >= s.min_area_px:
+            # the part in front must be able to be a marker, not a few stray depths
+            if len(gaps) and gaps[0] + 1 >= max(s.min_area_px, s.sliver_ratio * np.pi / 4 * float(
+                    self._expected_diameter(vals[0])) ** 2):
                 # pixels without depth go behind too: along a silhouette they would bridge markers
                 far[idx[~(d <= vals[gaps[0]])]] = True
         return far if far.any() else None
@@ -479,7 +489,7 @@ class MarkerDetector:
         known = np.isfinite(z)
         # a piece of a blue object seen through a gap in the hand has the hand in front of it
         behind = np.zeros(k) if depth is None else _occluded_fraction(
-            depth, t.u, t.v, 0.5 * t.length + 2.0, np.where(np.isfinite(t.z), t.z, np.nan), s.occlusion_band_m)
+            depth, t.u, t.v, 0.5 * t.length + 2.0, t.z, s.occlusion_band_m)
         d_exp = self._expected_diameter(np.where(known, z, 1.0))
         d_near, d_far = (float(self._expected_diameter(np.array(r))) for r in s.depth_range_m)
         # at the blob's depth, or at any plausible depth when it has none
@@ -641,12 +651,15 @@ def _moments(lab: np.ndarray, k: int, px: np.ndarray, py: np.ndarray, prob: np.n
     )
 
 
-def _split_at_waist(lab: np.ndarray, k: int, px: np.ndarray, py: np.ndarray, mom: _Moments,
-                    candidates: np.ndarray, waist: float = 0.6) -> tuple[np.ndarray, np.ndarray]:
-    """Split candidate blobs in two where their width profile along the major axis has a waist
-    (narrower than ``waist`` × the thinner of the two sides' widest sections).
+def _split_touching(lab: np.ndarray, k: int, px: np.ndarray, py: np.ndarray, candidates: np.ndarray,
+                    core: float = 0.8) -> tuple[np.ndarray, np.ndarray]:
+    """Split candidate blobs made of several touching discs.
 
-    Returns the new per-pixel blob index and (k',) the original blob of every blob.
+    The cores of a blob are where its distance transform (distance to the background) exceeds
+    ``core`` × its maximum: one core for a disc, an ellipse or a blur streak, one per disc for
+    discs that touch (the distance drops at each contact). With two or more cores, every pixel
+    goes to its nearest core. Returns the new per-pixel blob index and (k',) the original blob
+    of every blob.
     """
     lab = lab.copy()
     parent = list(range(k))
@@ -654,16 +667,18 @@ def _split_at_waist(lab: np.ndarray, k: int, px: np.ndarray, py: np.ndarray, mom
     starts = np.concatenate([[0], np.cumsum(np.bincount(lab, minlength=k))])
     for i in candidates:
         idx = order[starts[i] : starts[i + 1]]
-        t = (px[idx] - mom.mx[i]) * mom.ex[i] + (py[idx] - mom.my[i]) * mom.ey[i]
-        bins = np.floor(t - t.min()).astype(np.intp)
-        profile = np.bincount(bins)
-        lo, hi = len(profile) // 4, len(profile) - len(profile) // 4
-        if hi - lo < 1 or lo < 1:
+        x, y = px[idx] - px[idx].min() + 1, py[idx] - py[idx].min() + 1
+        mask = np.zeros((y.max() + 2, x.max() + 2), np.uint8)
+        mask[y, x] = 1
+        dist = cv2.distanceTransform(mask, cv2.DIST_L2, 3)
+        cores = (dist >= core * dist.max()).astype(np.uint8)
+        if cv2.connectedComponents(cores, connectivity=8)[0] < 3:
             continue
-        cut_at = lo + int(np.argmin(profile[lo:hi]))
-        sides = min(profile[:cut_at].max(), profile[cut_at + 1 :].max()) if cut_at + 1 < len(profile) else 0
-        if profile[cut_at] <= waist * sides:
-            lab[idx[bins > cut_at]] = len(parent)
+        # labels of the nearest zero pixel of the source = the nearest core
+        _, nearest = cv2.distanceTransformWithLabels(1 - cores, cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_CCOMP)
+        part = nearest[y, x]
+        for p in np.unique(part)[1:]:
+            lab[idx[part == p]] = len(parent)
             parent.append(i)
     return lab, np.asarray(parent, dtype=np.intp)
 
@@ -703,10 +718,18 @@ def _surround_mean(pmap: np.ndarray, stats: np.ndarray, inside_sum: np.ndarray, 
     return np.where(n_out > 0, (box - inside_sum) / np.maximum(n_out, 1), 0.0)
 
 
+def _components(mask: np.ndarray, connectivity: int) -> tuple[int, np.ndarray, np.ndarray]:
+    """cv2.connectedComponentsWithStats (count, labels, stats), with 16-bit labels when they fit
+    (several times faster)."""
+    ltype = cv2.CV_16U if mask.size < 2 * 65535 else cv2.CV_32S
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=connectivity, ltype=ltype)
+    return n, labels, stats
+
+
 def _fill_holes(mask: np.ndarray) -> np.ndarray:
     """The mask with its enclosed holes filled (specular highlights inside a marker): the
     morphological clean-up that, unlike a closing, never bridges two markers a pixel apart."""
-    n, labels, stats, _ = cv2.connectedComponentsWithStats((mask == 0).view(np.uint8), connectivity=4)
+    n, labels, stats = _components((mask == 0).view(np.uint8), 4)
     h, w = mask.shape
     x, y = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_TOP]
     enclosed = (x > 0) & (y > 0) & (x + stats[:, cv2.CC_STAT_WIDTH] < w) & (y + stats[:, cv2.CC_STAT_HEIGHT] < h)

@@ -21,6 +21,9 @@ palm at the CMC), ``pip ← (mcp_flex + ip_flex) / 2`` (the robot's medial and d
 together 1:1, so their total curl 2·pip equals the human's MCP + IP curl). Human thumb MCP
 abduction has no robot counterpart and is dropped.
 
+Checked against synthesis's forward kinematics of the datasheet hand: a radial human abduction
+moves each robot fingertip radially too, and human flexions close the robot fingers and thumb.
+
 Robot limits are the datasheet's software limits (abduction ±15°, proximal 5°..85°,
 medial 5°..65°): the narrowest published set, so a mapped posture is valid for either.
 

@@ -13,6 +13,10 @@ skin tone per subject) carrying the 21 blue paper markers. The motion:
 3. closing from the preshape to the grasp posture, minimum-jerk;
 4. hold.
 
+Colour frames show shadows (the solids' and the hand's, on the table) and motion blur (the hand
+averaged over ``exposure_s``; depth stays sharp). Frames are rendered by
+:mod:`synergrasp.datasets.render` and written on a background thread.
+
 Everything random (camera pose, placements, lighting, noise) comes from one numpy Generator seeded
 by the spec, so a spec gives the same session every time. The truth (DESIGN.md; see
 :mod:`synergrasp.datasets.truth`) is written beside the MCAP.
@@ -29,7 +33,7 @@ import numpy as np
 from synergrasp.datasets.grasptypes import GRASP_TYPES, grasp_target
 from synergrasp.datasets.handskin import PART_FOREARM, HandSkin, skin
 from synergrasp.datasets.render import (
-    SensorFields, SensorModel, Surface, apply_sensor, draw_hand, marker_visibility, render_static,
+    FrameRenderer, SensorFields, SensorModel, Surface, apply_sensor, render_static,
 )
 from synergrasp.datasets.truth import truth_path, truth_table, write_truth
 from synergrasp.errors import SynergraspError
@@ -102,6 +106,7 @@ class GeneratorSettings:
     light_step: float = 0.08        # largest mid-session gain change
     white_balance: float = 0.03     # per-channel gain spread per session
     hidden_finger_s: float = 0.5
+    exposure_s: float = 0.01        # colour motion blur: the hand seen over this exposure (0: none)
     marker_rgb: tuple[float, float, float] = (0.10, 0.28, 0.86)
     distractor_rgb: tuple[float, float, float] = (0.12, 0.30, 0.82)
     start_stamp_ns: int = 1_700_000_000_000_000_000
@@ -214,34 +219,53 @@ def _gain(t: np.ndarray, settings: GeneratorSettings, rng: np.random.Generator) 
     return (drift * change)[:, None] * wb[None, :]
 
 
+@dataclass
+class Motion:
+    """The hand's path through a session: calibration hold, minimum-jerk reach with preshaping,
+    closing, hold. ``at(t)`` gives hand poses in the task frame (N, 4, 4) and joints (N, 17)."""
+
+    start: np.ndarray      # (4, 4) calibration pose of the hand in the task frame
+    goal: np.ndarray       # (4, 4) grasp pose
+    preshape: np.ndarray   # (17,)
+    posture: np.ndarray    # (17,)
+    t_reach: float
+    reach_s: float
+    close_s: float
+    lift_m: float
+
+    @property
+    def phases(self) -> dict:
+        t_close = self.t_reach + self.reach_s
+        return {"calibration_end_s": self.t_reach, "reach_end_s": t_close, "close_end_s": t_close + self.close_s}
+
+    def at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        from scipy.spatial.transform import Rotation, Slerp
+
+        t = np.asarray(t, float)
+        tau = np.clip((t - self.t_reach) / self.reach_s, 0.0, 1.0)
+        s = min_jerk(tau)
+        pos = self.start[:3, 3] + s[:, None] * (self.goal[:3, 3] - self.start[:3, 3])
+        pos[:, 2] += self.lift_m * 16.0 * tau**2 * (1.0 - tau) ** 2
+        slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([self.start[:3, :3], self.goal[:3, :3]])))
+        poses = np.repeat(np.eye(4)[None], len(t), axis=0)
+        poses[:, :3, :3] = slerp(s).as_matrix()
+        poses[:, :3, 3] = pos
+        # preshaping starts a little after the wrist and is done before it arrives
+        pre = min_jerk((tau - 0.1) / 0.8)[:, None] * self.preshape
+        close = min_jerk((t - self.t_reach - self.reach_s) / self.close_s)[:, None]
+        return poses, pre + close * (self.posture - self.preshape)
+
+
 def _motion(spec: SessionSpec, settings: GeneratorSettings, geometry: HandGeometry, skin_dims: HandSkin,
             object_centre: np.ndarray, rng: np.random.Generator):
-    """Per-frame hand poses in the task frame (N, 4, 4), joints (N, 17) and the phase ends (s)."""
-    from scipy.spatial.transform import Rotation, Slerp
-
+    """The session's motion (the reach lasts ±8 % of its nominal time) and its grasp target."""
     grasp = grasp_target(spec.grasp_type, spec.object, geometry, skin_dims, rng)
-    start = pose_matrix([0.0, 0.0, skin_dims.palm_thickness], [-np.pi / 2, 0.0, 0.0])
     goal = grasp.wrist_object.copy()
     goal[:3, 3] += object_centre
-    n = settings.frames
-    t = np.arange(n) / settings.fps
-    t_reach = settings.calibration_s
-    reach_s = settings.reach_s * rng.uniform(0.92, 1.08)
-    t_close = t_reach + reach_s
-    t_hold = t_close + settings.close_s
-    tau = np.clip((t - t_reach) / reach_s, 0.0, 1.0)
-    s = min_jerk(tau)
-    pos = start[:3, 3] + s[:, None] * (goal[:3, 3] - start[:3, 3])
-    pos[:, 2] += settings.reach_lift_m * 16.0 * tau**2 * (1.0 - tau) ** 2
-    slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([start[:3, :3], goal[:3, :3]])))
-    poses = np.repeat(np.eye(4)[None], n, axis=0)
-    poses[:, :3, :3] = slerp(s).as_matrix()
-    poses[:, :3, 3] = pos
-    pre = min_jerk((tau - 0.1) / 0.8)[:, None] * grasp.preshape
-    close = min_jerk((t - t_close) / settings.close_s)[:, None]
-    joints = pre + close * (grasp.posture - grasp.preshape)
-    phases = {"calibration_end_s": t_reach, "reach_end_s": t_close, "close_end_s": t_hold, "end_s": n / settings.fps}
-    return poses, joints, phases, grasp
+    start = pose_matrix([0.0, 0.0, skin_dims.palm_thickness], [-np.pi / 2, 0.0, 0.0])
+    motion = Motion(start, goal, grasp.preshape, grasp.posture, settings.calibration_s,
+                    settings.reach_s * rng.uniform(0.92, 1.08), settings.close_s, settings.reach_lift_m)
+    return motion, grasp
 
 
 def _drawn_markers(spec: SessionSpec, settings: GeneratorSettings, t: np.ndarray, phases: dict,
@@ -337,28 +361,34 @@ def generate_session(spec: SessionSpec, out_dir, settings: GeneratorSettings | N
     if spec.distractors:
         surfaces.append(_distractor(rng, settings, object_xy))
     light_task = np.array([-0.3, -0.5, 1.0]) / np.linalg.norm([-0.3, -0.5, 1.0])
-    static_color, static_depth = render_static(
+    static_color, static_depth, table_xy = render_static(
         surfaces, task_from_camera, k.width, k.height, k.fx, k.fy, k.cx, k.cy, light_task, settings.ambient, rng)
 
-    poses_task, joints, phases, grasp = _motion(spec, settings, geometry, skin_dims, scene.target.centre, rng)
-    poses_cam = camera_from_task @ poses_task
-    n = len(joints)
+    motion, grasp = _motion(spec, settings, geometry, skin_dims, scene.target.centre, rng)
+    n = settings.frames
     t = np.arange(n) / settings.fps
+    phases = {**motion.phases, "end_s": n / settings.fps}
+    poses_task, joints = motion.at(t)
+    poses_cam = camera_from_task @ poses_task
     states = np.concatenate([poses_cam[:, :3, 3], matrix_to_rpy(poses_cam[:, :3, :3]), joints], axis=1)
     drawn, hidden = _drawn_markers(spec, settings, t, phases, rng)
     gain = _gain(t, settings, rng)
     fields = SensorFields.draw(settings.sensor, k.width, k.height, rng)
 
-    light_cam = camera_from_task[:3, :3] @ light_task
     prims = skin(joints, geometry, skin_dims).transformed(poses_cam)
     uv = k.project(prims.markers)
-    cap_rgb = np.repeat((255.0 * skin_albedo)[None], len(prims.radii), axis=0)
-    cap_rgb[prims.parts == PART_FOREARM] *= 0.92
-    tri_rgb = np.repeat((255.0 * skin_albedo)[None], prims.triangles.shape[1], axis=0)
-    marker_rgb = 255.0 * np.asarray(settings.marker_rgb)
-    color = np.empty_like(static_color)
-    depth = np.empty_like(static_depth)
-    ident = np.empty(static_depth.shape, np.int8)
+    skin_rgb = np.repeat((255.0 * skin_albedo)[None], len(prims.radii), axis=0)
+    skin_rgb[prims.parts == PART_FOREARM] *= 0.92
+    palm_rgb = np.repeat((255.0 * skin_albedo)[None], prims.triangles.shape[1], axis=0)
+    renderer = FrameRenderer(static_color, static_depth, (k.fx, k.fy, k.cx, k.cy), camera_from_task[:3, :3] @ light_task,
+                             settings.ambient, skin_rgb, palm_rgb, 255.0 * np.asarray(settings.marker_rgb),
+                             settings.skin.marker_radius, table_xy, task_from_camera)
+    # Motion blur where the hand moves more than half a pixel during the exposure.
+    moving = np.zeros(n, bool)
+    if settings.exposure_s > 0:
+        poses_b, joints_b = motion.at(t - settings.exposure_s)
+        prims_b = skin(joints_b, geometry, skin_dims).transformed(camera_from_task @ poses_b)
+        moving = np.abs(k.project(prims_b.markers) - uv).max(axis=(1, 2)) > 0.5
     visible = np.zeros((n, N_MARKERS), bool)
     # Output frames cycle through a pool larger than the writer's queue, so none is reused unwritten.
     pool = [(np.empty_like(static_color), np.empty_like(static_depth)) for _ in range(_Background.DEPTH + 2)]
@@ -372,15 +402,10 @@ def generate_session(spec: SessionSpec, out_dir, settings: GeneratorSettings | N
     period_ns = 1e9 / settings.fps
     with SessionWriter(mcap, k, metadata=metadata, **options) as session, _Background(session.write) as write:
         for i in range(n):
-            prim = prims[i]
-            np.copyto(color, static_color)
-            np.copyto(depth, static_depth)
-            ident.fill(-1)
-            draw_hand(color, depth, ident, prim.capsules, prim.radii, cap_rgb, prim.triangles, tri_rgb,
-                      prim.markers, prim.normals, settings.skin.marker_radius, marker_rgb, drawn[i],
-                      k.fx, k.fy, k.cx, k.cy, light_cam, settings.ambient)
-            visible[i] = marker_visibility(ident, uv[i]) & drawn[i]
-            out_color, out_depth = apply_sensor(color, depth, settings.sensor, fields, gain[i], k.fx, rng, *pool[i % len(pool)])
+            earlier = prims_b[i] if moving[i] else None
+            color, depth, visible[i] = renderer.render(prims[i], uv[i], drawn[i], earlier)
+            out_color, out_depth = apply_sensor(color, depth, settings.sensor, fields, gain[i], k.fx, rng,
+                                                *pool[i % len(pool)])
             write(settings.start_stamp_ns + int(round(i * period_ns)), out_color, out_depth)
 
     meta = {

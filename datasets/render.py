@@ -1,15 +1,20 @@
 """A small RGB-D renderer for synthetic sessions: a static scene ray-cast once, a hand rasterised
 per frame, and the sensor's colour and depth effects.
 
-Static scene (table, floor, wall, object, stand, distractor) — :func:`render_static`, numpy, once
+Static scene (table, floor, wall, object, stand, distractor) — :func:`render_static`, numba, once
 per session: per-pixel rays against analytic solids (planes, spheres, vertical capped cylinders,
-axis-aligned boxes), Lambertian shading of textured albedo. Result: shaded colour (uint8) and the
-z-depth of the front surface (m, inf where the ray meets nothing).
+axis-aligned boxes), Lambertian shading of textured albedo, shadows cast by the solids. Result:
+shaded colour (uint8), the z-depth of the front surface (m, inf where the ray meets nothing) and
+where the table top is seen.
 
 Hand — :func:`draw_hand`, numba, per frame, only inside each primitive's screen bounding box:
 capsules (bones, palm edges, forearm), triangles (palm faces) and one-sided discs (the paper
 markers), z-buffered against the static scene. Every pixel also records which marker, if any, is its
 front surface, so a marker is visible exactly when its centre pixel shows it.
+
+:class:`FrameRenderer` puts the two together per frame: the hand's shadow on the table
+(:func:`cast_hand_shadows`, a ray to the light from each table pixel near it) and, when asked,
+motion blur (the colour is the mean of the hand at two instants of the exposure).
 
 Sensor — :func:`apply_sensor`, numba, per frame: a global (per-channel) gain, additive colour noise;
 depth with the Xtion axial noise σ(z) = 0.0012 + 0.0019·(z − 0.4)² m, quantised in disparity to
@@ -28,12 +33,13 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+#: Values of the per-pixel ident buffer: nothing of the hand, skin, or (0–20) that marker.
 NO_SURFACE = -1
 SKIN_ID = 64
 
 
 # --------------------------------------------------------------------------------------------
-# Static scene (numpy)
+# Static scene (numba, once per session)
 # --------------------------------------------------------------------------------------------
 
 
@@ -164,7 +170,8 @@ def _texture(kind, grid, x, y, z):
 
 
 @njit(cache=True, nogil=True)
-def _cast_static(kinds, params, albedo, textures, grid, rot, origin, fx, fy, cx, cy, light, ambient, color, depth):
+def _cast_static(kinds, params, albedo, textures, grid, rot, origin, fx, fy, cx, cy, light, ambient, color, depth,
+                 table_xy):
     h, w = depth.shape
     ox, oy, oz = origin[0], origin[1], origin[2]
     for v in range(h):
@@ -183,9 +190,21 @@ def _cast_static(kinds, params, albedo, textures, grid, rot, origin, fx, fy, cx,
                 for c in range(3):
                     color[v, u, c] = 13
                 continue
+            px, py, pz = ox + best * dx, oy + best * dy, oz + best * dz
+            table_xy[v, u, 0] = table_xy[v, u, 1] = np.nan
+            if bnz > 0.999 and abs(pz) < 1e-4:
+                table_xy[v, u, 0], table_xy[v, u, 1] = px, py
             lam = bnx * light[0] + bny * light[1] + bnz * light[2]
+            if lam > 0.0:
+                # cast shadows: the solids (not the room's planes) between the point and the light
+                for k in range(kinds.shape[0]):
+                    if k != hit and kinds[k] != 0:
+                        t, _, _, _ = _ray_surface(kinds[k], params[k], px, py, pz, light[0], light[1], light[2])
+                        if t < np.inf:
+                            lam = 0.0
+                            break
             shade = ambient + (1.0 - ambient) * max(lam, 0.0)
-            tex = _texture(textures[hit], grid, ox + best * dx, oy + best * dy, oz + best * dz)
+            tex = _texture(textures[hit], grid, px, py, pz)
             for c in range(3):
                 val = 255.0 * albedo[hit, c] * tex * shade
                 color[v, u, c] = np.uint8(min(max(val, 0.0), 255.0))
@@ -204,19 +223,22 @@ def render_static(
     ambient: float,
     rng: np.random.Generator,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Ray-cast the static scene once.
+    """Ray-cast the static scene once, with the solids' cast shadows.
 
     task_from_camera: (4, 4) camera → task transform. light_task: (3,) unit direction towards the
-    light. Returns colour (H, W, 3) uint8 and z-depth (H, W) float32 m (inf where nothing is hit).
+    light. Returns colour (H, W, 3) uint8, z-depth (H, W) float32 m (inf where nothing is hit) and
+    table_xy (H, W, 2) float32: the task-frame (x, y) where a pixel sees the table top (z = 0), NaN
+    elsewhere (where the hand's shadow may fall).
     """
     kinds, params, albedo, textures = _pack(surfaces)
     grid = rng.standard_normal((64, 64))
     color = np.empty((height, width, 3), np.uint8)
     depth = np.empty((height, width), np.float32)
+    table_xy = np.empty((height, width, 2), np.float32)
     _cast_static(kinds, params, albedo, textures, grid, np.ascontiguousarray(task_from_camera[:3, :3], dtype=float),
                  np.ascontiguousarray(task_from_camera[:3, 3], dtype=float), fx, fy, cx, cy,
-                 np.asarray(light_task, float), ambient, color, depth)
-    return color, depth
+                 np.asarray(light_task, float), ambient, color, depth, table_xy)
+    return color, depth, table_xy
 
 
 # --------------------------------------------------------------------------------------------
@@ -384,6 +406,108 @@ def draw_hand(color, depth, ident, caps, radii, cap_rgb, tris, tri_rgb, discs, d
                 ident[v, u] = m
 
 
+@njit(cache=True, nogil=True)
+def cast_hand_shadows(color, ident, table_xy, stamp, mark, caps, radii, boxes, tris, tri_boxes, light, factor):
+    """Darken table pixels (by ``factor``) whose way to the light is blocked by a capsule or triangle.
+
+    caps (K, 2, 3) task frame, radii (K,), boxes (K, 4) pixel boxes (v0, v1, u0, u1) of each
+    capsule's shadow; tris (T, 3, 3) and tri_boxes (T, 4) the same for triangles; light (3,) unit
+    towards the light; table_xy (H, W, 2) from render_static.
+    mark (H, W) int32 records ``stamp`` on shadowed pixels so overlapping shadows darken once.
+    Only pixels the hand does not cover (ident == NO_SURFACE) are touched.
+    """
+    lx, ly, lz = light[0], light[1], light[2]
+    for k in range(caps.shape[0]):
+        ax, ay, az = caps[k, 0, 0], caps[k, 0, 1], caps[k, 0, 2]
+        bx, by, bz = caps[k, 1, 0], caps[k, 1, 1], caps[k, 1, 2]
+        r = radii[k]
+        bax, bay, baz = bx - ax, by - ay, bz - az
+        baba = bax * bax + bay * bay + baz * baz
+        bard = bax * lx + bay * ly + baz * lz
+        for v in range(boxes[k, 0], boxes[k, 1]):
+            for u in range(boxes[k, 2], boxes[k, 3]):
+                px = table_xy[v, u, 0]
+                if px != px or ident[v, u] != NO_SURFACE or mark[v, u] == stamp:
+                    continue
+                py = table_xy[v, u, 1]
+                # closest approach of the ray p + s·l (s > 0) to the segment a–b, by the capsule's quadratic
+                oax, oay, oaz = px - ax, py - ay, -az
+                baoa = bax * oax + bay * oay + baz * oaz
+                rdoa = lx * oax + ly * oay + lz * oaz
+                oaoa = oax * oax + oay * oay + oaz * oaz
+                hit = False
+                qa = baba - bard * bard
+                qb = baba * rdoa - baoa * bard
+                qc = baba * oaoa - baoa * baoa - r * r * baba
+                disc = qb * qb - qa * qc
+                if disc >= 0.0 and qa > 1e-18:
+                    t = (-qb - np.sqrt(disc)) / qa
+                    y = baoa + t * bard
+                    hit = t > 0.0 and 0.0 < y < baba
+                if not hit:
+                    for e in range(2):
+                        ox, oy, oz = px - caps[k, e, 0], py - caps[k, e, 1], -caps[k, e, 2]
+                        sb = ox * lx + oy * ly + oz * lz
+                        sc = ox * ox + oy * oy + oz * oz - r * r
+                        if sb * sb - sc >= 0.0 and -sb > 0.0:
+                            hit = True
+                if hit:
+                    mark[v, u] = stamp
+                    for c in range(3):
+                        color[v, u, c] = np.uint8(color[v, u, c] * factor)
+    for k in range(tris.shape[0]):
+        p0 = tris[k, 0]
+        e1 = tris[k, 1] - p0
+        e2 = tris[k, 2] - p0
+        # Möller–Trumbore with the ray direction fixed: the light
+        hx = ly * e2[2] - lz * e2[1]
+        hy = lz * e2[0] - lx * e2[2]
+        hz = lx * e2[1] - ly * e2[0]
+        det = e1[0] * hx + e1[1] * hy + e1[2] * hz
+        if abs(det) < 1e-15:
+            continue
+        for v in range(tri_boxes[k, 0], tri_boxes[k, 1]):
+            for u in range(tri_boxes[k, 2], tri_boxes[k, 3]):
+                px = table_xy[v, u, 0]
+                if px != px or ident[v, u] != NO_SURFACE or mark[v, u] == stamp:
+                    continue
+                sx, sy, sz = px - p0[0], table_xy[v, u, 1] - p0[1], -p0[2]
+                a = (sx * hx + sy * hy + sz * hz) / det
+                if a < 0.0 or a > 1.0:
+                    continue
+                qx = sy * e1[2] - sz * e1[1]
+                qy = sz * e1[0] - sx * e1[2]
+                qz = sx * e1[1] - sy * e1[0]
+                b = (lx * qx + ly * qy + lz * qz) / det
+                if b < 0.0 or a + b > 1.0 or (e2[0] * qx + e2[1] * qy + e2[2] * qz) / det <= 0.0:
+                    continue
+                mark[v, u] = stamp
+                for c in range(3):
+                    color[v, u, c] = np.uint8(color[v, u, c] * factor)
+
+
+def hand_box(capsules: np.ndarray, radii: np.ndarray, fx: float, fy: float, cx: float, cy: float,
+             width: int, height: int) -> tuple[slice, slice]:
+    """Pixel rows and columns (slices) covering capsules (..., K, 2, 3) m of radii (K,) in front of the camera."""
+    p = capsules.reshape(-1, 3)
+    z = np.maximum(p[:, 2], 0.05)
+    r = np.broadcast_to(radii[:, None], capsules.shape[:-1]).reshape(-1)
+    u, v = fx * p[:, 0] / z + cx, fy * p[:, 1] / z + cy
+    m_u, m_v = fx * r / z + 2, fy * r / z + 2
+    u0, u1 = int(max(np.floor((u - m_u).min()), 0)), int(min(np.ceil((u + m_u).max()) + 1, width))
+    v0, v1 = int(max(np.floor((v - m_v).min()), 0)), int(min(np.ceil((v + m_v).max()) + 1, height))
+    return slice(v0, max(v1, v0)), slice(u0, max(u1, u0))
+
+
+@njit(cache=True, nogil=True)
+def blend_half(color, other, rows0, rows1, cols0, cols1):
+    """color ← (color + other) / 2 in the block [rows0:rows1, cols0:cols1] ((H, W, 3) uint8 both)."""
+    for v in range(rows0, rows1):
+        for u in range(cols0, cols1):
+            for c in range(3):
+                color[v, u, c] = (np.uint16(color[v, u, c]) + np.uint16(other[v, u, c])) >> 1
+
+
 def marker_visibility(ident: np.ndarray, uv: np.ndarray) -> np.ndarray:
     """(21,) bool: marker m is visible when the pixel nearest its projected centre shows it.
 
@@ -396,6 +520,93 @@ def marker_visibility(ident: np.ndarray, uv: np.ndarray) -> np.ndarray:
     idx = np.nonzero(inside)[0]
     vis[idx] = ident[px[idx, 1], px[idx, 0]] == idx
     return vis
+
+
+class FrameRenderer:
+    """Renders frames of one session: the static scene's buffers plus the hand of each frame.
+
+    static_color (H, W, 3) uint8 and static_depth (H, W) float32 from :func:`render_static`;
+    intrinsics (fx, fy, cx, cy) px; light (3,) unit, camera frame; skin_rgb (K, 3) per capsule and
+    palm_rgb (T, 3) per triangle (0–255); marker_rgb (3,) and marker_radius (m).
+    """
+
+    def __init__(self, static_color, static_depth, intrinsics, light, ambient, skin_rgb, palm_rgb, marker_rgb,
+                 marker_radius, table_xy=None, task_from_camera=None):
+        self.static_color, self.static_depth = static_color, static_depth
+        self.fx, self.fy, self.cx, self.cy = intrinsics
+        self.light, self.ambient = np.asarray(light, float), float(ambient)
+        # the hand's shadow on the table needs the table pixels and the camera's pose
+        self.table_xy, self.task_from_camera = table_xy, task_from_camera
+        if table_xy is not None:
+            self._light_task = task_from_camera[:3, :3] @ self.light
+            self._mark = np.zeros(static_depth.shape, np.int32)
+            self._stamp = 0
+        self.skin_rgb, self.palm_rgb = np.asarray(skin_rgb, float), np.asarray(palm_rgb, float)
+        self.marker_rgb, self.marker_radius = np.asarray(marker_rgb, float), float(marker_radius)
+        self._buffers = [(np.empty_like(static_color), np.empty_like(static_depth), np.empty(static_depth.shape, np.int8))
+                         for _ in range(2)]
+
+    def _draw(self, which: int, prim, drawn: np.ndarray, box=None):
+        color, depth, ident = self._buffers[which]
+        if box is None:
+            np.copyto(color, self.static_color)
+            np.copyto(depth, self.static_depth)
+            ident.fill(NO_SURFACE)
+        else:
+            color[box], depth[box], ident[box] = self.static_color[box], self.static_depth[box], NO_SURFACE
+        draw_hand(color, depth, ident, prim.capsules, prim.radii, self.skin_rgb, prim.triangles, self.palm_rgb,
+                  prim.markers, prim.normals, self.marker_radius, self.marker_rgb, drawn,
+                  self.fx, self.fy, self.cx, self.cy, self.light, self.ambient)
+        return color, depth, ident
+
+    def render(self, prim, uv: np.ndarray, drawn: np.ndarray, earlier=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Colour (H, W, 3) uint8, depth (H, W) float32 (inf: nothing) and marker visibility (21,).
+
+        prim: the hand's skin this frame (camera frame); uv (21, 2) its projected markers; drawn
+        (21,) which markers are painted. earlier: the skin at the exposure's start for motion blur
+        — the colour is then the mean of both instants (depth stays sharp), and a marker is visible
+        when its centre pixel shows it at both.
+        The buffers are reused by the next call.
+        """
+        color, depth, ident = self._draw(0, prim, drawn)
+        visible = marker_visibility(ident, uv) & drawn
+        if earlier is not None:
+            h, w = depth.shape
+            box = hand_box(np.stack([prim.capsules, earlier.capsules]), prim.radii, self.fx, self.fy, self.cx, self.cy, w, h)
+            other, _, ident_b = self._draw(1, earlier, drawn, box)
+            blend_half(color, other, box[0].start, box[0].stop, box[1].start, box[1].stop)
+            visible &= marker_visibility(ident_b, uv)
+        if self.table_xy is not None:
+            self._shadow(color, ident, prim)
+        return color, depth, visible
+
+    def _shadow(self, color, ident, prim) -> None:
+        rot, tr = self.task_from_camera[:3, :3], self.task_from_camera[:3, 3]
+        light = self._light_task
+        if light[2] <= 0.05:
+            return
+        caps = prim.capsules @ rot.T + tr
+        tris = prim.triangles @ rot.T + tr
+        self._stamp += 1
+        factor = self.ambient / (self.ambient + (1.0 - self.ambient) * light[2])
+        cast_hand_shadows(color, ident, self.table_xy, self._stamp, self._mark, caps, prim.radii,
+                          self._shadow_boxes(caps, prim.radii, ident.shape), tris,
+                          self._shadow_boxes(tris, np.zeros(len(tris)), ident.shape), light, factor)
+
+    def _shadow_boxes(self, points: np.ndarray, radii: np.ndarray, shape) -> np.ndarray:
+        """(N, 4) pixel boxes (v0, v1, u0, u1) of the table shadows of N shapes given by their
+        points (N, P, 3) task frame, each grown by its radius (N,) m."""
+        rot, tr = self.task_from_camera[:3, :3], self.task_from_camera[:3, 3]
+        light = self._light_task
+        ends = points - (points[..., 2:3] / light[2]) * light
+        cam = (ends - tr) @ rot
+        z = np.maximum(cam[..., 2], 0.05)
+        u, v = self.fx * cam[..., 0] / z + self.cx, self.fy * cam[..., 1] / z + self.cy
+        m = (self.fx * radii / light[2] / z.min(axis=1) + 2)[:, None]
+        h, w = shape
+        boxes = np.stack([np.floor((v - m).min(1)), np.ceil((v + m).max(1)) + 1,
+                          np.floor((u - m).min(1)), np.ceil((u + m).max(1)) + 1], 1)
+        return np.clip(boxes, 0, [h, h, w, w]).astype(np.int64)
 
 
 # --------------------------------------------------------------------------------------------

@@ -21,7 +21,7 @@ from synergrasp.rotations import matrix_to_rpy
 class GraspSettings:
     """Thresholds of a hold (rad/s, m/s, s)."""
 
-    joint_speed: float = 0.25    # RMS over the 17 joints
+    joint_speed: float = 0.4     # RMS over the 17 joints (tracking jitter in a hold is ≈0.2)
     wrist_speed: float = 0.03
     smooth_s: float = 0.2        # moving-average window of the speeds
     min_hold_s: float = 0.3      # shortest run that counts as a hold

@@ -11,6 +11,13 @@ Mahalanobis + Hungarian identity assignment of the detections → update with on
 their pixels through the camera's projection, lens model included) → joint-range projection → divergence watch on the
 normalised innovation. A diverged or starved filter is marked ``lost`` and re-acquired by a robust
 least-squares fit (:func:`robust_fit`) instead of drifting.
+
+What the camera cannot see is not invented: a joint whose markers are hidden keeps its estimate
+(the rates of the constant-velocity model decay with ``rate_time_constant_s``, and its variance is
+capped so the sigma points stay inside the joint's range). Two weak, documented priors apply only
+after a finger has stayed partly unseen for ``prior_after_frames`` frames (see :meth:`HandTracker._priors`):
+PIP follows MCP when only the PIP marker is seen, and a finger seen only at its MCP is taken as
+curled under the palm.
 """
 
 from __future__ import annotations
@@ -68,6 +75,7 @@ class TrackerSettings:
     near_margin_m: float = 0.04   # detections this far beyond the hand's extent are not the hand's
     curl_prior: tuple[float, float] = (1.3, 1.5)  # rad, MCP and PIP flexion of a finger curled out of sight
     curl_sigma: float = 0.25      # rad
+    curl_view_cos: float = 0.75   # the curl prior needs the back of the hand facing the camera (≤ 41°)
     pip_mcp_ratio: float = 1.15   # PIP ≈ ratio·MCP flexion when only the PIP marker of a finger is seen
     coupling_sigma: float = 0.15  # rad
     prior_after_frames: int = 8   # frames a finger must stay partly unseen before its prior applies
@@ -277,10 +285,11 @@ class HandTracker:
         has3 = np.isfinite(xyz).all(axis=1) & (xyz[:, 2] > 0) if len(xyz) else np.zeros(0, dtype=bool)
         has2 = ~has3 & np.isfinite(uv).all(axis=1)
         p3, q2 = xyz[has3], uv[has2]
-        rows3, cols3, rows2, cols2 = self._associate(p3, q2)
+        r3 = self._noise_3d(p3) if len(p3) else np.zeros((0, 3, 3))
+        rows3, cols3, rows2, cols2 = self._associate(p3, q2, r3)
         priors = self._priors(np.concatenate([cols3, cols2]))
         prior = (self.ukf.x.copy(), self.ukf.P.copy())
-        nis = self._fuse(p3, q2, rows3, cols3, rows2, cols2, priors)
+        nis = self._fuse(p3, q2, r3, rows3, cols3, rows2, cols2, priors)
         if not (np.isfinite(self.ukf.x).all() and np.isfinite(self.ukf.P).all()):  # numerically failed update
             self.ukf.x, self.ukf.P = prior
             rows3 = cols3 = rows2 = cols2 = np.zeros(0, dtype=int)
@@ -293,7 +302,7 @@ class HandTracker:
             if bad3.any() or bad2.any():
                 rows3, cols3, rows2, cols2 = rows3[~bad3], cols3[~bad3], rows2[~bad2], cols2[~bad2]
                 self.ukf.x, self.ukf.P = prior
-                nis = self._fuse(p3, q2, rows3, cols3, rows2, cols2, priors)
+                nis = self._fuse(p3, q2, r3, rows3, cols3, rows2, cols2, priors)
                 post = pose_markers(self.ukf.x[:N_STATE], self.reference, self.geometry)
         if self.count < len(self.assignment):
             self.assignment[self.count, cols3] = np.flatnonzero(has3)[rows3]
@@ -301,9 +310,9 @@ class HandTracker:
         self._fold_orientation()
         self._finish_frame(len(rows3) + len(rows2), p3[rows3], post[cols3], nis, p3, post)
 
-    def _associate(self, p3: np.ndarray, q2: np.ndarray) -> tuple[np.ndarray, ...]:
-        """Gated Hungarian assignment of 3-D detections (N3, 3), then of 2-D ones (N2, 2) to the
-        markers left. Returns (rows3, cols3, rows2, cols2): detection rows and marker indices."""
+    def _associate(self, p3: np.ndarray, q2: np.ndarray, r3: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Gated Hungarian assignment of 3-D detections (N3, 3) with noise r3 (N3, 3, 3), then of
+        2-D ones (N2, 2) to the markers left. Returns (rows3, cols3, rows2, cols2): detection rows and marker indices."""
         s = self.s
         H = self._prior_markers
         wm, wc = self.ukf.Wm, self.ukf.Wc
@@ -311,7 +320,7 @@ class HandTracker:
         if len(p3):
             mean3 = np.tensordot(wm, H, axes=1)
             cov3 = _weighted_cov(wc, H - mean3)
-            d2, logdet = mahalanobis_cost(mean3, cov3, p3, self._noise_3d(p3))
+            d2, logdet = mahalanobis_cost(mean3, cov3, p3, r3)
             rows3, cols3 = assign(gated_cost(d2, logdet, s.gate_3d), np.inf)
         if len(q2):
             free = np.setdiff1d(np.arange(N_MARKERS), cols3)
@@ -331,9 +340,11 @@ class HandTracker:
         A·x ≈ b with standard deviations σ on the pose state.
 
         - A finger whose MCP marker is seen (within 3 frames) but none of its PIP, DIP and tip
-          markers for ``prior_after_frames`` frames has curled out of sight (the camera faces the back of the
-          hand and a flexed finger disappears under the palm): its MCP and PIP flexion are drawn to
-          ``curl_prior`` and its abduction to 0 (a fist is adducted).
+          markers for ``prior_after_frames`` frames, while the camera looks onto the back of the
+          hand (palm normal within acos(``curl_view_cos``) of the viewing ray), has curled under the
+          palm: its MCP and PIP flexion are drawn to ``curl_prior`` and its abduction to 0 (a fist
+          is adducted). Seen from the side (a semi-pronated hand), a finger vanishes behind the
+          object or its neighbours at any flexion, and no curl is assumed.
         - A finger whose PIP marker is seen but neither its DIP nor its tip (for as long) has an
           unobservable PIP: it follows the MCP, PIP ≈ ``pip_mcp_ratio``·MCP (the flexion coupling of grasping).
         """
@@ -345,7 +356,9 @@ class HandTracker:
         self._gone = np.where(hit[base[:, None] + np.arange(4)], 0, self._gone + 1)
         mcp_seen, pip_seen = self._gone[:, 0] < 3, self._gone[:, 1] < 3
         distal_gone = self._gone[:, 2:].min(axis=1) >= s.prior_after_frames
-        curled = mcp_seen & distal_gone & (self._gone[:, 1] >= s.prior_after_frames)
+        view = self.ukf.x[:3] / max(np.linalg.norm(self.ukf.x[:3]), 1e-9)
+        back_in_view = float(self.reference[:, 1] @ view) > s.curl_view_cos
+        curled = mcp_seen & distal_gone & (self._gone[:, 1] >= s.prior_after_frames) & back_in_view
         coupled = pip_seen & distal_gone & ~curled
         rows, b, sig = [], [], []
         for f in np.flatnonzero(curled):
@@ -364,7 +377,7 @@ class HandTracker:
             sig.append(s.coupling_sigma)
         return np.array(rows).reshape(-1, N_STATE), np.array(b), np.array(sig)
 
-    def _fuse(self, p3, q2, rows3, cols3, rows2, cols2, priors=None) -> float:
+    def _fuse(self, p3, q2, r3, rows3, cols3, rows2, cols2, priors=None) -> float:
         """The UKF update with the assigned markers only, plus the pseudo-measurements ``priors``
         (A, b, σ) of :meth:`_priors`. Returns NIS per measured dof (NaN if none)."""
         A, target, sig = priors if priors is not None else (np.zeros((0, N_STATE)), np.zeros(0), np.zeros(0))
@@ -384,7 +397,7 @@ class HandTracker:
         R[np.arange(m - nc, m), np.arange(m - nc, m)] = sig**2
         if n3:
             blk = 3 * np.arange(n3)[:, None, None] + np.arange(3)
-            R[blk.transpose(0, 2, 1), blk] = self._noise_3d(p3[rows3])
+            R[blk.transpose(0, 2, 1), blk] = r3[rows3]
         if n2:
             hs[:, 3 * n3 : m - nc] = self.intrinsics.project(H[:, cols2]).reshape(n_sig, -1)
             idx = 3 * n3 + np.arange(2 * n2)

@@ -5,7 +5,8 @@ sigma point in Python and builds the cross covariance in a Python loop. With a f
 per call that costs ~12 ms a frame; here ``fx`` and ``hx`` take the whole ``(n_sigma, dim_x)``
 array and return ``(n_sigma, ·)`` in one vectorised call. Everything else is filterpy's own: the
 sigma points and weights of :class:`~filterpy.kalman.MerweScaledSigmaPoints`, the
-:func:`~filterpy.kalman.unscented_transform`, the prior/posterior bookkeeping (including 2.0's
+unscented transform (:func:`weighted_transform` computes filterpy's formula without its dense
+weight matrix), the prior/posterior bookkeeping (including 2.0's
 re-drawing of ``sigmas_f`` from the prior after ``predict``, which the tracker reuses for gating).
 
 Sigma-point parameters. The Merwe scaling puts the points at ``x ± sqrt(α²(n+κ))·√P`` with centre
@@ -26,7 +27,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter, unscented_transform
+from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
 BatchFn = Callable[[np.ndarray], np.ndarray]
 
@@ -57,6 +58,15 @@ def make_points(dim_x: int, settings: SigmaSettings | None = None) -> BatchSigma
     """Merwe sigma points for ``dim_x`` states (2·dim_x + 1 points)."""
     s = settings or SigmaSettings()
     return BatchSigmaPoints(dim_x, alpha=s.alpha, beta=s.beta, kappa=s.kappa)
+
+
+def weighted_transform(sigmas, Wm, Wc, noise_cov=None, mean_fn=None, residual_fn=None):
+    """filterpy's :func:`~filterpy.kalman.unscented_transform` for plain (additive) states without
+    building the (n_sigma, n_sigma) diagonal weight matrix. sigmas: (n_sigma, n). Returns (x, P)."""
+    x = Wm @ sigmas
+    y = sigmas - x
+    P = (y * Wc[:, None]).T @ y
+    return x, (P if noise_cov is None else P + noise_cov)
 
 
 def nearest_spd(P: np.ndarray, floor: float = 1e-12) -> np.ndarray:
@@ -90,9 +100,9 @@ class BatchUKF(UnscentedKalmanFilter):
         self.sigmas_f = fx(sigmas, dt, **fx_args)
 
     def predict(self, dt=None, UT=None, fx=None, **fx_args):
-        """filterpy's predict; then variances beyond ``variance_cap`` are scaled back (P ← D P D with
+        """filterpy's predict (with :func:`weighted_transform` as its unscented transform); then variances beyond ``variance_cap`` are scaled back (P ← D P D with
         D diagonal, which keeps P positive definite) and the prior sigma points redrawn."""
-        super().predict(dt=dt, UT=UT, fx=fx, **fx_args)
+        super().predict(dt=dt, UT=UT or weighted_transform, fx=fx, **fx_args)
         self.P = 0.5 * (self.P + self.P.T)
         if self.variance_cap is not None:
             d = np.sqrt(np.minimum(1.0, self.variance_cap / np.diag(self.P)))
@@ -109,7 +119,7 @@ class BatchUKF(UnscentedKalmanFilter):
             self.nis = 0.0
             return
         self.sigmas_h = hx(self.sigmas_f, **hx_args) if sigmas_h is None else sigmas_h
-        zp, self.S = (UT or unscented_transform)(self.sigmas_h, self.Wm, self.Wc, R)
+        zp, self.S = (UT or weighted_transform)(self.sigmas_h, self.Wm, self.Wc, R)
         self.SI = np.linalg.inv(self.S)
         Pxz = self.cross_variance(self.x, zp, self.sigmas_f, self.sigmas_h)
         self.K = Pxz @ self.SI

@@ -252,7 +252,7 @@ def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
     sim = Simulation(plan["object"], motion.robot_base_world, motion.mount, motion.reach.q[0], motion.hand_start,
                      scene, s.arm_control, s.hand)
     build_s = time.perf_counter() - t0
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.process_time()
     n_settle = int(round(s.settle_s * s.rate_hz))
     reach = motion.reach
     hold_arm = lambda q, n: (np.broadcast_to(q, (n, 7)), np.zeros((n, 7)), np.zeros((n, 7)))  # noqa: E731
@@ -282,7 +282,7 @@ def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
     sim.follow(lift.q, lift.dq, _accelerations(lift), *hold_hand(q_hold, n), "lift")
     n = int(round(s.hold_s * s.rate_hz))
     sim.follow(*hold_arm(lift.q[-1], n), *hold_hand(q_hold, n), "hold")
-    simulate_s = time.perf_counter() - t1
+    simulate_s, simulate_cpu_s = time.perf_counter() - t1, time.process_time() - c1
     object_end = sim.object_position()
     hand_end = sim.hand_pose_world()
     rise = float(object_end[2] - object_closed[2])
@@ -294,6 +294,8 @@ def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
     timings = {
         "clik_s": motion.clik_s, "build_s": build_s, "simulate_s": simulate_s, "sim_time_s": sim_time,
         "realtime_factor": sim_time / simulate_s if simulate_s > 0 else None,
+        # the same on this process's CPU time: what the machine gives when no other job shares it
+        "realtime_factor_cpu": sim_time / simulate_cpu_s if simulate_cpu_s > 0 else None,
     }
     extra = {
         "sim": "mujoco", "physics": True,

@@ -18,20 +18,21 @@ from synergrasp.rotations import matrix_to_rpy, pose_matrix, rpy_to_matrix
 #: default, which leaves the LWR's elbow at its 120° limit for grasps of the catalogue objects.
 RECOMMENDED_ROBOT_BASE = {"xyz": [-0.80, -0.10, 0.0], "rpy": [0.0, 0.0, 0.0]}
 
-#: Object centre in the hand frame (m) per object: against the palm (whose surface is at Y = 5 mm),
-#: under the finger bases (X ≈ 0.12) so the fingers wrap it. The ball sits 2 cm towards the thumb so
-#: the thumb closes over it; the cylinder is held near its top, the thumb above its lid, because the
-#: thumb's base stands 6 cm out of the palm where a mid-height grasp would put the cylinder's wall.
-#: Found by simulating a grid of placements (each lifted in a ±5 mm neighbourhood).
+#: Object centre in the hand frame (m) per object: in front of the palm (whose surface is at
+#: Y = 5 mm), under the finger bases (X ≈ 0.12), so the fingers wrap it and the thumb closes over it.
+#: The cylinder is held near its top with the thumb's base just above its lid, because the thumb's
+#: base stands 6 cm out of the palm where a grasp at mid-height would put the cylinder's wall.
+#: Chosen by simulating a grid of placements: each keeps ≥ 7 mm between the open or preshaped hand
+#: and the object, and it and its ±5 mm neighbours lift the object with the hand turned 0, ±10°.
 GRASPS = {
     "ball": {"object": {"kind": "sphere", "radius": 0.03, "centre": [0.0, 0.0, 0.13]},
-             "in_hand": [0.105, 0.042, 0.02], "wrist_rpy": [0.0, 0.0, 0.0]},
+             "in_hand": [0.105, 0.045, 0.003], "wrist_rpy": [0.0, 0.0, 0.0]},
     "cylinder": {"object": {"kind": "cylinder", "radius": 0.04, "height": 0.22, "centre": [0.0, 0.0, 0.11]},
-                 "in_hand": [0.095, 0.05, -0.075], "wrist_rpy": [0.0, 0.0, 0.0]},
+                 "in_hand": [0.095, 0.06, -0.085], "wrist_rpy": [0.0, 0.0, 0.0]},
 }
 
 PRESHAPE = {"abd": 0.0, "mcp": 0.25, "pip": 0.2}
-THUMB_PRESHAPE = {"thumb_abd": 0.0, "thumb_mcp": 0.3, "thumb_pip": 0.2}
+THUMB_PRESHAPE = {"thumb_abd": 0.0, "thumb_mcp": 0.2, "thumb_pip": 0.2}
 
 
 def handbuilt_plan(name: str, robot_base: dict | None = None, in_hand=None, wrist_rpy=None, centre=None) -> dict:

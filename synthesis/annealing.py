@@ -14,8 +14,9 @@ Schedule (Ingber's very fast simulated re-annealing, VFSR):
 - neighbours from Ingber's generating distribution per variable, y = sgn(u−½)·t·((1+1/t)^|2u−1| − 1),
   scaled by the variable's range, with generating temperature t_k = t₀·exp(−c·k^(1/D)), t₀ = 1;
   a component that leaves its bounds is redrawn, so every sample lies inside the bounds;
-- a colliding neighbour is redrawn up to ``max_redraws`` times (GraspIt! does the same); if all
-  draws collide the chain stays put. The chain never enters a colliding state. One iteration is one
+- a colliding neighbour is redrawn up to ``max_redraws`` times (GraspIt! does the same), each
+  redraw with halved generating temperatures (beyond GraspIt!: near contact, where the optimum lies,
+  shorter steps are the ones that stay free); if all draws collide the chain stays put. The chain never enters a colliding state. One iteration is one
   collision-free candidate whose Q is evaluated (colliding draws only cost a collision check).
 
 The sequential chain is compiled (numba) for analytic objects. :func:`anneal_batched` runs many
@@ -41,6 +42,9 @@ from synergrasp.synthesis.quality import quality, quality_nb
 TEMPERATURES = ("eq5", "100", "vector")
 #: Ingber's generating distribution is drawn again for a component that leaves its bounds, at most this often.
 BOUND_REDRAWS = 50
+#: Each redraw of a colliding neighbour halves the generating temperatures: near contact (where the
+#: optimum lies) shorter steps are the ones that stay collision-free.
+REDRAW_SHRINK = 0.5
 
 
 @dataclass(frozen=True)
@@ -196,6 +200,8 @@ def _chain_nb(x0, q0, lo, hi, free, n_iter, t_in, gen_t0, c, dim, max_redraws, e
             if qn < np.inf:
                 break
             hits += 1
+            for i in range(gen_t.shape[0]):
+                gen_t[i] *= REDRAW_SHRINK
         if qn < np.inf:
             dq = (qn - cur_q) * energy_scale
             if dq <= 0.0 or np.random.random() < math.exp(-dq / temp):
@@ -345,12 +351,12 @@ def anneal_batched(problem: Problem, settings: AnnealSettings = AnnealSettings()
         cand = _neighbours_np(cur, lo, hi, problem.free, gen_t0 * decay, rng)
         qn = np.full(chains, np.inf)
         todo = np.ones(chains, dtype=bool)
-        for _ in range(settings.max_redraws + 1):
+        for redraw in range(settings.max_redraws + 1):
             idx = np.flatnonzero(todo)
             if idx.size == 0:
                 break
-            if _ > 0:
-                cand[idx] = _neighbours_np(cur[idx], lo, hi, problem.free, gen_t0 * decay, rng)
+            if redraw > 0:
+                cand[idx] = _neighbours_np(cur[idx], lo, hi, problem.free, gen_t0 * decay * REDRAW_SHRINK**redraw, rng)
             Q, hit = problem.evaluate(cand[idx])
             qn[idx] = np.where(hit, np.inf, Q)
             hits += int(hit.sum())

@@ -1,8 +1,8 @@
 """Collisions of the hand: with the object and its stand, with the table, and between fingers.
 
 Geometry (hand.py): links are capsules of radius ρ around their axis segments; the palm is a box,
-checked at points covering its surface 10 mm apart (a 30 mm ball can sink at most ~0.8 mm between
-them). A pair "collides" when it interpenetrates by more than ``tolerance`` (1 mm by default), the
+checked exactly against spheres and elsewhere at points covering its surface 10 mm apart (a 40 mm
+cylinder can sink at most ~0.6 mm between them). A pair "collides" when it interpenetrates by more than ``tolerance`` (1 mm by default), the
 same slack the closing command allows.
 
 - link vs solid: the clearance is min over the axis of sdf − ρ. For a convex solid the sdf along a
@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit
 
 from synergrasp.synthesis.hand import FINGERS, HandModel, HandPose
-from synergrasp.synthesis.objects import Scene, Solid, solid_sdf
+from synergrasp.synthesis.objects import SPHERE, Scene, Solid, Sphere, solid_sdf
 
 GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 GOLDEN_STEPS = 16
@@ -149,7 +149,11 @@ def check(model: HandModel, pose: HandPose, scene: Scene, settings: CollisionSet
     palm_solid = np.full(n, np.inf)
     for solid in scene.solids():
         link_solid = np.minimum(link_solid, segment_clearance(solid, a, b) - rho)
-        palm_solid = np.minimum(palm_solid, solid.signed_distance(palm_world).min(-1))
+        if isinstance(solid, Sphere):
+            local = np.einsum("nji,nj->ni", R, solid.centre - t)
+            palm_solid = np.minimum(palm_solid, box_sdf(local, model.palm_centre, model.palm_half) - solid.radius_m)
+        else:
+            palm_solid = np.minimum(palm_solid, solid.signed_distance(palm_world).min(-1))
     table = np.minimum(a[..., 2], b[..., 2]) - rho
     i, j = LINK_PAIRS[:, 0], LINK_PAIRS[:, 1]
     pair = segment_distance(a[:, i], b[:, i], a[:, j], b[:, j]) - 2 * rho
@@ -271,6 +275,11 @@ def link_solid_clearance_nb(seg, k, radius, solids):
         reach = math.sqrt((mx - sol[1]) ** 2 + (my - sol[2]) ** 2 + (mz - sol[3]) ** 2) - half - radius - sol[7]
         if reach > EXACT_WITHIN:
             best = min(best, reach)
+            continue
+        # the sdf is 1-Lipschitz: its value at the midpoint bounds it along the segment
+        reach = solid_sdf(sol, mx, my, mz)[0] - half - radius
+        if reach > EXACT_WITHIN:
+            best = min(best, reach)
         else:
             best = min(best, segment_clearance_nb(sol, ax, ay, az, bx, by, bz) - radius)
     return best
@@ -331,11 +340,24 @@ def link_other_clearance_nb(seg, k, R, t, radius, palm_centre, palm_half):
 
 @njit(cache=True)
 def self_collides_nb(seg, R, t, radius, palm_centre, palm_half, tol):
-    """Finger–finger or finger–palm interpenetration beyond ``tol`` (each pair tested once)."""
+    """Finger–finger or finger–palm interpenetration beyond ``tol`` (each pair tested once).
+
+    Pairs whose bounding spheres (about the link midpoints) are apart are skipped without a
+    segment–segment distance.
+    """
     lim = -tol
+    mid = np.empty((15, 3))
+    half = np.empty(15)
+    for i in range(15):
+        for d in range(3):
+            mid[i, d] = 0.5 * (seg[i, 0, d] + seg[i, 1, d])
+        half[i] = 0.5 * math.sqrt((seg[i, 1, 0] - seg[i, 0, 0]) ** 2 + (seg[i, 1, 1] - seg[i, 0, 1]) ** 2
+                                  + (seg[i, 1, 2] - seg[i, 0, 2]) ** 2)
     for i in range(15):
         for j in range(3 * (i // 3 + 1), 15):
-            if _pair_clearance_nb(seg, i, j, radius, 0.0) < lim:
+            reach = half[i] + half[j] + 2 * radius
+            d2 = (mid[i, 0] - mid[j, 0]) ** 2 + (mid[i, 1] - mid[j, 1]) ** 2 + (mid[i, 2] - mid[j, 2]) ** 2
+            if d2 < reach * reach and segment_distance_nb(seg, i, j) - 2 * radius < lim:
                 return True
         if checks_palm(i) and _palm_link_clearance_nb(seg, i, R, t, radius, palm_centre, palm_half, 0.0) < lim:
             return True
@@ -344,7 +366,11 @@ def self_collides_nb(seg, R, t, radius, palm_centre, palm_half, tol):
 
 @njit(cache=True)
 def palm_clearances_nb(R, t, palm_centre, palm_half, palm_samples, solids):
-    """(palm against solids, lowest palm corner z) of one candidate."""
+    """(palm against solids, lowest palm corner z) of one candidate.
+
+    Spheres are exact (box sdf at the centre − r); other solids use the surface samples, skipping
+    those out of reach of the solid's bounding sphere (tested in the hand frame).
+    """
     cx = R[0, 0] * palm_centre[0] + R[0, 1] * palm_centre[1] + R[0, 2] * palm_centre[2] + t[0]
     cy = R[1, 0] * palm_centre[0] + R[1, 1] * palm_centre[1] + R[1, 2] * palm_centre[2] + t[1]
     cz = R[2, 0] * palm_centre[0] + R[2, 1] * palm_centre[1] + R[2, 2] * palm_centre[2] + t[2]
@@ -357,12 +383,23 @@ def palm_clearances_nb(R, t, palm_centre, palm_half, palm_samples, solids):
         if reach > EXACT_WITHIN:
             best = min(best, reach)
             continue
+        # the solid's centre in the hand frame
+        lx = R[0, 0] * (sol[1] - t[0]) + R[1, 0] * (sol[2] - t[1]) + R[2, 0] * (sol[3] - t[2])
+        ly = R[0, 1] * (sol[1] - t[0]) + R[1, 1] * (sol[2] - t[1]) + R[2, 1] * (sol[3] - t[2])
+        lz = R[0, 2] * (sol[1] - t[0]) + R[1, 2] * (sol[2] - t[1]) + R[2, 2] * (sol[3] - t[2])
+        if int(sol[0]) == SPHERE:
+            best = min(best, box_sdf_nb(lx, ly, lz, palm_centre, palm_half) - sol[4])
+            continue
+        cut = (sol[7] + EXACT_WITHIN) ** 2
         for m in range(palm_samples.shape[0]):
             p = palm_samples[m]
+            if (p[0] - lx) ** 2 + (p[1] - ly) ** 2 + (p[2] - lz) ** 2 > cut:
+                continue
             x = R[0, 0] * p[0] + R[0, 1] * p[1] + R[0, 2] * p[2] + t[0]
             y = R[1, 0] * p[0] + R[1, 1] * p[1] + R[1, 2] * p[2] + t[1]
             z = R[2, 0] * p[0] + R[2, 1] * p[1] + R[2, 2] * p[2] + t[2]
             best = min(best, solid_sdf(sol, x, y, z)[0])
+        best = min(best, sol[7] + EXACT_WITHIN)
     return best, zmin
 
 
@@ -373,10 +410,10 @@ def collides_nb(seg, R, t, radius, palm_centre, palm_half, palm_samples, solids,
     for k in range(15):
         if min(seg[k, 0, 2], seg[k, 1, 2]) - radius < lim:
             return True
-    pc, pz = palm_clearances_nb(R, t, palm_centre, palm_half, palm_samples, solids)
-    if pz < lim or pc < lim:
-        return True
     for k in range(15):
         if link_solid_clearance_nb(seg, k, radius, solids) < lim:
             return True
+    pc, pz = palm_clearances_nb(R, t, palm_centre, palm_half, palm_samples, solids)
+    if pz < lim or pc < lim:
+        return True
     return self_collides_nb(seg, R, t, radius, palm_centre, palm_half, tol)

@@ -92,6 +92,14 @@ class HandModel:
         t = np.broadcast_to(xyz, lead + (3,))
         return forward_hand_frame(self, q).to_world(R, t)
 
+    def forward_placed(self, q, R, t) -> "HandPose":
+        """Forward kinematics of postures q (N, 15) or (15,) at one placement R (3, 3), t (3,); leading axis N."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        n = q.shape[0]
+        R = np.broadcast_to(np.asarray(R, dtype=float), (n, 3, 3))
+        t = np.broadcast_to(np.asarray(t, dtype=float), (n, 3))
+        return forward_hand_frame(self, q).to_world(R, t)
+
 
 @dataclass
 class HandPose:

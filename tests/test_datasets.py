@@ -9,7 +9,8 @@ import pytest
 
 from synergrasp.capture.session import open_session
 from synergrasp.datasets.generator import GeneratorSettings, SessionSpec, generate_session, study_specs
-from synergrasp.datasets.render import SensorModel
+from synergrasp.datasets.handskin import skin
+from synergrasp.datasets.render import SensorModel, hand_box
 from synergrasp.datasets.truth import read_truth
 from synergrasp.errors import SynergraspError
 from synergrasp.estimation.handmodel import FINGER_MARKERS, HandGeometry, markers_in_camera
@@ -156,3 +157,28 @@ def test_study_specs_cover_the_study_with_spread_hand_sizes():
         study_specs(0, ["ball"], ["power"], 1, 0)
     with pytest.raises(SynergraspError, match="unknown object"):
         study_specs(1, ["ball", "teapot"], ["power"], 1, 0)
+
+
+def test_motion_blur_touches_only_the_moving_hand(session, tmp_path):
+    """Without blur the calibration frames are the same pixels; during the reach only the hand differs."""
+    _, frames, _, k, truth = session
+    sharp = generate_session(SPEC, tmp_path, replace(SMALL, exposure_s=0.0))
+    with open_session(sharp.mcap) as reader:
+        still = list(reader.frames())
+    t = truth.table["t"].to_numpy()
+    for a, b in zip(frames, still):
+        np.testing.assert_array_equal(a.depth, b.depth)
+        if t[a.index] < 1.0:
+            np.testing.assert_array_equal(a.color, b.color)
+    moving = [i for i in range(len(t)) if 1.05 < t[i] < 1.3]
+    differ = [np.any(frames[i].color != still[i].color, axis=-1) for i in moving]
+    assert all(d.any() for d in differ)
+    scale = truth.meta["hand_scale"]
+    geometry, dims = HandGeometry.reference().scaled(scale), SMALL.skin.scaled(scale)
+    states = truth.states()
+    for i, d in zip(moving, differ):
+        hand = np.zeros_like(d)
+        for j in (i - 1, i):  # the skin over the exposure, within a frame's motion
+            prim = skin(states[j, 6:], geometry, dims).transformed(pose_matrix(states[j, :3], states[j, 3:6]))
+            hand[hand_box(prim.capsules, prim.radii, k.fx, k.fy, k.cx, k.cy, k.width, k.height)] = True
+        assert not (d & ~hand).any()

@@ -209,6 +209,6 @@ def test_grasp_extraction_picks_the_final_hold():
     assert 70 <= g.frame_start and g.frame_end == len(q) - 1
     np.testing.assert_allclose(g.joints, GRASP, atol=0.01)
     np.testing.assert_allclose(g.wrist_camera[:3], pos[-1], atol=1e-6)
-    assert g.stability < 0.25
+    assert g.stability < 0.4
     # the calibration stillness does not count: with no final hold there is no grasp
     assert extract_grasp(t[:60], q[:60], pos[:60], rot[:60], usable[:60], T) is None

@@ -262,3 +262,55 @@ def test_detector_copy_is_independent(learnt):
     other = copy.deepcopy(learnt)
     other.model.adapt(np.ones_like(other.model.fg), 0.5)
     assert not np.array_equal(other.model.lut, learnt.model.lut)
+
+
+def test_marker_in_front_of_blue_object_is_separated_by_depth(learnt):
+    """The hand over a blue box: colour merges marker and box, the depth gap splits them."""
+    color, depth = make_frame(np.zeros((0, 3)), seed=29)
+    box = (slice(150, 260), slice(420, 540))
+    color[box] = (30, 60, 180)
+    depth[box] = 0.95
+    # the hand's edge covers the box's left part; a marker sits on it, touching the box
+    color[150:260, 400:452] = (212, 160, 130)
+    depth[150:260, 400:452] = 0.7
+    depth[150:260, 451:454] = np.nan  # invalid depth along the silhouette, as sensors give
+    u, v = 449.0, 205.0
+    r = INTR.fx * DIAMETER / 0.7 / 2
+    cv2.circle(color, (int(u * 16), int(v * 16)), int(r * 16), BLUE, -1, cv2.LINE_AA, shift=4)
+    dets = learnt.detect(color, depth)
+    assert len(dets) == 1
+    assert np.linalg.norm(dets.uv[0] - [u - 0.6, v]) < 1.0  # the part over the silhouette is lost
+    assert abs(dets.depth_m[0] - 0.7) < 0.01
+
+
+def test_touching_markers_are_split(learnt):
+    z = 0.9
+    d = INTR.fx * DIAMETER / z
+    truth = np.array([[300.0, 240.0, z], [300.0 + d + 0.3, 240.0, z], [300.0, 240.0 + d + 0.3, z]])
+    color, depth = make_frame(truth, seed=31, hand_z=z)
+    dets = learnt.detect(color, depth)
+    idx = match(dets, truth, tol=1.0)
+    assert (idx >= 0).all() and len(dets) == 3
+
+
+def test_oblique_marker_seen_as_thin_ellipse(learnt):
+    color, depth = make_frame(np.zeros((0, 3)), seed=32)
+    u, v, z = 330.3, 250.6, 0.7
+    r = INTR.fx * DIAMETER / z / 2
+    cv2.ellipse(color, (int(u * 16), int(v * 16)), (int(r * 16), int(r * 0.3 * 16)), 35, 0, 360, BLUE, -1,
+                cv2.LINE_AA, shift=4)
+    dets = learnt.detect(color, depth)
+    assert len(dets) == 1
+    assert np.linalg.norm(dets.uv[0] - [u, v]) < 0.5
+
+
+def test_blue_seen_through_a_gap_in_the_hand_is_rejected(learnt):
+    """A marker-sized piece of a blue object behind the hand, framed by fingers in front."""
+    color, depth = make_frame(np.zeros((0, 3)), seed=33)
+    u, v = 330, 250
+    r = int(INTR.fx * DIAMETER / 0.95 / 2)
+    cv2.circle(color, (u, v), r, (30, 60, 180), -1)
+    hole = np.zeros(depth.shape, np.uint8)
+    cv2.circle(hole, (u, v), r + 1, 1, -1)
+    depth[hole > 0] = 0.95  # the hand (0.7 m) all around it
+    assert len(learnt.detect(color, depth)) == 0

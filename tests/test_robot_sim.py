@@ -230,3 +230,35 @@ def test_cli_refuses_a_bad_plan_in_one_line(tmp_path, capsys):
     assert main(["execute", str(path), "--reach-s", "2"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "unreachable" in err[0]
+
+
+def test_closing_command_stops_on_contact_then_squeezes():
+    from synergrasp.robot.hand_control import ClosingCommand, HandControlSettings, pd_torque
+
+    hand = load_hand()
+    settings = HandControlSettings(closing_speed=1.0, squeeze=(0.0, 0.2, 0.1), squeeze_ramp_s=0.1)
+    start = hand.open_posture()
+    cmd = ClosingCommand(start, settings)
+    none = np.zeros(5, dtype=bool)
+    q_ref, dq_ref = cmd.update(0.01, start, none, none)
+    np.testing.assert_allclose(q_ref[1::3], start[1::3] + 0.01)           # every mcp advances
+    np.testing.assert_allclose(q_ref[0::3], start[0::3])                  # abduction holds
+    assert np.all(dq_ref[1::3] == 1.0)
+    q = q_ref.copy()
+    prox = none.copy()
+    prox[1] = True                                                        # index proximal link touches
+    dist = none.copy()
+    dist[2] = True                                                        # middle distal link touches
+    q_ref, _ = cmd.update(0.01, q, prox, dist)
+    assert q_ref[4] == q[4] and q_ref[5] > q[5]                           # index: mcp stops, pip goes on
+    assert q_ref[7] == q[7] and q_ref[8] == q[8]                          # middle: both stop
+    for _ in range(300):                                                  # the rest close to their limits
+        q_ref, _ = cmd.update(0.01, q, none, none)
+    assert not cmd.moving.any()
+    q_ref, _ = cmd.update(0.2, q, none, none)                             # the squeeze is ramped in
+    assert q_ref[4] == pytest.approx(q[4] + 0.2) and q_ref[7] == pytest.approx(q[7] + 0.2)
+    assert q_ref[8] == pytest.approx(q[8] + 0.1)
+    assert cmd.fingers_in_contact == ["index", "middle"]
+    tau = pd_torque(np.zeros(15), np.zeros(15), np.full(15, 10.0), np.zeros(15), np.full(15, 5.0), np.zeros(15),
+                    hand.effort)
+    np.testing.assert_allclose(tau, hand.effort)                          # clipped to the datasheet torques

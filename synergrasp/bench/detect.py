@@ -109,11 +109,12 @@ def run(quick: bool = False) -> dict:
                     matched_true = xyz_true[i, vis[cols]]
                     band = dets.has_depth[rows] & (matched_true[:, 2] >= DEPTH_BAND_M[0]) & (matched_true[:, 2] <= DEPTH_BAND_M[1])
                     err_mm.extend(1000 * np.linalg.norm(dets.xyz[rows[band]] - matched_true[band], axis=1))
+                    # unmatched detections of markers the truth calls hidden (their centre is
+                    # covered, the rest of the disc shows): real markers, counted as false here
                     unmatched = np.setdiff1d(np.arange(len(dets)), rows)
                     hidden = np.nonzero(~visible[i])[0]
                     if len(unmatched) and len(hidden):
-                        d = np.linalg.norm(dets.uv[unmatched, None] - uv_true[i, hidden][None], axis=2)
-                        near_hidden += int((d.min(axis=1) <= MATCH_PX).sum())
+                        near_hidden += len(_match(dets.uv[unmatched], uv_true[i, hidden])[0])
 
     err_mm = np.asarray(err_mm)
     return {
@@ -131,5 +132,6 @@ def run(quick: bool = False) -> dict:
         "detections": n_det,
         "with_depth_fraction": with_depth / n_det if n_det else 0.0,
         "false_positives_on_hidden_markers": near_hidden,
+        "precision_any_marker": (tp + near_hidden) / n_det if n_det else 0.0,
         "depth_band_m": list(DEPTH_BAND_M),
     }

@@ -5,6 +5,8 @@
   a few runs, since other processes share the machine);
 - ``final_position_error_m`` / ``final_orientation_error_rad``: the worst CLIK end error over the plans;
 - ``realtime_factor``: simulated time / wall time of the MuJoCo executions (median over the plans);
+  ``realtime_factor_cpu`` and ``clik_plan_cpu_s`` are the same on this process's CPU time, which
+  other jobs on a shared machine do not inflate;
 - ``lift_success_rate``: fraction of the plans whose object was lifted and held.
 
 Plans: synthesised by ``synergrasp synthesize`` when the planner is installed, otherwise the robot
@@ -65,13 +67,14 @@ def run(quick: bool = False) -> dict:
     q0 = np.asarray(ref.home)
     path = minimum_jerk_pose_path(forward_kinematics(q0) @ mount, wrist, 20.0, 1000.0)
     plan_joint_path(q0, path, mount, ref.clik)                     # JIT warm-up
-    clik_times = []
+    clik_times, clik_cpu = [], []
     for _ in range(2 if quick else 5):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         plan_joint_path(q0, path, mount, ref.clik)
         clik_times.append(time.perf_counter() - t0)
+        clik_cpu.append(time.process_time() - c0)
 
-    per_plan, rtf, pos_err, ori_err, sim_pos, sim_ori = [], [], [], [], [], []
+    per_plan, rtf, rtf_cpu, pos_err, ori_err, sim_pos, sim_ori = [], [], [], [], [], [], []
     for label, plan in plans:
         try:
             report = execute(plan, settings).report
@@ -79,6 +82,7 @@ def run(quick: bool = False) -> dict:
             per_plan.append({"plan": label, "refused": str(exc), "lifted": False})
             continue
         rtf.append(report["timings"]["realtime_factor"])
+        rtf_cpu.append(report["timings"]["realtime_factor_cpu"])
         pos_err.append(report["clik_final_position_error_m"])
         ori_err.append(report["clik_final_orientation_error_rad"])
         sim_pos.append(report["wrist_position_error_m"])
@@ -97,6 +101,8 @@ def run(quick: bool = False) -> dict:
         "final_orientation_error_rad": worst(ori_err),
         "realtime_factor": float(np.median(rtf)) if rtf else float("nan"),
         "lift_success_rate": float(np.mean([p["lifted"] for p in per_plan])),
+        "realtime_factor_cpu": float(np.median(rtf_cpu)) if rtf_cpu else float("nan"),
+        "clik_plan_cpu_s": float(min(clik_cpu)),
         "plans_source": source,
         "reach_duration_s": settings.reach_duration_s,
         "sim_wrist_position_error_m": worst(sim_pos),

@@ -20,7 +20,8 @@ What each figure includes:
 - ``end_to_end_fps``: all frames / all wall time of ``process_session`` (decode + detect + track +
   calibration + grasp extraction), one process, one core.
 - ``dropout``: the same figures with 30 % of the markers dropped per frame and the index finger
-  hidden for 0.5 s (``diverged_sessions``: sessions with any ``lost`` frame or a joint RMSE above 10°).
+  hidden for 0.5 s (``diverged_sessions``: sessions with any ``lost`` frame or a wrist position RMSE
+  above 10 mm; ``ms_per_frame`` splits the time into decoding, detection and tracking).
 """
 
 from __future__ import annotations
@@ -67,7 +68,8 @@ def _session_figures(result, truth, meta) -> dict:
         "sq_joint": (err[ok] ** 2).sum(axis=0), "sq_joint_all": float((err**2).sum()),
         "sq_pos": float((dpos[ok] ** 2).sum()), "sq_rot": float((drot[ok] ** 2).sum()),
         "joint_rmse_deg": float(np.degrees(np.sqrt((err[ok] ** 2).mean()))) if ok.any() else None,
-        "grasp_error_deg": None, "grasp_error_final_deg": None,
+        "grasp_error_deg": None, "grasp_error_final_deg": None, "timings": result.timings,
+        "wrist_rmse_mm": 1000 * float(np.sqrt((dpos[ok] ** 2).sum(axis=1).mean())) if ok.any() else np.inf,
     }
     g = result.grasp
     if g is not None:
@@ -99,7 +101,8 @@ def _aggregate(rows: list[dict], seconds: float) -> dict:
         "grasp_posture_error_vs_final_deg": rms(final),
         "grasps_found": f"{len(grasp)}/{len(rows)}",
         "lost_frames": int(sum(r["lost"] for r in rows)),
-        "diverged_sessions": int(sum(1 for r in rows if r["lost"] or (r["joint_rmse_deg"] or 99) > 10)),
+        "diverged_sessions": int(sum(1 for r in rows if r["lost"] or r["wrist_rmse_mm"] > 10)),
+        "ms_per_frame": {k: 1000 * sum(r["timings"][k] for r in rows) / frames for k in ("decode_s", "detect_s", "track_s")},
         "sessions": len(rows),
     }
 

@@ -87,7 +87,8 @@ def list_command(
         if what == "sessions":
             table = store.sessions(status or None)
             table["file"] = [Path(p).name for p in table["source_path"]]
-            shown = ["id", "status", "subject", "object", "grasp_type", "trial", "frames", "grasps", "file", "error"]
+            shown = ["id", "status", "subject", "object", "grasp_type", "trial", "frames", "grasps", "file"]
+            shown += ["error"] if table["error"].notna().any() else []
         elif what == "grasps":
             table = store.grasps(parse_where(where))
             shown = ["id", "source", "subject", "object", "grasp_type", "trial", "stability"]
@@ -103,8 +104,8 @@ def list_command(
 
     out = Table(title=f"{what} in {db} ({len(table)})")
     for column in shown:
-        wide = column in ("error", "name", "file")
-        out.add_column(column, no_wrap=not wide, overflow="fold" if wide else "ellipsis", min_width=min(len(column), 12))
+        wide = column in ("error", "name")
+        out.add_column(column, no_wrap=not wide, overflow="fold" if wide else "ellipsis", min_width=None if column == "file" else min(len(column), 12))
     rows = table if limit == 0 else table.head(limit)
     for _, row in rows.iterrows():
         out.add_row(*("" if v is None or v != v else f"{v:.4g}" if isinstance(v, float) else str(v) for v in row[shown]))

@@ -1,0 +1,159 @@
+"""The closing-finger command: from the preshape, flex each finger until it touches or is stopped.
+
+Each finger in turn (thumb to little, the others where they already are) flexes its ``mcp`` and
+``pip`` joints together (the distal joint follows ``pip``) towards their upper limits. The motion
+stops where a link first touches the object (clearance 0) or would interpenetrate another finger,
+the palm or the table by more than the tolerance; the stopping angle is found by marching and then
+bisecting, so nothing interpenetrates the object. If it was the proximal link that touched, ``pip``
+goes on alone (the fingertip wraps), as an underactuated finger would. A link touches when its
+clearance to the object is within ``contact_distance`` (1 mm).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from numba import njit
+
+from synergrasp.synthesis.collisions import (
+    CollisionSettings, check, link_other_clearance_nb, link_solid_clearance_nb, palm_clearances_nb, segment_clearance,
+)
+from synergrasp.synthesis.hand import FINGERS, LINK_NAMES, HandModel, forward_nb
+from synergrasp.synthesis.objects import Scene, pack_solids
+
+
+@dataclass(frozen=True)
+class ClosingSettings:
+    contact_distance: float = 0.001   # m: a link this close to the object touches it
+    march_steps: int = 16             # coarse steps over each joint's remaining range
+    bisections: int = 12              # refinement of the stopping angle
+    collision: CollisionSettings = field(default_factory=CollisionSettings)
+
+
+@dataclass
+class ClosingResult:
+    q: np.ndarray               # (15,) closed posture, rad
+    link_clearance: np.ndarray  # (15,) clearance of each link to the object (m)
+    palm_clearance: float       # palm box to the object (m)
+    contacts: list[dict]        # [{link, point (world, on the object's surface), normal (object's outward)}]
+
+
+class _Clearances:
+    """Clearances of one hand placement: (target (15,), obstacles (15,), other (15,), palm to target)."""
+
+    def __init__(self, hand: HandModel, scene: Scene, R: np.ndarray, t: np.ndarray):
+        self.hand, self.scene, self.R, self.t = hand, scene, np.ascontiguousarray(R), np.ascontiguousarray(t)
+        self.compiled = all(s.kind != "mesh" for s in scene.solids())
+        if self.compiled:
+            self.target = pack_solids([scene.target])
+            self.obstacles = pack_solids(scene.obstacles)
+            self.seg, self.contacts, self.normals = np.empty((15, 2, 3)), np.empty((11, 3)), np.empty((11, 3))
+
+    def __call__(self, q: np.ndarray, finger: int = -1):
+        """Clearances at posture q; with ``finger`` ≥ 0 only that finger's links are exact (others +inf)."""
+        h = self.hand
+        if not self.compiled:
+            pose = h.forward_placed(q, self.R, self.t)
+            seg = pose.segments[0]
+            target = segment_clearance(self.scene.target, seg[:, 0], seg[:, 1]) - h.radius
+            obst = np.full(15, np.inf)
+            for s in self.scene.obstacles:
+                obst = np.minimum(obst, segment_clearance(s, seg[:, 0], seg[:, 1]) - h.radius)
+            rep = check(h, pose, Scene(self.scene.name, self.scene.target, ()))
+            return target, obst, rep.link_other[0], float(rep.palm_solid[0])
+        out = np.empty((3, 15))
+        palm = clearances_nb(q, self.R, self.t, h.base_R, h.base_p, h.lengths, h.radius, h.palm_contact, h.palm_centre,
+                             h.palm_half, h.palm_samples, self.target, self.obstacles, self.seg, self.contacts, self.normals,
+                             finger, out)
+        return out[0], out[1], out[2], palm
+
+
+@njit(cache=True)
+def clearances_nb(q, R, t, base_R, base_p, lengths, radius, palm_contact, palm_centre, palm_half, palm_samples,
+                  target, obstacles, seg, contacts, normals, finger, out):
+    """Rows of out (3, 15): each link against the target, the obstacles, everything else; returns the palm's.
+
+    With ``finger`` ≥ 0 only that finger's links are computed (the others read +inf).
+    """
+    forward_nb(q, R, t, base_R, base_p, lengths, radius, palm_contact, seg, contacts, normals)
+    for k in range(15):
+        if finger >= 0 and k // 3 != finger:
+            out[0, k] = out[1, k] = out[2, k] = np.inf
+            continue
+        out[0, k] = link_solid_clearance_nb(seg, k, radius, target)
+        out[1, k] = link_solid_clearance_nb(seg, k, radius, obstacles)
+        out[2, k] = link_other_clearance_nb(seg, k, R, t, radius, palm_centre, palm_half)
+    return palm_clearances_nb(R, t, palm_centre, palm_half, palm_samples, target)[0]
+
+
+def _blocked(clear, links, tol) -> bool:
+    target, obst, other, _ = clear
+    return bool(np.min(target[links]) <= 0.0 or np.min(obst[links]) <= 0.0 or np.min(other[links]) < -tol)
+
+
+def _close_joints(q, joints, upper, links, measure, settings) -> np.ndarray:
+    """Move ``joints`` from q towards ``upper`` until ``links`` are blocked; returns the stopped posture."""
+    start = q.copy()
+    finger = int(links[0]) // 3
+    if _blocked(measure(start, finger), links, settings.collision.tolerance):
+        return start
+
+    def at(s):
+        out = start.copy()
+        out[joints] = start[joints] + s * (upper[joints] - start[joints])
+        return out
+
+    free, hit = 0.0, None
+    for i in range(1, settings.march_steps + 1):
+        s = i / settings.march_steps
+        if _blocked(measure(at(s), finger), links, settings.collision.tolerance):
+            hit = s
+            break
+        free = s
+    if hit is None:
+        return at(1.0)
+    for _ in range(settings.bisections):
+        mid = 0.5 * (free + hit)
+        if _blocked(measure(at(mid), finger), links, settings.collision.tolerance):
+            hit = mid
+        else:
+            free = mid
+    return at(free)
+
+
+def close_hand(hand: HandModel, scene: Scene, q0: np.ndarray, R: np.ndarray, t: np.ndarray,
+               settings: ClosingSettings = ClosingSettings()) -> ClosingResult:
+    """Close every finger from the preshape q0 (15,) with the hand at rotation R (3, 3), origin t (3,)."""
+    measure = _Clearances(hand, scene, R, t)
+    q = hand.clamp(q0).copy()
+    for f in range(len(FINGERS)):
+        links = np.arange(3 * f, 3 * f + 3)
+        both = np.array([3 * f + 1, 3 * f + 2])
+        q = _close_joints(q, both, hand.upper, links, measure, settings)
+        target = measure(q, f)[0]
+        if target[3 * f] <= settings.contact_distance and np.argmin(target[links]) == 0:
+            q = _close_joints(q, np.array([3 * f + 2]), hand.upper, links[1:], measure, settings)
+    target, _, _, palm = measure(q)
+    contacts = _contacts(hand, scene, q, R, t, target, palm, settings.contact_distance)
+    return ClosingResult(q, target, palm, contacts)
+
+
+def _contacts(hand, scene, q, R, t, target, palm, distance) -> list[dict]:
+    """The touching links' contacts: the object's surface point nearest each link axis, and its normal."""
+    pose = hand.forward_placed(q, R, t)
+    seg = pose.segments[0]
+    links = np.flatnonzero(target <= distance)
+    s = np.linspace(0.0, 1.0, 41)[None, :, None]
+    probes = [seg[links, 0][:, None, :] + s * (seg[links, 1] - seg[links, 0])[:, None, :]]
+    names = [LINK_NAMES[k] for k in links]
+    if palm <= distance:
+        probes.append((pose.R[0] @ hand.palm_samples.T).T[None] + pose.t[0])
+        names.append("palm")
+    if not names:
+        return []
+    nearest = np.concatenate([p[np.arange(len(p)), np.argmin(scene.target.signed_distance(p), axis=1)] for p in probes if len(p)])
+    d, g = scene.target.sdf_and_gradient(nearest)
+    surface = nearest - d[:, None] * g
+    return [{"link": n, "point": p.tolist(), "normal": v.tolist()} for n, p, v in zip(names, surface, g)]

@@ -1,0 +1,161 @@
+"""Grasp planning end to end: bounds, annealing, closing, ε and the plan dict of DESIGN.md.
+
+The free-wrist mode is the seed's (eigengrasp amplitudes and wrist searched together); the
+fixed-wrist mode is Ciocarlie & Allen's eigengrasp planner (only the amplitudes, the wrist given).
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from synergrasp.errors import SynthesisError
+from synergrasp.rotations import matrix_to_rpy, pose_matrix, rpy_to_matrix
+from synergrasp.synergies import Synergies
+from synergrasp.synthesis.annealing import AnnealSettings, Problem, anneal, anneal_batched
+from synergrasp.synthesis.bounds import Bounds, table_one
+from synergrasp.synthesis.closing import ClosingSettings, close_hand
+from synergrasp.synthesis.collisions import CollisionSettings, check
+from synergrasp.synthesis.epsilon import EpsilonSettings, epsilon_quality, grasp_type
+from synergrasp.synthesis.hand import CONTACT_NAMES, JOINT_NAMES, HandModel, check_synergies, load_hand
+from synergrasp.synthesis.objects import Scene
+from synergrasp.synthesis.quality import quality
+
+DEFAULT_SYNERGIES = Path(__file__).resolve().parent / "data" / "default_synergies.json"
+#: Hand frame on the flange: the DLR palm frame p coincides with the flange frame, and the hand frame
+#: is X = z_p, Y = x_p, Z = y_p (columns of the rotation), so hand X is the flange's z.
+DEFAULT_MOUNT = [[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+
+
+@dataclass
+class PlannerSettings:
+    iterations: int = 1000
+    seed: int = 0
+    bounds: str = "paper"                         # paper | wide
+    temperature: str = "eq5"                      # eq5 | 100 | vector
+    alpha: float = 0.05                           # m, eq. 2
+    fixed_wrist: tuple[float, ...] | None = None  # (x, y, z, roll, pitch, yaw) world, m / rad
+    wrist_rpy_start: tuple[float, float, float] | None = None  # None: the synergies' (Table II)
+    chains: int = 0                               # 0: one compiled chain; n > 0: n chains batched with numpy
+    max_redraws: int = 10
+    tolerance: float = 0.001                      # m of interpenetration allowed
+    friction: float = 0.5
+    robot_base_world: dict = field(default_factory=lambda: {"xyz": [-0.55, -0.10, 0.0], "rpy": [0.0, 0.0, 0.0]})
+    mount: list = field(default_factory=lambda: [row[:] for row in DEFAULT_MOUNT])
+
+
+def load_synergies(path: str | Path | None = None) -> Synergies:
+    """The synergies file at ``path``, or the package's default set; checked against this hand."""
+    syn = Synergies.load(path or DEFAULT_SYNERGIES)
+    check_synergies(syn)
+    if syn.n_components < 2:
+        raise SynthesisError("synthesis needs at least two eigengrasps")
+    return syn
+
+
+def build_problem(scene: Scene, synergies: Synergies, settings: PlannerSettings, hand: HandModel | None = None) -> tuple[Problem, list[str]]:
+    """The annealing problem and the warnings raised while setting it up."""
+    hand = hand or load_hand()
+    check_synergies(synergies)
+    notes: list[str] = []
+    limits = synergies.amplitude_limits[:2]
+    if settings.fixed_wrist is not None:
+        wrist = np.asarray(settings.fixed_wrist, dtype=float)
+        if wrist.shape != (6,) or not np.all(np.isfinite(wrist)):
+            raise SynthesisError("--fixed-wrist needs six finite numbers x,y,z,roll,pitch,yaw")
+        bounds = Bounds(np.concatenate([limits[:, 0], wrist]), np.concatenate([limits[:, 1], wrist]), "fixed-wrist")
+        free = np.array([True, True] + [False] * 6)
+        x0 = np.concatenate([[0.0, 0.0], wrist])
+    else:
+        bounds = table_one(scene.target, hand.l_hand, hand.h_hand, limits, settings.bounds)
+        rpy = np.asarray(settings.wrist_rpy_start if settings.wrist_rpy_start is not None else synergies.wrist_rpy_start, float)
+        clipped = np.clip(rpy, bounds.lower[5:], bounds.upper[5:])
+        if not np.allclose(clipped, rpy):
+            notes.append(f"start wrist orientation {np.round(rpy, 3).tolist()} rad lies outside the {bounds.mode} bounds; "
+                         f"clipped to {np.round(clipped, 3).tolist()}")
+        x0 = np.concatenate([[0.0, 0.0], (bounds.lower[2:5] + bounds.upper[2:5]) / 2, clipped])
+        free = np.ones(8, dtype=bool)
+    x0[:2] = np.clip(x0[:2], limits[:, 0], limits[:, 1])
+    problem = Problem(hand, synergies, scene, bounds, free, x0, settings.alpha, CollisionSettings(settings.tolerance))
+    return problem, notes
+
+
+def anneal_settings(settings: PlannerSettings) -> AnnealSettings:
+    return AnnealSettings(iterations=settings.iterations, temperature=settings.temperature, max_redraws=settings.max_redraws)
+
+
+def _joints(q: np.ndarray) -> dict:
+    return {n: float(v) for n, v in zip(JOINT_NAMES, q)}
+
+
+def wrist_in_robot_base(xyz, rpy, robot_base_world: dict) -> dict:
+    """The hand frame's pose in the robot base frame, from its pose in the world."""
+    world_base = pose_matrix(robot_base_world["xyz"], robot_base_world["rpy"])
+    base_hand = np.linalg.solve(world_base, pose_matrix(xyz, rpy))
+    return {"xyz": base_hand[:3, 3].tolist(), "rpy": matrix_to_rpy(base_hand[:3, :3]).tolist()}
+
+
+def plan(scene: Scene, synergies: Synergies, settings: PlannerSettings | None = None, hand: HandModel | None = None) -> dict:
+    """Synthesise a grasp of ``scene``'s object: the plan dict of DESIGN.md (not yet written)."""
+    settings = settings or PlannerSettings()
+    hand = hand or load_hand()
+    problem, notes = build_problem(scene, synergies, settings, hand)
+    for note in notes:
+        warnings.warn(note, stacklevel=2)
+    t0 = time.perf_counter()
+    a_set = anneal_settings(settings)
+    if settings.chains > 0:
+        result = anneal_batched(problem, a_set, chains=settings.chains, seed=settings.seed)
+    else:
+        result = anneal(problem, a_set, seed=settings.seed)
+    t1 = time.perf_counter()
+    x = result.x
+    q = hand.posture(synergies, x[:2] @ np.eye(2, synergies.n_components))
+    R = rpy_to_matrix(x[5:8])
+    t = x[2:5]
+    closed = close_hand(hand, scene, q, R, t, ClosingSettings(collision=CollisionSettings(settings.tolerance)))
+    t2 = time.perf_counter()
+    pre = hand.forward_placed(q, R, t)
+    post = hand.forward_placed(closed.q, R, t)
+    collision_free = not bool(check(hand, pre, scene, CollisionSettings(settings.tolerance)).collides[0])
+    points = np.array([c["point"] for c in closed.contacts]).reshape(-1, 3)
+    normals = np.array([c["normal"] for c in closed.contacts]).reshape(-1, 3)
+    eps = epsilon_quality(points, normals, scene.target.centre, EpsilonSettings(settings.friction))
+    t3 = time.perf_counter()
+    q_check = float(quality(scene.target, pre.contacts[0], pre.normals[0], settings.alpha))
+    return {
+        "object": scene.target.to_dict() | {"name": scene.name},
+        "amplitudes": x[:2].tolist(),
+        "wrist_world": {"xyz": t.tolist(), "rpy": x[5:8].tolist()},
+        "wrist_robot_base": wrist_in_robot_base(t, x[5:8], settings.robot_base_world),
+        "preshape": _joints(q),
+        "closed": _joints(closed.q),
+        "quality": q_check,
+        "alpha": settings.alpha,
+        "trace": result.trace.tolist(),
+        "collision_free": collision_free,
+        "preshape_contacts": [
+            {"name": n, "point": p.tolist(), "normal": v.tolist()} for n, p, v in zip(CONTACT_NAMES, pre.contacts[0], pre.normals[0])
+        ],
+        "closed_contacts": closed.contacts,
+        "contacts": len(closed.contacts),
+        "epsilon": eps,
+        "grasp_type": grasp_type(closed.contacts, post),
+        "settings": {
+            **{k: v for k, v in asdict(settings).items() if k not in ("fixed_wrist", "wrist_rpy_start")},
+            "fixed_wrist": None if settings.fixed_wrist is None else list(map(float, settings.fixed_wrist)),
+            "wrist_rpy_start": problem.x0[5:8].tolist(),
+            "bounds_used": problem.bounds.to_dict(),
+            "start_temperature": result.t_in,
+            "cooling_c": result.cooling_c,
+            "dimension": result.dimension,
+            "synergies_source": synergies.source,
+        },
+        "seed": settings.seed,
+        "warnings": notes,
+        "timings": {"anneal_ms": 1e3 * (t1 - t0), "closing_ms": 1e3 * (t2 - t1), "epsilon_ms": 1e3 * (t3 - t2)},
+    }
