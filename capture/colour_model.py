@@ -130,10 +130,6 @@ class ColourModel:
         self.lut = np.clip(np.rint(prob * 255.0), 0, 255).astype(np.uint8)
         self.gate_low, self.gate_high = self._gate_box(prob)
 
-    def prob_of(self, hue: np.ndarray, sat: np.ndarray) -> np.ndarray:
-        """Marker probability of colours: uint8 hue and saturation arrays -> float in [0, 1]."""
-        return self.prob[hue, sat // SAT_STEP]
-
     def _gate_box(self, prob: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The HSV box (cv2.inRange bounds) holding every colour with probability ≥ gate_prob."""
         hue_ok = np.nonzero((prob >= self.settings.gate_prob).any(axis=1))[0]

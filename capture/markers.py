@@ -13,9 +13,9 @@ Per frame (or per region of interest the tracker passes):
    object) are split into their near and far parts; blobs made of touching discs (fingers
    together) are split at the necks of their distance transform. Every blob gets a sub-pixel
    centroid (weighted by colour probability × saturation, so mixed edge pixels count partly), its
-   area, its second moments (length, aspect, fill) and its depth: the median of the valid depths
-   of its pixels on the nearest surface, or of a ring around it when it has none, or NaN (2-D
-   only, never dropped for that).
+   area, its second moments (length, aspect, fill) and its depth: a robust middle (interquartile
+   mean) of the valid depths of its pixels on the nearest surface, or of a ring around it when it
+   has none, or NaN (2-D only, never dropped for that).
 3. Filters by what a marker of diameter d looks like at depth z: f·d/z px long and up to
    π/4·(f·d/z)² px in area, with slack for partial occlusion, oblique views (a disc seen edge-on
    is a thin ellipse as long as the disc) and motion blur; a compact shape; an island of colour,
@@ -64,14 +64,14 @@ class DetectorSettings:
     min_fill: smallest accepted area / area of the moment-equivalent ellipse (rings, L shapes and
         fragments score low; a filled disc or ellipse scores 1).
     min_area_px: smaller blobs are noise.
-    min_isolation: smallest accepted 1 − (mean colour probability in a ``surround_px`` band around
-        the blob's box) / (mean inside): a marker is a blue island, not a speckle of a large
-        region whose colour hovers at the threshold.
+    min_isolation, surround_px: smallest accepted 1 − (mean colour probability in a band of
+        ``surround_px`` around the blob's box) / (mean inside): a marker is a blue island, not a
+        speckle of a large region whose colour hovers at the threshold.
     max_proposal_px: coarse blobs larger than this (px) are not examined at all.
     margin_px: window margin around a proposal for the full-resolution stage.
     ring_px: width of the ring around a blob searched for depth when the blob has none.
     surface_band_m: depths further than this behind the nearest surface of a blob belong to
-        what is behind the hand (silhouette edges) and are left out of its median.
+        what is behind the hand (silhouette edges) and are left out of its depth.
     occlusion_band_m, max_occluded: a blob with more than ``max_occluded`` of the depth around
         it more than ``occlusion_band_m`` in front of it is a piece of something behind the hand
         seen through a gap (a marker sits on the hand, not behind it).
@@ -335,7 +335,7 @@ class MarkerDetector:
         """(k,) depth of each blob's nearest surface from its pixels' depths (NaN when none)."""
         if dvals is None:
             return np.full(k, np.nan)
-        return _grouped_surface_median(lab, dvals, k, self.settings.depth_range_m, self.settings.surface_band_m)
+        return _grouped_surface_depth(lab, dvals, k, self.settings.depth_range_m, self.settings.surface_band_m)
 
     def _find(self, color: np.ndarray, depth: np.ndarray | None,
               inner: tuple[bool, bool, bool, bool] = (False, False, False, False)) -> _Blobs:
@@ -388,38 +388,56 @@ class MarkerDetector:
             return _empty_blobs()
         fine, pmap = _fill_holes(classified[0]), classified[1]
         layout = _Layout(x0, y0, x1, y1, mx0, w, h, inner)
-        table = self._blob_table(fine, pmap, mhsv, mdepth, layout)
+        table = self._blob_table([(fine, pmap)], mhsv, mdepth, layout)
         if mdepth is not None:
             far = self._far_pixels(table)
             if far is not None:
-                # a marker in front of a blue object merges with it: split the blob by depth
-                fy, fx = table.py[far], table.px[far]
-                near_mask, far_mask = fine.copy(), np.zeros_like(fine)
-                near_mask[fy, fx], far_mask[fy, fx] = 0, 1
-                near_p, far_p = pmap.copy(), np.zeros_like(pmap)
-                near_p[fy, fx], far_p[fy, fx] = 0, pmap[fy, fx]
-                table = _BlobTable.concat([self._blob_table(near_mask, near_p, mhsv, mdepth, layout),
-                                           self._blob_table(far_mask, far_p, mhsv, mdepth, layout)])
+                # a marker in front of a blue object merges with it: measure the near and the far
+                # part of such blobs again as blobs of their own
+                split = np.unique(table.lab[far])
+                part = np.isin(table.lab, split)
+                near_mask, far_mask = np.zeros_like(fine), np.zeros_like(fine)
+                near_mask[table.py[part & ~far], table.px[part & ~far]] = 1
+                far_mask[table.py[far], table.px[far]] = 1
+                table = _BlobTable.concat([
+                    table.without(split),
+                    self._blob_table([(near_mask, pmap * (1 - far_mask)), (far_mask, pmap * far_mask)], mhsv, mdepth,
+                                     layout),
+                ])
         return self._accept(table, depth)
 
-    def _blob_table(self, fine: np.ndarray, pmap: np.ndarray, mhsv: np.ndarray, mdepth: np.ndarray | None,
-                    layout: "_Layout") -> "_BlobTable":
-        """Measure every blob of a mosaic mask (crop coordinates), splitting touching markers."""
+    def _blob_table(self, layers: list[tuple[np.ndarray, np.ndarray]], mhsv: np.ndarray,
+                    mdepth: np.ndarray | None, layout: "_Layout") -> "_BlobTable":
+        """Measure every blob of mosaic masks (crop coordinates), splitting touching markers.
+
+        layers: (mask, probability map) pairs; blobs never join across layers, and each blob's
+        isolation is judged against its own layer's probabilities.
+        """
         s = self.settings
-        nb, labels, bstats = _components(fine, 8)
-        k = nb - 1
-        pts = cv2.findNonZero(fine)
-        if pts is None or k == 0:
+        labs, pxs, pys, stats, surrounds = [], [], [], [], []
+        k = 0
+        for mask, pmap in layers:
+            nb, labels, bstats = _components(mask, 8)
+            pts = cv2.findNonZero(mask)
+            if pts is None or nb < 2:
+                continue
+            pts = pts.reshape(-1, 2)
+            pxs.append(pts[:, 0])
+            pys.append(pts[:, 1])
+            labs.append(labels[pts[:, 1], pts[:, 0]].astype(np.intp) - 1 + k)
+            stats.append(bstats[1:])
+            surrounds.append((pmap, bstats[1:], k))
+            k += nb - 1
+        if k == 0:
             return _BlobTable.empty()
-        pts = pts.reshape(-1, 2)
-        px, py = pts[:, 0], pts[:, 1]
-        lab = labels[py, px] - 1
+        px, py, lab, bstats = np.concatenate(pxs), np.concatenate(pys), np.concatenate(labs), np.concatenate(stats)
         hue, sat = mhsv[py, px, 0], mhsv[py, px, 1]
-        prob = pmap[py, px] / 255.0
-        bstats = bstats[1:]
+        prob = np.concatenate([pmap[y, x] for (pmap, _, _), x, y in zip(surrounds, pxs, pys)]) / 255.0
         mom = _moments(lab, k, px, py, prob, sat)
         # isolation: a marker is a blue island; speckle of a large near-threshold region is not
-        surround = _surround_mean(pmap, bstats, mom.area * mom.colour * 255.0, s.surround_px) / 255.0
+        surround = np.concatenate([
+            _surround_mean(pmap, st, (mom.area * mom.colour)[o : o + len(st)] * 255.0, s.surround_px)
+            for pmap, st, o in surrounds]) / 255.0
         isolation = np.clip(1.0 - surround / np.maximum(mom.colour, 1e-6), 0.0, 1.0)
         win, cut = layout.windows(bstats)
         dvals = None if mdepth is None else mdepth[py, px]
@@ -489,7 +507,7 @@ class MarkerDetector:
         known = np.isfinite(z)
         # a piece of a blue object seen through a gap in the hand has the hand in front of it
         behind = np.zeros(k) if depth is None else _occluded_fraction(
-            depth, t.u, t.v, 0.5 * t.length + 2.0, t.z, s.occlusion_band_m)
+            depth, t.u, t.v, 0.5 * t.length + 2.0, t.z, s.occlusion_band_m, s.depth_range_m)
         d_exp = self._expected_diameter(np.where(known, z, 1.0))
         d_near, d_far = (float(self._expected_diameter(np.array(r))) for r in s.depth_range_m)
         # at the blob's depth, or at any plausible depth when it has none
@@ -591,6 +609,16 @@ class _BlobTable:
         f["px"] = f["py"] = np.zeros(0, np.intp)
         return cls(lab=np.zeros(0, np.intp), **f)
 
+    def without(self, blobs: np.ndarray) -> "_BlobTable":
+        """The table without the given blobs (and their pixels)."""
+        keep = np.ones(len(self.z), bool)
+        keep[blobs] = False
+        index = np.cumsum(keep) - 1
+        on = keep[self.lab]
+        fields = {name: getattr(self, name)[keep] for name in self.BLOB_FIELDS}
+        fields.update({name: getattr(self, name)[on] for name in self.PIXEL_FIELDS})
+        return _BlobTable(lab=index[self.lab[on]], **fields)
+
     @classmethod
     def concat(cls, tables: list["_BlobTable"]) -> "_BlobTable":
         offsets = np.cumsum([0] + [len(t.z) for t in tables[:-1]])
@@ -600,17 +628,13 @@ class _BlobTable:
 
 @dataclass
 class _Moments:
-    """Per-blob measurements (k,): area (px), weighted centroid (cx, cy), unit major axis (ex, ey),
-    the pixel mean (mx, my), major-axis length of the moment-equivalent ellipse (px), aspect
-    (major / minor), fill (area / ellipse area) and mean colour probability."""
+    """Per-blob measurements (k,): area (px), weighted centroid (cx, cy), major-axis length of the
+    moment-equivalent ellipse (px), aspect (major / minor), fill (area / ellipse area) and mean
+    colour probability."""
 
     area: np.ndarray
     cx: np.ndarray
     cy: np.ndarray
-    mx: np.ndarray
-    my: np.ndarray
-    ex: np.ndarray
-    ey: np.ndarray
     length: np.ndarray
     aspect: np.ndarray
     fill: np.ndarray
@@ -638,15 +662,9 @@ def _moments(lab: np.ndarray, k: int, px: np.ndarray, py: np.ndarray, prob: np.n
     half_tr = 0.5 * (cxx + cyy)
     disc = np.sqrt(np.maximum(half_tr**2 - (cxx * cyy - cxy**2), 0.0))
     lam1, lam2 = half_tr + disc, np.maximum(half_tr - disc, 1e-6)
-    # major axis: (λ1 − cyy, cxy), or an image axis for an axis-aligned blob
-    ex, ey = lam1 - cyy, cxy
-    norm = np.hypot(ex, ey)
-    aligned = norm < 1e-9
-    ex = np.where(aligned, (cxx >= cyy).astype(float), ex / np.where(aligned, 1.0, norm))
-    ey = np.where(aligned, (cxx < cyy).astype(float), ey / np.where(aligned, 1.0, norm))
     return _Moments(
-        area=area, cx=np.bincount(lab, wgt * x, k) / sw, cy=np.bincount(lab, wgt * y, k) / sw, mx=mx, my=my,
-        ex=ex, ey=ey, length=4.0 * np.sqrt(lam1), aspect=np.sqrt(lam1 / lam2),
+        area=area, cx=np.bincount(lab, wgt * x, k) / sw, cy=np.bincount(lab, wgt * y, k) / sw,
+        length=4.0 * np.sqrt(lam1), aspect=np.sqrt(lam1 / lam2),
         fill=area / (4 * np.pi * np.sqrt(lam1 * lam2)), colour=np.bincount(lab, prob, k) / n,
     )
 
@@ -709,10 +727,10 @@ def _surround_mean(pmap: np.ndarray, stats: np.ndarray, inside_sum: np.ndarray, 
     """
     integral = cv2.integral(pmap, sdepth=cv2.CV_64F)
     h, w = pmap.shape
-    x0 = np.clip(stats[:, 0] - pad, 0, w)
-    y0 = np.clip(stats[:, 1] - pad, 0, h)
-    x1 = np.clip(stats[:, 0] + stats[:, 2] + pad, 0, w)
-    y1 = np.clip(stats[:, 1] + stats[:, 3] + pad, 0, h)
+    x0 = np.maximum(stats[:, 0] - pad, 0)
+    y0 = np.maximum(stats[:, 1] - pad, 0)
+    x1 = np.minimum(stats[:, 0] + stats[:, 2] + pad, w)
+    y1 = np.minimum(stats[:, 1] + stats[:, 3] + pad, h)
     box = integral[y1, x1] - integral[y0, x1] - integral[y1, x0] + integral[y0, x0]
     n_out = (x1 - x0) * (y1 - y0) - stats[:, 4]
     return np.where(n_out > 0, (box - inside_sum) / np.maximum(n_out, 1), 0.0)
@@ -738,23 +756,44 @@ def _fill_holes(mask: np.ndarray) -> np.ndarray:
     return (mask | enclosed[labels]).astype(np.uint8)
 
 
-def _grouped_surface_median(group: np.ndarray, values: np.ndarray, k: int,
-                            valid_range: tuple[float, float], band: float) -> np.ndarray:
-    """(k,) per group: median of the valid values within ``band`` above the group's 10th
-    percentile (the nearest surface), NaN for groups without valid values."""
+def _grouped_surface_depth(group: np.ndarray, values: np.ndarray, k: int,
+                           valid_range: tuple[float, float], band: float) -> np.ndarray:
+    """(k,) per group: the interquartile mean of the valid values within ``band`` above the
+    group's 10th percentile (the nearest surface), NaN for groups without valid values.
+
+    The interquartile mean is as robust as the median (a quarter of outliers on either side
+    change nothing) but averages half the pixels, so it resolves depth finer than the sensor's
+    quantisation step.
+    """
     out = np.full(k, np.nan)
     good = np.isfinite(values) & (values >= valid_range[0]) & (values <= valid_range[1])
     if not good.any():
         return out
-    g, val = group[good], values[good].astype(float)
-    order = np.lexsort((val, g))
-    g, val = g[order], val[order]
+    g = group[good]
+    span = 2.0 * valid_range[1] + band  # groups stay apart in one sorted key
+    key = np.sort(g * span + values[good])
+    g = (key // span).astype(np.intp)
+    val = key - g * span
     counts = np.bincount(g, minlength=k)
     start = np.concatenate([[0], np.cumsum(counts)[:-1]])
     has = counts > 0
     p10 = val[start[has] + ((counts[has] - 1) * 0.1).astype(np.intp)]
-    key = g * 16.0 + val  # depths are < 16 m: groups stay apart in one sorted key
-    end = np.searchsorted(key, np.nonzero(has)[0] * 16.0 + p10 + band, side="right")
+    end = np.searchsorted(key, np.nonzero(has)[0] * span + p10 + band, side="right")
+    n = end - start[has]
+    a, b = start[has] + n // 4, end - 1 - n // 4
+    total = np.concatenate([[0.0], np.cumsum(val)])
+    out[has] = (total[b + 1] - total[a]) / (b - a + 1)
+    return out
+    g = group[good]
+    span = 2.0 * valid_range[1] + band  # groups stay apart in one sorted key
+    key = np.sort(g * span + values[good])
+    g = (key // span).astype(np.intp)
+    val = key - g * span
+    counts = np.bincount(g, minlength=k)
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    has = counts > 0
+    p10 = val[start[has] + ((counts[has] - 1) * 0.1).astype(np.intp)]
+    end = np.searchsorted(key, np.nonzero(has)[0] * span + p10 + band, side="right")
     lo, hi = start[has], end - 1
     out[has] = 0.5 * (val[(lo + hi) // 2] + val[(lo + hi + 1) // 2])
     return out
@@ -764,21 +803,22 @@ _RING_DIRECTIONS = np.stack([np.cos(np.arange(16) * np.pi / 8), np.sin(np.arange
 
 
 def _occluded_fraction(depth: np.ndarray, u: np.ndarray, v: np.ndarray, radius: np.ndarray, z: np.ndarray,
-                       band: float) -> np.ndarray:
-    """(k,) fraction of 16 depth samples on a circle of ``radius`` px around each blob that lie
-    more than ``band`` m in front of the blob's depth z (0 where z is NaN or no sample is valid)."""
+                       band: float, valid_range: tuple[float, float]) -> np.ndarray:
+    """(k,) fraction of the valid ones of 16 depth samples on a circle of ``radius`` px around
+    each blob that lie more than ``band`` m in front of the blob's depth z (0 where z is NaN or
+    no sample is valid)."""
     h, w = depth.shape
     su = np.clip(np.rint(u[:, None] + radius[:, None] * _RING_DIRECTIONS[None, :, 0]), 0, w - 1).astype(np.intp)
     sv = np.clip(np.rint(v[:, None] + radius[:, None] * _RING_DIRECTIONS[None, :, 1]), 0, h - 1).astype(np.intp)
     d = depth[sv, su]
-    valid = np.isfinite(d)
     with np.errstate(invalid="ignore"):
+        valid = (d >= valid_range[0]) & (d <= valid_range[1])
         front = valid & (d < z[:, None] - band)
     return np.where(np.isfinite(z), front.sum(axis=1) / np.maximum(valid.sum(axis=1), 1), 0.0)
 
 
 def _ring_depth(depth: np.ndarray, u: float, v: float, radius: float, s: DetectorSettings) -> float:
-    """Depth of the surface around a blob without depth: the nearest-surface median of the
+    """Depth of the surface around a blob without depth: the nearest-surface depth of the
     valid depths in a ring of width ``ring_px`` around its equivalent disc; NaN if none."""
     r_out = radius + 1.0 + s.ring_px
     h, w = depth.shape
@@ -788,7 +828,7 @@ def _ring_depth(depth: np.ndarray, u: float, v: float, radius: float, s: Detecto
     yy, xx = np.mgrid[b0:b1, a0:a1]
     rr = np.hypot(xx - u, yy - v)
     vals = patch[(rr > radius + 1.0) & (rr <= r_out)]
-    return float(_grouped_surface_median(np.zeros(len(vals), np.intp), vals, 1, s.depth_range_m, s.surface_band_m)[0])
+    return float(_grouped_surface_depth(np.zeros(len(vals), np.intp), vals, 1, s.depth_range_m, s.surface_band_m)[0])
 
 
 def _suppress_duplicates(uv: np.ndarray, score: np.ndarray, radius: float) -> np.ndarray:

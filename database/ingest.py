@@ -218,6 +218,11 @@ class _Ingester:
         metadata = dict(getattr(result, "metadata", {}) or {})
         subject_id = self.db.ensure(cur, "subjects", metadata.get("subject"))
         description = metadata.get("object_description")
+        if isinstance(description, str):  # MCAP metadata values are strings: a JSON object here
+            try:
+                description = json.loads(description)
+            except json.JSONDecodeError:
+                description = {"text": description}
         object_id = self.db.ensure(
             cur, "objects", metadata.get("object"),
             kind=(description or {}).get("kind"), description=description or {},

@@ -24,9 +24,11 @@ by the spec, so a spec gives the same session every time. The truth (DESIGN.md; 
 
 from __future__ import annotations
 
+import json
 import zlib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 
@@ -397,7 +399,8 @@ def generate_session(spec: SessionSpec, out_dir, settings: GeneratorSettings | N
     out_dir.mkdir(parents=True, exist_ok=True)
     mcap = out_dir / f"{spec.name}.mcap"
     metadata = {"subject": str(spec.subject), "object": spec.object, "grasp_type": spec.grasp_type,
-                "trial": str(spec.trial), "source": "synergrasp.datasets.generator"}
+                "trial": str(spec.trial), "source": "synergrasp.datasets.generator",
+                "object_description": json.dumps(scene.target.to_dict())}
     options = {} if settings.compression is None else {"compression": settings.compression}
     period_ns = 1e9 / settings.fps
     with SessionWriter(mcap, k, metadata=metadata, **options) as session, _Background(session.write) as write:
@@ -456,3 +459,25 @@ def study_specs(subjects: int, objects: list[str], grasps: list[str], trials: in
 def with_robustness(spec: SessionSpec, dropout: float = 0.3, finger: str = "index") -> SessionSpec:
     """The same session with markers dropped per frame and one finger hidden (the tracker's benchmark)."""
     return replace(spec, marker_dropout=dropout, hidden_finger=finger)
+
+
+def _generate_job(job: tuple) -> GeneratedSession:
+    spec, out_dir, settings = job
+    return generate_session(spec, out_dir, settings)
+
+
+def iter_generate(specs: list[SessionSpec], out_dir, settings: GeneratorSettings | None = None,
+                  workers: int = 1) -> Iterator[GeneratedSession]:
+    """Generate sessions into ``out_dir`` (in ``workers`` processes), yielding each in spec order."""
+    if workers < 1:
+        raise SynergraspError(f"workers must be at least 1, got {workers}")
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    jobs = [(spec, out_dir, settings) for spec in specs]
+    if workers == 1 or len(jobs) <= 1:
+        yield from map(_generate_job, jobs)
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn")) as pool:
+        yield from pool.map(_generate_job, jobs)

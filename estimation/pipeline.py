@@ -32,8 +32,10 @@ TRAJECTORY_COLUMNS: list[str] = ["frame", "t"] + WRIST_NAMES + JOINT_NAMES + ["m
 
 @dataclass
 class ProcessedSession:
-    """A processed session (contracts.md); ``calibration``, ``detections`` (per frame (uv, xyz)),
-    ``timings`` (s spent decoding, detecting, tracking) and ``problems`` follow the contract's fields."""
+    """A processed session (contracts.md); ``calibration``, ``detections`` (per frame (uv, xyz) as
+    the tracker got them, partly hidden markers 2-D only; with ``keep_detections``),
+    ``timings`` (s spent decoding, detecting, calibrating + tracking) and ``problems`` follow the
+    contract's fields."""
 
     metadata: dict
     frames: int
@@ -69,6 +71,31 @@ def _table_points(depth: np.ndarray, intrinsics, stride: int = 6) -> np.ndarray:
     z = depth[v, u].astype(float)
     ok = np.isfinite(z) & (z > 0)
     return np.asarray(intrinsics.backproject(np.stack([u[ok], v[ok]], axis=-1).astype(float), z[ok])).reshape(-1, 3)
+
+
+def _trusted_xyz(det, detector, ratio: float) -> np.ndarray:
+    """The detections' 3-D positions, with NaN (2-D only) for blobs much smaller than a whole marker
+    at their depth: a partly hidden marker's depth is mostly the occluder's surface, its centroid
+    still usable in the image. Returns (N, 3) m."""
+    xyz = det.xyz
+    if not len(xyz) or ratio <= 0:
+        return xyz
+    z = det.depth_m
+    diameter = 0.5 * (detector.intrinsics.fx + detector.intrinsics.fy) * detector.settings.marker_diameter_m / z
+    partial = np.isfinite(z) & (det.area_px < ratio * np.pi / 4 * diameter**2)
+    if not partial.any():
+        return xyz
+    out = xyz.copy()
+    out[partial] = np.nan
+    return out
+
+
+def _calibrate(path, clouds: list[np.ndarray], table_points, settings: TrackerSettings, end: int) -> Calibration:
+    """:func:`calibrate`, with the session named in its errors."""
+    try:
+        return calibrate(clouds, table_points, settings.calibration, frame_end=end)
+    except TrackingError as exc:
+        raise TrackingError(f"{Path(path).name}: {exc}") from None
 
 
 def process_session(path, settings: TrackerSettings | None = None, *, color_topic: str | None = None,
@@ -126,10 +153,9 @@ def process_session(path, settings: TrackerSettings | None = None, *, color_topi
                     calibration_roi = pixel_box(det.uv, s.calibration_roi_margin_px, intr.width, intr.height)
                 clock = time.perf_counter()
                 timings["detect_s"] += clock - now
-                pending.append((det.uv, det.xyz))
+                pending.append((det.uv, _trusted_xyz(det, detector, s.partial_area_ratio)))
                 if watch.push(det.xyz):
-                    calibration = calibrate([p[1] for p in pending[: watch.end]], table_points, s.calibration,
-                                            frame_end=watch.end)
+                    calibration = _calibrate(path, [p[1] for p in pending[: watch.end]], table_points, s, watch.end)
                     tracker = HandTracker(calibration, intr, 1.0 / reader.rate_hz, n, s)
                     for uv, xyz in pending:
                         tracker.step(uv, xyz)
@@ -142,9 +168,10 @@ def process_session(path, settings: TrackerSettings | None = None, *, color_topi
                 t1 = time.perf_counter()
                 det = detector.detect(frame.color, frame.depth, roi)
                 t2 = time.perf_counter()
-                tracker.update(det.uv, det.xyz)
+                xyz = _trusted_xyz(det, detector, s.partial_area_ratio)
+                tracker.update(det.uv, xyz)
                 if keep_detections:
-                    kept.append((det.uv, det.xyz))
+                    kept.append((det.uv, xyz))
                 clock = time.perf_counter()
                 timings["detect_s"] += t2 - t1
                 timings["track_s"] += (t1 - now) + (clock - t2)
@@ -153,7 +180,7 @@ def process_session(path, settings: TrackerSettings | None = None, *, color_topi
         if tracker is None:  # the hand never moved: the whole session is its calibration
             if count < s.calibration.min_frames:
                 raise TrackingError(f"{Path(path).name}: {count} frames are too few to calibrate the hand")
-            calibration = calibrate([p[1] for p in pending], table_points, s.calibration, frame_end=count)
+            calibration = _calibrate(path, [p[1] for p in pending], table_points, s, count)
             tracker = HandTracker(calibration, intr, 1.0 / reader.rate_hz, n, s)
             for uv, xyz in pending:
                 tracker.step(uv, xyz)

@@ -31,6 +31,7 @@ from scipy.spatial.transform import Rotation
 
 from synergrasp.capture.camera import Intrinsics
 from synergrasp.capture.markers import DetectorSettings
+from synergrasp.errors import TrackingError
 from synergrasp.estimation.assignment import assign, gated_cost, mahalanobis_cost
 from synergrasp.estimation.calibration import Calibration, CalibrationSettings
 from synergrasp.estimation.grasp import GraspSettings
@@ -73,12 +74,12 @@ class TrackerSettings:
     min_explained: float = 0.6    # ... or fewer assigned than this fraction of the detections near the hand ...
     starve_frames: int = 3        # ... for this many frames means the filter lost the hand
     near_margin_m: float = 0.04   # detections this far beyond the hand's extent are not the hand's
-    curl_prior: tuple[float, float] = (1.3, 1.5)  # rad, MCP and PIP flexion of a finger curled out of sight
+    curl_prior: tuple[float, float] = (1.4, 1.6)  # rad, MCP, PIP of a finger curled out of sight (≈85 % of range)
     curl_sigma: float = 0.25      # rad
     curl_view_cos: float = 0.75   # the curl prior needs the back of the hand facing the camera (≤ 41°)
     pip_mcp_ratio: float = 1.15   # PIP ≈ ratio·MCP flexion when only the PIP marker of a finger is seen
     coupling_sigma: float = 0.15  # rad
-    prior_after_frames: int = 8   # frames a finger must stay partly unseen before its prior applies
+    prior_after_frames: int = 5   # frames a finger must stay partly unseen before its prior applies
     outlier_m: float = 0.010      # posterior residual that marks an assigned pair as wrong
     max_sigma_pos: float = 0.05   # prediction never spreads wider than this (m) ...
     max_sigma_rot: float = 0.3    # ... (rad) ...
@@ -87,6 +88,7 @@ class TrackerSettings:
     reacquire_rms: float = 0.007  # m, accepted robust-fit residual
     reacquire_min: int = 10       # markers the robust fit must explain
     roi_margin_px: float = 25.0   # px around the predicted markers searched by the detector
+    partial_area_ratio: float = 0.2  # blobs below this fraction of a marker's area are used in 2-D only
     calibration_roi_margin_px: float = 60.0  # px around the first frame's detections while calibrating
     sigma: SigmaSettings = field(default_factory=SigmaSettings)
     calibration: CalibrationSettings = field(default_factory=CalibrationSettings)
@@ -170,7 +172,7 @@ class HandTracker:
                  settings: TrackerSettings | None = None, initial_joints: np.ndarray | None = None):
         self.s = s = settings or TrackerSettings()
         if s.process not in ("constant_velocity", "random_walk"):
-            raise ValueError(f"unknown process model {s.process!r}")
+            raise TrackingError(f"unknown process model {s.process!r}; choose constant_velocity or random_walk")
         self.cv = s.process == "constant_velocity"
         self.geometry = calibration.geometry
         self.intrinsics = intrinsics
@@ -226,6 +228,7 @@ class HandTracker:
         if not self.cv:
             per = np.concatenate([np.full(3, s.step_pos), np.full(3, s.step_rot), np.full(N_JOINTS, s.step_joint)])
             return np.diag(per**2)
+        # white-acceleration noise of the undamped model (τ ≫ dt, so the damping barely changes it)
         qc = np.concatenate([np.full(3, s.accel_pos), np.full(3, s.accel_rot), np.full(N_JOINTS, s.accel_joint)])
         q = np.zeros((self.dim, self.dim))
         i = np.arange(N_STATE)
@@ -497,9 +500,3 @@ class HandTracker:
         """predict + update for one frame."""
         self.predict()
         self.update(uv, xyz)
-
-    def state(self) -> np.ndarray:
-        """The current (23,) state with the orientation as a rotation vector in the camera frame."""
-        x = self.ukf.x[:N_STATE].copy()
-        x[3:6] = Rotation.from_matrix(self.reference).as_rotvec()
-        return x

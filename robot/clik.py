@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from synergrasp.errors import RobotError
 from synergrasp.robot.arm import JOINT_NAMES, ArmModel, dh_arrays, fk_jacobian_nb, load_arm
@@ -35,7 +36,7 @@ class ClikSettings:
     damping: float = 1e-4                  # λ away from singularities (m-scale units)
     damping_max: float = 0.04              # λ at a singularity
     damping_sigma: float = 0.03            # σ_min below which λ ramps up
-    nullspace_gain: float = 2.0            # 1/s on the joint-range-centring gradient
+    nullspace_gain: float = 20.0           # 1/s on the joint-range-centring gradient
     settle_steps_max: int = 2000           # extra steps at the goal when the path ends unconverged
     position_tolerance_m: float = 1e-6     # convergence at the goal (well inside 0.01 mm)
     orientation_tolerance_rad: float = 1e-5
@@ -271,7 +272,7 @@ def plan_joint_path(q0: np.ndarray, path: CartesianPath, tool: np.ndarray, setti
     settings = settings or ClikSettings()
     arm = arm or load_arm()
     goal = np.eye(4)
-    goal[:3, :3] = path.matrices()[-1][:3, :3]
+    goal[:3, :3] = Rotation.from_quat(path.quaternion[-1]).as_matrix()
     goal[:3, 3] = path.position[-1]
     check_reach(goal, tool, arm)
     result = invert_path(q0, path, tool, settings, arm)

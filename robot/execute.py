@@ -5,7 +5,8 @@ Phases (the seed's validation on the LWR 4+ with the DLR/HIT Hand II):
 1. settle: the arm holds its home configuration (the object settles on its support);
 2. reach: a minimum-jerk Cartesian path of the hand frame from the home pose to the plan's
    ``wrist_robot_base`` (20 s at 1 kHz by default), inverted by CLIK; the arm tracks the joint path;
-3. preshape: cubic joint paths of the hand from its open start posture to the plan's preshape;
+3. preshape: cubic joint paths of the hand from its open start posture to the plan's preshape, as
+   a guarded move (a finger that touches the object stops there);
 4. close: the closing command until contact (:mod:`synergrasp.robot.hand_control`);
 5. lift: a minimum-jerk path 10 cm straight up, then a hold; the object is lifted when it rose with
    the hand and stayed in it.
@@ -265,12 +266,11 @@ def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
     base_inv = np.linalg.inv(motion.robot_base_world)
     wrist_reached = base_inv @ sim.hand_pose_world()
     q_arm_reached = sim.arm_joints()
-    n = len(motion.preshape_t)
-    sim.follow(*hold_arm(q_reached, n), motion.preshape_q, motion.preshape_dq, "preshape")
+    stopped = sim.preshape(q_reached, motion.preshape_q, motion.preshape_dq)
     window = max(int(round(s.error_window_s * s.rate_hz)), 1)
     lg = sim.log
     pre = np.asarray(lg.q_hand[-window:]) - motion.preshape
-    command = sim.close_hand(q_reached, motion.preshape, s.hand.closing_duration_s)
+    command = sim.close_hand(q_reached, sim.hand_joints(), s.hand.closing_duration_s)
     torques = np.asarray(lg.tau_hand[-window:])
     closed_links = sim.touching_links()
     closed_posture = sim.hand_joints()
@@ -301,6 +301,7 @@ def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
         "sim": "mujoco", "physics": True,
         "arm_joints_reached": {n: float(v) for n, v in zip(ARM_JOINTS, q_arm_reached)},
         "closed_posture": {n: float(v) for n, v in zip(HAND_JOINTS, closed_posture)},
+        "preshape_stopped_fingers": stopped,
         "closed_links": closed_links,
         "fingers_in_contact": command.fingers_in_contact,
         "object_rise_m": rise,

@@ -53,7 +53,7 @@ class Simulation:
 
     def __init__(self, obj: dict, robot_base_world: np.ndarray, mount: np.ndarray, q_arm0: np.ndarray,
                  q_hand0: np.ndarray, scene: SceneSettings | None = None, arm_control: ArmControlSettings | None = None,
-                 hand_control: HandControlSettings | None = None, record_every: int = 1):
+                 hand_control: HandControlSettings | None = None):
         import mujoco
 
         self._mj = mujoco
@@ -66,7 +66,6 @@ class Simulation:
         self.hand_settings = hand_control or HandControlSettings()
         self.kp_hand, self.kd_hand = gains(self.hand_settings)
         self.hand = load_hand()
-        self.record_every = record_every
         m = self.model
         jq = lambda name: int(m.joint(name).qposadr[0])  # noqa: E731
         jv = lambda name: int(m.joint(name).dofadr[0])  # noqa: E731
@@ -93,7 +92,6 @@ class Simulation:
         self._vec = np.zeros(m.nv)
         self._res = np.zeros(m.nv)
         self.log = SimLog()
-        self._steps = 0
         self.reset(q_arm0, q_hand0)
 
     def reset(self, q_arm: np.ndarray, q_hand: np.ndarray) -> None:
@@ -175,24 +173,42 @@ class Simulation:
         d.ctrl[self.hand_u] = pd_torque(d.qpos[self.hand_q], d.qvel[self.hand_v], qh_ref, dqh_ref, self.kp_hand,
                                         self.kd_hand, self.hand.effort, ff)
         mj.mj_step2(m, d)
-        self._steps += 1
-        if self._steps % self.record_every == 0:
-            lg = self.log
-            lg.t.append(d.time)
-            lg.q_arm.append(d.qpos[self.arm_q])
-            lg.dq_arm.append(d.qvel[self.arm_v])
-            lg.q_hand.append(d.qpos[self.hand_q])
-            lg.dq_hand.append(d.qvel[self.hand_v])
-            force = d.actuator_force
-            lg.tau_arm.append(force[self.arm_u])
-            lg.tau_hand.append(force[self.hand_u])
-            lg.object_pos.append(d.xpos[self.object_body].copy())
-            lg.phase.append(phase)
+        lg = self.log
+        lg.t.append(d.time)
+        lg.q_arm.append(d.qpos[self.arm_q])
+        lg.dq_arm.append(d.qvel[self.arm_v])
+        lg.q_hand.append(d.qpos[self.hand_q])
+        lg.dq_hand.append(d.qvel[self.hand_v])
+        force = d.actuator_force
+        lg.tau_arm.append(force[self.arm_u])
+        lg.tau_hand.append(force[self.hand_u])
+        lg.object_pos.append(d.xpos[self.object_body].copy())
+        lg.phase.append(phase)
 
     def follow(self, qa, dqa, ddqa, qh, dqh, phase: str) -> None:
         """Step through sampled references (N, 7) / (N, 15), one sample per control step."""
         for k in range(len(qa)):
             self.step(qa[k], dqa[k], ddqa[k], qh[k], dqh[k], phase)
+
+    def preshape(self, qa_hold: np.ndarray, qh: np.ndarray, dqh: np.ndarray) -> list[str]:
+        """Follow the hand's preshape path (N, 15) with the arm held; a guarded move: a finger that
+        touches the object stops where it is (its references freeze), so a preshape that ends at the
+        surface does not push a light object off its support. Returns the fingers stopped."""
+        zero = np.zeros(7)
+        frozen = np.zeros(len(FINGERS), dtype=bool)
+        hold = np.zeros(15)
+        still = np.zeros(15)
+        for k in range(len(qh)):
+            prox, dist, _ = self.contacts()
+            touched = (prox | dist) & ~frozen
+            if touched.any():
+                q_now = self.data.qpos[self.hand_q]
+                for f in np.flatnonzero(touched):
+                    hold[3 * f:3 * f + 3] = q_now[3 * f:3 * f + 3]
+                frozen |= touched
+            mask = np.repeat(frozen, 3)
+            self.step(qa_hold, zero, zero, np.where(mask, hold, qh[k]), np.where(mask, still, dqh[k]), "preshape")
+        return [f for k, f in enumerate(FINGERS) if frozen[k]]
 
     def close_hand(self, qa_hold: np.ndarray, q_preshape: np.ndarray, duration: float) -> ClosingCommand:
         """The closing command for ``duration`` s with the arm held at ``qa_hold``; returns the command."""

@@ -16,11 +16,14 @@ Schedule (Ingber's very fast simulated re-annealing, VFSR):
   a component that leaves its bounds is redrawn, so every sample lies inside the bounds;
 - a colliding neighbour is redrawn up to ``max_redraws`` times (GraspIt! does the same), each
   redraw with halved generating temperatures (beyond GraspIt!: near contact, where the optimum lies,
-  shorter steps are the ones that stay free); if all draws collide the chain stays put. The chain never enters a colliding state. One iteration is one
-  collision-free candidate whose Q is evaluated (colliding draws only cost a collision check).
+  shorter steps are the ones that stay free); if all draws collide the chain stays put. The chain
+  never enters a colliding state. One iteration evaluates Q of one collision-free candidate (none
+  if every draw collided); colliding draws only cost a collision check and are counted apart.
 
 The sequential chain is compiled (numba) for analytic objects. :func:`anneal_batched` runs many
 chains at once with numpy (and serves meshes, whose signed distance is not compiled).
+:meth:`Problem.evaluate` is the fully vectorised numpy evaluation (meshes, tests); the compiled
+kernels agree with it (tests/test_synthesis_kernels.py).
 """
 
 from __future__ import annotations
@@ -99,6 +102,14 @@ class Problem:
         hit = check(self.hand, pose, self.scene, self.collision).collides
         return quality(self.scene.target, pose.contacts, pose.normals, self.alpha), hit
 
+    def costs(self, X) -> np.ndarray:
+        """Q (N,) of candidates X (N, 8), +inf where they collide: compiled for analytic scenes, numpy for meshes."""
+        X = np.ascontiguousarray(np.atleast_2d(X), dtype=float)
+        if self.compiled:
+            return evaluate_nb(X, *self.kernel())
+        Q, hit = self.evaluate(X)
+        return np.where(hit, np.inf, Q)
+
     def kernel(self) -> tuple:
         h = self.hand
         return (self.mean, self.eig, h.lower, h.upper, h.base_R, h.base_p, h.lengths, float(h.radius),
@@ -172,6 +183,31 @@ def _neighbour(x, lo, hi, free, gen_t, out):
 
 
 @njit(cache=True)
+def _propose_nb(cur, lo, hi, free, gen_t0, decay, max_redraws, cand, mean, eig, lower, upper, base_R, base_p, lengths,
+                radius, palm_contact, palm_centre, palm_half, palm_samples, solids, alpha, tol, q, R, seg, contacts, normals):
+    """A collision-free neighbour of cur in cand and its Q, or +inf after max_redraws + 1 colliding draws.
+
+    Returns (Q, colliding draws). Each redraw halves the generating temperatures.
+    """
+    gen_t = gen_t0 * decay
+    hits = 0
+    for _ in range(max_redraws + 1):
+        _neighbour(cur, lo, hi, free, gen_t, cand)
+        qn = _evaluate_nb(cand, mean, eig, lower, upper, base_R, base_p, lengths, radius, palm_contact,
+                          palm_centre, palm_half, palm_samples, solids, alpha, tol, q, R, seg, contacts, normals)
+        if qn < np.inf:
+            return qn, hits
+        hits += 1
+        gen_t *= REDRAW_SHRINK
+    return np.inf, hits
+
+
+@njit(cache=True)
+def _seed_nb(seed):
+    np.random.seed(seed)
+
+
+@njit(cache=True)
 def _chain_nb(x0, q0, lo, hi, free, n_iter, t_in, gen_t0, c, dim, max_redraws, energy_scale, seed,
               mean, eig, lower, upper, base_R, base_p, lengths, radius, palm_contact, palm_centre, palm_half,
               palm_samples, solids, alpha, tol):
@@ -183,25 +219,16 @@ def _chain_nb(x0, q0, lo, hi, free, n_iter, t_in, gen_t0, c, dim, max_redraws, e
     best = x0.copy()
     best_q = q0
     cand = np.empty_like(x0)
-    gen_t = np.empty_like(gen_t0)
     trace = np.empty(n_iter)
     hits = 0
     accepted = 0
     for k in range(1, n_iter + 1):
         decay = math.exp(-c * k ** (1.0 / dim))
         temp = t_in * decay
-        for i in range(gen_t.shape[0]):
-            gen_t[i] = gen_t0[i] * decay
-        qn = np.inf
-        for _ in range(max_redraws + 1):
-            _neighbour(cur, lo, hi, free, gen_t, cand)
-            qn = _evaluate_nb(cand, mean, eig, lower, upper, base_R, base_p, lengths, radius, palm_contact,
-                              palm_centre, palm_half, palm_samples, solids, alpha, tol, q, R, seg, contacts, normals)
-            if qn < np.inf:
-                break
-            hits += 1
-            for i in range(gen_t.shape[0]):
-                gen_t[i] *= REDRAW_SHRINK
+        qn, h = _propose_nb(cur, lo, hi, free, gen_t0, decay, max_redraws, cand, mean, eig, lower, upper, base_R, base_p,
+                            lengths, radius, palm_contact, palm_centre, palm_half, palm_samples, solids, alpha, tol,
+                            q, R, seg, contacts, normals)
+        hits += h
         if qn < np.inf:
             dq = (qn - cur_q) * energy_scale
             if dq <= 0.0 or np.random.random() < math.exp(-dq / temp):
@@ -215,6 +242,23 @@ def _chain_nb(x0, q0, lo, hi, free, n_iter, t_in, gen_t0, c, dim, max_redraws, e
     return best, best_q, trace, hits, accepted
 
 
+@njit(cache=True)
+def _propose_batch_nb(cur, lo, hi, free, gen_t0, decay, max_redraws, mean, eig, lower, upper, base_R, base_p, lengths,
+                      radius, palm_contact, palm_centre, palm_half, palm_samples, solids, alpha, tol):
+    """:func:`_propose_nb` for every chain (row of cur): (candidates, Q, colliding draws)."""
+    q, R, seg = np.empty(15), np.empty((3, 3)), np.empty((15, 2, 3))
+    contacts, normals = np.empty((11, 3)), np.empty((11, 3))
+    cand = np.empty_like(cur)
+    qn = np.empty(cur.shape[0])
+    hits = 0
+    for i in range(cur.shape[0]):
+        qn[i], h = _propose_nb(cur[i], lo, hi, free, gen_t0, decay, max_redraws, cand[i], mean, eig, lower, upper, base_R,
+                               base_p, lengths, radius, palm_contact, palm_centre, palm_half, palm_samples, solids, alpha,
+                               tol, q, R, seg, contacts, normals)
+        hits += h
+    return cand, qn, hits
+
+
 # --- set-up shared by both modes ------------------------------------------------------------------------
 
 
@@ -226,28 +270,17 @@ def _schedule(problem: Problem, settings: AnnealSettings) -> tuple[int, float]:
     return dim, c
 
 
-def _evaluate_one(problem: Problem, x: np.ndarray) -> float:
-    if problem.compiled:
-        return float(evaluate_nb(x[None, :], *problem.kernel())[0])
-    q, hit = problem.evaluate(x[None, :])
-    return float(np.inf if hit[0] else q[0])
-
-
 def collision_free_start(problem: Problem, settings: AnnealSettings, rng: np.random.Generator) -> tuple[np.ndarray, float]:
     """The start x0 clipped into the bounds, or if it collides the first collision-free uniform draw."""
     lo, hi = problem.bounds.lower, problem.bounds.upper
     x = np.clip(problem.x0, lo, hi)
-    q0 = _evaluate_one(problem, x)
+    q0 = float(problem.costs(x)[0])
     if np.isfinite(q0):
         return x, q0
     batch = 200
     for start in range(0, settings.start_tries, batch):
         X = np.where(problem.free, rng.uniform(lo, hi, (batch, 8)), x)
-        if problem.compiled:
-            Q = evaluate_nb(X, *problem.kernel())
-        else:
-            Qn, hit = problem.evaluate(X)
-            Q = np.where(hit, np.inf, Qn)
+        Q = problem.costs(X)
         ok = np.flatnonzero(np.isfinite(Q))
         if ok.size:
             return X[ok[0]], float(Q[ok[0]])
@@ -281,8 +314,8 @@ def sensitivity_temperatures(problem: Problem, x0: np.ndarray, step: float = 0.0
         h = np.zeros(8)
         h[i] = step * span[i]
         X = np.stack([problem.bounds.clip(x0 + h), problem.bounds.clip(x0 - h)])
-        Q, hit = problem.evaluate(X)
-        if not hit.any():
+        Q = problem.costs(X)
+        if np.all(np.isfinite(Q)):
             s[i] = abs(Q[0] - Q[1]) / (2 * step)
     pos = s[s > 0]
     if pos.size == 0:
@@ -329,8 +362,30 @@ def _neighbours_np(X, lo, hi, free, gen_t, rng):
     return out
 
 
+def _propose_np(problem: Problem, cur, gen_t, max_redraws, rng):
+    """The numpy twin of :func:`_propose_batch_nb` (meshes)."""
+    lo, hi = problem.bounds.lower, problem.bounds.upper
+    cand = _neighbours_np(cur, lo, hi, problem.free, gen_t, rng)
+    qn = np.full(cur.shape[0], np.inf)
+    todo = np.ones(cur.shape[0], dtype=bool)
+    hits = 0
+    for redraw in range(max_redraws + 1):
+        idx = np.flatnonzero(todo)
+        if idx.size == 0:
+            break
+        if redraw > 0:
+            cand[idx] = _neighbours_np(cur[idx], lo, hi, problem.free, gen_t * REDRAW_SHRINK**redraw, rng)
+        qn[idx] = problem.costs(cand[idx])
+        hit = ~np.isfinite(qn[idx])
+        hits += int(hit.sum())
+        todo[idx] = hit
+    return cand, qn, hits
+
+
 def anneal_batched(problem: Problem, settings: AnnealSettings = AnnealSettings(), chains: int = 64, seed: int = 0) -> AnnealResult:
-    """``chains`` independent chains run in lock-step, each iteration one numpy call over all of them.
+    """``chains`` independent chains run in lock-step: each iteration proposes a collision-free
+    neighbour for every chain in one call (compiled over the batch for analytic objects, numpy
+    arrays for meshes), then accepts, tracks bests and traces with numpy array operations.
 
     Same schedule, neighbours, redraw and acceptance rules as :func:`anneal`; the result is the best
     chain's. Deterministic for a seed.
@@ -345,22 +400,17 @@ def anneal_batched(problem: Problem, settings: AnnealSettings = AnnealSettings()
     best, best_q = cur.copy(), cur_q.copy()
     trace = np.empty(settings.iterations)
     hits = accepted = 0
+    if problem.compiled:
+        _seed_nb(int(rng.integers(2**31 - 1)))
+        kernel = problem.kernel()
     for k in range(1, settings.iterations + 1):
         decay = math.exp(-c * k ** (1.0 / dim))
         temp = t_in * decay
-        cand = _neighbours_np(cur, lo, hi, problem.free, gen_t0 * decay, rng)
-        qn = np.full(chains, np.inf)
-        todo = np.ones(chains, dtype=bool)
-        for redraw in range(settings.max_redraws + 1):
-            idx = np.flatnonzero(todo)
-            if idx.size == 0:
-                break
-            if redraw > 0:
-                cand[idx] = _neighbours_np(cur[idx], lo, hi, problem.free, gen_t0 * decay * REDRAW_SHRINK**redraw, rng)
-            Q, hit = problem.evaluate(cand[idx])
-            qn[idx] = np.where(hit, np.inf, Q)
-            hits += int(hit.sum())
-            todo[idx] = hit
+        if problem.compiled:
+            cand, qn, h = _propose_batch_nb(cur, lo, hi, problem.free, gen_t0, decay, int(settings.max_redraws), *kernel)
+        else:
+            cand, qn, h = _propose_np(problem, cur, gen_t0 * decay, settings.max_redraws, rng)
+        hits += h
         dq = (qn - cur_q) * settings.energy_scale
         with np.errstate(over="ignore", invalid="ignore"):
             take = np.isfinite(qn) & ((dq <= 0) | (rng.random(chains) < np.exp(-np.maximum(dq, 0) / temp)))

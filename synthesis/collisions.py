@@ -2,8 +2,8 @@
 
 Geometry (hand.py): links are capsules of radius ρ around their axis segments; the palm is a box,
 checked exactly against spheres and elsewhere at points covering its surface 10 mm apart (a 40 mm
-cylinder can sink at most ~0.6 mm between them). A pair "collides" when it interpenetrates by more than ``tolerance`` (1 mm by default), the
-same slack the closing command allows.
+cylinder can sink at most ~0.6 mm between them). A pair "collides" when it interpenetrates by more
+than ``tolerance`` (1 mm by default), the same slack the closing command allows.
 
 - link vs solid: the clearance is min over the axis of sdf − ρ. For a convex solid the sdf along a
   segment is convex, so a golden-section search finds that minimum to micrometres; non-convex meshes
@@ -13,8 +13,10 @@ same slack the closing command allows.
 - finger vs palm: the thumb's links and the long fingers' medial and distal links (the proximal
   links are attached at the palm's edge) against the palm box's exact signed distance.
 
-The numpy functions are vectorised over candidates (batched annealing, meshes, tests); the
-``*_nb`` functions are their compiled twins for one candidate (the sequential chain).
+The numpy functions are vectorised over candidates (meshes, tests); the ``*_nb`` functions are
+their compiled twins for one candidate (the annealing chains, closing). Both skip pairs whose
+bounding spheres are more than ``EXACT_WITHIN`` apart and then report that lower bound (numpy only
+for meshes, where exact queries are slow): every clearance within 5 mm of contact is exact.
 """
 
 from __future__ import annotations
@@ -25,14 +27,14 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from synergrasp.synthesis.hand import FINGERS, HandModel, HandPose
+from synergrasp.synthesis.hand import HandModel, HandPose
 from synergrasp.synthesis.objects import SPHERE, Scene, Solid, Sphere, solid_sdf
 
 GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 GOLDEN_STEPS = 16
 MESH_SAMPLE_SPACING = 0.005
-#: The compiled clearances skip a solid whose bounding sphere is farther than this (m) and report
-#: that lower bound instead: decisions near contact always see exact numbers.
+#: Clearances skip a solid whose bounding sphere is farther than this (m) and report that lower
+#: bound instead: decisions near contact always see exact numbers.
 EXACT_WITHIN = 0.005
 #: Link indices checked against the palm: the thumb's three links and the long fingers' medial + distal.
 PALM_LINKS = np.array([0, 1, 2] + [3 * f + k for f in range(1, 5) for k in (1, 2)])
@@ -48,20 +50,19 @@ class CollisionSettings:
 # --- numpy, vectorised over candidates ---------------------------------------------------------
 
 
-def segment_clearance(solid: Solid, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """min over the segment a→b of the solid's signed distance (...,), for segments (..., 3)."""
-    if not solid.convex:
-        length = np.linalg.norm(b - a, axis=-1).max(initial=0.0)
-        n = max(2, int(math.ceil(length / MESH_SAMPLE_SPACING)) + 1)
-        s = np.linspace(0.0, 1.0, n)
-        pts = a[..., None, :] + s[:, None] * (b - a)[..., None, :]
-        return solid.signed_distance(pts).min(axis=-1)
-    lo = np.zeros(a.shape[:-1])
-    hi = np.ones(a.shape[:-1])
+def near_signed_distance(solid: Solid, points: np.ndarray) -> np.ndarray:
+    """The solid's signed distance (...,) where within ``EXACT_WITHIN`` of its bounding sphere; beyond,
+    the lower bound |p − c| − R (saves the slow exact queries of meshes)."""
+    lower = np.linalg.norm(points - solid.centre, axis=-1) - solid.bounding_radius
+    near = lower <= EXACT_WITHIN
+    if near.any():
+        lower[near] = solid.signed_distance(points[near])
+    return lower
 
-    def f(s):
-        return solid.signed_distance(a + s[..., None] * (b - a))
 
+def golden_min(f, shape) -> np.ndarray:
+    """min over s ∈ [0, 1] of a convex f(s) for arrays of problems of ``shape`` (golden-section search)."""
+    lo, hi = np.zeros(shape), np.ones(shape)
     x1, x2 = hi - GOLDEN * (hi - lo), lo + GOLDEN * (hi - lo)
     f1, f2 = f(x1), f(x2)
     for _ in range(GOLDEN_STEPS):
@@ -73,7 +74,18 @@ def segment_clearance(solid: Solid, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         fn = f(np.where(left, nx1, nx2))
         f1, f2 = np.where(left, fn, f2), np.where(left, f1, fn)
         x1, x2 = nx1, nx2
-    return np.minimum(np.minimum(f1, f2), np.minimum(f(np.zeros_like(lo)), f(np.ones_like(lo))))
+    return np.minimum(np.minimum(f1, f2), np.minimum(f(np.zeros(shape)), f(np.ones(shape))))
+
+
+def segment_clearance(solid: Solid, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """min over the segment a→b of the solid's signed distance (...,), for segments (..., 3)."""
+    if not solid.convex:
+        length = np.linalg.norm(b - a, axis=-1).max(initial=0.0)
+        n = max(2, int(math.ceil(length / MESH_SAMPLE_SPACING)) + 1)
+        s = np.linspace(0.0, 1.0, n)
+        pts = a[..., None, :] + s[:, None] * (b - a)[..., None, :]
+        return near_signed_distance(solid, pts).min(axis=-1)
+    return golden_min(lambda s: solid.signed_distance(a + s[..., None] * (b - a)), a.shape[:-1])
 
 
 def segment_distance(p0, p1, q0, q1) -> np.ndarray:
@@ -100,24 +112,7 @@ def box_sdf(points, centre, half) -> np.ndarray:
 
 
 def _box_segment_clearance(a, b, centre, half):
-    lo = np.zeros(a.shape[:-1])
-    hi = np.ones(a.shape[:-1])
-    x1, x2 = hi - GOLDEN * (hi - lo), lo + GOLDEN * (hi - lo)
-
-    def f(s):
-        return box_sdf(a + s[..., None] * (b - a), centre, half)
-
-    f1, f2 = f(x1), f(x2)
-    for _ in range(GOLDEN_STEPS):
-        left = f1 < f2
-        hi = np.where(left, x2, hi)
-        lo = np.where(left, lo, x1)
-        nx1 = np.where(left, hi - GOLDEN * (hi - lo), x2)
-        nx2 = np.where(left, x1, lo + GOLDEN * (hi - lo))
-        fn = f(np.where(left, nx1, nx2))
-        f1, f2 = np.where(left, fn, f2), np.where(left, f1, fn)
-        x1, x2 = nx1, nx2
-    return np.minimum(np.minimum(f1, f2), np.minimum(f(np.zeros_like(lo)), f(np.ones_like(lo))))
+    return golden_min(lambda s: box_sdf(a + s[..., None] * (b - a), centre, half), a.shape[:-1])
 
 
 @dataclass
@@ -153,7 +148,7 @@ def check(model: HandModel, pose: HandPose, scene: Scene, settings: CollisionSet
             local = np.einsum("nji,nj->ni", R, solid.centre - t)
             palm_solid = np.minimum(palm_solid, box_sdf(local, model.palm_centre, model.palm_half) - solid.radius_m)
         else:
-            palm_solid = np.minimum(palm_solid, solid.signed_distance(palm_world).min(-1))
+            palm_solid = np.minimum(palm_solid, near_signed_distance(solid, palm_world).min(-1))
     table = np.minimum(a[..., 2], b[..., 2]) - rho
     i, j = LINK_PAIRS[:, 0], LINK_PAIRS[:, 1]
     pair = segment_distance(a[:, i], b[:, i], a[:, j], b[:, j]) - 2 * rho
@@ -167,12 +162,6 @@ def check(model: HandModel, pose: HandPose, scene: Scene, settings: CollisionSet
     corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * model.palm_half + model.palm_centre
     palm_table = (np.einsum("nij,mj->nmi", R, corners) + t[:, None, :])[..., 2].min(-1)
     return CollisionReport(link_solid, other, palm_solid, palm_table, settings.tolerance)
-
-
-def finger_links(finger: str) -> np.ndarray:
-    """Link indices (3,) of a finger, LINK_NAMES order."""
-    f = FINGERS.index(finger)
-    return np.arange(3 * f, 3 * f + 3)
 
 
 # --- compiled twins for one candidate ------------------------------------------------------------

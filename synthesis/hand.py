@@ -78,11 +78,6 @@ class HandModel:
         """Eq. 4, p = p_mean + Σ a_i e_i, clamped to the joint limits. amplitudes (..., K) → (..., 15) rad."""
         return self.clamp(synergies.posture(amplitudes))
 
-    def kernel_args(self) -> tuple:
-        """The arrays the compiled kernels take, in their order."""
-        return (self.base_R, self.base_p, self.lengths, float(self.radius), self.lower, self.upper,
-                self.palm_centre, self.palm_half, self.palm_contact, self.palm_samples)
-
     def forward(self, q, xyz, rpy) -> "HandPose":
         """Vectorised forward kinematics. q (..., 15) rad, xyz (..., 3) m, rpy (..., 3) rad (world)."""
         q, xyz, rpy = (np.asarray(a, dtype=float) for a in (q, xyz, rpy))

@@ -61,6 +61,11 @@ class Solid:
         raise NotImplementedError
 
     @property
+    def bounding_radius(self) -> float:
+        """Radius (m) of a sphere about ``centre`` holding the solid."""
+        raise NotImplementedError
+
+    @property
     def top(self) -> float:
         """Highest z of the solid (m)."""
         raise NotImplementedError
@@ -97,6 +102,10 @@ class Sphere(Solid):
     @property
     def bottom(self):
         return float(self.centre[2] - self.radius_m)
+
+    @property
+    def bounding_radius(self):
+        return self.radius_m
 
     @property
     def top(self):
@@ -152,6 +161,10 @@ class Cylinder(Solid):
         return float(self.centre[2] - self.height / 2)
 
     @property
+    def bounding_radius(self):
+        return math.hypot(self.radius_m, self.height / 2)
+
+    @property
     def top(self):
         return float(self.centre[2] + self.height / 2)
 
@@ -199,6 +212,10 @@ class Box(Solid):
     @property
     def bottom(self):
         return float(self.centre[2] - self.size[2] / 2)
+
+    @property
+    def bounding_radius(self):
+        return float(np.linalg.norm(self.size / 2))
 
     @property
     def top(self):
@@ -262,6 +279,10 @@ class Mesh(Solid):
     @property
     def bottom(self):
         return float(self.mesh.bounds[0, 2])
+
+    @property
+    def bounding_radius(self):
+        return float(np.linalg.norm(self.mesh.vertices - self.centre, axis=-1).max())
 
     @property
     def top(self):

@@ -106,26 +106,26 @@ def plan(scene: Scene, synergies: Synergies, settings: PlannerSettings | None = 
     problem, notes = build_problem(scene, synergies, settings, hand)
     for note in notes:
         warnings.warn(note, stacklevel=2)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     a_set = anneal_settings(settings)
     if settings.chains > 0:
         result = anneal_batched(problem, a_set, chains=settings.chains, seed=settings.seed)
     else:
         result = anneal(problem, a_set, seed=settings.seed)
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.thread_time()
     x = result.x
     q = hand.posture(synergies, x[:2] @ np.eye(2, synergies.n_components))
     R = rpy_to_matrix(x[5:8])
     t = x[2:5]
     closed = close_hand(hand, scene, q, R, t, ClosingSettings(collision=CollisionSettings(settings.tolerance)))
-    t2 = time.perf_counter()
+    t2, c2 = time.perf_counter(), time.thread_time()
     pre = hand.forward_placed(q, R, t)
     post = hand.forward_placed(closed.q, R, t)
     collision_free = not bool(check(hand, pre, scene, CollisionSettings(settings.tolerance)).collides[0])
     points = np.array([c["point"] for c in closed.contacts]).reshape(-1, 3)
     normals = np.array([c["normal"] for c in closed.contacts]).reshape(-1, 3)
     eps = epsilon_quality(points, normals, scene.target.centre, EpsilonSettings(settings.friction))
-    t3 = time.perf_counter()
+    t3, c3 = time.perf_counter(), time.thread_time()
     q_check = float(quality(scene.target, pre.contacts[0], pre.normals[0], settings.alpha))
     return {
         "object": scene.target.to_dict() | {"name": scene.name},
@@ -153,9 +153,13 @@ def plan(scene: Scene, synergies: Synergies, settings: PlannerSettings | None = 
             "start_temperature": result.t_in,
             "cooling_c": result.cooling_c,
             "dimension": result.dimension,
+            "collision_draws": result.collision_draws,  # colliding neighbours drawn and redrawn (collision checks only)
+            "accepted_moves": result.accepted,
             "synergies_source": synergies.source,
         },
         "seed": settings.seed,
         "warnings": notes,
-        "timings": {"anneal_ms": 1e3 * (t1 - t0), "closing_ms": 1e3 * (t2 - t1), "epsilon_ms": 1e3 * (t3 - t2)},
+        # wall clock, and this thread's CPU time (what one core spends, whatever else runs)
+        "timings": {"anneal_ms": 1e3 * (t1 - t0), "closing_ms": 1e3 * (t2 - t1), "epsilon_ms": 1e3 * (t3 - t2),
+                    "anneal_cpu_ms": 1e3 * (c1 - c0), "closing_cpu_ms": 1e3 * (c2 - c1), "epsilon_cpu_ms": 1e3 * (c3 - c2)},
     }

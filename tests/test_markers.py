@@ -314,3 +314,14 @@ def test_blue_seen_through_a_gap_in_the_hand_is_rejected(learnt):
     cv2.circle(hole, (u, v), r + 1, 1, -1)
     depth[hole > 0] = 0.95  # the hand (0.7 m) all around it
     assert len(learnt.detect(color, depth)) == 0
+
+
+def test_zero_depth_is_invalid_like_nan(learnt):
+    truth = marker_grid(n=6, seed=34)
+    color, depth = make_frame(truth, seed=35)
+    holes = depth.copy()
+    holes[::3] = 0.0  # every third row without depth, as 0 (a raw sensor's "no data")
+    a, b = learnt.detect(color, depth), learnt.detect(color, holes)
+    assert len(a) == len(b) == len(truth)
+    np.testing.assert_allclose(b.uv, a.uv, atol=1e-9)
+    np.testing.assert_allclose(b.depth_m, a.depth_m, atol=0.004)

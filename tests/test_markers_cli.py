@@ -11,7 +11,7 @@ import pytest
 from synergrasp.capture.markers import DETECTION_COLUMNS
 from synergrasp.cli import main
 
-from test_markers import INTR, make_frame, marker_grid, match
+from test_markers import INTR, make_frame, marker_grid
 
 
 @pytest.fixture(scope="module")

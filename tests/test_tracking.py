@@ -139,3 +139,17 @@ def test_track_cli_bad_input_is_one_line(tmp_path, capsys):
     assert not (tmp_path / "t.parquet").exists()
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and all(line.startswith("error:") for line in err)
+
+
+def test_partly_hidden_markers_are_used_in_2d_only():
+    from types import SimpleNamespace
+
+    from synergrasp.estimation.pipeline import _trusted_xyz
+
+    detector = SimpleNamespace(intrinsics=CAM, settings=SimpleNamespace(marker_diameter_m=0.012))
+    full = np.pi / 4 * (525.0 * 0.012 / 0.7) ** 2  # a whole marker's area at 0.7 m (px)
+    det = SimpleNamespace(xyz=np.array([[0.0, 0.0, 0.7], [0.01, 0.0, 0.7], [np.nan] * 3]),
+                          depth_m=np.array([0.7, 0.7, np.nan]), area_px=np.array([full, 0.1 * full, 3.0]))
+    out = _trusted_xyz(det, detector, 0.2)
+    assert np.isfinite(out[0]).all() and np.isnan(out[1]).all() and np.isnan(out[2]).all()
+    assert np.isfinite(det.xyz[1]).all()  # the detections themselves are left alone

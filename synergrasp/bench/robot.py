@@ -9,14 +9,19 @@
   other jobs on a shared machine do not inflate;
 - ``lift_success_rate``: fraction of the plans whose object was lifted and held.
 
-Plans: synthesised by ``synergrasp synthesize`` when the planner is installed, otherwise the robot
-stage's hand-built plans (``plans_source`` says which). The simulated wrist errors at the end of the
-reach are reported too (``sim_wrist_position_error_m``, ``sim_wrist_orientation_error_rad``).
+Plans: synthesised by ``synergrasp synthesize`` (ball and cylinder, a few seeds, executed with the
+robot base the plan carries) when the planner is installed, otherwise the robot stage's hand-built
+plans; ``plans_source`` says which. The hand-built plans are always run too, under ``handbuilt``
+(the same figures), so the executor's own figures stay visible whatever the synthesised grasps do.
+The simulated wrist errors at the end of the reach are reported too (``sim_wrist_position_error_m``,
+``sim_wrist_orientation_error_rad``); a refused plan counts as not lifted.
 """
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
+import io
 import tempfile
 import time
 from pathlib import Path
@@ -37,33 +42,71 @@ def _synthesised_plans(quick: bool) -> tuple[list[tuple[str, dict]], str]:
         for name in ("ball", "cylinder"):
             for seed in seeds:
                 path = Path(tmp) / f"{name}_{seed}.json"
-                if main(["synthesize", "--object", name, "--seed", str(seed), "-o", str(path)]) != 0:
+                with contextlib.redirect_stdout(io.StringIO()):   # its summary would spoil the bench's JSON
+                    code = main(["synthesize", "--object", name, "--seed", str(seed), "-o", str(path)])
+                if code != 0:
                     return [], f"synergrasp synthesize --object {name} failed"
                 out.append((f"{name} seed {seed}", load_plan(path)))
     return out, ""
 
 
-def run(quick: bool = False) -> dict:
+def _evaluate(plans: list[tuple[str, dict]], settings) -> dict:
+    """Execute each plan in MuJoCo; the figures over them and one row per plan."""
     from synergrasp.errors import SynergraspError
+    from synergrasp.robot.execute import execute
+
+    rows, rtf, rtf_cpu, pos_err, ori_err, sim_pos, sim_ori = [], [], [], [], [], [], []
+    for label, plan in plans:
+        try:
+            report = execute(plan, settings).report
+        except SynergraspError as exc:
+            rows.append({"plan": label, "refused": str(exc), "lifted": False})
+            continue
+        rtf.append(report["timings"]["realtime_factor"])
+        rtf_cpu.append(report["timings"]["realtime_factor_cpu"])
+        pos_err.append(report["clik_final_position_error_m"])
+        ori_err.append(report["clik_final_orientation_error_rad"])
+        sim_pos.append(report["wrist_position_error_m"])
+        sim_ori.append(report["wrist_orientation_error_rad"])
+        rows.append({"plan": label, "lifted": report["lifted"], "rise_m": report["object_rise_m"],
+                     "slip_m": report["object_slip_m"], "fingers_in_contact": report["fingers_in_contact"],
+                     "sim_wrist_error_mm": report["wrist_position_error_m"] * 1e3,
+                     "sim_wrist_error_deg": float(np.degrees(report["wrist_orientation_error_rad"])),
+                     "realtime_factor": report["timings"]["realtime_factor"]})
+
+    def worst(values):
+        return float(max(values)) if values else float("nan")
+
+    return {
+        "final_position_error_m": worst(pos_err),
+        "final_orientation_error_rad": worst(ori_err),
+        "realtime_factor": float(np.median(rtf)) if rtf else float("nan"),
+        "lift_success_rate": float(np.mean([r["lifted"] for r in rows])) if rows else float("nan"),
+        "realtime_factor_cpu": float(np.median(rtf_cpu)) if rtf_cpu else float("nan"),
+        "refused": sum("refused" in r for r in rows),
+        "sim_wrist_position_error_m": worst(sim_pos),
+        "sim_wrist_orientation_error_rad": worst(sim_ori),
+        "plans": rows,
+    }
+
+
+def run(quick: bool = False) -> dict:
     from synergrasp.robot.arm import forward_kinematics
     from synergrasp.robot.clik import plan_joint_path
-    from synergrasp.robot.execute import ExecuteSettings, execute, plan_frames
+    from synergrasp.robot.execute import ExecuteSettings, plan_frames
     from synergrasp.robot.plans import handbuilt_plans
     from synergrasp.robot.trajectory import minimum_jerk_pose_path
     from synergrasp.synthesis.plan import FORMAT
 
     settings = ExecuteSettings(reach_duration_s=5.0 if quick else 20.0)
-    plans, why = _synthesised_plans(quick)
-    source = "synthesised (synergrasp synthesize)"
-    if not plans:
-        source = f"hand-built (robot.plans; {why})"
-        plans = [(label, {"format": FORMAT, **p}) for label, p in handbuilt_plans()]
-        if quick:
-            plans = plans[:1] + plans[5:6]
+    handbuilt = [(label, {"format": FORMAT, **p}) for label, p in handbuilt_plans()]
+    if quick:
+        handbuilt = handbuilt[:1] + handbuilt[5:6]
+    synthesised, why = _synthesised_plans(quick)
 
-    # CLIK timing: the 20 s reach at 1 kHz of the first plan, whatever the execution setting
+    # CLIK timing: the 20 s reach at 1 kHz to the hand-built ball plan, whatever the execution setting
     ref = ExecuteSettings()
-    _, mount, wrist = plan_frames(plans[0][1])
+    _, mount, wrist = plan_frames(handbuilt[0][1])
     q0 = np.asarray(ref.home)
     path = minimum_jerk_pose_path(forward_kinematics(q0) @ mount, wrist, 20.0, 1000.0)
     plan_joint_path(q0, path, mount, ref.clik)                     # JIT warm-up
@@ -74,38 +117,20 @@ def run(quick: bool = False) -> dict:
         clik_times.append(time.perf_counter() - t0)
         clik_cpu.append(time.process_time() - c0)
 
-    per_plan, rtf, rtf_cpu, pos_err, ori_err, sim_pos, sim_ori = [], [], [], [], [], [], []
-    for label, plan in plans:
-        try:
-            report = execute(plan, settings).report
-        except SynergraspError as exc:
-            per_plan.append({"plan": label, "refused": str(exc), "lifted": False})
-            continue
-        rtf.append(report["timings"]["realtime_factor"])
-        rtf_cpu.append(report["timings"]["realtime_factor_cpu"])
-        pos_err.append(report["clik_final_position_error_m"])
-        ori_err.append(report["clik_final_orientation_error_rad"])
-        sim_pos.append(report["wrist_position_error_m"])
-        sim_ori.append(report["wrist_orientation_error_rad"])
-        per_plan.append({"plan": label, "lifted": report["lifted"], "rise_m": report["object_rise_m"],
-                         "sim_wrist_error_mm": report["wrist_position_error_m"] * 1e3,
-                         "sim_wrist_error_deg": float(np.degrees(report["wrist_orientation_error_rad"])),
-                         "realtime_factor": report["timings"]["realtime_factor"]})
-
-    def worst(values):
-        return float(max(values)) if values else float("nan")
-
+    hand_figures = _evaluate(handbuilt, settings)
+    if synthesised:
+        main_figures = _evaluate(synthesised, settings)
+        source = "synthesised (synergrasp synthesize, the plans' own robot base)"
+    else:
+        main_figures = hand_figures
+        source = f"hand-built (synergrasp.robot.plans; {why})"
+    keys = ("final_position_error_m", "final_orientation_error_rad", "realtime_factor", "lift_success_rate")
     return {
         "clik_plan_s": float(min(clik_times)),
-        "final_position_error_m": worst(pos_err),
-        "final_orientation_error_rad": worst(ori_err),
-        "realtime_factor": float(np.median(rtf)) if rtf else float("nan"),
-        "lift_success_rate": float(np.mean([p["lifted"] for p in per_plan])),
-        "realtime_factor_cpu": float(np.median(rtf_cpu)) if rtf_cpu else float("nan"),
-        "clik_plan_cpu_s": float(min(clik_cpu)),
+        **{k: main_figures[k] for k in keys},
         "plans_source": source,
+        "clik_plan_cpu_s": float(min(clik_cpu)),
         "reach_duration_s": settings.reach_duration_s,
-        "sim_wrist_position_error_m": worst(sim_pos),
-        "sim_wrist_orientation_error_rad": worst(sim_ori),
-        "plans": per_plan,
+        **{k: v for k, v in main_figures.items() if k not in keys},
+        "handbuilt": hand_figures if synthesised else {"plans": "the same as above"},
     }

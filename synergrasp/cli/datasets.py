@@ -22,13 +22,6 @@ def _names(text: str | None, what: str) -> list[str] | None:
     return names
 
 
-def _generate(args):
-    from synergrasp.datasets.generator import generate_session
-
-    spec, out = args
-    return generate_session(spec, out)
-
-
 @datasets_app.command("synth")
 def synth(
     out: Path = typer.Option(..., "--out", help="Folder for the sessions (<name>.mcap + <name>.truth.parquet)."),
@@ -44,23 +37,12 @@ def synth(
     import time
 
     from synergrasp.datasets.grasptypes import GRASP_TYPES
-    from synergrasp.datasets.generator import study_specs
+    from synergrasp.datasets.generator import iter_generate, study_specs
 
-    if workers < 1:
-        raise SynergraspError(f"--workers must be at least 1, got {workers}")
     grasp_list = _names(grasps, "grasps") or list(GRASP_TYPES)
     specs = study_specs(subjects, _names(objects, "objects"), grasp_list, trials, seed)
-    out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    jobs = [(spec, out) for spec in specs]
-    if workers == 1:
-        results = [_generate(job) for job in progress(jobs, total=len(jobs), description="generating")]
-    else:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn")) as pool:
-            results = list(progress(pool.map(_generate, jobs), total=len(jobs), description="generating"))
+    results = list(progress(iter_generate(specs, out, workers=workers), total=len(specs), description="generating"))
     elapsed = time.perf_counter() - start
     frames = sum(r.frames for r in results)
     summary = {

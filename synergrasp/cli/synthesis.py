@@ -47,6 +47,7 @@ def synthesize(
     bounds: str = typer.Option("paper", "--bounds", help="paper (Table I) or wide (Case 2 orientations)."),
     temperature: str = typer.Option("eq5", "--temperature", help="Start temperature: eq5, 100 or vector."),
     fixed_wrist: str | None = typer.Option(None, "--fixed-wrist", help="x,y,z,roll,pitch,yaw (m, rad): search only the amplitudes."),
+    start_rpy: str | None = typer.Option(None, "--start-rpy", help="Start wrist roll,pitch,yaw (rad; default: the synergies' Table II values)."),
     chains: int = typer.Option(0, "--chains", min=0, help="Run this many chains batched with numpy (0: one compiled chain)."),
     rrd: Path | None = typer.Option(None, "--rrd", help="Write a rerun recording of the grasp and the Q trace."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object (the plan's summary)."),
@@ -58,7 +59,8 @@ def synthesize(
     scene = load_scene(object_, _numbers(at, 3, "--at"))
     syn = load_synergies(synergies)
     settings = PlannerSettings(iterations=iterations, seed=seed, bounds=bounds, temperature=temperature,
-                               fixed_wrist=_numbers(fixed_wrist, 6, "--fixed-wrist"), chains=chains)
+                               fixed_wrist=_numbers(fixed_wrist, 6, "--fixed-wrist"), chains=chains,
+                               wrist_rpy_start=_numbers(start_rpy, 3, "--start-rpy"))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         result = plan(scene, syn, settings)
@@ -92,7 +94,7 @@ def synthesize(
         "amplitudes": ", ".join(f"{a:.3f}" for a in result["amplitudes"]),
         "wrist xyz (m)": ", ".join(f"{v:.3f}" for v in w["xyz"]),
         "wrist rpy (deg)": ", ".join(f"{math.degrees(v):.1f}" for v in w["rpy"]),
-        "time (ms)": ", ".join(f"{k.removesuffix('_ms')} {v:.1f}" for k, v in result["timings"].items()),
+        "time (ms)": ", ".join(f"{k.removesuffix('_ms')} {v:.1f}" for k, v in result["timings"].items() if "cpu" not in k),
         "plan": str(out),
     }
     console.print(key_value_table("synthesize", rows))

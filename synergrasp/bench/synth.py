@@ -1,0 +1,121 @@
+"""``synergrasp bench synth``: grasp synthesis speed and quality against its peers.
+
+Ball and cylinder at their default placements, the package's default synergies, several seeds each.
+Every method searches the same 8 variables within the same Table I bounds with the same Q (eq. 2)
+and the same collision rules; for the peers a colliding candidate costs a fixed penalty.
+
+- ours: one compiled sequential chain of 1000 iterations + closing, as ``synergrasp synthesize``
+  runs it (:func:`synergrasp.synthesis.planner.plan`). Times are this thread's CPU time (one core,
+  robust to other load on the machine); JIT compilation (a warm-up plan) and ε are timed apart.
+- scipy's ``dual_annealing`` with ``maxfun`` = 1000 evaluations, ``no_local_search=True`` (the key
+  ratio), with its local search (``dual_annealing_local``), and with as many calls as our chain made
+  collision checks (its 1000 Q evaluations plus its colliding draws, ``dual_annealing_equal_checks``).
+- a GraspIt!-style schedule: T₀ = 1e6, c = 7, D = 8, energies × 1e-6, 40,000 steps, same neighbours.
+- batched: 16 chains of 400 iterations in lock-step (numpy bookkeeping, one compiled proposal call
+  over all chains per iteration), best chain reported.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+
+from synergrasp.synthesis.annealing import AnnealSettings, anneal, anneal_batched
+from synergrasp.synthesis.objects import catalogue_scene
+from synergrasp.synthesis.planner import PlannerSettings, build_problem, load_synergies, plan
+
+OBJECTS = ("ball", "cylinder")
+PENALTY = 100.0  # Q of a colliding candidate for the peers (above any collision-free Q in the bounds)
+GRASPIT = AnnealSettings(iterations=40_000, fixed_t0=1e6, cooling_c=7.0, dimension=8, energy_scale=1e-6)
+#: The batched mode: 16 chains of 400 iterations each (the schedule adapts c to N), lock-step.
+BATCH_CHAINS = 16
+BATCH_ITERATIONS = 400
+
+
+def _cpu_ms(fn):
+    c = time.thread_time()
+    out = fn()
+    return out, 1e3 * (time.thread_time() - c)
+
+
+def _success(p: dict) -> bool:
+    return bool(p["collision_free"] and p["contacts"] >= 3 and p["epsilon"] > 0)
+
+
+def run(quick: bool = False) -> dict:
+    from scipy.optimize import dual_annealing
+
+    seeds = range(4 if quick else 20)
+    peer_seeds = range(3 if quick else 10)
+    syn = load_synergies()
+    warnings.simplefilter("ignore")
+    warm = {}
+    _, warm["jit_warmup_ms"] = _cpu_ms(lambda: plan(catalogue_scene("ball"), syn, PlannerSettings(iterations=50)))
+    rows = {k: [] for k in ("ms", "wall_ms", "q", "ok", "eps_ms", "draws")}
+    per_object = {}
+    da_q, dal_q, dae_q, gr_q, gr_ms, ba_q, ba_ms, ours_q_peer = ([] for _ in range(8))
+    for name in OBJECTS:
+        scene = catalogue_scene(name)
+        obj = {"q": [], "ok": []}
+        for seed in seeds:
+            p, _ = _cpu_ms(lambda: plan(scene, syn, PlannerSettings(seed=seed)))
+            t = p["timings"]
+            rows["ms"].append(t["anneal_cpu_ms"] + t["closing_cpu_ms"])
+            rows["wall_ms"].append(t["anneal_ms"] + t["closing_ms"])
+            rows["eps_ms"].append(t["epsilon_cpu_ms"])
+            rows["q"].append(p["quality"])
+            rows["draws"].append(p["settings"]["collision_draws"])
+            rows["ok"].append(_success(p))
+            obj["q"].append(p["quality"])
+            obj["ok"].append(_success(p))
+        per_object[name] = {"median_q": float(np.median(obj["q"])), "success_rate": float(np.mean(obj["ok"]))}
+
+        problem, _ = build_problem(scene, syn, PlannerSettings())
+        lo, hi = problem.bounds.lower, problem.bounds.upper
+
+        def cost(x):
+            q = problem.costs(x)[0]
+            return float(q) if np.isfinite(q) else PENALTY
+
+        for seed in peer_seeds:
+            ours = anneal(problem, AnnealSettings(), seed=seed)
+            ours_q_peer.append(ours.q)
+            r = dual_annealing(cost, list(zip(lo, hi)), maxfun=1000 + ours.collision_draws, no_local_search=True, seed=seed,
+                               x0=problem.x0)
+            dae_q.append(r.fun)
+            r = dual_annealing(cost, list(zip(lo, hi)), maxfun=1000, no_local_search=True, seed=seed, x0=problem.x0)
+            da_q.append(r.fun)
+            r = dual_annealing(cost, list(zip(lo, hi)), maxfun=1000, seed=seed, x0=problem.x0)
+            dal_q.append(r.fun)
+            g, ms = _cpu_ms(lambda: anneal(problem, GRASPIT, seed=seed))
+            gr_q.append(g.q)
+            gr_ms.append(ms)
+            b, ms = _cpu_ms(lambda: anneal_batched(problem, AnnealSettings(iterations=BATCH_ITERATIONS), chains=BATCH_CHAINS, seed=seed))
+            ba_q.append(b.q)
+            ba_ms.append(ms)
+    ours_peer = float(np.median(ours_q_peer))
+    return {
+        "median_ms_per_plan": float(np.median(rows["ms"])),
+        "median_q": float(np.median(rows["q"])),
+        "success_rate": float(np.mean(rows["ok"])),
+        "q_ratio_vs_dual_annealing": ours_peer / float(np.median(da_q)),
+        "graspit_style": {"median_q": float(np.median(gr_q)), "median_ms": float(np.median(gr_ms))},
+        "batched": {"median_q": float(np.median(ba_q)), "median_ms": float(np.median(ba_ms)), "chains": BATCH_CHAINS,
+                    "iterations": BATCH_ITERATIONS},
+        "q_spread": {"p10": float(np.percentile(rows["q"], 10)), "p90": float(np.percentile(rows["q"], 90))},
+        "median_wall_ms_per_plan": float(np.median(rows["wall_ms"])),
+        "median_epsilon_ms": float(np.median(rows["eps_ms"])),
+        # besides its 1000 Q evaluations a chain draws this many colliding neighbours (collision check only)
+        "median_collision_draws_per_plan": float(np.median(rows["draws"])),
+        "dual_annealing": {"median_q": float(np.median(da_q)), "maxfun": 1000},
+        # the same but granting dual_annealing as many calls as our chain made collision checks
+        "dual_annealing_equal_checks": {"median_q": float(np.median(dae_q)), "q_ratio": ours_peer / float(np.median(dae_q))},
+        "dual_annealing_local": {"median_q": float(np.median(dal_q)), "q_ratio": ours_peer / float(np.median(dal_q))},
+        "peer_runs_ours_median_q": ours_peer,
+        "per_object": per_object,
+        "seeds": len(seeds),
+        "peer_seeds": len(peer_seeds),
+        **warm,
+    }

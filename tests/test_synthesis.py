@@ -1,0 +1,242 @@
+"""Grasp synthesis: bounds, annealing, closing, ε, the planner, the CLI and bad input."""
+
+import json
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from synergrasp.cli import main
+from synergrasp.errors import FormatError, SynthesisError
+from synergrasp.synergies import Synergies
+from synergrasp.synthesis.annealing import (
+    AnnealSettings, _neighbours_np, _propose_batch_nb, anneal, anneal_batched, cooling_constant, start_temperature,
+)
+from synergrasp.synthesis.bounds import table_one
+from synergrasp.synthesis.closing import close_hand
+from synergrasp.synthesis.collisions import segment_clearance
+from synergrasp.synthesis.epsilon import epsilon_quality
+from synergrasp.synthesis.hand import JOINT_NAMES, load_hand
+from synergrasp.synthesis.objects import Cylinder, Sphere, catalogue_scene, load_mesh
+from synergrasp.synthesis.plan import load_plan, validate_plan
+from synergrasp.synthesis.planner import PlannerSettings, build_problem, load_synergies, plan
+from synergrasp.rotations import rpy_to_matrix
+
+HAND = load_hand()
+SYN = load_synergies()
+
+
+def _plan(name, **kw):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return plan(catalogue_scene(name), SYN, PlannerSettings(**kw))
+
+
+def test_table_one_as_stated():
+    ball = catalogue_scene("ball").target
+    b = table_one(ball, 0.2244, 0.10, [[-2, 2], [-1, 1]], "paper")
+    np.testing.assert_allclose(b.lower, [-2, -1, -0.2244, -0.13, 0.05, -math.pi / 4, -math.pi / 4, -math.pi / 4])
+    np.testing.assert_allclose(b.upper, [2, 1, 0.0, -0.03, 0.16, math.pi / 4, math.pi / 4, math.pi / 4])
+    wide = table_one(ball, 0.2244, 0.10, [[-2, 2], [-1, 1]], "wide")
+    np.testing.assert_allclose(wide.lower[5:], [-math.pi, -math.pi / 2, -math.pi])
+    assert wide.lower[3] < b.lower[3] and wide.upper[3] > ball.centre[1]
+    with pytest.raises(SynthesisError, match="empty for z"):
+        table_one(catalogue_scene("cube").target, 0.2244, 0.1002, [[-2, 2], [-2, 2]], "paper")
+    with pytest.raises(SynthesisError, match="unknown bounds"):
+        table_one(ball, 0.2244, 0.1, [[-2, 2], [-2, 2]], "narrow")
+
+
+def test_schedule_constants():
+    assert start_temperature(10.0) == pytest.approx(-5.0 / math.log(1 / 9))
+    c = cooling_constant(1000, 8)
+    assert c == pytest.approx(math.log(1000) / 1000 ** 0.125)
+    assert math.exp(-c * 1000 ** 0.125) == pytest.approx(1e-3)
+    assert math.exp(-7.0) < 1e-3  # GraspIt!'s c = 7 is below the final ratio at k = 1
+
+
+def test_every_sample_respects_the_bounds(rng):
+    problem, _ = build_problem(catalogue_scene("ball"), SYN, PlannerSettings())
+    lo, hi = problem.bounds.lower, problem.bounds.upper
+    cur = rng.uniform(lo, hi, (300, 8))
+    for decay in (1.0, 0.05, 1e-3):
+        cand = _neighbours_np(cur, lo, hi, problem.free, np.ones(8) * decay, rng)
+        assert problem.bounds.contains(cand).all()
+        cand, q, _ = _propose_batch_nb(cur, lo, hi, problem.free, np.ones(8), decay, 3, *problem.kernel())
+        assert problem.bounds.contains(cand).all()
+        assert np.all(np.isfinite(q) | np.isinf(q))
+    result = anneal(problem, AnnealSettings(iterations=300), seed=3)
+    assert problem.bounds.contains(result.x)
+    assert np.all(np.diff(result.trace) <= 0) and result.trace[-1] == result.q
+
+
+def test_determinism():
+    problem, _ = build_problem(catalogue_scene("cylinder"), SYN, PlannerSettings())
+    a = anneal(problem, AnnealSettings(iterations=300), seed=7)
+    b = anneal(problem, AnnealSettings(iterations=300), seed=7)
+    c = anneal(problem, AnnealSettings(iterations=300), seed=8)
+    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.trace, b.trace)
+    assert not np.array_equal(a.x, c.x)
+    ba = anneal_batched(problem, AnnealSettings(iterations=100), chains=4, seed=1)
+    bb = anneal_batched(problem, AnnealSettings(iterations=100), chains=4, seed=1)
+    np.testing.assert_array_equal(ba.x, bb.x)
+    assert ba.chain_q.shape == (4,) and ba.q == ba.chain_q.min()
+
+
+def test_annealing_improves_q_and_never_collides():
+    problem, _ = build_problem(catalogue_scene("ball"), SYN, PlannerSettings())
+    for temperature in ("eq5", "100", "vector"):
+        r = anneal(problem, AnnealSettings(iterations=400, temperature=temperature), seed=0)
+        assert r.q < r.q_start
+        Q, hit = problem.evaluate(r.x[None])
+        assert not hit[0] and Q[0] == pytest.approx(r.q)
+
+
+@pytest.mark.parametrize("name", ["ball", "cylinder"])
+def test_default_bounds_admit_a_collision_free_grasp_with_three_contacts(name):
+    found = []
+    for seed in range(4):
+        p = _plan(name, seed=seed)
+        found.append(p["collision_free"] and p["contacts"] >= 3)
+        if found[-1]:
+            break
+    assert any(found)
+
+
+def test_closing_stops_at_the_surface():
+    scene = catalogue_scene("cylinder")
+    p = _plan("cylinder", seed=1)
+    q = np.array([p["preshape"][n] for n in JOINT_NAMES])
+    R = rpy_to_matrix(p["wrist_world"]["rpy"])
+    t = np.array(p["wrist_world"]["xyz"])
+    closed = close_hand(HAND, scene, q, R, t)
+    seg = HAND.forward_placed(closed.q, R, t).segments[0]
+    exact = segment_clearance(scene.target, seg[:, 0], seg[:, 1]) - HAND.radius
+    assert exact.min() >= -0.001                  # nothing interpenetrates beyond 1 mm
+    assert np.all(closed.q >= q - 1e-12)          # fingers only flex
+    touching = [c for c in closed.contacts if c["link"] != "palm"]
+    assert len(touching) >= 3
+    for c in touching:
+        assert abs(scene.target.signed_distance(c["point"])) < 1e-9
+    assert np.all(closed.q <= HAND.upper + 1e-12)
+
+
+def test_epsilon():
+    ball = Sphere(0.03, [0, 0, 0])
+    dirs = np.array([[1, 1, 1], [-1, -1, 1], [-1, 1, -1], [1, -1, -1]], float) / math.sqrt(3)
+    assert epsilon_quality(0.03 * dirs, dirs, ball.centre) > 0.01
+    assert epsilon_quality(0.03 * dirs[:1], dirs[:1], ball.centre) == 0.0
+    one_side = np.array([[0, -1, 0], [0.2, -0.98, 0], [-0.2, -0.98, 0]])
+    assert epsilon_quality(0.03 * one_side, one_side, ball.centre) == 0.0
+
+
+def test_fixed_and_free_wrist_modes():
+    wrist = (-0.12, -0.075, 0.12, 0.0, 0.0, 0.0)
+    fixed = _plan("ball", fixed_wrist=wrist, iterations=300)
+    np.testing.assert_allclose(fixed["wrist_world"]["xyz"] + fixed["wrist_world"]["rpy"], wrist)
+    assert fixed["settings"]["dimension"] == 2
+    assert fixed["collision_free"] and fixed["quality"] < fixed["trace"][0] + 1e-12
+    free = _plan("ball", iterations=300)
+    b = free["settings"]["bounds_used"]
+    for i, v in enumerate(free["wrist_world"]["xyz"]):
+        lo, hi = b[("x", "y", "z")[i]]
+        assert lo <= v <= hi
+    assert free["settings"]["dimension"] == 8
+    validate_plan({"format": "synergrasp.plan/1", **free})
+
+
+def test_plan_contents():
+    p = _plan("cylinder", iterations=300)
+    assert len(p["preshape_contacts"]) == 11 and len(p["trace"]) == 300
+    assert set(p["preshape"]) == set(JOINT_NAMES)
+    assert p["grasp_type"] in ("power", "tridigital", "lateral", "other", "none")
+    # the robot base frame is the world shifted by the default base position
+    xyz = np.array(p["wrist_world"]["xyz"]) - np.array([-0.55, -0.10, 0.0])
+    np.testing.assert_allclose(p["wrist_robot_base"]["xyz"], xyz, atol=1e-12)
+    assert np.array(p["settings"]["mount"]).shape == (4, 4)
+
+
+def test_start_orientation_outside_the_bounds_is_clipped_with_a_warning():
+    problem, notes = build_problem(catalogue_scene("ball"), SYN, PlannerSettings(wrist_rpy_start=(2.0, 0.0, 0.0)))
+    assert notes and "clipped" in notes[0]
+    assert problem.x0[5] == pytest.approx(math.pi / 4)
+
+
+def test_bad_input_is_clear(tmp_path):
+    with pytest.raises(SynthesisError, match="positive"):
+        Sphere(-0.03)
+    with pytest.raises(SynthesisError, match="positive"):
+        Cylinder(0.04, -0.2)
+    with pytest.raises(SynthesisError, match="below the table"):
+        catalogue_scene("cylinder", at=[0, 0, 0.05])
+    other = Synergies(hand="human_17", joint_names=[f"j{i}" for i in range(15)], mean=np.zeros(15),
+                      eigengrasps=np.eye(15)[:2], explained_variance_ratio=[0.5, 0.3], amplitude_limits=[[-2, 2]] * 2,
+                      wrist_rpy_start=[0, 0, 0])
+    path = tmp_path / "human.json"
+    other.save(path)
+    with pytest.raises(SynthesisError, match="not 'dlr_hit_hand_ii'"):
+        load_synergies(path)
+    empty = tmp_path / "empty.stl"
+    empty.write_bytes(b"")
+    with pytest.raises(SynthesisError, match="mesh"):
+        load_mesh(empty)
+    garbage = tmp_path / "garbage.stl"
+    garbage.write_text("solid nonsense\n facet normal what\nendsolid\n")
+    with pytest.raises(SynthesisError, match="mesh"):
+        load_mesh(garbage)
+    import trimesh
+
+    open_mesh = trimesh.creation.box([0.05, 0.05, 0.05])
+    open_mesh.update_faces(np.arange(len(open_mesh.faces)) > 1)
+    hole = tmp_path / "hole.stl"
+    open_mesh.export(hole)
+    with pytest.raises(SynthesisError, match="watertight"):
+        load_mesh(hole)
+    assert main(["synthesize", "--object", "ball", "--at", "0,0,-0.1", "-o", str(tmp_path / "p.json")]) == 1
+    assert main(["synthesize", "--object", str(empty), "-o", str(tmp_path / "p.json")]) == 1
+    assert main(["synthesize", "--object", "ball", "--synergies", str(path), "-o", str(tmp_path / "p.json")]) == 1
+    assert main(["synthesize", "--object", "cube", "-o", str(tmp_path / "p.json")]) == 1
+    assert not (tmp_path / "p.json").exists()
+
+
+def test_mesh_object_sdf_and_planning(tmp_path):
+    import trimesh
+
+    ico = trimesh.creation.icosphere(subdivisions=2, radius=0.035)
+    path = tmp_path / "ball.stl"
+    ico.export(path)
+    mesh = load_mesh(path)
+    assert mesh.bottom == pytest.approx(0.0, abs=1e-9)
+    pts = np.array([[0.1, 0, mesh.centre[2]], mesh.centre, [0, 0.0, mesh.centre[2] + 0.05]])
+    d = mesh.signed_distance(pts)
+    ref = Sphere(0.035, mesh.centre).signed_distance(pts)
+    np.testing.assert_allclose(d, ref, atol=0.002)
+    assert d[1] < 0
+    np.testing.assert_allclose(mesh.normal(pts[:1]), [[1, 0, 0]], atol=0.05)
+    out = tmp_path / "mesh_plan.json"
+    assert main(["synthesize", "--object", str(path), "--at", "0,0,0.12", "--iterations", "15", "-o", str(out)]) == 0
+    p = load_plan(out)
+    assert p["object"]["kind"] == "mesh" and len(p["trace"]) == 15
+
+
+def test_cli_writes_a_valid_plan_and_a_recording(tmp_path, capsys):
+    out = tmp_path / "plan.json"
+    rrd = tmp_path / "grasp.rrd"
+    assert main(["synthesize", "--object", "cylinder", "-o", str(out), "--iterations", "200", "--seed", "2",
+                 "--rrd", str(rrd), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    p = load_plan(out)
+    assert summary["quality"] == pytest.approx(p["quality"]) and p["seed"] == 2
+    from synergrasp.viz import entity_paths
+
+    assert {"/world/object", "/quality/best_q", "/world/preshape_contacts"} <= entity_paths(rrd)
+    assert main(["synthesize", "--object", "ball", "-o", str(out), "--iterations", "100", "--bounds", "wide",
+                 "--temperature", "vector", "--fixed-wrist=-0.12,-0.075,0.12,0,0,0"]) == 0
+    assert load_plan(out)["settings"]["fixed_wrist"] == [-0.12, -0.075, 0.12, 0, 0, 0]
+    assert main(["synthesize", "--object", "ball", "-o", str(out), "--iterations", "50", "--start-rpy", "0.1,0,0.2",
+                 "--chains", "3"]) == 0
+    assert load_plan(out)["settings"]["wrist_rpy_start"] == [0.1, 0.0, 0.2]
+    assert main(["synthesize", "--object", "ball", "-o", str(out), "--start-rpy", "0.1,0"]) == 1
+    with pytest.raises(FormatError):
+        validate_plan({"format": "synergrasp.plan/1"})
