@@ -50,7 +50,7 @@ class ColourSettings:
     prior_sat_mid: float = 70.0
     prior_sat_width: float = 10.0
     min_value: int = 30
-    gate_prob: float = 0.2
+    gate_prob: float = 0.05
     fg_sigma: tuple[float, float] = (3.0, 12.0)
     bg_sigma: tuple[float, float] = (1.0, 4.0)
     bg_weight: float = 1.0

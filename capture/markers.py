@@ -64,9 +64,10 @@ class DetectorSettings:
     min_fill: smallest accepted area / area of the moment-equivalent ellipse (rings, L shapes and
         fragments score low; a filled disc or ellipse scores 1).
     min_area_px: smaller blobs are noise.
-    min_isolation, surround_px: smallest accepted 1 − (mean colour probability in a band of
-        ``surround_px`` around the blob's box) / (mean inside): a marker is a blue island, not a
-        speckle of a large region whose colour hovers at the threshold.
+    min_isolation, strong_prob: smallest accepted 1 − (mean colour probability of the pixels
+        around the blob, those of probability ≥ ``strong_prob`` left out) / (mean inside): a
+        marker is a blue island, not a speckle of a large region whose colour hovers at the
+        threshold; a neighbouring marker (clearly blue) does not count against it.
     max_proposal_px: coarse blobs larger than this (px) are not examined at all.
     margin_px: window margin around a proposal for the full-resolution stage.
     ring_px: width of the ring around a blob searched for depth when the blob has none.
@@ -98,7 +99,7 @@ class DetectorSettings:
     min_fill: float = 0.55
     min_area_px: int = 3
     min_isolation: float = 0.85
-    surround_px: int = 2
+    strong_prob: float = 0.7
     max_proposal_px: int = 20000
     margin_px: int = 5
     ring_px: int = 4
@@ -435,8 +436,11 @@ class MarkerDetector:
         prob = np.concatenate([pmap[y, x] for (pmap, _, _), x, y in zip(surrounds, pxs, pys)]) / 255.0
         mom = _moments(lab, k, px, py, prob, sat)
         # isolation: a marker is a blue island; speckle of a large near-threshold region is not
+        weak = prob < s.strong_prob
+        own_sum = np.bincount(lab, prob * weak, k) * 255.0
+        own_count = np.bincount(lab, weak.astype(float), k)
         surround = np.concatenate([
-            _surround_mean(pmap, st, (mom.area * mom.colour)[o : o + len(st)] * 255.0, s.surround_px)
+            _surround_mean(pmap, st, own_sum[o : o + len(st)], own_count[o : o + len(st)], s.strong_prob)
             for pmap, st, o in surrounds]) / 255.0
         isolation = np.clip(1.0 - surround / np.maximum(mom.colour, 1e-6), 0.0, 1.0)
         win, cut = layout.windows(bstats)
@@ -720,20 +724,28 @@ def _classify(hsv: np.ndarray, model: ColourModel, threshold: float) -> tuple[np
     return mask, pmap
 
 
-def _surround_mean(pmap: np.ndarray, stats: np.ndarray, inside_sum: np.ndarray, pad: int) -> np.ndarray:
-    """(k,) mean of ``pmap`` over each blob's bounding box grown by ``pad`` px, blob excluded.
+def _surround_mean(pmap: np.ndarray, stats: np.ndarray, own_sum: np.ndarray, own_count: np.ndarray,
+                   strong: float) -> np.ndarray:
+    """(k,) mean colour probability (0–255) around each blob: over its bounding box grown by 2 px,
+    its own pixels and every clearly marker-coloured pixel (probability ≥ ``strong``: a
+    neighbouring marker is no speckle) left out.
 
-    stats: (k, 5) cv2 component stats; inside_sum: (k,) sum of pmap over each blob's pixels.
+    stats: (k, 5) cv2 component stats; own_sum, own_count: (k,) sum of the blob's own weak
+    probabilities (0–255) and their number.
     """
-    integral = cv2.integral(pmap, sdepth=cv2.CV_64F)
     h, w = pmap.shape
-    x0 = np.maximum(stats[:, 0] - pad, 0)
-    y0 = np.maximum(stats[:, 1] - pad, 0)
-    x1 = np.minimum(stats[:, 0] + stats[:, 2] + pad, w)
-    y1 = np.minimum(stats[:, 1] + stats[:, 3] + pad, h)
-    box = integral[y1, x1] - integral[y0, x1] - integral[y1, x0] + integral[y0, x0]
-    n_out = (x1 - x0) * (y1 - y0) - stats[:, 4]
-    return np.where(n_out > 0, (box - inside_sum) / np.maximum(n_out, 1), 0.0)
+    x0 = np.maximum(stats[:, 0] - 2, 0)
+    y0 = np.maximum(stats[:, 1] - 2, 0)
+    x1 = np.minimum(stats[:, 0] + stats[:, 2] + 2, w)
+    y1 = np.minimum(stats[:, 1] + stats[:, 3] + 2, h)
+    weak = (pmap < strong * 255).view(np.uint8)
+
+    def box_sums(image):
+        integral = cv2.integral(image, sdepth=cv2.CV_64F)
+        return integral[y1, x1] - integral[y0, x1] - integral[y1, x0] + integral[y0, x0]
+
+    n = box_sums(weak) - own_count
+    return np.where(n > 0, (box_sums(pmap * weak) - own_sum) / np.maximum(n, 1), 0.0)
 
 
 def _components(mask: np.ndarray, connectivity: int) -> tuple[int, np.ndarray, np.ndarray]:

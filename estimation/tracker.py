@@ -25,6 +25,7 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
@@ -35,7 +36,7 @@ from synergrasp.errors import TrackingError
 from synergrasp.estimation.assignment import assign, gated_cost, mahalanobis_cost
 from synergrasp.estimation.calibration import Calibration, CalibrationSettings
 from synergrasp.estimation.grasp import GraspSettings
-from synergrasp.estimation.handmodel import JOINT_LIMITS, N_JOINTS, N_MARKERS, N_STATE, HandGeometry, markers_in_hand
+from synergrasp.estimation.handmodel import JOINT_LIMITS, N_JOINTS, N_MARKERS, N_STATE, HandGeometry
 from synergrasp.estimation.ukf import BatchUKF, SigmaSettings, make_points
 
 STATUS = ("calibrating", "tracking", "lost")
@@ -110,12 +111,78 @@ def pixel_box(uv: np.ndarray, margin: float, width: int, height: int) -> tuple[i
 
 def pose_markers(state: np.ndarray, reference: np.ndarray, geometry: HandGeometry) -> np.ndarray:
     """Markers in the camera frame for states (..., ≥23) whose orientation is a rotation vector
-    about ``reference`` (3, 3). Returns (..., 21, 3) m."""
-    flat = state.reshape(-1, state.shape[-1])
-    rot = reference @ Rotation.from_rotvec(flat[:, 3:6]).as_matrix()
-    local = markers_in_hand(flat[:, 6:N_STATE], geometry)
-    out = np.matmul(local, rot.transpose(0, 2, 1)) + flat[:, None, :3]
+    about ``reference`` (3, 3). Returns (..., 21, 3) m.
+
+    The same kinematics as :func:`~synergrasp.estimation.handmodel.markers_in_hand` (tests hold
+    them equal), compiled: the filter calls it on every sigma point of every frame.
+    """
+    flat = np.ascontiguousarray(state.reshape(-1, state.shape[-1]), dtype=float)
+    out = np.empty((len(flat), N_MARKERS, 3))
+    _pose_markers_kernel(flat, np.ascontiguousarray(reference, dtype=float), *_geometry_arrays(geometry), out)
     return out.reshape(state.shape[:-1] + (N_MARKERS, 3))
+
+
+def _geometry_arrays(g: HandGeometry) -> tuple[np.ndarray, ...]:
+    """(base (5, 3), splay (5,), lengths (5, 3), dip_ratio (4,)): thumb first, then the long fingers."""
+    return (np.vstack([g.thumb_cmc, g.mcp]), np.concatenate([[g.thumb_splay], g.splay]),
+            np.vstack([g.thumb_lengths, g.lengths]), np.asarray(g.dip_ratio, dtype=float))
+
+
+@numba.njit(cache=True)
+def _pose_markers_kernel(states, ref, base, splay, lengths, dip_ratio, out):
+    local = np.empty((N_MARKERS, 3))
+    e = np.empty((3, 3))
+    for s in range(states.shape[0]):
+        x = states[s]
+        wx, wy, wz = x[3], x[4], x[5]
+        th2 = wx * wx + wy * wy + wz * wz
+        th = np.sqrt(th2)
+        if th < 1e-8:
+            a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
+        else:
+            a, b = np.sin(th) / th, (1.0 - np.cos(th)) / th2
+        # Rodrigues: exp([w]×) = I + a [w]× + b [w]×²
+        e[0, 0] = 1.0 - b * (wy * wy + wz * wz)
+        e[0, 1] = -a * wz + b * wx * wy
+        e[0, 2] = a * wy + b * wx * wz
+        e[1, 0] = a * wz + b * wx * wy
+        e[1, 1] = 1.0 - b * (wx * wx + wz * wz)
+        e[1, 2] = -a * wx + b * wy * wz
+        e[2, 0] = -a * wy + b * wx * wz
+        e[2, 1] = a * wx + b * wy * wz
+        e[2, 2] = 1.0 - b * (wx * wx + wy * wy)
+        rot = ref @ e
+        q = x[6:]
+        local[0, :] = 0.0
+        for f in range(5):
+            if f == 0:  # thumb: CMC (flex, abd), MCP (flex, abd), IP flex
+                ab0, ab1 = q[1], q[1] + q[3]
+                ab2 = ab1
+                fl0 = q[0]
+                fl1 = q[0] + q[2]
+                fl2 = fl1 + q[4]
+                first = 1
+            else:  # long finger: MCP flex, MCP abd, PIP flex; DIP follows PIP
+                j = 5 + 3 * (f - 1)
+                ab0 = ab1 = ab2 = q[j + 1]
+                fl0 = q[j]
+                fl1 = q[j] + q[j + 2]
+                fl2 = fl1 + q[j + 2] * dip_ratio[f - 1]
+                first = 1 + 4 * f
+            px, py, pz = base[f, 0], base[f, 1], base[f, 2]
+            local[first, 0], local[first, 1], local[first, 2] = px, py, pz
+            for k in range(3):
+                ab = ab0 if k == 0 else (ab1 if k == 1 else ab2)
+                fl = fl0 if k == 0 else (fl1 if k == 1 else fl2)
+                psi = splay[f] + ab
+                cf = np.cos(fl)
+                px += lengths[f, k] * np.cos(psi) * cf
+                py += lengths[f, k] * np.sin(fl)
+                pz += lengths[f, k] * np.sin(psi) * cf
+                local[first + 1 + k, 0], local[first + 1 + k, 1], local[first + 1 + k, 2] = px, py, pz
+        for m in range(N_MARKERS):
+            for i in range(3):
+                out[s, m, i] = rot[i, 0] * local[m, 0] + rot[i, 1] * local[m, 1] + rot[i, 2] * local[m, 2] + x[i]
 
 
 def _weighted_cov(w: np.ndarray, d: np.ndarray) -> np.ndarray:

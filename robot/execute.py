@@ -9,7 +9,9 @@ Phases (the seed's validation on the LWR 4+ with the DLR/HIT Hand II):
    a guarded move (a finger that touches the object stops there);
 4. close: the closing command until contact (:mod:`synergrasp.robot.hand_control`);
 5. lift: a minimum-jerk path 10 cm straight up, then a hold; the object is lifted when it rose with
-   the hand and stayed in it.
+   the hand (≥ ``lift_tolerance`` of the lift), stayed in it through the hold (moved less than
+   ``hold_tolerance_m`` relative to the hand) and still touches it. ``object_slip_m`` reports how
+   far it moved in the hand between the end of closing and the end of the hold (settling, tilting).
 
 Everything the arm will do (reach and lift) is inverted and checked first: an unreachable pose, a
 joint position or velocity limit, a singularity, or a hand below the table refuses the plan with
@@ -62,7 +64,7 @@ class ExecuteSettings:
     hand_start: tuple | None = None          # None: the software lower limits (an open hand)
     table_clearance_m: float = 0.0           # the hand's joints and tips must stay above z = this
     lift_tolerance: float = 0.8              # the object must rise ≥ this fraction of the lift
-    slip_tolerance_m: float = 0.02           # and move ≤ this relative to the hand
+    hold_tolerance_m: float = 0.01           # and move ≤ this relative to the hand during the hold
     clik: ClikSettings = field(default_factory=ClikSettings)
     hand: HandControlSettings = field(default_factory=HandControlSettings)
     scene: SceneSettings = field(default_factory=SceneSettings)
@@ -280,6 +282,7 @@ def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
     lift = motion.lift
     n = len(lift.t)
     sim.follow(lift.q, lift.dq, _accelerations(lift), *hold_hand(q_hold, n), "lift")
+    hand_lifted, object_lifted = sim.hand_pose_world(), sim.object_position()
     n = int(round(s.hold_s * s.rate_hz))
     sim.follow(*hold_arm(lift.q[-1], n), *hold_hand(q_hold, n), "hold")
     simulate_s, simulate_cpu_s = time.perf_counter() - t1, time.process_time() - c1
@@ -289,7 +292,10 @@ def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
     rel_closed = hand_closed[:3, :3].T @ (object_closed - hand_closed[:3, 3])
     rel_end = hand_end[:3, :3].T @ (object_end - hand_end[:3, 3])
     slip = float(np.linalg.norm(rel_end - rel_closed))
-    lifted = rise >= s.lift_tolerance * s.lift_height_m and slip <= s.slip_tolerance_m and bool(sim.touching_links())
+    rel_lifted = hand_lifted[:3, :3].T @ (object_lifted - hand_lifted[:3, 3])
+    drift = float(np.linalg.norm(rel_end - rel_lifted))
+    lifted = (rise >= s.lift_tolerance * s.lift_height_m and drift <= s.hold_tolerance_m
+              and bool(sim.touching_links()))
     sim_time = sim.time
     timings = {
         "clik_s": motion.clik_s, "build_s": build_s, "simulate_s": simulate_s, "sim_time_s": sim_time,
@@ -306,7 +312,8 @@ def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
         "fingers_in_contact": command.fingers_in_contact,
         "object_rise_m": rise,
         "object_slip_m": slip,
-        "object_settle_m": float(np.linalg.norm(object_closed - object_start)),
+        "object_hold_drift_m": drift,
+        "object_moved_before_lift_m": float(np.linalg.norm(object_closed - object_start)),
         "clik_final_position_error_m": reach.final_position_error,
         "clik_final_orientation_error_rad": reach.final_orientation_error,
     }

@@ -3,6 +3,10 @@
 The world frame (DESIGN.md): origin on the table top, X along the reaching direction, Z up.
 Every solid rests on or above the table (z ≥ 0). A scene is the object to grasp plus the
 obstacles around it (the ball's stand); the table is the plane z = 0.
+
+Sphere, cylinder and box are analytic (and have a compiled twin, :func:`solid_sdf`, for the
+annealing kernels); triangle meshes (STL/OBJ/PLY via trimesh, metres) use exact point–triangle
+queries through numpy and so take the slower, uncompiled path.
 """
 
 from __future__ import annotations
@@ -244,7 +248,7 @@ class Mesh(Solid):
     def __post_init__(self):
         m = self.mesh
         if m is None or len(getattr(m, "faces", ())) == 0:
-            raise SynthesisError(f"mesh {self.source or ''} has no triangles".replace("  ", " "))
+            raise SynthesisError(f"mesh {self.source}: no triangles")
         if not np.all(np.isfinite(m.vertices)):
             raise SynthesisError(f"mesh {self.source}: non-finite vertices")
         if not m.is_watertight:

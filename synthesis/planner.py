@@ -41,7 +41,7 @@ class PlannerSettings:
     fixed_wrist: tuple[float, ...] | None = None  # (x, y, z, roll, pitch, yaw) world, m / rad
     wrist_rpy_start: tuple[float, float, float] | None = None  # None: the synergies' (Table II)
     chains: int = 0                               # 0: one compiled chain; n > 0: n chains batched with numpy
-    max_redraws: int = 10
+    max_redraws: int = 5
     tolerance: float = 0.001                      # m of interpenetration allowed
     friction: float = 0.5
     robot_base_world: dict = field(default_factory=lambda: {"xyz": [-0.55, -0.10, 0.0], "rpy": [0.0, 0.0, 0.0]})

@@ -212,3 +212,18 @@ def test_grasp_extraction_picks_the_final_hold():
     assert g.stability < 0.4
     # the calibration stillness does not count: with no final hold there is no grasp
     assert extract_grasp(t[:60], q[:60], pos[:60], rot[:60], usable[:60], T) is None
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_compiled_mahalanobis_matches_linear_algebra(d, rng):
+    pred = rng.normal(size=(21, d))
+    a = rng.normal(size=(21, d, d))
+    cov = a @ a.transpose(0, 2, 1) + 0.1 * np.eye(d)
+    obs = rng.normal(size=(7, d))
+    b = rng.normal(size=(7, d, d))
+    noise = 0.01 * b @ b.transpose(0, 2, 1)
+    d2, logdet = mahalanobis_cost(pred, cov, obs, noise)
+    total = cov[None] + noise[:, None]
+    diff = obs[:, None] - pred[None]
+    np.testing.assert_allclose(d2, np.einsum("nmd,nmd->nm", diff, np.linalg.solve(total, diff[..., None])[..., 0]), rtol=1e-10)
+    np.testing.assert_allclose(logdet, np.linalg.slogdet(total)[1], rtol=1e-10, atol=1e-12)

@@ -153,3 +153,18 @@ def test_partly_hidden_markers_are_used_in_2d_only():
     out = _trusted_xyz(det, detector, 0.2)
     assert np.isfinite(out[0]).all() and np.isnan(out[1]).all() and np.isnan(out[2]).all()
     assert np.isfinite(det.xyz[1]).all()  # the detections themselves are left alone
+
+
+def test_compiled_pose_kinematics_match_the_hand_model(rng):
+    from synergrasp.estimation.handmodel import JOINT_LIMITS, markers_in_camera
+    from synergrasp.estimation.tracker import pose_markers
+    from synergrasp.rotations import matrix_to_rpy
+
+    g = HandGeometry.reference().scaled(1.1)
+    states = np.hstack([rng.normal(0, 0.3, (30, 3)), rng.normal(0, 0.8, (30, 3)),
+                        rng.uniform(JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1], (30, 17))])
+    states[0, 3:6] = 0.0  # the small-angle branch
+    ref = Rotation.from_rotvec([0.4, -1.0, 2.0]).as_matrix()
+    rot = ref @ Rotation.from_rotvec(states[:, 3:6]).as_matrix()
+    expected = markers_in_camera(np.hstack([states[:, :3], matrix_to_rpy(rot), states[:, 6:]]), g)
+    np.testing.assert_allclose(pose_markers(states, ref, g), expected, atol=1e-12)

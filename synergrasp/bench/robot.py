@@ -69,7 +69,8 @@ def _evaluate(plans: list[tuple[str, dict]], settings) -> dict:
         sim_pos.append(report["wrist_position_error_m"])
         sim_ori.append(report["wrist_orientation_error_rad"])
         rows.append({"plan": label, "lifted": report["lifted"], "rise_m": report["object_rise_m"],
-                     "slip_m": report["object_slip_m"], "fingers_in_contact": report["fingers_in_contact"],
+                     "slip_m": report["object_slip_m"],
+                     "hold_drift_m": report["object_hold_drift_m"], "fingers_in_contact": report["fingers_in_contact"],
                      "sim_wrist_error_mm": report["wrist_position_error_m"] * 1e3,
                      "sim_wrist_error_deg": float(np.degrees(report["wrist_orientation_error_rad"])),
                      "realtime_factor": report["timings"]["realtime_factor"]})

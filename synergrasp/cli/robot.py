@@ -63,5 +63,6 @@ def execute_command(
     }
     if report["physics"]:
         rows["contacts after closing"] = ", ".join(report["closed_links"]) or "none"
+        rows["object rise"] = f"{report['object_rise_m'] * 1e3:.1f} mm"
         rows["real-time factor"] = f"{t['realtime_factor']:.1f}×"
     console.print(key_value_table(f"execute {plan_path.name}", rows))
