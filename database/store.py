@@ -22,7 +22,7 @@ from typing import Iterator
 import numpy as np
 import pandas as pd
 
-from synergrasp.database.schema import APPLICATION_ID, MIGRATIONS, SCHEMA_VERSION
+from synergrasp.database.schema import APPLICATION_ID, MIGRATIONS, SCHEMA_VERSION, TRAJECTORY_COLUMNS
 from synergrasp.errors import DatabaseError
 
 #: Filterable grasp attributes → the SQL expression they compare to.
@@ -218,6 +218,20 @@ class GraspDatabase:
         if clauses:
             query += " WHERE " + " AND ".join(clauses)
         return self.read_sql(query + " ORDER BY grasps.id", params)
+
+    def trajectory(self, session_id: int) -> pd.DataFrame:
+        """The stored per-frame trajectory of a session, with the trajectory file's columns."""
+        table = self.read_sql(
+            f"SELECT {', '.join(TRAJECTORY_COLUMNS)} FROM trajectories WHERE session_id = ? ORDER BY frame",
+            (int(session_id),),
+        )
+        if table.empty:
+            raise DatabaseError(f"{self.path}: session {session_id} has no stored trajectory")
+        return table
+
+    def session_grasps(self, session_id: int) -> pd.DataFrame:
+        """The grasps extracted from one session (usually one row)."""
+        return self.read_sql("SELECT * FROM grasps WHERE session_id = ? ORDER BY id", (int(session_id),))
 
     def sessions(self, status: str | None = None) -> pd.DataFrame:
         query = (

@@ -166,7 +166,7 @@ def _template_fit(points: np.ndarray, template: np.ndarray, scale: float, rot: n
                   iterations: int = 20) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
     """Similarity ICP of the template onto points with Hungarian correspondences."""
     rows = cols = np.zeros(0, dtype=int)
-    cost = np.inf
+    previous = None
     for it in range(iterations):
         pred = scale * template @ rot.T + t
         gate = (scale * (0.035 if it < 5 else 0.015)) ** 2
@@ -174,6 +174,10 @@ def _template_fit(points: np.ndarray, template: np.ndarray, scale: float, rot: n
         rows, cols = assign(d2, gate)
         if len(rows) < 6:
             return scale, rot, t, rows, cols, np.inf
+        pairs = (it >= 5, rows.tobytes(), cols.tobytes())
+        if pairs == previous:  # the correspondences no longer change: converged
+            break
+        previous = pairs
         scale, rot, t = umeyama(template[cols], points[rows])
     pred = scale * template @ rot.T + t
     res = ((points[rows] - pred[cols]) ** 2).sum(axis=1)
@@ -288,29 +292,24 @@ def fit_table_plane(points: np.ndarray, palm_rotation: np.ndarray, palm_origin: 
         return None
     rng = np.random.default_rng(s.seed)
     down = palm_rotation[:, 1]
-    cos_tilt = np.cos(np.radians(s.table_max_tilt_deg))
-    best, best_count = None, 0
-    for _ in range(s.ransac_iterations):
-        a, b, c = pts[rng.choice(len(pts), 3, replace=False)]
-        n = np.cross(b - a, c - a)
-        norm = np.linalg.norm(n)
-        if norm < 1e-9:
-            continue
-        n /= norm
-        if n @ down > 0:
-            n = -n
-        if -(n @ down) < cos_tilt:
-            continue
-        d = -n @ a
-        height = n @ palm_origin + d  # wrist marker above the plane
-        if not 0.0 < height < 0.08:
-            continue
-        count = int((np.abs(pts @ n + d) < s.table_tolerance_m).sum())
-        if count > best_count:
-            best, best_count = (n, d), count
-    if best is None or best_count < 0.2 * len(pts):
+    # all hypotheses at once: (K, 3) planes through random triplets
+    tri = pts[rng.integers(0, len(pts), size=(s.ransac_iterations, 3))]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.linalg.norm(n, axis=1)
+    ok = norm > 1e-9
+    n = n[ok] / norm[ok, None]
+    n *= -np.sign(n @ down)[:, None]  # pointing up, against the palm normal
+    d = -(n * tri[ok, 0]).sum(axis=1)
+    height = n @ palm_origin + d  # the wrist marker above each plane
+    keep = (-(n @ down) >= np.cos(np.radians(s.table_max_tilt_deg))) & (height > 0.0) & (height < 0.08)
+    if not keep.any():
         return None
-    n, d = best
+    n, d = n[keep], d[keep]
+    counts = (np.abs(pts @ n.T + d) < s.table_tolerance_m).sum(axis=0)
+    k = int(np.argmax(counts))
+    if counts[k] < 0.2 * len(pts):
+        return None
+    n, d = n[k], d[k]
     inl = pts[np.abs(pts @ n + d) < s.table_tolerance_m]
     c = inl.mean(axis=0)
     _, _, vt = np.linalg.svd(inl - c, full_matrices=False)

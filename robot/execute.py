@@ -39,6 +39,7 @@ from synergrasp.robot.mjcf import SceneSettings
 from synergrasp.robot.simulation import ArmControlSettings, Simulation
 from synergrasp.robot.trajectory import cubic_joint_path, minimum_jerk_pose_path
 from synergrasp.rotations import matrix_to_rpy, pose_matrix
+from synergrasp.synthesis.planner import ROBOT_BASE_XYZ
 
 FORMAT = "synergrasp.execution/1"
 #: Home: upper arm 30° forward, elbow 90°, hand level with fingers forward and the palm facing +Y,
@@ -46,7 +47,7 @@ FORMAT = "synergrasp.execution/1"
 #: A1 −20, A2 −30, E1 0, A3 90, A4 0, A5 30, A6 90).
 HOME = tuple(np.radians([-20.0, -30.0, 0.0, 90.0, 0.0, 30.0, 90.0]).tolist())
 #: The contract's default robot base in the world (used when a plan does not carry one).
-DEFAULT_ROBOT_BASE = {"xyz": [-0.55, -0.10, 0.0], "rpy": [0.0, 0.0, 0.0]}
+DEFAULT_ROBOT_BASE = {"xyz": list(ROBOT_BASE_XYZ), "rpy": [0.0, 0.0, 0.0]}
 
 
 @dataclass

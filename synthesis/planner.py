@@ -31,6 +31,11 @@ DEFAULT_SYNERGIES = Path(__file__).resolve().parent / "data" / "default_synergie
 DEFAULT_MOUNT = [[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
 
 
+#: The KUKA base in the world (m): far enough behind the object that the LWR's elbow limit (A4 ±120°)
+#: leaves the Table I wrist region reachable with ~28° of joint margin (measured by the robot stage).
+ROBOT_BASE_XYZ = (-0.80, -0.10, 0.0)
+
+
 @dataclass
 class PlannerSettings:
     iterations: int = 1000
@@ -44,7 +49,7 @@ class PlannerSettings:
     max_redraws: int = 5
     tolerance: float = 0.001                      # m of interpenetration allowed
     friction: float = 0.5
-    robot_base_world: dict = field(default_factory=lambda: {"xyz": [-0.55, -0.10, 0.0], "rpy": [0.0, 0.0, 0.0]})
+    robot_base_world: dict = field(default_factory=lambda: {"xyz": list(ROBOT_BASE_XYZ), "rpy": [0.0, 0.0, 0.0]})
     mount: list = field(default_factory=lambda: [row[:] for row in DEFAULT_MOUNT])
 
 

@@ -152,7 +152,7 @@ def test_plan_contents():
     assert set(p["preshape"]) == set(JOINT_NAMES)
     assert p["grasp_type"] in ("power", "tridigital", "lateral", "other", "none")
     # the robot base frame is the world shifted by the default base position
-    xyz = np.array(p["wrist_world"]["xyz"]) - np.array([-0.55, -0.10, 0.0])
+    xyz = np.array(p["wrist_world"]["xyz"]) - np.array(p["settings"]["robot_base_world"]["xyz"])
     np.testing.assert_allclose(p["wrist_robot_base"]["xyz"], xyz, atol=1e-12)
     assert np.array(p["settings"]["mount"]).shape == (4, 4)
 
