@@ -83,16 +83,17 @@ def extract_grasp(t: np.ndarray, joints: np.ndarray, position: np.ndarray, rotat
     k = max(1, int(round(s.smooth_s / dt)))
     jspeed, wspeed = speeds(t, joints, position)
     still = usable & (_smooth(jspeed, k) < s.joint_speed) & (_smooth(wspeed, k) < s.wrist_speed)
-    # the last run of still frames
+    # the last run of still frames long enough to be a hold
     idx = np.flatnonzero(still)
     if len(idx) == 0:
         return None
-    end = idx[-1]
-    start = end
-    while start > 0 and still[start - 1]:
-        start -= 1
-    if (end - start + 1) * dt < s.min_hold_s:
+    breaks = np.flatnonzero(np.diff(idx) > 1)
+    starts = np.concatenate([idx[:1], idx[breaks + 1]])
+    ends = np.concatenate([idx[breaks], idx[-1:]])
+    long_enough = np.flatnonzero((ends - starts + 1) * dt >= s.min_hold_s)
+    if len(long_enough) == 0:
         return None
+    start, end = int(starts[long_enough[-1]]), int(ends[long_enough[-1]])
     start = max(start, end + 1 - max(1, int(round(s.window_s / dt))))
     win = slice(start, end + 1)
     rot = Rotation.from_matrix(rotation[win]).mean().as_matrix()

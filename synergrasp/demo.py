@@ -12,7 +12,7 @@ session) and ``sessions/`` (a couple of raw sessions kept for looking at, unless
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -39,7 +39,6 @@ class DemoSettings:
     generator: object | None = None  # GeneratorSettings; None: the generator's defaults
     execute: bool = True
     recording: bool = True
-    extra: dict = field(default_factory=dict)
 
 
 def run_demo(out: str | Path, settings: DemoSettings | None = None,
@@ -49,7 +48,8 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None,
     from synergrasp.database.pca import SynergySettings, extract_synergies, store_synergies
     from synergrasp.database.store import GraspDatabase
     from synergrasp.datasets.generator import iter_generate, study_specs
-    from synergrasp.estimation.evaluation import compare_trajectory, pooled_figures
+    from synergrasp.datasets.evaluation import compare_trajectory, pooled_figures
+    from synergrasp.estimation.handmodel import JOINT_NAMES
     from synergrasp.synthesis.objects import catalogue_scene
     from synergrasp.synthesis.plan import save_plan
     from synergrasp.synthesis.planner import PlannerSettings, plan as synthesize
@@ -79,12 +79,19 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None,
     failed = [o for o in report.outcomes if o.status == "failed"]
     lap("ingest_s")
 
+    session_ids = {o.path: o.session_id for o in report.outcomes if o.status in ("done", "skipped")}
     with GraspDatabase(db_path) as db:
         rows = []
         for g in generated:
-            traj = db.trajectory(str(g.mcap))
-            if traj is not None:
-                rows.append(compare_trajectory(traj, g.truth, db.grasp_joints(str(g.mcap))))
+            sid = session_ids.get(str(g.mcap))
+            if sid is None:
+                continue
+            grasp = db.session_grasps(sid)
+            joints = window = None
+            if len(grasp):
+                joints = grasp.iloc[0][JOINT_NAMES].to_numpy(float)
+                window = (int(grasp.iloc[0]["frame_start"]), int(grasp.iloc[0]["frame_end"]))
+            rows.append(compare_trajectory(db.trajectory(sid), g.truth, joints, window))
         tracking = pooled_figures(rows)
         step("extracting synergies")
         fit, grasps = extract_synergies(db, None, SynergySettings(space="robot", n_components=2))
@@ -113,7 +120,7 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None,
     _plots(out / "plots", plans, executions, rows)
     if s.recording:
         step("writing the rerun recording")
-        _record(out / "demo.rrd", generated[0], db_path, plans, executions)
+        _record(out / "demo.rrd", generated[0], session_ids.get(str(generated[0].mcap)), db_path, plans, executions)
         lap("recording_s")
 
     if not s.keep_sessions:
@@ -211,7 +218,7 @@ def _plots(folder: Path, plans: dict, executions: dict, tracking_rows: list[dict
         save(fig, "tracking_joint_rmse.png")
 
 
-def _record(path: Path, session, db_path: Path, plans: dict, executions: dict) -> None:
+def _record(path: Path, session, session_id: int | None, db_path: Path, plans: dict, executions: dict) -> None:
     """One rerun recording: the first session's images, detections and skeleton; plans; robot motion."""
     from synergrasp.database.store import GraspDatabase
     from synergrasp.estimation.visual import log_tracked_session
@@ -219,11 +226,23 @@ def _record(path: Path, session, db_path: Path, plans: dict, executions: dict) -
     from synergrasp.synthesis.visual import log_plan
     from synergrasp.viz import recording
 
-    with GraspDatabase(db_path) as db:
-        trajectory = db.trajectory(str(session.mcap))
+    trajectory = None
+    if session_id is not None:
+        with GraspDatabase(db_path) as db:
+            trajectory = db.trajectory(session_id)
     with recording(path, "synergrasp-demo") as rec:
         log_tracked_session(rec, session.mcap, trajectory, prefix="capture")
         for name, plan in plans.items():
             log_plan(rec, plan, prefix=f"synthesis/{name}")
         for name, execution in executions.items():
             log_execution(rec, execution, plans[name], prefix=f"robot/{name}")
+
+
+def quick_settings(seed: int = 0) -> DemoSettings:
+    """A reduced demo: 1 subject × ball, cylinder × 3 grasp types, short sessions and reach."""
+    from synergrasp.datasets.generator import GeneratorSettings
+
+    return DemoSettings(
+        subjects=1, objects=("ball", "cylinder"), seed=seed, iterations=300, reach_duration_s=2.0,
+        generator=GeneratorSettings(calibration_s=1.0, reach_s=1.0, close_s=0.5, hold_s=1.0),
+    )

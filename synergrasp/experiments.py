@@ -10,14 +10,15 @@ the timings (keys ending in ``_ms`` or ``_s``) is deterministic for a seed.
 Choices where the seed is silent (stated in the report too):
 
 - Case 1 passes the hand–object distance to the planner as ``PlannerSettings.distance_m``;
-- the fixed wrist of the wrist-against-fixed-wrist comparison is the mean pose of the free-wrist
-  results for the same object (position mean, proper rotation mean): the pose a user would choose
-  from experience. If the hand collides there at every amplitude, the centre of Table I's box with
-  the synergies' start orientation is used instead;
+- the fixed wrist of the wrist-against-fixed-wrist comparison is the free-wrist result (same
+  object, same number of iterations) nearest the mean of all free-wrist results (position
+  distance + 5 cm per radian of rotation): a typical pose beside the object that a user would
+  choose from experience, and one where some hand posture is known to be collision-free (the
+  mean pose itself often collides);
 - the closing distance is the Euclidean norm of (closed − preshape) over the hand's 15 joints (rad);
-- the robot trials place the object at a random point of a 10 cm × 10 cm patch of the table the
-  arm reaches comfortably (x 0.10…0.20 m, y −0.05…0.05 m beyond the catalogue placement) and plan
-  with the trial's seed; a plan the robot refuses (unreachable, a joint limit) is reported as such.
+- the robot trials place the object at a random point of an 8 cm × 10 cm patch of the table the
+  arm reaches (x −0.05…+0.03 m, y −0.05…+0.05 m from the catalogue placement) and plan with the
+  trial's seed; a plan the robot refuses (unreachable, a joint limit) is reported as such.
 """
 
 from __future__ import annotations
@@ -27,12 +28,12 @@ import time
 import warnings
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterable
 
 import numpy as np
 
 from synergrasp.atomic import atomic_path, write_json
-from synergrasp.errors import SynergraspError, SynthesisError
+from synergrasp.errors import SynergraspError
 from synergrasp.rotations import mean_rpy
 
 FORMAT = "synergrasp.experiments/1"
@@ -55,8 +56,8 @@ class ExperimentSettings:
     early_fraction: float = 0.2                      # "the minimum comes early": by this fraction of N ...
     early_tolerance: float = 0.01                    # ... the best Q is within this of the final
     trials: int = 3                                  # robot trials per object (Figs. 7, 9, 10)
-    placement_x_m: tuple[float, float] = (0.10, 0.20)
-    placement_y_m: tuple[float, float] = (-0.05, 0.05)
+    placement_dx_m: tuple[float, float] = (-0.05, 0.03)   # offsets from the catalogue placement
+    placement_dy_m: tuple[float, float] = (-0.05, 0.05)
     reach_duration_s: float = 20.0
     quick: bool = False
 
@@ -268,20 +269,16 @@ def case5_iterations(s: ExperimentSettings, runner: Runner) -> dict:
     return out
 
 
-def _mean_pose(free_runs: list[dict]) -> tuple[float, ...]:
-    """(x, y, z, roll, pitch, yaw) m / rad: the mean wrist pose of some runs (proper rotation mean)."""
-    xyz = np.mean([r["wrist_xyz"] for r in free_runs], axis=0)
-    rpy = mean_rpy(np.radians([r["wrist_rpy_deg"] for r in free_runs]))
-    return tuple(np.concatenate([xyz, rpy]).tolist())
+def typical_pose(runs: list[dict], metre_per_rad: float = 0.05) -> tuple[float, ...]:
+    """(x, y, z, roll, pitch, yaw) m / rad of the run whose wrist is nearest the runs' mean pose
+    (proper rotation mean), by position distance + ``metre_per_rad`` × rotation angle."""
+    from scipy.spatial.transform import Rotation
 
-
-def _table_one_centre(name: str, runner: Runner) -> tuple[float, ...]:
-    from synergrasp.synthesis.objects import catalogue_scene
-    from synergrasp.synthesis.planner import PlannerSettings, build_problem
-
-    problem, _ = build_problem(catalogue_scene(name), runner.synergies, PlannerSettings())
-    b = problem.bounds
-    return tuple(np.concatenate([(b.lower[2:5] + b.upper[2:5]) / 2, problem.x0[5:8]]).tolist())
+    xyz = np.array([r["wrist_xyz"] for r in runs])
+    rot = Rotation.from_euler("xyz", np.radians([r["wrist_rpy_deg"] for r in runs]))
+    cost = np.linalg.norm(xyz - xyz.mean(0), axis=1) + metre_per_rad * (rot.mean().inv() * rot).magnitude()
+    best = runs[int(np.argmin(cost))]
+    return tuple(best["wrist_xyz"]) + tuple(math.radians(v) for v in best["wrist_rpy_deg"])
 
 
 def wrist_vs_fixed(s: ExperimentSettings, runner: Runner) -> dict:
@@ -289,15 +286,12 @@ def wrist_vs_fixed(s: ExperimentSettings, runner: Runner) -> dict:
     out = {"objects": {}}
     for name in s.objects:
         free = runner.runs(name, s.run_seeds(), s.early_tolerance, iterations=s.iterations)
-        pose, how = _mean_pose(free), "mean of the free-wrist results"
-        try:
-            fixed = runner.runs(name, s.run_seeds(), s.early_tolerance, iterations=s.iterations, fixed_wrist=pose)
-        except SynthesisError:
-            pose, how = _table_one_centre(name, runner), "centre of Table I's box, the synergies' start orientation"
-            fixed = runner.runs(name, s.run_seeds(), s.early_tolerance, iterations=s.iterations, fixed_wrist=pose)
+        pose = typical_pose(free)
+        fixed = runner.runs(name, s.run_seeds(), s.early_tolerance, iterations=s.iterations, fixed_wrist=pose)
         out["objects"][name] = {
             "free": _group(free), "fixed": _group(fixed),
-            "fixed_pose": {"xyz": list(pose[:3]), "rpy_deg": [math.degrees(v) for v in pose[3:]], "chosen_as": how},
+            "fixed_pose": {"xyz": list(pose[:3]), "rpy_deg": [math.degrees(v) for v in pose[3:]],
+                           "chosen_as": "the free-wrist result nearest the free-wrist mean pose"},
         }
     return out
 
@@ -307,7 +301,7 @@ def _placement(s: ExperimentSettings, name: str, trial: int) -> np.ndarray:
 
     rng = np.random.default_rng([s.seed, list(CATALOGUE).index(name), trial])
     centre = catalogue_scene(name).target.centre
-    return centre + np.array([rng.uniform(*s.placement_x_m), rng.uniform(*s.placement_y_m), 0.0])
+    return centre + np.array([rng.uniform(*s.placement_dx_m), rng.uniform(*s.placement_dy_m), 0.0])
 
 
 def _joint_stats(trials: list[dict], key: str) -> dict:
@@ -315,7 +309,7 @@ def _joint_stats(trials: list[dict], key: str) -> dict:
     return {n: _stats([t[key][n] for t in trials]) for n in names}
 
 
-def robot_validation(s: ExperimentSettings, runner: Runner, step: Callable[[str], None] | None = None) -> dict:
+def robot_validation(s: ExperimentSettings, runner: Runner) -> dict:
     """Figs. 7, 9, 10: plan and execute ``trials`` grasps of each object in MuJoCo.
 
     Per trial: the wrist position and orientation errors at the end of the reach, the preshape
@@ -331,8 +325,6 @@ def robot_validation(s: ExperimentSettings, runner: Runner, step: Callable[[str]
     for name in s.objects:
         trials = []
         for k in range(s.trials):
-            if step:
-                step(f"robot trial {k + 1}/{s.trials}: {name}")
             centre = _placement(s, name, k)
             plan = runner.plan(catalogue_scene(name, at=centre), iterations=s.iterations, seed=s.seed + k)
             row = {"trial": k, "seed": s.seed + k, "centre": centre.tolist(), "quality": float(plan["quality"]),
@@ -481,20 +473,21 @@ def claims(results: dict, s: ExperimentSettings) -> list[dict]:
 # --- running everything ---------------------------------------------------------------------------
 
 
-def run_paper(settings: ExperimentSettings | None = None, synergies=None,
-              cases: tuple[str, ...] | None = None, step: Callable[[str], None] | None = None) -> dict:
-    """Run the cases (all, or the named ones) and check the claims; returns the results dict."""
+def run_paper(settings: ExperimentSettings | None = None, synergies=None, cases: tuple[str, ...] | None = None,
+              iterate: Callable[[list], Iterable] | None = None) -> dict:
+    """Run the cases (all, or the named ones) and, when all ran, check the claims; the results dict.
+
+    ``iterate`` wraps the list of cases, e.g. in a progress bar.
+    """
     s = settings or ExperimentSettings()
     runner = Runner(synergies)
     runner.warm_up()
     chosen = [c for c in CASES if cases is None or c[0] in cases]
     results = {"format": FORMAT, "settings": asdict(s), "synergies_source": runner.synergies.source,
                "cases": {}, "timings": {}}
-    for key, title, fn in chosen:
-        if step:
-            step(title)
+    for key, _, fn in (iterate or list)(chosen):
         t0 = time.perf_counter()
-        results["cases"][key] = fn(s, runner, step) if fn is robot_validation else fn(s, runner)
+        results["cases"][key] = fn(s, runner)
         results["timings"][f"{key}_s"] = time.perf_counter() - t0
     if cases is None:
         results["claims"] = claims(results, s)
@@ -575,14 +568,16 @@ def render_markdown(results: dict) -> str:
         lines += ["", "![Case 1](plots/case1_distance.png)", ""]
 
     lines += ["## Case 2: wide orientation bounds", "",
-              "Table I's bounds (roll, pitch, yaw within ±45°) against the seed's wide bounds "
-              "(φ −70°…65°, θ −15°…30°, ψ −90°…90°, as the planner's `bounds='wide'` implements them).", ""]
+              "Table I's bounds against the wide bounds (the seed's Case 2: φ −70°…65°, θ −15°…30°, ψ −90°…90°); "
+              "the angle bounds column shows what the planner's `bounds` setting actually used.", ""]
     rows = []
     for name, o in cases["case2_bounds"]["objects"].items():
         for mode, g in o.items():
-            rows.append([name, mode, _iqr(g["quality"]), _types(g), _deg(g["mean_wrist_rpy_deg"]),
+            ang = ", ".join(f"{lo:.0f}…{hi:.0f}" for lo, hi in g["angle_bounds_deg"])
+            rows.append([name, mode, ang, _iqr(g["quality"]), _types(g), _deg(g["mean_wrist_rpy_deg"]),
                          _iqr(g["plan_ms"], 1)])
-    lines += _table(["object", "bounds", "Q", "grasp types", "mean final rpy (°)", "planning time (ms)"], rows)
+    lines += _table(["object", "bounds", "roll, pitch, yaw bounds (°)", "Q", "grasp types", "mean final rpy (°)",
+                     "planning time (ms)"], rows)
     lines += ["", "![Case 2](plots/case2_bounds.png)", ""]
 
     lines += ["## Case 3: start temperature", ""]
@@ -638,8 +633,8 @@ def render_markdown(results: dict) -> str:
     rv = cases["robot_validation"]
     lines += ["## Robot validation in MuJoCo (Figs. 7, 9, 10)", "",
               f"{s['trials']} trials per object; each trial plans with its own seed for the object placed at a random "
-              f"point (x {s['placement_x_m'][0]:+.2f}…{s['placement_x_m'][1]:+.2f} m, y {s['placement_y_m'][0]:+.2f}…"
-              f"{s['placement_y_m'][1]:+.2f} m beyond the catalogue placement) and executes it with a "
+              f"point (x {s['placement_dx_m'][0]:+.2f}…{s['placement_dx_m'][1]:+.2f} m, y {s['placement_dy_m'][0]:+.2f}…"
+              f"{s['placement_dy_m'][1]:+.2f} m from the catalogue placement) and executes it with a "
               f"{rv['reach_duration_s']:g} s reach. Mean ± SD over the executed trials.", ""]
     rows = []
     for name, o in rv["objects"].items():

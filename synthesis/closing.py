@@ -27,8 +27,9 @@ from synergrasp.synthesis.objects import Scene, pack_solids
 @dataclass(frozen=True)
 class ClosingSettings:
     contact_distance: float = 0.001   # m: a link this close to the object touches it
-    march_steps: int = 16             # coarse steps over each joint's remaining range
-    bisections: int = 12              # refinement of the stopping angle
+    step: float = 0.05                # rad: every moving joint advances this much per round
+    max_steps: int = 64               # rounds (enough for the whole joint range at ``step``)
+    bisections: int = 10              # refinement of a blocked step (step / 2**bisections ≈ 0.003°)
     collision: CollisionSettings = field(default_factory=CollisionSettings)
 
 
@@ -88,39 +89,41 @@ def clearances_nb(q, R, t, base_R, base_p, lengths, radius, palm_contact, palm_c
     return palm_clearances_nb(R, t, palm_centre, palm_half, palm_samples, target)[0]
 
 
-def _blocked(clear, links, tol) -> bool:
+def _blocked_links(clear, links, tol) -> np.ndarray:
+    """Which of ``links`` touch the object or an obstacle, or interpenetrate the rest beyond ``tol``."""
     target, obst, other, _ = clear
-    return bool(np.min(target[links]) <= 0.0 or np.min(obst[links]) <= 0.0 or np.min(other[links]) < -tol)
+    return (target[links] <= 0.0) | (obst[links] <= 0.0) | (other[links] < -tol)
 
 
-def _close_joints(q, joints, upper, links, measure, settings) -> np.ndarray:
-    """Move ``joints`` from q towards ``upper`` until ``links`` are blocked; returns the stopped posture."""
-    start = q.copy()
-    finger = int(links[0]) // 3
-    if _blocked(measure(start, finger), links, settings.collision.tolerance):
-        return start
+def _advance(q, finger, joints, step, upper, measure, settings):
+    """Move ``joints`` of ``finger`` from q by up to ``step`` rad each (within ``upper``) until blocked.
+
+    Returns (posture, blocked link indices): the furthest free posture on the way (found by
+    bisection when the full step is blocked) and the links that block the next bit of motion.
+    """
+    links = np.arange(3 * finger, 3 * finger + 3)
+    target = np.minimum(q[joints] + step, upper[joints])
+    if np.all(target <= q[joints]):
+        return q, links[:0]
 
     def at(s):
-        out = start.copy()
-        out[joints] = start[joints] + s * (upper[joints] - start[joints])
+        out = q.copy()
+        out[joints] = q[joints] + s * (target - q[joints])
         return out
 
-    free, hit = 0.0, None
-    for i in range(1, settings.march_steps + 1):
-        s = i / settings.march_steps
-        if _blocked(measure(at(s), finger), links, settings.collision.tolerance):
-            hit = s
-            break
-        free = s
-    if hit is None:
-        return at(1.0)
+    tol = settings.collision.tolerance
+    hit = _blocked_links(measure(at(1.0), finger), links, tol)
+    if not hit.any():
+        return at(1.0), links[:0]
+    free, stop = 0.0, 1.0
     for _ in range(settings.bisections):
-        mid = 0.5 * (free + hit)
-        if _blocked(measure(at(mid), finger), links, settings.collision.tolerance):
-            hit = mid
+        mid = 0.5 * (free + stop)
+        b = _blocked_links(measure(at(mid), finger), links, tol)
+        if b.any():
+            stop, hit = mid, b
         else:
             free = mid
-    return at(free)
+    return at(free), links[hit]
 
 
 def close_hand(hand: HandModel, scene: Scene, q0: np.ndarray, R: np.ndarray, t: np.ndarray,
@@ -128,13 +131,21 @@ def close_hand(hand: HandModel, scene: Scene, q0: np.ndarray, R: np.ndarray, t: 
     """Close every finger from the preshape q0 (15,) with the hand at rotation R (3, 3), origin t (3,)."""
     measure = _Clearances(hand, scene, R, t)
     q = hand.clamp(q0).copy()
-    for f in range(len(FINGERS)):
-        links = np.arange(3 * f, 3 * f + 3)
-        both = np.array([3 * f + 1, 3 * f + 2])
-        q = _close_joints(q, both, hand.upper, links, measure, settings)
-        target = measure(q, f)[0]
-        if target[3 * f] <= settings.contact_distance and np.argmin(target[links]) == 0:
-            q = _close_joints(q, np.array([3 * f + 2]), hand.upper, links[1:], measure, settings)
+    # the joints each finger still drives: mcp and pip, then pip alone once the proximal link is stopped
+    moving = [np.array([3 * f + 1, 3 * f + 2]) for f in range(len(FINGERS))]
+    for _ in range(settings.max_steps):
+        if not any(len(j) for j in moving):
+            break
+        for f, joints in enumerate(moving):
+            if not len(joints):
+                continue
+            q, hit = _advance(q, f, joints, settings.step, hand.upper, measure, settings)
+            if not len(hit):
+                if np.all(q[joints] >= hand.upper[joints]):
+                    moving[f] = joints[:0]
+                continue
+            # a stopped proximal link stops the mcp only; a stopped medial or distal link the whole finger
+            moving[f] = joints[1:] if np.all(hit == 3 * f) and len(joints) == 2 else joints[:0]
     target, _, _, palm = measure(q)
     contacts = _contacts(hand, scene, q, R, t, target, palm, settings.contact_distance)
     return ClosingResult(q, target, palm, contacts)

@@ -227,3 +227,13 @@ def test_compiled_mahalanobis_matches_linear_algebra(d, rng):
     diff = obs[:, None] - pred[None]
     np.testing.assert_allclose(d2, np.einsum("nmd,nmd->nm", diff, np.linalg.solve(total, diff[..., None])[..., 0]), rtol=1e-10)
     np.testing.assert_allclose(logdet, np.linalg.slogdet(total)[1], rtol=1e-10, atol=1e-12)
+
+
+def test_grasp_extraction_skips_a_jittery_end_of_the_hold():
+    pos, rot, q = motion(n_cal=30, n_reach=40, n_hold=30)
+    t = np.arange(len(q)) / 30
+    q = q.copy()
+    q[-4:] += np.random.default_rng(4).normal(0, 0.05, size=(4, 17))  # a few noisy frames at the very end
+    g = extract_grasp(t, q, pos, rot, np.arange(len(q)) >= 30, np.eye(4))
+    assert g is not None and g.frame_end < len(q) - 4
+    np.testing.assert_allclose(g.joints, GRASP, atol=0.01)

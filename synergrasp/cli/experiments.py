@@ -1,0 +1,43 @@
+"""``synergrasp experiments paper``: the seed's synthesis cases and robot validation, each claim checked."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from synergrasp.cli.app import experiments_app
+from synergrasp.cli.common import console, emit_json, progress
+
+
+@experiments_app.command("paper")
+def paper(
+    out: Path = typer.Option(..., "--out", help="Folder for report.md, results.json and plots/."),
+    quick: bool = typer.Option(False, "--quick", help="The reduced setting: 3 seeds, 2 short robot trials per object."),
+    seed: int = typer.Option(0, "--seed", help="Base seed; the runs use seed, seed+1, ..."),
+    synergies: Path | None = typer.Option(None, "--synergies", help="Synergies JSON (default: the package's set)."),
+    json_out: bool = typer.Option(False, "--json", help="Print one JSON object: the verdicts and the files written."),
+) -> None:
+    """Reproduce the seed's Cases 1-5, the wrist against the fixed wrist and Figs. 7, 9, 10 in simulation."""
+    from rich.table import Table
+
+    from synergrasp.experiments import ExperimentSettings, run_paper, write_report
+    from synergrasp.synthesis.planner import load_synergies
+
+    settings = ExperimentSettings.reduced(seed) if quick else ExperimentSettings.full(seed)
+    syn = load_synergies(synergies)
+    results = run_paper(settings, syn, iterate=lambda cases: progress(cases, total=len(cases), description="experiments"))
+    files = write_report(out, results)
+    verdicts = {c["id"]: c["reproduced"] for c in results["claims"]}
+    if json_out:
+        emit_json({"out": str(out), "quick": quick, "seed": seed, "claims": verdicts, **files,
+                   "timings": results["timings"]})
+        return
+    table = Table(title=f"experiments paper ({'quick' if quick else 'full'}, seed {seed})")
+    table.add_column("claim")
+    table.add_column("verdict")
+    word = {True: "[green]reproduced[/]", False: "[red]not reproduced[/]", None: "[yellow]not testable[/]"}
+    for c in results["claims"]:
+        table.add_row(c["claim"], word[c["reproduced"]])
+    console.print(table)
+    console.print(f"report: {files['report']}")
