@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
-from synergrasp.datasets.truth import read_truth
+from synergrasp.datasets.truth import Truth, read_truth
 from synergrasp.estimation.handmodel import JOINT_NAMES, WRIST_NAMES
 
 
@@ -29,15 +29,15 @@ def geodesic_angle(rpy_a: np.ndarray, rpy_b: np.ndarray) -> np.ndarray:
     return (a.inv() * b).magnitude().reshape(np.shape(rpy_a)[:-1])
 
 
-def compare_trajectory(trajectory: pd.DataFrame, truth_path, grasp_joints: np.ndarray | None = None,
+def compare_trajectory(trajectory: pd.DataFrame, truth: Truth | str, grasp_joints: np.ndarray | None = None,
                        grasp_window: tuple[int, int] | None = None) -> dict:
     """One session's error sums against its truth parquet.
 
-    trajectory: the tracker's table (DESIGN.md columns); grasp_joints (17,) rad and grasp_window
+    trajectory: the tracker's table (DESIGN.md columns); truth: a Truth or the path of its parquet; grasp_joints (17,) rad and grasp_window
     (first, last frame) of the extracted grasp, if any. Returns sums and counts for pooling, plus
     ``joint_sq_err`` (17,) rad² (mean over tracking frames, NaN without any).
     """
-    truth = read_truth(truth_path).table.set_index("frame")
+    truth = (truth if isinstance(truth, Truth) else read_truth(truth)).table.set_index("frame")
     traj = trajectory.set_index("frame")
     frames = traj.index.intersection(truth.index)
     traj, true = traj.loc[frames], truth.loc[frames]
@@ -55,6 +55,7 @@ def compare_trajectory(trajectory: pd.DataFrame, truth_path, grasp_joints: np.nd
         "sq_pos": float((dpos[ok] ** 2).sum()),
         "sq_rot": float((drot[ok] ** 2).sum()),
         "joint_sq_err": (err[ok] ** 2).mean(axis=0) if ok.any() else np.full(len(JOINT_NAMES), np.nan),
+        "joint_rmse_deg": float(np.degrees(np.sqrt((err[ok] ** 2).mean()))) if ok.any() else None,
         "wrist_rmse_mm": 1000 * float(np.sqrt((dpos[ok] ** 2).sum(axis=1).mean())) if ok.any() else float("inf"),
         "grasp_error_deg": None,
     }

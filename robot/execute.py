@@ -3,12 +3,22 @@
 Phases (the seed's validation on the LWR 4+ with the DLR/HIT Hand II):
 
 1. settle: the arm holds its home configuration (the object settles on its support);
-2. reach: a minimum-jerk Cartesian path of the hand frame from the home pose to the plan's
-   ``wrist_robot_base`` (20 s at 1 kHz by default), inverted by CLIK; the arm tracks the joint path;
-3. preshape: cubic joint paths of the hand from its open start posture to the plan's preshape, as
-   a guarded move (a finger that touches the object stops there);
-4. close: the closing command until contact (:mod:`synergrasp.robot.hand_control`);
-5. lift: a minimum-jerk path 10 cm straight up, then a hold; the object is lifted when it rose with
+2. reach: a minimum-jerk Cartesian path of the hand frame from the home pose to the pre-grasp
+   pose, the plan's ``wrist_robot_base`` retracted ``approach_distance_m`` against the palm's
+   normal (20 s at 1 kHz by default), inverted by CLIK; the arm tracks the joint path;
+3. preshape: cubic joint paths of the hand from its open start posture to the plan's preshape
+   opened (every flexion scaled towards its open limit, abductions as planned), as a guarded move
+   (a finger that touches the object stops there). A planner's preshape may already touch the
+   object (its collision tolerance allows it), and a hand that arrived in it would push a light
+   object off its support: the hand comes in open. The opening is the least of
+   ``HandControlSettings.opening`` whose hand keeps ``approach_clearance_m`` from the object and its
+   stand along the whole approach (checked kinematically before any motion);
+4. approach: a minimum-jerk straight line of the open hand along the palm's normal onto the plan's
+   wrist pose (the pose the wrist errors are measured at);
+5. close: the contact-aware closing command (:mod:`synergrasp.robot.hand_control`): all fingers
+   together through the plan's preshape onto the object, each stopping where it presses with the
+   grip force; it keeps running through the lift;
+6. lift: a minimum-jerk path 10 cm straight up, then a hold; the object is lifted when it rose with
    the hand (≥ ``lift_tolerance`` of the lift), stayed in it through the hold (moved less than
    ``hold_tolerance_m`` relative to the hand) and still touches it. ``object_slip_m`` reports how
    far it moved in the hand between the end of closing and the end of the hold (settling, tilting).
@@ -18,7 +28,8 @@ joint position or velocity limit, a singularity, or a hand below the table refus
 the reason before the simulation starts.
 
 The report is DESIGN.md's ``synergrasp.execution/1``. ``preshape_joint_error_rad`` is reached − planned
-per hand joint over the last ``error_window_s`` of the preshape phase (mean, sd); ``torques_nm`` the
+per hand joint over the last ``error_window_s`` of the preshape phase (mean, sd), "planned" being
+the commanded (opened) preshape, which the report gives as ``preshape_commanded``; ``torques_nm`` the
 hand's joint torques over the last ``error_window_s`` of the closing phase.
 """
 
@@ -34,7 +45,7 @@ from synergrasp.errors import FormatError, RobotError
 from synergrasp.robot.arm import JOINT_NAMES as ARM_JOINTS, forward_kinematics, load_arm
 from synergrasp.robot.clik import ClikSettings, JointPath, plan_joint_path
 from synergrasp.robot.hand import JOINT_NAMES as HAND_JOINTS, default_mount, load_hand, posture_vector
-from synergrasp.robot.hand_control import HandControlSettings
+from synergrasp.robot.hand_control import ClosingCommand, HandControlSettings, opened_preshape
 from synergrasp.robot.mjcf import SceneSettings
 from synergrasp.robot.simulation import ArmControlSettings, Simulation
 from synergrasp.robot.trajectory import cubic_joint_path, minimum_jerk_pose_path
@@ -57,6 +68,9 @@ class ExecuteSettings:
     reach_duration_s: float = 20.0
     rate_hz: float = 1000.0
     settle_s: float = 0.3
+    approach_distance_m: float = 0.06        # the pre-grasp pose: this far back along the palm's normal
+    approach_duration_s: float = 1.5
+    approach_clearance_m: float = 0.003      # the opened hand keeps this from the object and stand
     lift_height_m: float = 0.10
     lift_duration_s: float = 3.0
     hold_s: float = 1.0
@@ -79,13 +93,18 @@ class MotionPlan:
     robot_base_world: np.ndarray   # (4, 4)
     mount: np.ndarray              # (4, 4) hand on flange
     wrist_planned: np.ndarray      # (4, 4) hand frame in the base frame
+    pregrasp: np.ndarray           # (4, 4) the reach's goal, hand frame in the base frame
     reach: JointPath
+    approach: JointPath
     lift: JointPath
     preshape_t: np.ndarray
     preshape_q: np.ndarray         # (P, 15)
     preshape_dq: np.ndarray
     hand_start: np.ndarray         # (15,)
-    preshape: np.ndarray           # (15,)
+    preshape: np.ndarray           # (15,) the plan's
+    preshape_open: np.ndarray      # (15,) the commanded preshape the hand approaches with
+    opening: float                 # its flexion scale (1: the plan's preshape)
+    approach_clearance_m: float    # least hand–object/stand distance along the approach
     clik_s: float
 
 
@@ -143,26 +162,42 @@ def plan_frames(plan: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return base_world, mount, wrist_base
 
 
-def _check_hand_above_table(model_args: tuple, q_arm: np.ndarray, q_hand: np.ndarray, clearance: float) -> None:
-    """Refuse a final posture whose hand joints or fingertips lie below the table."""
-    import mujoco
+class _KinematicScene:
+    """The scene's model posed kinematically (no physics) to check postures before any motion."""
 
-    from synergrasp.robot.mjcf import build_model
+    def __init__(self, obj: dict, base_world: np.ndarray, mount: np.ndarray, scene: SceneSettings):
+        import mujoco
 
-    obj, base_world, mount, scene = model_args
-    model = build_model(obj, base_world, mount, scene)
-    data = mujoco.MjData(model)
-    for i, name in enumerate(ARM_JOINTS):
-        data.qpos[model.joint(name).qposadr[0]] = q_arm[i]
-    for i, name in enumerate(HAND_JOINTS):
-        data.qpos[model.joint(name).qposadr[0]] = q_hand[i]
-    mujoco.mj_kinematics(model, data)
-    hand_bodies = [b for b in range(model.nbody) if model.body(b).name.split("_")[0] in
-                   ("hand", "palm", "thumb", "index", "middle", "ring", "little")]
-    sites = [model.site(f"{f}_tip").id for f in ("thumb", "index", "middle", "ring", "little")]
-    z = np.concatenate([data.xpos[hand_bodies, 2], data.site_xpos[sites, 2]])
-    if z.min() < clearance:
-        raise RobotError(f"plan: the hand reaches below the table at the preshape (lowest point z = {z.min():.3f} m)")
+        from synergrasp.robot.mjcf import build_model
+
+        self._mj = mujoco
+        self.model = m = build_model(obj, base_world, mount, scene)
+        self.data = mujoco.MjData(m)
+        self.arm_q = [m.joint(n).qposadr[0] for n in ARM_JOINTS]
+        self.hand_q = [m.joint(n).qposadr[0] for n in HAND_JOINTS]
+        self.dip_q = [m.joint(f"{n.split('_')[0]}_dip").qposadr[0] for n in HAND_JOINTS if n.endswith("_pip")]
+        hand_bodies = {b for b in range(m.nbody) if m.body(b).name.split("_")[0] in
+                       ("hand", "palm", "thumb", "index", "middle", "ring", "little")}
+        self.hand_bodies = sorted(hand_bodies)
+        self.hand_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] in hand_bodies]
+        self.targets = [m.geom(n).id for n in ("object", "stand") if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) >= 0]
+        self.tips = [m.site(f"{f}_tip").id for f in ("thumb", "index", "middle", "ring", "little")]
+
+    def pose(self, q_arm: np.ndarray, q_hand: np.ndarray) -> None:
+        d = self.data
+        d.qpos[self.arm_q] = q_arm
+        d.qpos[self.hand_q] = q_hand
+        d.qpos[self.dip_q] = q_hand[2::3]
+        self._mj.mj_kinematics(self.model, d)
+
+    def lowest_point(self) -> float:
+        d = self.data
+        return float(np.concatenate([d.xpos[self.hand_bodies, 2], d.site_xpos[self.tips, 2]]).min())
+
+    def clearance(self, limit: float = 0.05) -> float:
+        """Least signed distance (m) of the hand's geoms to the object and its stand (≤ limit)."""
+        mj, m, d = self._mj, self.model, self.data
+        return min(mj.mj_geomDistance(m, d, g, t, limit, None) for g in self.hand_geoms for t in self.targets)
 
 
 def plan_motion(plan: dict, settings: ExecuteSettings | None = None) -> MotionPlan:
@@ -178,19 +213,36 @@ def plan_motion(plan: dict, settings: ExecuteSettings | None = None) -> MotionPl
     hand_start = np.asarray(s.hand_start if s.hand_start is not None else hand.open_posture(), dtype=float)
     q_home = np.asarray(s.home, dtype=float)
     home_pose = forward_kinematics(q_home, arm) @ mount
+    pregrasp = wrist.copy()
+    pregrasp[:3, 3] -= s.approach_distance_m * wrist[:3, 1]          # back along the palm's normal (hand +Y)
     t0 = time.perf_counter()
-    reach_path = minimum_jerk_pose_path(home_pose, wrist, s.reach_duration_s, s.rate_hz)
+    reach_path = minimum_jerk_pose_path(home_pose, pregrasp, s.reach_duration_s, s.rate_hz)
     reach = plan_joint_path(q_home, reach_path, mount, s.clik, arm, "reach")
+    approach_path = minimum_jerk_pose_path(pregrasp, wrist, s.approach_duration_s, s.rate_hz)
+    approach = plan_joint_path(reach.q[-1], approach_path, mount, s.clik, arm, "approach")
     lift_goal = wrist.copy()
     lift_goal[:3, 3] += base_world[:3, :3].T @ np.array([0.0, 0.0, s.lift_height_m])   # straight up in the world
     lift_path = minimum_jerk_pose_path(wrist, lift_goal, s.lift_duration_s, s.rate_hz)
-    lift = plan_joint_path(reach.q[-1], lift_path, mount, s.clik, arm, "lift")
+    lift = plan_joint_path(approach.q[-1], lift_path, mount, s.clik, arm, "lift")
     clik_s = time.perf_counter() - t0
-    _check_hand_above_table((plan["object"], base_world, mount, s.scene), reach.q[-1], preshape, s.table_clearance_m)
-    pt, pq, pdq = cubic_joint_path(hand_start, preshape, s.hand.preshape_duration_s, s.rate_hz)
+    kin = _KinematicScene(plan["object"], base_world, mount, s.scene)
+    kin.pose(approach.q[-1], preshape)
+    if kin.lowest_point() < s.table_clearance_m:
+        raise RobotError(f"plan: the hand reaches below the table at the preshape (lowest point z = {kin.lowest_point():.3f} m)")
+    samples = np.linspace(0, len(approach.t) - 1, 16).astype(int)
+    for opening in s.hand.opening:
+        q_open = opened_preshape(preshape, opening, hand)
+        clearance = np.inf
+        for k in samples:
+            kin.pose(approach.q[k], q_open)
+            clearance = min(clearance, kin.clearance())
+        if clearance >= s.approach_clearance_m:
+            break
+    pt, pq, pdq = cubic_joint_path(hand_start, q_open, s.hand.preshape_duration_s, s.rate_hz)
     if np.abs(pdq).max() > hand.velocity_limit:
         raise RobotError(f"preshape: a hand joint would exceed {hand.velocity_limit} rad/s; lengthen the preshape")
-    return MotionPlan(base_world, mount, wrist, reach, lift, pt, pq, pdq, hand_start, preshape, clik_s)
+    return MotionPlan(base_world, mount, wrist, pregrasp, reach, approach, lift, pt, pq, pdq, hand_start, preshape,
+                      q_open, float(opening), float(clearance), clik_s)
 
 
 def _mean_sd(values: np.ndarray, names) -> dict:
@@ -236,14 +288,20 @@ def _report(motion: MotionPlan, q_arm_final, wrist_reached, preshape_err, torque
     }
 
 
+def _approach_fields(motion: MotionPlan) -> dict:
+    return {"preshape_commanded": {n: float(v) for n, v in zip(HAND_JOINTS, motion.preshape_open)},
+            "preshape_opening": motion.opening, "approach_clearance_m": motion.approach_clearance_m}
+
+
 def _kinematic(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
     """No physics: the joint paths as planned; the reached pose is the forward kinematics of the reach."""
-    reached = forward_kinematics(motion.reach.q[-1]) @ motion.mount
+    reached = forward_kinematics(motion.approach.q[-1]) @ motion.mount
     zero = {n: {"mean": 0.0, "sd": 0.0} for n in HAND_JOINTS}
     timings = {"clik_s": motion.clik_s, "simulate_s": 0.0, "sim_time_s": 0.0, "realtime_factor": None}
     extra = {"sim": "kinematic", "physics": False,
-             "clik_final_position_error_m": motion.reach.final_position_error,
-             "clik_final_orientation_error_rad": motion.reach.final_orientation_error}
+             "clik_final_position_error_m": motion.approach.final_position_error,
+             "clik_final_orientation_error_rad": motion.approach.final_orientation_error,
+             **_approach_fields(motion)}
     report = _report(motion, motion.lift.q[-1], reached, zero, {}, False, timings, extra)
     return Execution(report, motion, None)
 
@@ -265,27 +323,31 @@ def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
     object_start = sim.object_position()
     n = len(reach.t)
     sim.follow(reach.q, reach.dq, _accelerations(reach), *hold_hand(motion.hand_start, n), "reach")
-    q_reached = reach.q[-1]
+    stopped = sim.preshape(reach.q[-1], motion.preshape_q, motion.preshape_dq)
+    window = max(int(round(s.error_window_s * s.rate_hz)), 1)
+    lg = sim.log
+    pre = np.asarray(lg.q_hand[-window:]) - motion.preshape_open
+    approach = motion.approach
+    n = len(approach.t)
+    q_open = motion.preshape_open
+    sim.follow(approach.q, approach.dq, _accelerations(approach), *hold_hand(q_open, n), "approach")
     base_inv = np.linalg.inv(motion.robot_base_world)
     wrist_reached = base_inv @ sim.hand_pose_world()
     q_arm_reached = sim.arm_joints()
-    stopped = sim.preshape(q_reached, motion.preshape_q, motion.preshape_dq)
-    window = max(int(round(s.error_window_s * s.rate_hz)), 1)
-    lg = sim.log
-    pre = np.asarray(lg.q_hand[-window:]) - motion.preshape
-    command = sim.close_hand(q_reached, sim.hand_joints(), s.hand.closing_duration_s)
+    q_hold_arm = approach.q[-1]
+    command = ClosingCommand(q_open, motion.preshape, s.hand, load_hand())
+    n = int(round(s.hand.closing_duration_s * s.rate_hz))
+    sim.grasp(*hold_arm(q_hold_arm, n), command, "close")
     torques = np.asarray(lg.tau_hand[-window:])
     closed_links = sim.touching_links()
     closed_posture = sim.hand_joints()
     object_closed = sim.object_position()
     hand_closed = sim.hand_pose_world()
-    q_hold = command.q_ref.copy()
     lift = motion.lift
-    n = len(lift.t)
-    sim.follow(lift.q, lift.dq, _accelerations(lift), *hold_hand(q_hold, n), "lift")
+    sim.grasp(lift.q, lift.dq, _accelerations(lift), command, "lift")
     hand_lifted, object_lifted = sim.hand_pose_world(), sim.object_position()
     n = int(round(s.hold_s * s.rate_hz))
-    sim.follow(*hold_arm(lift.q[-1], n), *hold_hand(q_hold, n), "hold")
+    sim.grasp(*hold_arm(lift.q[-1], n), command, "hold")
     simulate_s, simulate_cpu_s = time.perf_counter() - t1, time.process_time() - c1
     object_end = sim.object_position()
     hand_end = sim.hand_pose_world()
@@ -315,8 +377,9 @@ def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
         "object_slip_m": slip,
         "object_hold_drift_m": drift,
         "object_moved_before_lift_m": float(np.linalg.norm(object_closed - object_start)),
-        "clik_final_position_error_m": reach.final_position_error,
-        "clik_final_orientation_error_rad": reach.final_orientation_error,
+        "clik_final_position_error_m": approach.final_position_error,
+        "clik_final_orientation_error_rad": approach.final_orientation_error,
+        **_approach_fields(motion),
     }
     report = _report(motion, sim.arm_joints(), wrist_reached, _mean_sd(pre, HAND_JOINTS),
                      _mean_sd(torques, HAND_JOINTS), lifted, timings, extra)

@@ -1,17 +1,22 @@
-"""Joint-space control of the DLR/HIT Hand II: PD torques, and the closing command until contact.
+"""Joint-space control of the DLR/HIT Hand II: PD torques, and a contact-aware closing command.
 
 The PD law per joint (15 actuated joints, JOINT_NAMES order):
 
     τ = Kp (q_ref − q) + Kd (q̇_ref − q̇) + τ_ff,   clipped to the datasheet torques,
 
 with τ_ff the gravity/bias torque of the links (the distal joint's share is carried by its PIP, to
-which it is coupled 1:1). The closing command drives each finger from its preshape towards its
-flexion limits at a constant speed; a finger's MCP reference stops where its proximal link touches
-the object, and both its MCP and PIP references stop where its medial or distal link does. Once
-every finger has stopped (on the object or at its limit), the references of the joints that touched
-ramp to a ``squeeze`` ahead of the measured joint angle, all together, so each presses with a steady
-torque ≈ Kp·squeeze however the object yields (a bounded grasp force, as the real hand's impedance
-control gives), instead of one early finger pushing the object away before the others arrive.
+which it is coupled 1:1); references stay inside the software joint limits (position-limited PD).
+
+The closing command starts from the opened preshape the hand approached with and drives the
+flexion references, all fingers together on one time scale, first back to the plan's preshape
+(every joint arrives there at the same instant, so the fingers reach the object together, as the
+planner closed them) and then on towards the flexion limits at ``closing_speed``. It is
+contact-aware: a joint stops pushing once the links it moves press on the object with
+``grip_force_n`` (the MCP by the whole finger's contact force, the PIP by the medial and distal
+links' force, so a finger whose proximal link touches first still wraps with its distal links);
+its reference then holds, so the finger keeps pressing with about that force however the object
+yields. A joint whose force falls below ``release_fraction`` of the grip force (the object slipped
+or settled) advances again. The command keeps running while the arm lifts and holds.
 """
 
 from __future__ import annotations
@@ -25,15 +30,16 @@ from synergrasp.robot.hand import FINGERS, JOINT_NAMES, HandData, load_hand
 
 @dataclass
 class HandControlSettings:
-    """Gains per joint kind (abd, mcp, pip), closing speed and squeeze."""
+    """Gains per joint kind (abd, mcp, pip), the preshape's opening, closing speed and grip force."""
 
     kp: tuple[float, float, float] = (6.0, 4.0, 2.0)        # N·m/rad
     kd: tuple[float, float, float] = (0.25, 0.15, 0.08)     # N·m·s/rad
-    closing_speed: float = 0.6                             # rad/s of the references while closing
-    squeeze: tuple[float, float, float] = (0.0, 0.22, 0.22)  # rad ahead of the joint once in contact
-    squeeze_ramp_s: float = 0.3                            # s to build up the squeeze
     preshape_duration_s: float = 2.0
-    closing_duration_s: float = 3.5                        # the closing phase (fingers stop on contact)
+    opening: tuple[float, ...] = (0.5, 0.25, 0.0)          # flexion scales of the approach posture, tried in turn
+    closing_speed: float = 0.5                             # rad/s of the references beyond the preshape
+    grip_force_n: float = 4.0                              # N per finger joint's links: stop pushing there
+    release_fraction: float = 0.5                          # resume below this fraction of the grip force
+    closing_duration_s: float = 3.0                        # the closing phase
 
 
 def _per_joint(values: tuple[float, float, float]) -> np.ndarray:
@@ -49,50 +55,70 @@ def pd_torque(q: np.ndarray, dq: np.ndarray, q_ref: np.ndarray, dq_ref: np.ndarr
     return np.minimum(np.maximum(tau, -effort), effort)
 
 
+def opened_preshape(preshape: np.ndarray, scale: float, hand: HandData | None = None) -> np.ndarray:
+    """(15,) rad: the preshape with every flexion scaled towards its open limit,
+    lower + scale·(preshape − lower); abductions as planned. scale 1 is the preshape, 0 a flat hand."""
+    hand = hand or load_hand()
+    flex = np.array([n.split("_")[1] != "abd" for n in JOINT_NAMES])
+    pre = np.clip(np.asarray(preshape, dtype=float), hand.lower, hand.upper)
+    return np.where(flex, hand.lower + scale * (pre - hand.lower), pre)
+
+
 class ClosingCommand:
     """The references of the closing phase, advanced one control step at a time.
 
-    q_start: (15,) rad, the preshape; the abduction references stay there.
+    q_start: (15,) rad, the opened preshape the hand is at; q_preshape: (15,) rad, the plan's preshape.
     """
 
-    def __init__(self, q_start: np.ndarray, settings: HandControlSettings | None = None, hand: HandData | None = None):
-        self.settings = settings or HandControlSettings()
+    def __init__(self, q_start: np.ndarray, q_preshape: np.ndarray, settings: HandControlSettings | None = None,
+                 hand: HandData | None = None):
+        self.settings = s = settings or HandControlSettings()
         self.hand = hand or load_hand()
-        self.q_ref = np.clip(np.asarray(q_start, dtype=float), self.hand.lower, self.hand.upper).copy()
-        flex = np.array([s != "abd" for s in (n.split("_")[1] for n in JOINT_NAMES)])
-        self.moving = flex.copy()
-        self.squeeze = _per_joint(self.settings.squeeze)
+        self.start = np.clip(np.asarray(q_start, dtype=float), self.hand.lower, self.hand.upper)
+        self.preshape = np.clip(np.asarray(q_preshape, dtype=float), self.hand.lower, self.hand.upper)
+        self.flex = np.array([n.split("_")[1] != "abd" for n in JOINT_NAMES])
+        travel = np.where(self.flex, self.preshape - self.start, 0.0)
+        self.t_preshape = max(float(np.abs(travel).max()) / s.closing_speed, 1e-3)   # s, common to all joints
+        self.rate = travel / self.t_preshape                                          # rad/s up to the preshape
+        self.tau = np.zeros(len(JOINT_NAMES))        # each joint's own time along the closing path
+        self.pressing = np.zeros(len(JOINT_NAMES), dtype=bool)
         self.contact_posture = np.full(len(JOINT_NAMES), np.nan)
-        self.squeeze_s = 0.0
+        self.q_ref = self._reference(self.tau)
 
-    def update(self, dt: float, q: np.ndarray, touching_proximal: np.ndarray, touching_distal: np.ndarray):
-        """Advance by dt (s) given the measured joints q (15,) and per-finger contact flags (5,) bool.
+    def _reference(self, tau: np.ndarray) -> np.ndarray:
+        before = np.minimum(tau, self.t_preshape)
+        beyond = np.maximum(tau - self.t_preshape, 0.0) * self.settings.closing_speed
+        q = np.where(self.flex, self.start + self.rate * before + beyond, self.preshape)
+        return np.clip(q, self.hand.lower, self.hand.upper)
 
-        Returns (q_ref, dq_ref) (15,) each.
-        """
-        for f in range(len(FINGERS)):
-            mcp, pip = 3 * f + 1, 3 * f + 2
-            stop = [mcp, pip] if touching_distal[f] else ([mcp] if touching_proximal[f] else [])
-            for j in stop:
-                if self.moving[j]:
-                    self.moving[j] = False
-                    self.contact_posture[j] = q[j]
-                    self.q_ref[j] = q[j]
-        speed = self.settings.closing_speed
-        self.q_ref = np.where(self.moving, np.minimum(self.q_ref + speed * dt, self.hand.upper), self.q_ref)
-        self.moving &= self.q_ref < self.hand.upper
-        dq_ref = np.where(self.moving, speed, 0.0)
-        if not self.moving.any():
-            self.squeeze_s += dt
-            ramp = min(self.squeeze_s / self.settings.squeeze_ramp_s, 1.0)
-            touched = np.isfinite(self.contact_posture)
-            target = np.minimum(q + ramp * self.squeeze, self.hand.upper)
-            self.q_ref = np.where(touched, target, self.q_ref)
+    def joint_forces(self, force_proximal: np.ndarray, force_distal: np.ndarray) -> np.ndarray:
+        """(15,) N: the contact force each joint's links feel (abd: none, mcp: the finger's, pip: its
+        medial and distal links')."""
+        out = np.zeros(len(JOINT_NAMES))
+        out[1::3] = force_proximal + force_distal
+        out[2::3] = force_distal
+        return out
+
+    def update(self, dt: float, q: np.ndarray, force_proximal: np.ndarray, force_distal: np.ndarray):
+        """Advance by dt (s) given the measured joints q (15,) and the contact normal forces (5,) N
+        on each finger's proximal and medial/distal links. Returns (q_ref, dq_ref) (15,) each."""
+        s = self.settings
+        force = self.joint_forces(np.asarray(force_proximal), np.asarray(force_distal))
+        first = self.flex & (force > 0) & ~np.isfinite(self.contact_posture)
+        self.contact_posture[first] = q[first]
+        self.pressing = self.flex & np.where(self.pressing, force >= s.release_fraction * s.grip_force_n,
+                                             force >= s.grip_force_n)
+        at_limit = self.q_ref >= self.hand.upper
+        advancing = self.flex & ~self.pressing & ~at_limit
+        self.tau = np.where(advancing, self.tau + dt, self.tau)
+        self.q_ref = self._reference(self.tau)
+        speed = np.where(self.tau <= self.t_preshape, self.rate, s.closing_speed)
+        dq_ref = np.where(advancing & (self.q_ref < self.hand.upper), speed, 0.0)
         return self.q_ref, dq_ref
 
     @property
     def fingers_in_contact(self) -> list[str]:
-        """Fingers with at least one joint stopped by contact."""
+        """Fingers with a flexion joint whose links touched the object."""
         return [f for k, f in enumerate(FINGERS) if np.isfinite(self.contact_posture[3 * k + 1: 3 * k + 3]).any()]
 
 

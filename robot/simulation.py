@@ -91,6 +91,7 @@ class Simulation:
         self.palm_geoms = {m.geom("palm_box").id}
         self._vec = np.zeros(m.nv)
         self._res = np.zeros(m.nv)
+        self._wrench = np.zeros(6)
         self.log = SimLog()
         self.reset(q_arm0, q_hand0)
 
@@ -146,6 +147,22 @@ class Simulation:
             elif other in self.palm_geoms:
                 palm = True
         return prox, dist, palm
+
+    def finger_forces(self) -> tuple[np.ndarray, np.ndarray]:
+        """Contact normal forces (N) of the object on each finger's proximal and medial/distal links, (5,) each."""
+        prox = np.zeros(len(FINGERS))
+        dist = np.zeros(len(FINGERS))
+        d = self.data
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            other = g2 if g1 == self.object_geom else g1 if g2 == self.object_geom else None
+            if other not in self.finger_geoms:
+                continue
+            self._mj.mj_contactForce(self.model, d, i, self._wrench)
+            k, part = self.finger_geoms[other]
+            (dist if part else prox)[k] += self._wrench[0]
+        return prox, dist
 
     def touching_links(self) -> list[str]:
         """Names of the hand geoms that touch the object now."""
@@ -210,12 +227,10 @@ class Simulation:
             self.step(qa_hold, zero, zero, np.where(mask, hold, qh[k]), np.where(mask, still, dqh[k]), "preshape")
         return [f for k, f in enumerate(FINGERS) if frozen[k]]
 
-    def close_hand(self, qa_hold: np.ndarray, q_preshape: np.ndarray, duration: float) -> ClosingCommand:
-        """The closing command for ``duration`` s with the arm held at ``qa_hold``; returns the command."""
-        command = ClosingCommand(q_preshape, self.hand_settings, self.hand)
-        zero = np.zeros(7)
-        for _ in range(int(round(duration / self.dt))):
-            prox, dist, _ = self.contacts()
+    def grasp(self, qa, dqa, ddqa, command: ClosingCommand, phase: str) -> None:
+        """Step through arm references (N, 7) while the closing command drives the hand from the
+        contact forces it measures each step (closing with the arm held, then lifting and holding)."""
+        for k in range(len(qa)):
+            prox, dist = self.finger_forces()
             q_ref, dq_ref = command.update(self.dt, self.data.qpos[self.hand_q], prox, dist)
-            self.step(qa_hold, zero, zero, q_ref, dq_ref, "close")
-        return command
+            self.step(qa[k], dqa[k], ddqa[k], q_ref, dq_ref, phase)

@@ -120,7 +120,7 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None,
     _plots(out / "plots", plans, executions, rows)
     if s.recording:
         step("writing the rerun recording")
-        _record(out / "demo.rrd", generated[0], session_ids.get(str(generated[0].mcap)), db_path, plans, executions)
+        _record(out / "demo.rrd", generated[0], plans, executions)
         lap("recording_s")
 
     if not s.keep_sessions:
@@ -218,20 +218,18 @@ def _plots(folder: Path, plans: dict, executions: dict, tracking_rows: list[dict
         save(fig, "tracking_joint_rmse.png")
 
 
-def _record(path: Path, session, session_id: int | None, db_path: Path, plans: dict, executions: dict) -> None:
-    """One rerun recording: the first session's images, detections and skeleton; plans; robot motion."""
-    from synergrasp.database.store import GraspDatabase
+def _record(path: Path, session, plans: dict, executions: dict) -> None:
+    """One rerun recording: one session's images, detections and skeleton; the plans; the robot."""
+    from synergrasp.capture.session import open_session
+    from synergrasp.estimation.pipeline import process_session
     from synergrasp.estimation.visual import log_tracked_session
     from synergrasp.robot.recording import log_execution
     from synergrasp.synthesis.visual import log_plan
     from synergrasp.viz import recording
 
-    trajectory = None
-    if session_id is not None:
-        with GraspDatabase(db_path) as db:
-            trajectory = db.trajectory(session_id)
-    with recording(path, "synergrasp-demo") as rec:
-        log_tracked_session(rec, session.mcap, trajectory, prefix="capture")
+    result = process_session(session.mcap, keep_detections=True)
+    with recording(path, "synergrasp-demo") as rec, open_session(session.mcap) as reader:
+        log_tracked_session(rec, reader, result, prefix="capture")
         for name, plan in plans.items():
             log_plan(rec, plan, prefix=f"synthesis/{name}")
         for name, execution in executions.items():

@@ -33,7 +33,7 @@ from typing import Callable, Iterable
 import numpy as np
 
 from synergrasp.atomic import atomic_path, write_json
-from synergrasp.errors import SynergraspError
+from synergrasp.errors import SynergraspError, SynthesisError
 from synergrasp.rotations import mean_rpy
 
 FORMAT = "synergrasp.experiments/1"
@@ -144,10 +144,17 @@ class Runner:
             return self._plan(scene, self.synergies, self._settings(**settings))
 
     def runs(self, name: str, seeds: list[int], tolerance: float, **settings) -> list[dict]:
+        """One summary per seed; a run the planner refuses is ``{"seed", "error"}``."""
         from synergrasp.synthesis.objects import catalogue_scene
 
         scene = catalogue_scene(name)
-        return [summarise(self.plan(scene, seed=s, **settings), tolerance) for s in seeds]
+        out = []
+        for seed in seeds:
+            try:
+                out.append(summarise(self.plan(scene, seed=seed, **settings), tolerance))
+            except SynthesisError as exc:
+                out.append({"seed": seed, "error": str(exc)})
+        return out
 
     def warm_up(self) -> None:
         """Load the compiled kernels once so the first timed run is not charged for it."""
@@ -156,7 +163,9 @@ class Runner:
         self.plan(catalogue_scene("ball"), iterations=20, seed=0)
 
 
-def _group(runs: list[dict]) -> dict:
+def _group(all_runs: list[dict]) -> dict:
+    """Statistics over the runs that succeeded; ``failed`` counts the others."""
+    runs = [r for r in all_runs if "error" not in r]
     types = [r["grasp_type"] for r in runs]
     modal = max(sorted(set(types)), key=types.count) if types else None
     return {
@@ -168,7 +177,8 @@ def _group(runs: list[dict]) -> dict:
         "modal_grasp_type": modal,
         "modal_fraction": types.count(modal) / len(types) if types else None,
         "mean_wrist_rpy_deg": np.degrees(mean_rpy(np.radians([r["wrist_rpy_deg"] for r in runs]))).tolist() if runs else None,
-        "runs": runs,
+        "failed": len(all_runs) - len(runs),
+        "runs": all_runs,
     }
 
 
@@ -184,7 +194,7 @@ def case1_distance(s: ExperimentSettings, runner: Runner) -> dict:
     for name in s.objects:
         groups = {f"{d:.2f}": _group(runner.runs(name, s.run_seeds(), s.early_tolerance, iterations=s.iterations,
                                                  distance_m=d)) for d in s.distances_m}
-        best = min(groups, key=lambda k: groups[k]["quality"]["median"])
+        best = min(groups, key=lambda k: math.inf if groups[k]["quality"]["median"] is None else groups[k]["quality"]["median"])
         out["objects"][name] = {"distances": groups, "best_distance_m": float(best)}
     return out
 
@@ -286,7 +296,7 @@ def wrist_vs_fixed(s: ExperimentSettings, runner: Runner) -> dict:
     out = {"objects": {}}
     for name in s.objects:
         free = runner.runs(name, s.run_seeds(), s.early_tolerance, iterations=s.iterations)
-        pose = typical_pose(free)
+        pose = typical_pose([r for r in free if "error" not in r])
         fixed = runner.runs(name, s.run_seeds(), s.early_tolerance, iterations=s.iterations, fixed_wrist=pose)
         out["objects"][name] = {
             "free": _group(free), "fixed": _group(fixed),
@@ -379,6 +389,10 @@ def _claim(cid: str, claim: str, criterion: str, figure: str, per_object: dict, 
             "reproduced": reproduced}
 
 
+def _round(x, digits: int = 4):
+    return None if x is None else round(x, digits)
+
+
 def claims(results: dict, s: ExperimentSettings) -> list[dict]:
     """Each seed claim with its numeric criterion and verdict (True, False, or None: not testable)."""
     from scipy.stats import spearmanr
@@ -400,8 +414,8 @@ def claims(results: dict, s: ExperimentSettings) -> list[dict]:
     m, v = {}, []
     for name, g in c3.items():
         med = {t: g[t]["quality"]["median"] for t in g}
-        m[name] = {f"median Q ({t})": round(q, 4) for t, q in med.items()}
-        v.append(med["eq5"] <= min(med.values()))
+        m[name] = {f"median Q ({t})": _round(q) for t, q in med.items()}
+        v.append(None if None in med.values() else med["eq5"] <= min(med.values()))
     out.append(_claim("eq5_best", "eq. 5 is the best start temperature (Case 3)",
                       "for every object the median final Q with eq. 5 is the lowest of eq5 / 100 / vector",
                       "plots/case3_temperature.png", m, v))
@@ -410,9 +424,9 @@ def claims(results: dict, s: ExperimentSettings) -> list[dict]:
     m, v = {}, []
     for name, g in c4.items():
         modal = {lab: (g[lab]["modal_grasp_type"], g[lab]["modal_fraction"]) for lab in g}
-        m[name] = {lab: f"{t} ({f:.0%} of seeds)" for lab, (t, f) in modal.items()}
+        m[name] = {lab: f"{t} ({f or 0:.0%} of seeds)" for lab, (t, f) in modal.items()}
         types = [t for t, _ in modal.values()]
-        v.append(len(set(types)) == len(types) and all(f > 0.5 for _, f in modal.values()))
+        v.append(None if None in types else len(set(types)) == len(types) and all(f > 0.5 for _, f in modal.values()))
     out.append(_claim("start_decides_type", "the start orientation decides the grasp type (Case 4)",
                       "for every object the most frequent grasp type differs between the two start orientations, "
                       "and each start gives its type in more than half of the seeds",
@@ -423,8 +437,12 @@ def claims(results: dict, s: ExperimentSettings) -> list[dict]:
     m, v = {}, []
     for name, g in c5.items():
         med = [g["iterations"][str(n)]["quality"]["median"] for n in grid]
-        rho = float(spearmanr(grid, med).statistic) if len(grid) > 2 else float("nan")
-        m[name] = {"median Q": {str(n): round(q, 4) for n, q in zip(grid, med)}, "spearman_rho": round(rho, 3)}
+        if None in med or len(grid) < 3:
+            m[name] = {"median Q": dict(zip(map(str, grid), med))}
+            v.append(None)
+            continue
+        rho = float(spearmanr(grid, med).statistic)
+        m[name] = {"median Q": {str(n): _round(q) for n, q in zip(grid, med)}, "spearman_rho": _round(rho, 3)}
         v.append(bool(rho <= -0.8 and med[-1] < med[0]))
     out.append(_claim("more_iterations_lower_q", "more iterations give a lower Q (Case 5)",
                       f"for every object the median Q falls from {grid[0]} to {grid[-1]} iterations and its Spearman "
@@ -435,8 +453,8 @@ def claims(results: dict, s: ExperimentSettings) -> list[dict]:
     longest = str(max(grid))
     for name, g in c5.items():
         frac = g["iterations"][longest]["near_fraction"]["median"]
-        m[name] = {f"median fraction of {longest} iterations to come within {s.early_tolerance:.0%} of the final Q": round(frac, 4)}
-        v.append(frac <= s.early_fraction)
+        m[name] = {f"median fraction of {longest} iterations to come within {s.early_tolerance:.0%} of the final Q": _round(frac)}
+        v.append(None if frac is None else frac <= s.early_fraction)
     out.append(_claim("minimum_early", "the minimum comes early (Case 5)",
                       f"for every object, in the {longest}-iteration runs, the best Q is within {s.early_tolerance:.0%} "
                       f"of its final value by {s.early_fraction:.0%} of the iterations (median over seeds)",
@@ -446,8 +464,8 @@ def claims(results: dict, s: ExperimentSettings) -> list[dict]:
     m, v = {}, []
     for name, g in wf.items():
         free, fixed = g["free"]["closing_distance_rad"]["median"], g["fixed"]["closing_distance_rad"]["median"]
-        m[name] = {"median closing distance free (rad)": round(free, 4), "fixed (rad)": round(fixed, 4)}
-        v.append(free < fixed)
+        m[name] = {"median closing distance free (rad)": _round(free), "fixed (rad)": _round(fixed)}
+        v.append(None if None in (free, fixed) else free < fixed)
     out.append(_claim("free_wrist_closes_less", "the free wrist beats the fixed wrist on closing distance",
                       "for every object the median ‖closed − preshape‖ (rad) is smaller with the free wrist",
                       "plots/wrist_vs_fixed.png", m, v))
@@ -518,11 +536,23 @@ def _iqr(st: dict, digits: int = 3, scale: float = 1.0) -> str:
 
 
 def _types(g: dict) -> str:
-    return ", ".join(f"{t} {n}" for t, n in g["grasp_types"].items())
+    text = ", ".join(f"{t} {n}" for t, n in g["grasp_types"].items())
+    return text + (f"; {g['failed']} refused by the planner" if g.get("failed") else "")
 
 
-def _deg(v) -> str:
-    return "–" if v is None else "[" + ", ".join(f"{x:.1f}" for x in v) + "]"
+def _refusals(obj, where: str = "") -> list[str]:
+    """Every planner refusal in the results, as report lines."""
+    if isinstance(obj, dict):
+        if "error" in obj and "seed" in obj:
+            return [f"- {where}, seed {obj['seed']}: {obj['error']}"]
+        return [line for k, v in obj.items() for line in _refusals(v, f"{where} / {k}" if where else k)]
+    if isinstance(obj, list):
+        return [line for v in obj for line in _refusals(v, where)]
+    return []
+
+
+def _deg(v, digits: int = 1) -> str:
+    return "–" if v is None else "[" + ", ".join(f"{x:.{digits}f}" for x in v) + "]"
 
 
 def _table(header: list[str], rows: list[list[str]]) -> list[str]:
@@ -599,6 +629,10 @@ def render_markdown(results: dict) -> str:
     lines += _table(["object", "start", "given (°)", "used (°)", "start collision-free", "grasp types",
                      "most frequent", "mean final rpy (°)", "Q"], rows)
     lines += [""] + (notes or ["Both starts lie inside Table I's bounds: nothing was clipped."])
+    if not all(g["start_collision_free"] for o in cases["case4_start_orientation"]["objects"].values() for g in o.values()):
+        lines += ["", "Where the start is not collision-free (the hand at the start orientation, zero amplitudes and the "
+                  "centre of Table I's box intersects the object), the planner starts from a random collision-free "
+                  "draw instead, so the given start orientation cannot influence that run."]
     lines += ["", "![Case 4](plots/case4_start_orientation.png)", ""]
 
     c5 = cases["case5_iterations"]
@@ -625,7 +659,7 @@ def render_markdown(results: dict) -> str:
                          _iqr(g["closing_distance_rad"]), _iqr(g["quality"]), _types(g)])
     lines += _table(["object", "wrist", "planning time (ms)", "CPU time (ms)", "closing distance (rad)", "Q",
                      "grasp types"], rows)
-    lines += [""] + [f"- {name}: fixed wrist at xyz {_deg(o['fixed_pose']['xyz'])} m, rpy "
+    lines += [""] + [f"- {name}: fixed wrist at xyz {_deg(o['fixed_pose']['xyz'], 3)} m, rpy "
                      f"{_deg(o['fixed_pose']['rpy_deg'])}° ({o['fixed_pose']['chosen_as']})"
                      for name, o in cases["wrist_vs_fixed"]["objects"].items()]
     lines += ["", "![Wrist against fixed wrist](plots/wrist_vs_fixed.png)", ""]
@@ -640,10 +674,10 @@ def render_markdown(results: dict) -> str:
     for name, o in rv["objects"].items():
         for t in o["trials"]:
             if "refused" in t:
-                rows.append([name, str(t["trial"]), _deg(t["centre"]), _fmt(t["quality"]), t["grasp_type"],
+                rows.append([name, str(t["trial"]), _deg(t["centre"], 3), _fmt(t["quality"]), t["grasp_type"],
                              f"refused: {t['refused']}", "", "", ""])
             else:
-                rows.append([name, str(t["trial"]), _deg(t["centre"]), _fmt(t["quality"]), t["grasp_type"], "executed",
+                rows.append([name, str(t["trial"]), _deg(t["centre"], 3), _fmt(t["quality"]), t["grasp_type"], "executed",
                              _fmt(t["wrist_position_error_m"] * 1e3, 3),
                              _fmt(math.degrees(t["wrist_orientation_error_rad"]), 3), "yes" if t["lifted"] else "no"])
     lines += _table(["object", "trial", "centre (m)", "Q", "grasp type", "execution", "wrist error (mm)",
@@ -658,6 +692,9 @@ def render_markdown(results: dict) -> str:
                         [[j, _pm(o["preshape_error_rad"][j], math.degrees(1)), _pm(o["torque_nm"][j])]
                          for j in o["torque_nm"]])
         lines.append("")
+    refused = _refusals(cases)
+    if refused:
+        lines += ["## Planner refusals", ""] + refused + [""]
     t = results.get("timings", {})
     lines += ["## Run time", "", ", ".join(f"{k.removesuffix('_s')} {v:.1f} s" for k, v in t.items()), ""]
     return "\n".join(lines) + "\n"

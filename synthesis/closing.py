@@ -21,7 +21,7 @@ from synergrasp.synthesis.collisions import (
     CollisionSettings, check, link_other_clearance_nb, link_solid_clearance_nb, palm_clearances_nb, segment_clearance,
 )
 from synergrasp.synthesis.hand import FINGERS, LINK_NAMES, HandModel, forward_nb
-from synergrasp.synthesis.objects import Scene, pack_solids
+from synergrasp.synthesis.objects import Scene, Solid, pack_solids
 
 
 @dataclass(frozen=True)
@@ -30,6 +30,7 @@ class ClosingSettings:
     step: float = 0.05                # rad: every moving joint advances this much per round
     max_steps: int = 64               # rounds (enough for the whole joint range at ``step``)
     bisections: int = 10              # refinement of a blocked step (step / 2**bisections ≈ 0.003°)
+    oppose_thumb: bool = True         # first turn the thumb's abduction to face the object
     collision: CollisionSettings = field(default_factory=CollisionSettings)
 
 
@@ -95,16 +96,14 @@ def _blocked_links(clear, links, tol) -> np.ndarray:
     return (target[links] <= 0.0) | (obst[links] <= 0.0) | (other[links] < -tol)
 
 
-def _advance(q, finger, joints, step, upper, measure, settings):
-    """Move ``joints`` of ``finger`` from q by up to ``step`` rad each (within ``upper``) until blocked.
+def _advance(q, finger, joints, goal, step, measure, settings):
+    """Move ``joints`` of ``finger`` from q towards ``goal`` by at most ``step`` rad each, until blocked.
 
     Returns (posture, blocked link indices): the furthest free posture on the way (found by
     bisection when the full step is blocked) and the links that block the next bit of motion.
     """
     links = np.arange(3 * finger, 3 * finger + 3)
-    target = np.minimum(q[joints] + step, upper[joints])
-    if np.all(target <= q[joints]):
-        return q, links[:0]
+    target = q[joints] + np.clip(goal - q[joints], -step, step)
 
     def at(s):
         out = q.copy()
@@ -126,11 +125,33 @@ def _advance(q, finger, joints, step, upper, measure, settings):
     return at(free), links[hit]
 
 
+def opposition_abduction(hand: HandModel, target: Solid, q: np.ndarray, R: np.ndarray, t: np.ndarray) -> float:
+    """The thumb abduction (rad, within its limits) whose flexion plane passes through the object's core.
+
+    The core is the object's surface point nearest the thumb base pushed inwards along the normal by
+    the object's radius (a sphere's centre, the point on a cylinder's axis level with the thumb).
+    Abduction turns the finger direction u = cos(a)·x_b + sin(a)·y_b about the palmar axis z_b; the
+    plane spanned by u and z_b holds the core c (thumb-base frame) where tan(a) = (c·y_b)/(c·x_b).
+    """
+    base = R @ hand.base_p[0] + t
+    surface = target.closest_point(base[None])[0]
+    core = surface - target.radius * target.normal(surface[None])[0]
+    c = R.T @ (core - t) - hand.base_p[0]
+    xb, yb = hand.base_R[0][:, 0], hand.base_R[0][:, 1]
+    return float(np.clip(np.arctan2(c @ yb, c @ xb), hand.lower[0], hand.upper[0]))
+
+
 def close_hand(hand: HandModel, scene: Scene, q0: np.ndarray, R: np.ndarray, t: np.ndarray,
                settings: ClosingSettings = ClosingSettings()) -> ClosingResult:
     """Close every finger from the preshape q0 (15,) with the hand at rotation R (3, 3), origin t (3,)."""
     measure = _Clearances(hand, scene, R, t)
     q = hand.clamp(q0).copy()
+    if settings.oppose_thumb:
+        goal = np.array([opposition_abduction(hand, scene.target, q, R, t)])
+        for _ in range(settings.max_steps):
+            q, hit = _advance(q, 0, np.array([0]), goal, settings.step, measure, settings)
+            if len(hit) or abs(q[0] - goal[0]) < 1e-12:
+                break
     # the joints each finger still drives: mcp and pip, then pip alone once the proximal link is stopped
     moving = [np.array([3 * f + 1, 3 * f + 2]) for f in range(len(FINGERS))]
     for _ in range(settings.max_steps):
@@ -139,7 +160,7 @@ def close_hand(hand: HandModel, scene: Scene, q0: np.ndarray, R: np.ndarray, t: 
         for f, joints in enumerate(moving):
             if not len(joints):
                 continue
-            q, hit = _advance(q, f, joints, settings.step, hand.upper, measure, settings)
+            q, hit = _advance(q, f, joints, hand.upper[joints], settings.step, measure, settings)
             if not len(hit):
                 if np.all(q[joints] >= hand.upper[joints]):
                     moving[f] = joints[:0]

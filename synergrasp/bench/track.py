@@ -26,7 +26,6 @@ What each figure includes:
 
 from __future__ import annotations
 
-import json
 import tempfile
 import time
 from pathlib import Path
@@ -37,73 +36,38 @@ GRASPS = [("power", "cylinder"), ("tridigital", "ball"), ("lateral", "box")]
 SCALES = [0.85, 1.0, 1.15]
 
 
-def _truth(path: Path):
-    import pandas as pd
-    import pyarrow.parquet as pq
+def _session_figures(result, truth_file: Path) -> dict:
+    """The pooled-error row of one session plus what only the benchmark reports."""
+    from synergrasp.datasets.evaluation import compare_trajectory
+    from synergrasp.datasets.truth import read_truth
+    from synergrasp.estimation.handmodel import JOINT_NAMES
 
-    meta = pq.read_schema(path).metadata or {}
-    return pd.read_parquet(path), json.loads(meta.get(b"synergrasp.truth", b"{}"))
-
-
-def _geodesic(rpy_a: np.ndarray, rpy_b: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
-    return (Rotation.from_euler("xyz", rpy_a).inv() * Rotation.from_euler("xyz", rpy_b)).magnitude()
-
-
-def _session_figures(result, truth, meta) -> dict:
-    from synergrasp.estimation.handmodel import JOINT_NAMES, WRIST_NAMES
-
-    traj = result.trajectory
-    status = traj["status"].to_numpy()
-    ok = status == "tracking"
-    after = status != "calibrating"
-    est_q, true_q = traj[JOINT_NAMES].to_numpy(), truth[JOINT_NAMES].to_numpy()[: len(traj)]
-    err = est_q - true_q
-    dpos = traj[WRIST_NAMES[:3]].to_numpy() - truth[WRIST_NAMES[:3]].to_numpy()[: len(traj)]
-    drot = _geodesic(traj[WRIST_NAMES[3:]].to_numpy(), truth[WRIST_NAMES[3:]].to_numpy()[: len(traj)])
-    out = {
-        "frames": int(len(traj)), "tracking": int(ok.sum()), "after_calibration": int(after.sum()),
-        "lost": int((status == "lost").sum()),
-        "sq_joint": (err[ok] ** 2).sum(axis=0), "sq_joint_all": float((err**2).sum()),
-        "sq_pos": float((dpos[ok] ** 2).sum()), "sq_rot": float((drot[ok] ** 2).sum()),
-        "joint_rmse_deg": float(np.degrees(np.sqrt((err[ok] ** 2).mean()))) if ok.any() else None,
-        "grasp_error_deg": None, "grasp_error_final_deg": None, "timings": result.timings,
-        "wrist_rmse_mm": 1000 * float(np.sqrt((dpos[ok] ** 2).sum(axis=1).mean())) if ok.any() else np.inf,
-    }
     g = result.grasp
+    truth = read_truth(truth_file)
+    row = compare_trajectory(result.trajectory, truth, None if g is None else g.joints,
+                             None if g is None else (g.frame_start, g.frame_end))
+    true_q = truth.table[JOINT_NAMES].to_numpy()[: len(result.trajectory)]
+    err_all = result.trajectory[JOINT_NAMES].to_numpy() - true_q
+    row["sq_joint_all"] = float((err_all**2).sum())
+    row["timings"] = result.timings
+    row["grasp_error_final_deg"] = None
     if g is not None:
-        window = true_q[g.frame_start : g.frame_end + 1].mean(axis=0)
-        out["grasp_error_deg"] = float(np.degrees(np.sqrt(((g.joints - window) ** 2).mean())))
-        final = np.asarray(meta.get("grasp_posture", true_q[-1]))
-        out["grasp_error_final_deg"] = float(np.degrees(np.sqrt(((g.joints - final) ** 2).mean())))
-    return out
+        final = np.asarray(truth.meta.get("grasp_posture", true_q[-1]))
+        row["grasp_error_final_deg"] = float(np.degrees(np.sqrt(((g.joints - final) ** 2).mean())))
+    return row
 
 
 def _aggregate(rows: list[dict], seconds: float) -> dict:
-    from synergrasp.estimation.handmodel import JOINT_NAMES
+    from synergrasp.datasets.evaluation import pooled_figures
 
-    n_ok = sum(r["tracking"] for r in rows)
     frames = sum(r["frames"] for r in rows)
-    sq_joint = np.sum([r["sq_joint"] for r in rows], axis=0)
-    grasp = [r["grasp_error_deg"] for r in rows if r["grasp_error_deg"] is not None]
     final = [r["grasp_error_final_deg"] for r in rows if r["grasp_error_final_deg"] is not None]
-    rms = (lambda v: float(np.sqrt(np.mean(np.square(v)))) if v else None)
     return {
-        "joint_rmse_deg": float(np.degrees(np.sqrt(sq_joint.sum() / (17 * n_ok)))) if n_ok else None,
-        "grasp_posture_error_deg": rms(grasp),
-        "wrist_position_rmse_mm": 1000 * float(np.sqrt(sum(r["sq_pos"] for r in rows) / n_ok)) if n_ok else None,
-        "wrist_orientation_rmse_deg": float(np.degrees(np.sqrt(sum(r["sq_rot"] for r in rows) / n_ok))) if n_ok else None,
-        "tracked_fraction": n_ok / max(1, sum(r["after_calibration"] for r in rows)),
+        **pooled_figures(rows),
         "end_to_end_fps": frames / seconds if seconds > 0 else None,
-        "per_joint_rmse_deg": dict(zip(JOINT_NAMES, np.degrees(np.sqrt(sq_joint / max(1, n_ok))).round(3).tolist())),
         "joint_rmse_deg_all_frames": float(np.degrees(np.sqrt(sum(r["sq_joint_all"] for r in rows) / (17 * frames)))),
-        "grasp_posture_error_vs_final_deg": rms(final),
-        "grasps_found": f"{len(grasp)}/{len(rows)}",
-        "lost_frames": int(sum(r["lost"] for r in rows)),
-        "diverged_sessions": int(sum(1 for r in rows if r["lost"] or r["wrist_rmse_mm"] > 10)),
+        "grasp_posture_error_vs_final_deg": float(np.sqrt(np.mean(np.square(final)))) if final else None,
         "ms_per_frame": {k: 1000 * sum(r["timings"][k] for r in rows) / frames for k in ("decode_s", "detect_s", "track_s")},
-        "sessions": len(rows),
     }
 
 
@@ -118,8 +82,7 @@ def _run_case(specs, out_dir: Path, settings, process: str = "constant_velocity"
         t0 = time.perf_counter()
         result = process_session(gen.mcap, TrackerSettings(process=process))
         seconds += time.perf_counter() - t0
-        truth, meta = _truth(gen.truth)
-        r = _session_figures(result, truth, meta)
+        r = _session_figures(result, gen.truth)
         rows.append(r)
         table.append({"session": gen.name, "hand_scale": spec.hand_scale, "joint_rmse_deg": r["joint_rmse_deg"],
                       "grasp_posture_error_deg": r["grasp_error_deg"], "lost_frames": r["lost"],

@@ -90,37 +90,10 @@ def track(
 
 
 def _write_recording(path: Path, session: Path, result, color_topic, depth_topic, info_topic, given) -> None:
-    """A rerun recording: per frame the colour image with the detections and the tracked skeleton
-    drawn on it, and the detections and skeleton in 3-D (camera frame), on timelines frame and time."""
-    import numpy as np
-    import rerun as rr
-
     from synergrasp.capture.session import open_session
-    from synergrasp.estimation.handmodel import JOINT_NAMES, SKELETON_EDGES, WRIST_NAMES, markers_in_camera
+    from synergrasp.estimation.visual import log_tracked_session
     from synergrasp.viz import recording
 
-    traj = result.trajectory
-    states = traj[WRIST_NAMES + JOINT_NAMES].to_numpy()
-    markers = markers_in_camera(states, result.calibration.geometry)
-    edges = np.asarray(SKELETON_EDGES)
-    colours = {"calibrating": [80, 160, 255], "tracking": [40, 220, 90], "lost": [255, 60, 60]}
     with open_session(session, color_topic=color_topic, depth_topic=depth_topic, info_topic=info_topic,
                       intrinsics=given) as reader, recording(path, "synergrasp-track") as rec:
-        k = reader.intrinsics
-        rec.log("camera", rr.Pinhole(image_from_camera=k.matrix(), width=k.width, height=k.height,
-                                     camera_xyz=rr.ViewCoordinates.RDF), static=True)
-        for row, frame in enumerate(reader.frames(0, result.frames)):
-            rec.set_time("frame", sequence=int(frame.index))
-            rec.set_time("time", duration=float(frame.t))
-            colour = colours[traj["status"].iat[row]]
-            uv_det, xyz_det = result.detections[row]
-            m = markers[row]
-            uv = k.project(m)
-            rec.log("camera/color", rr.Image(frame.color).compress(jpeg_quality=85))
-            rec.log("camera/detections", rr.Points2D(uv_det, radii=2.0, colors=[255, 220, 0]))
-            rec.log("camera/skeleton", rr.LineStrips2D(uv[edges], radii=1.0, colors=colour))
-            ok = np.isfinite(xyz_det).all(axis=1)
-            rec.log("detections", rr.Points3D(xyz_det[ok], radii=0.003, colors=[255, 220, 0]))
-            rec.log("hand/skeleton", rr.LineStrips3D(m[edges], radii=0.0015, colors=colour))
-            rec.log("hand/markers", rr.Points3D(m, radii=0.003, colors=colour))
-            rec.log("hand/status", rr.TextLog(traj["status"].iat[row]))
+        log_tracked_session(rec, reader, result)

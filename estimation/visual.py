@@ -1,0 +1,48 @@
+"""Rerun logging of a tracked session: colour and depth with the camera, detections, the skeleton.
+
+Entities sit under ``prefix``: ``camera`` (pinhole, RDF), ``camera/color`` (JPEG), ``camera/depth``
+(m), ``camera/detections`` and ``camera/skeleton`` (2-D), ``detections``, ``hand/skeleton``,
+``hand/markers`` (3-D, camera frame) and ``hand/status``; timelines ``frame`` and ``time``. The
+skeleton is coloured by the tracker's status (blue calibrating, green tracking, red lost).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from synergrasp.estimation.handmodel import JOINT_NAMES, SKELETON_EDGES, WRIST_NAMES, markers_in_camera
+
+STATUS_COLOURS = {"calibrating": [80, 160, 255], "tracking": [40, 220, 90], "lost": [255, 60, 60]}
+
+
+def log_tracked_session(rec, reader, result, prefix: str = "", max_frames: int | None = None) -> None:
+    """Log a session read by ``reader`` (a SessionReader) and its ``result`` (a ProcessedSession
+    made with ``keep_detections=True``) into the rerun stream ``rec``."""
+    import rerun as rr
+
+    base = prefix.strip("/")
+    path = (lambda name: f"{base}/{name}" if base else name)  # noqa: E731
+    traj = result.trajectory
+    markers = markers_in_camera(traj[WRIST_NAMES + JOINT_NAMES].to_numpy(), result.calibration.geometry)
+    edges = np.asarray(SKELETON_EDGES)
+    k = reader.intrinsics
+    rec.log(path("camera"), rr.Pinhole(image_from_camera=k.matrix(), width=k.width, height=k.height,
+                                      camera_xyz=rr.ViewCoordinates.RDF), static=True)
+    stop = result.frames if max_frames is None else min(result.frames, max_frames)
+    for row, frame in enumerate(reader.frames(0, stop)):
+        rec.set_time("frame", sequence=int(frame.index))
+        rec.set_time("time", duration=float(frame.t))
+        status = traj["status"].iat[row]
+        colour = STATUS_COLOURS[status]
+        uv_det, xyz_det = result.detections[row]
+        m = markers[row]
+        uv = k.project(m)
+        rec.log(path("camera/color"), rr.Image(frame.color).compress(jpeg_quality=85))
+        rec.log(path("camera/depth"), rr.DepthImage(np.nan_to_num(frame.depth, nan=0.0), meter=1.0))
+        rec.log(path("camera/detections"), rr.Points2D(uv_det, radii=2.0, colors=[255, 220, 0]))
+        rec.log(path("camera/skeleton"), rr.LineStrips2D(uv[edges], radii=1.0, colors=colour))
+        ok = np.isfinite(xyz_det).all(axis=1)
+        rec.log(path("detections"), rr.Points3D(xyz_det[ok], radii=0.003, colors=[255, 220, 0]))
+        rec.log(path("hand/skeleton"), rr.LineStrips3D(m[edges], radii=0.0015, colors=colour))
+        rec.log(path("hand/markers"), rr.Points3D(m, radii=0.003, colors=colour))
+        rec.log(path("hand/status"), rr.TextLog(status))
