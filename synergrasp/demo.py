@@ -51,7 +51,7 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None,
     from synergrasp.datasets.evaluation import compare_trajectory, pooled_figures
     from synergrasp.estimation.handmodel import JOINT_NAMES
     from synergrasp.synthesis.objects import catalogue_scene
-    from synergrasp.synthesis.plan import save_plan
+    from synergrasp.synthesis.plan import load_plan, save_plan
     from synergrasp.synthesis.planner import PlannerSettings, plan as synthesize
 
     s = settings or DemoSettings()
@@ -100,11 +100,13 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None,
     lap("synergies_s")
 
     plans, executions = {}, {}
+    # Load the compiled annealing kernels before timing anything (they are cached after the first run).
+    synthesize(catalogue_scene(s.synthesis_objects[0]), fit.synergies, PlannerSettings(iterations=5, seed=s.seed))
     for name in s.synthesis_objects:
         step(f"synthesising a grasp of the {name}")
         plan = synthesize(catalogue_scene(name), fit.synergies, PlannerSettings(iterations=s.iterations, seed=s.seed))
         save_plan(out / "plans" / f"{name}.json", plan)
-        plans[name] = plan
+        plans[name] = load_plan(out / "plans" / f"{name}.json")  # what the robot reads is the file
     lap("synthesis_s")
 
     if s.execute:

@@ -336,12 +336,12 @@ def robot_validation(s: ExperimentSettings, runner: Runner) -> dict:
         trials = []
         for k in range(s.trials):
             centre = _placement(s, name, k)
-            plan = runner.plan(catalogue_scene(name, at=centre), iterations=s.iterations, seed=s.seed + k)
-            row = {"trial": k, "seed": s.seed + k, "centre": centre.tolist(), "quality": float(plan["quality"]),
-                   "grasp_type": plan["grasp_type"]}
+            row = {"trial": k, "seed": s.seed + k, "centre": centre.tolist(), "quality": None, "grasp_type": None}
             try:
+                plan = runner.plan(catalogue_scene(name, at=centre), iterations=s.iterations, seed=s.seed + k)
+                row |= {"quality": float(plan["quality"]), "grasp_type": plan["grasp_type"]}
                 report = execute({"format": PLAN_FORMAT, **plan}, ex, sim="mujoco").report
-            except SynergraspError as exc:
+            except SynergraspError as exc:   # the planner or the robot refused (unreachable, a limit, ...)
                 trials.append(row | {"refused": str(exc)})
                 continue
             trials.append(row | {
@@ -674,7 +674,7 @@ def render_markdown(results: dict) -> str:
     for name, o in rv["objects"].items():
         for t in o["trials"]:
             if "refused" in t:
-                rows.append([name, str(t["trial"]), _deg(t["centre"], 3), _fmt(t["quality"]), t["grasp_type"],
+                rows.append([name, str(t["trial"]), _deg(t["centre"], 3), _fmt(t["quality"]), str(t["grasp_type"]),
                              f"refused: {t['refused']}", "", "", ""])
             else:
                 rows.append([name, str(t["trial"]), _deg(t["centre"], 3), _fmt(t["quality"]), t["grasp_type"], "executed",
