@@ -796,19 +796,6 @@ def _grouped_surface_depth(group: np.ndarray, values: np.ndarray, k: int,
     total = np.concatenate([[0.0], np.cumsum(val)])
     out[has] = (total[b + 1] - total[a]) / (b - a + 1)
     return out
-    g = group[good]
-    span = 2.0 * valid_range[1] + band  # groups stay apart in one sorted key
-    key = np.sort(g * span + values[good])
-    g = (key // span).astype(np.intp)
-    val = key - g * span
-    counts = np.bincount(g, minlength=k)
-    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    has = counts > 0
-    p10 = val[start[has] + ((counts[has] - 1) * 0.1).astype(np.intp)]
-    end = np.searchsorted(key, np.nonzero(has)[0] * span + p10 + band, side="right")
-    lo, hi = start[has], end - 1
-    out[has] = 0.5 * (val[(lo + hi) // 2] + val[(lo + hi + 1) // 2])
-    return out
 
 
 _RING_DIRECTIONS = np.stack([np.cos(np.arange(16) * np.pi / 8), np.sin(np.arange(16) * np.pi / 8)], axis=1)

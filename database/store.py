@@ -19,9 +19,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
-import numpy as np
 import pandas as pd
 
+from synergrasp.atomic import json_default
 from synergrasp.database.schema import APPLICATION_ID, MIGRATIONS, SCHEMA_VERSION, TRAJECTORY_COLUMNS
 from synergrasp.errors import DatabaseError
 
@@ -273,7 +273,7 @@ class GraspDatabase:
         cur.execute(
             "INSERT INTO synergy_sets(name, hand, n_components, data, provenance, import_id, created_at) "
             "VALUES (?, ?, ?, ?, ?, ?, ?)",
-            (name, data["hand"], len(data["eigengrasps"]), json.dumps(data), json.dumps(provenance, default=_json_default),
+            (name, data["hand"], len(data["eigengrasps"]), json.dumps(data), json.dumps(provenance, default=json_default),
              import_id, utc_now()),
         )
         return int(cur.lastrowid)
@@ -288,14 +288,6 @@ class GraspDatabase:
         if row is None:
             raise DatabaseError(f"{self.path}: no synergy set with id {set_id}")
         return json.loads(row[0])
-
-
-def _json_default(value):
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    return str(value)
 
 
 def parse_where(text: str | None) -> dict[str, list[str]]:

@@ -3,7 +3,7 @@
 MCAP (ROS 2 profile, CDR):
 
 - ``/arm/joint_trajectory`` and ``/hand/joint_trajectory``: one ``trajectory_msgs/msg/JointTrajectory``
-  per planned phase (arm: reach, lift; hand: preshape), every control sample a point with positions,
+  per planned phase (arm: reach, approach, lift; hand: preshape), every control sample a point with positions,
   velocities and ``time_from_start``; the message's stamp is the phase's start;
 - ``/joint_states``: ``sensor_msgs/msg/JointState`` of the 22 joints (arm a1…a7, then the 15 hand
   joints) as simulated (position, velocity, effort = applied motor torque), every ``state_every``
@@ -74,14 +74,15 @@ def motion_samples(execution) -> dict:
         effort = np.hstack([log["tau_arm"], log["tau_hand"]])
         return {"t": log["t"], "phase": log["phase"], "q": q, "dq": dq, "effort": effort}
     m = execution.motion
-    reach, lift = m.reach, m.lift
-    n_r, n_p, n_l = len(reach.t), len(m.preshape_t), len(lift.t)
+    reach, approach, lift = m.reach, m.approach, m.lift
+    n_r, n_p, n_a, n_l = len(reach.t), len(m.preshape_t), len(approach.t), len(lift.t)
     dt = float(reach.t[1] - reach.t[0])
-    q_arm = np.vstack([reach.q, np.repeat(reach.q[-1:], n_p, 0), lift.q])
-    dq_arm = np.vstack([reach.dq, np.zeros((n_p, 7)), lift.dq])
-    q_hand = np.vstack([np.repeat(m.hand_start[None], n_r, 0), m.preshape_q, np.repeat(m.preshape[None], n_l, 0)])
-    dq_hand = np.vstack([np.zeros((n_r, 15)), m.preshape_dq, np.zeros((n_l, 15))])
-    phase = np.array(["reach"] * n_r + ["preshape"] * n_p + ["lift"] * n_l)
+    q_arm = np.vstack([reach.q, np.repeat(reach.q[-1:], n_p, 0), approach.q, lift.q])
+    dq_arm = np.vstack([reach.dq, np.zeros((n_p, 7)), approach.dq, lift.dq])
+    q_hand = np.vstack([np.repeat(m.hand_start[None], n_r, 0), m.preshape_q,
+                        np.repeat(m.preshape_open[None], n_a, 0), np.repeat(m.preshape[None], n_l, 0)])
+    dq_hand = np.vstack([np.zeros((n_r, 15)), m.preshape_dq, np.zeros((n_a + n_l, 15))])
+    phase = np.array(["reach"] * n_r + ["preshape"] * n_p + ["approach"] * n_a + ["lift"] * n_l)
     t = dt * np.arange(len(phase))
     return {"t": t, "phase": phase, "q": np.hstack([q_arm, q_hand]), "dq": np.hstack([dq_arm, dq_hand]), "effort": None}
 
@@ -107,6 +108,7 @@ def write_mcap(path: str | Path, execution, state_every: int = 10, t0_ns: int = 
         for topic, jnames, phase_name, (t, q, dq) in (
             ("/arm/joint_trajectory", ARM_JOINTS, "reach", (m.reach.t, m.reach.q, m.reach.dq)),
             ("/hand/joint_trajectory", HAND_JOINTS, "preshape", (m.preshape_t, m.preshape_q, m.preshape_dq)),
+            ("/arm/joint_trajectory", ARM_JOINTS, "approach", (m.approach.t, m.approach.q, m.approach.dq)),
             ("/arm/joint_trajectory", ARM_JOINTS, "lift", (m.lift.t, m.lift.q, m.lift.dq)),
         ):
             stamp = start_of(phase_name)

@@ -12,11 +12,14 @@ flexion references, all fingers together on one time scale, first back to the pl
 (every joint arrives there at the same instant, so the fingers reach the object together, as the
 planner closed them) and then on towards the flexion limits at ``closing_speed``. It is
 contact-aware: a joint stops pushing once the links it moves press on the object with
-``grip_force_n`` (the MCP by the whole finger's contact force, the PIP by the medial and distal
+``grip_force_n`` on anything (the MCP by the whole finger's contact force, the PIP by the medial and distal
 links' force, so a finger whose proximal link touches first still wraps with its distal links);
 its reference then holds, so the finger keeps pressing with about that force however the object
 yields. A joint whose force falls below ``release_fraction`` of the grip force (the object slipped
-or settled) advances again. The command keeps running while the arm lifts and holds.
+or settled) advances again. The references are position-limited too: one never leads its joint by
+more than ``max_lead``, so a finger blocked by anything (the stand, the table, the object before
+the force builds up) presses with at most ≈ Kp·max_lead instead of its saturated torque. The
+command keeps running while the arm lifts and holds.
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ class HandControlSettings:
     opening: tuple[float, ...] = (0.5, 0.25, 0.0)          # flexion scales of the approach posture, tried in turn
     closing_speed: float = 0.5                             # rad/s of the references beyond the preshape
     grip_force_n: float = 4.0                              # N per finger joint's links: stop pushing there
+    max_lead: tuple[float, float, float] = (0.0, 0.12, 0.15)  # rad the reference may lead the joint
     release_fraction: float = 0.5                          # resume below this fraction of the grip force
     closing_duration_s: float = 3.0                        # the closing phase
 
@@ -82,6 +86,7 @@ class ClosingCommand:
         self.rate = travel / self.t_preshape                                          # rad/s up to the preshape
         self.tau = np.zeros(len(JOINT_NAMES))        # each joint's own time along the closing path
         self.pressing = np.zeros(len(JOINT_NAMES), dtype=bool)
+        self.max_lead = _per_joint(s.max_lead)
         self.contact_posture = np.full(len(JOINT_NAMES), np.nan)
         self.q_ref = self._reference(self.tau)
 
@@ -109,7 +114,8 @@ class ClosingCommand:
         self.pressing = self.flex & np.where(self.pressing, force >= s.release_fraction * s.grip_force_n,
                                              force >= s.grip_force_n)
         at_limit = self.q_ref >= self.hand.upper
-        advancing = self.flex & ~self.pressing & ~at_limit
+        stalled = self.q_ref - q >= self.max_lead
+        advancing = self.flex & ~self.pressing & ~at_limit & ~stalled
         self.tau = np.where(advancing, self.tau + dt, self.tau)
         self.q_ref = self._reference(self.tau)
         speed = np.where(self.tau <= self.t_preshape, self.rate, s.closing_speed)

@@ -29,6 +29,7 @@ from synergrasp.robot.hand import FINGERS, HAND_FROM_PALM, HandData, load_hand, 
 from synergrasp.robot.hand import JOINT_NAMES as HAND_JOINTS
 
 STAND_RADIUS = 0.008
+STAND_NUB_RADIUS = 0.003
 ARM_LINK_MASSES = (2.35, 2.35, 2.35, 2.35, 2.35, 1.1, 0.25)   # URDF inertials, kg
 ARM_RADII = (0.07, 0.07, 0.065, 0.065, 0.06, 0.055, 0.04)
 
@@ -42,8 +43,9 @@ class SceneSettings:
     ls_iterations: int = 10
     object_density: float = 300.0      # kg/m³: a hollow plastic or light wooden object
     impratio: float = 10.0             # frictional/normal impedance ratio: stiff friction for grasps
-    friction: float = 1.0              # sliding friction of finger pads on the object
-    torsional_friction: float = 0.005  # m
+    friction: float = 1.0              # sliding friction of the rubber finger pads on the object
+    torsional_friction: float = 0.005  # m: a soft finger pad's contact patch resists twisting
+    rolling_friction: float = 0.0002   # m: and rolling (condim 6 on the object)
     finger_radius: float = 0.010       # m, synthesis's capsule radius (the links are ≈ 20 mm wide)
     finger_armature: float = 0.002     # kg·m², reflected rotor inertia
     finger_damping: float = 0.02       # N·m·s/rad
@@ -149,6 +151,24 @@ def _hand_xml(hand: HandData, mount: np.ndarray, s: SceneSettings) -> str:
     )
 
 
+def _stand_xml(centre: np.ndarray, bottom: float, sphere_radius: float | None) -> str:
+    """A static stand from the table to the object's underside. Under a sphere, its top carries three
+    nubs on the stand's rim, 120° apart, that the sphere rests on, as on a golf tee: a sphere on a
+    flat 16 mm disc would be balanced on one point and roll off at the least touch."""
+    x, y = centre[0], centre[1]
+    if sphere_radius is None:
+        return (f'<geom name="stand" type="cylinder" pos="{_fmt([x, y, bottom / 2])}" '
+                f'size="{STAND_RADIUS} {bottom / 2}" class="static" rgba="0.5 0.5 0.5 1"/>')
+    rho, r = STAND_RADIUS, STAND_NUB_RADIUS
+    top = centre[2] - np.sqrt((sphere_radius + r) ** 2 - rho ** 2)     # the nubs' centres touch the sphere
+    nubs = "".join(
+        f'<geom name="stand_nub{k}" type="sphere" pos="{_fmt([x + rho * np.cos(a), y + rho * np.sin(a), top])}" '
+        f'size="{r}" class="static" rgba="0.5 0.5 0.5 1"/>'
+        for k, a in enumerate(np.radians([90.0, 210.0, 330.0])))
+    return (f'<geom name="stand" type="cylinder" pos="{_fmt([x, y, top / 2])}" size="{STAND_RADIUS} {top / 2}" '
+            f'class="static" rgba="0.5 0.5 0.5 1"/>{nubs}')
+
+
 def _object_xml(obj: dict, s: SceneSettings) -> tuple[str, str]:
     """The free object body and, if it floats above the table, a stand under it (static)."""
     centre = np.asarray(obj["centre"], dtype=float)
@@ -168,13 +188,12 @@ def _object_xml(obj: dict, s: SceneSettings) -> tuple[str, str]:
         raise RobotError(f"the object reaches below the table (bottom z = {bottom:.4f} m)")
     body = (
         f'<body name="object" pos="{_fmt(centre)}"><freejoint name="object_free"/>'
-        f'<geom name="object" {geom} density="{s.object_density}" condim="4" '
-        f'friction="{s.friction} {s.torsional_friction} 0.0001" contype="1" conaffinity="3" rgba="0.9 0.4 0.1 1"/></body>'
+        f'<geom name="object" {geom} density="{s.object_density}" condim="6" '
+        f'friction="{s.friction} {s.torsional_friction} {s.rolling_friction}" contype="1" conaffinity="3" rgba="0.9 0.4 0.1 1"/></body>'
     )
     stand = ""
     if bottom > 1e-3:
-        stand = (f'<geom name="stand" type="cylinder" pos="{_fmt([centre[0], centre[1], bottom / 2])}" '
-                 f'size="{STAND_RADIUS} {bottom / 2}" class="static" rgba="0.5 0.5 0.5 1"/>')
+        stand = _stand_xml(centre, bottom, float(obj["radius"]) if kind == "sphere" else None)
     return body, stand
 
 
@@ -210,7 +229,7 @@ def build_mjcf(obj: dict, robot_base_world: np.ndarray, mount: np.ndarray, setti
   <default>
     <motor ctrllimited="true"/>
     <default class="arm"><geom contype="0" conaffinity="0" rgba="0.9 0.5 0.1 1"/></default>
-    <default class="hand"><geom contype="2" conaffinity="1" condim="4" friction="{s.friction} {s.torsional_friction} 0.0001" rgba="0.3 0.3 0.35 1"/></default>
+    <default class="hand"><geom contype="2" conaffinity="1" condim="4" friction="{s.friction} {s.torsional_friction} {s.rolling_friction}" rgba="0.3 0.3 0.35 1"/></default>
     <default class="static"><geom contype="1" conaffinity="0" friction="{s.table_friction} 0.005 0.0001"/></default>
   </default>
   <worldbody>

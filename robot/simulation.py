@@ -149,18 +149,19 @@ class Simulation:
         return prox, dist, palm
 
     def finger_forces(self) -> tuple[np.ndarray, np.ndarray]:
-        """Contact normal forces (N) of the object on each finger's proximal and medial/distal links, (5,) each."""
+        """Contact normal forces (N) on each finger's proximal and medial/distal links, (5,) each:
+        from the object and from whatever else they press on (stand, table)."""
         prox = np.zeros(len(FINGERS))
         dist = np.zeros(len(FINGERS))
         d = self.data
         for i in range(d.ncon):
             c = d.contact[i]
             g1, g2 = int(c.geom1), int(c.geom2)
-            other = g2 if g1 == self.object_geom else g1 if g2 == self.object_geom else None
-            if other not in self.finger_geoms:
+            link = g1 if g1 in self.finger_geoms else g2 if g2 in self.finger_geoms else None
+            if link is None:
                 continue
             self._mj.mj_contactForce(self.model, d, i, self._wrench)
-            k, part = self.finger_geoms[other]
+            k, part = self.finger_geoms[link]
             (dist if part else prox)[k] += self._wrench[0]
         return prox, dist
 

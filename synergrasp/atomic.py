@@ -1,4 +1,7 @@
-"""Files are written whole or not at all: write beside the target, fsync, then rename over it."""
+"""Files are written whole or not at all: write beside the target, fsync, then rename over it.
+
+Also the project's JSON reading and numpy-aware JSON encoding, so every file format shares them.
+"""
 
 from __future__ import annotations
 
@@ -33,6 +36,29 @@ def atomic_path(target: str | os.PathLike) -> Iterator[Path]:
     finally:
         if tmp_path.exists():
             tmp_path.unlink()
+
+
+def json_default(value: Any) -> Any:
+    """``json.dumps(default=...)`` for numpy scalars and arrays (anything else as text)."""
+    import numpy as np
+
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return str(value)
+
+
+def read_json(path: str | os.PathLike) -> Any:
+    """Parse a JSON file; a missing or unparsable file is one clear :class:`FormatError`."""
+    from synergrasp.errors import FormatError
+
+    try:
+        return json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise FormatError(f"{path}: no such file") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise FormatError(f"{path}: not JSON ({exc})") from None
 
 
 def write_json(target: str | os.PathLike, obj: Any) -> None:

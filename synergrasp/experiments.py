@@ -16,8 +16,8 @@ Choices where the seed is silent (stated in the report too):
   choose from experience, and one where some hand posture is known to be collision-free (the
   mean pose itself often collides);
 - the closing distance is the Euclidean norm of (closed − preshape) over the hand's 15 joints (rad);
-- the robot trials place the object at a random point of an 8 cm × 10 cm patch of the table the
-  arm reaches (x −0.05…+0.03 m, y −0.05…+0.05 m from the catalogue placement) and plan with the
+- the robot trials place the object at a random point of a 5 cm × 10 cm patch of the table the
+  arm reaches (x −0.05…0 m, y −0.05…+0.05 m from the catalogue placement) and plan with the
   trial's seed; a plan the robot refuses (unreachable, a joint limit) is reported as such.
 """
 
@@ -56,7 +56,7 @@ class ExperimentSettings:
     early_fraction: float = 0.2                      # "the minimum comes early": by this fraction of N ...
     early_tolerance: float = 0.01                    # ... the best Q is within this of the final
     trials: int = 3                                  # robot trials per object (Figs. 7, 9, 10)
-    placement_dx_m: tuple[float, float] = (-0.05, 0.03)   # offsets from the catalogue placement
+    placement_dx_m: tuple[float, float] = (-0.05, 0.0)    # offsets from the catalogue placement
     placement_dy_m: tuple[float, float] = (-0.05, 0.05)
     reach_duration_s: float = 20.0
     quick: bool = False
@@ -176,7 +176,8 @@ def _group(all_runs: list[dict]) -> dict:
         "grasp_types": {t: types.count(t) for t in sorted(set(types))},
         "modal_grasp_type": modal,
         "modal_fraction": types.count(modal) / len(types) if types else None,
-        "mean_wrist_rpy_deg": np.degrees(mean_rpy(np.radians([r["wrist_rpy_deg"] for r in runs]))).tolist() if runs else None,
+        "mean_wrist_rpy_deg": (np.degrees(mean_rpy(np.radians([r["wrist_rpy_deg"] for r in runs]))).tolist()
+                               if runs else None),
         "failed": len(all_runs) - len(runs),
         "runs": all_runs,
     }
@@ -190,11 +191,19 @@ def case1_distance(s: ExperimentSettings, runner: Runner) -> dict:
     if "distance_m" not in runner.fields:
         return {"runnable": False,
                 "reason": "PlannerSettings has no distance_m field (the hand-object distance of Case 1) in this build"}
+    from synergrasp.synthesis.objects import catalogue_scene
+    from synergrasp.synthesis.planner import PlannerSettings, build_problem
+
     out = {"runnable": True, "objects": {}}
     for name in s.objects:
-        groups = {f"{d:.2f}": _group(runner.runs(name, s.run_seeds(), s.early_tolerance, iterations=s.iterations,
-                                                 distance_m=d)) for d in s.distances_m}
-        best = min(groups, key=lambda k: math.inf if groups[k]["quality"]["median"] is None else groups[k]["quality"]["median"])
+        groups = {}
+        for d in s.distances_m:
+            group = _group(runner.runs(name, s.run_seeds(), s.early_tolerance, iterations=s.iterations, distance_m=d))
+            b = build_problem(catalogue_scene(name), runner.synergies, PlannerSettings(distance_m=d))[0].bounds
+            group["wrist_x_bounds_m"] = [float(b.lower[2]), float(b.upper[2])]
+            groups[f"{d:.2f}"] = group
+        medians = {k: g["quality"]["median"] for k, g in groups.items()}
+        best = min(medians, key=lambda k: math.inf if medians[k] is None else medians[k])
         out["objects"][name] = {"distances": groups, "best_distance_m": float(best)}
     return out
 
@@ -408,7 +417,7 @@ def claims(results: dict, s: ExperimentSettings) -> list[dict]:
         m, v = {"not runnable": c1.get("reason", "case not run")}, [None]
     out.append(_claim("distance_5cm", "5 cm is the best hand–object distance (Case 1)",
                       "for every object the distance with the lowest median Q is 0.05 m",
-                      "plots/case1_distance.png", m, v))
+                      "plots/case1_distance.png" if c1.get("runnable") else None, m, v))
 
     c3 = cases["case3_temperature"]["objects"]
     m, v = {}, []
@@ -453,7 +462,7 @@ def claims(results: dict, s: ExperimentSettings) -> list[dict]:
     longest = str(max(grid))
     for name, g in c5.items():
         frac = g["iterations"][longest]["near_fraction"]["median"]
-        m[name] = {f"median fraction of {longest} iterations to come within {s.early_tolerance:.0%} of the final Q": _round(frac)}
+        m[name] = {f"median fraction of N = {longest} to come within {s.early_tolerance:.0%} of the final Q": _round(frac)}
         v.append(None if frac is None else frac <= s.early_fraction)
     out.append(_claim("minimum_early", "the minimum comes early (Case 5)",
                       f"for every object, in the {longest}-iteration runs, the best Q is within {s.early_tolerance:.0%} "
@@ -479,7 +488,8 @@ def claims(results: dict, s: ExperimentSettings) -> list[dict]:
             v.append(None)
             continue
         top = sorted(load, key=lambda f: -load[f])[:2]
-        m[name] = {"finger load Σ|τ| (N·m), mean over trials": {f: round(x, 4) for f, x in load.items()}, "largest two": top}
+        m[name] = {"finger load Σ|τ| (N·m), mean over trials": {f: round(x, 4) for f, x in load.items()},
+                   "largest two": top}
         v.append(set(top) == {"thumb", "index"})
     out.append(_claim("thumb_index_torques", "thumb and index carry the largest torques (Fig. 10)",
                       "for every object the two fingers with the largest Σ|mean joint torque| over their joints "
@@ -582,9 +592,27 @@ def render_markdown(results: dict) -> str:
         "",
     ]
     lines += _table(["claim", "criterion", "measured", "verdict", "figure"],
-                    [[c["claim"], c["criterion"], _measured(c["measured"]), _verdict(c), f"[{c['figure']}]({c['figure']})"]
+                    [[c["claim"], c["criterion"], _measured(c["measured"]), _verdict(c),
+                      f"[{c['figure']}]({c['figure']})" if c["figure"] else "–"]
                      for c in results["claims"]])
-    lines += ["", "## Case 1: hand–object distance along the reaching direction", ""]
+    verdicts = [c["reproduced"] for c in results["claims"]]
+    lines += ["", f"{verdicts.count(True)} of {len(verdicts)} claims reproduced, {verdicts.count(False)} not reproduced, "
+              f"{verdicts.count(None)} not testable in this build.", "",
+              "Method notes (where the seed is silent):", "",
+              "- Case 5's criterion for \"early\" reads the Q trace (best Q so far after each iteration) of the longest "
+              "runs; the annealing's cooling schedule is scaled to N, so each N is its own run, not a prefix of a longer one.",
+              "- The fixed wrist is the free-wrist result (same object and iterations) nearest the mean free-wrist pose "
+              "(position distance + 5 cm per radian): a typical pose beside the object where some hand posture is known "
+              "to be collision-free.",
+              "- The closing distance is ‖closed − preshape‖ over the 15 hand joints (rad).",
+              "- Finger load for Fig. 10 is Σ |mean joint torque| over the finger's three joints, each the execution "
+              "report's window mean at the end of closing, averaged over the executed trials.",
+              "- The robot trials differ by seed and by object placement; a plan the planner or the robot refuses is "
+              "listed with its reason and left out of the means."]
+    lines += ["", "## Case 1: hand–object distance along the reaching direction", "",
+              "The distance is the planner's `distance_m`: the gap along X between the palm's leading edge and the "
+              "object's near surface at zero orientation; it narrows the wrist's x bounds to a band about the wrist "
+              "that sets it (column 3).", ""]
     c1 = cases["case1_distance"]
     if not c1.get("runnable"):
         lines += [f"**Not runnable**: {c1['reason']}.", ""]
@@ -592,9 +620,10 @@ def render_markdown(results: dict) -> str:
         rows = []
         for name, o in c1["objects"].items():
             for d, g in o["distances"].items():
-                rows.append([name, d, _iqr(g["quality"]), _types(g), _deg(g["mean_wrist_rpy_deg"]),
-                             "best" if abs(float(d) - o["best_distance_m"]) < 1e-9 else ""])
-        lines += _table(["object", "distance (m)", "Q", "grasp types", "mean final rpy (°)", ""], rows)
+                rows.append([name, d, _deg(g["wrist_x_bounds_m"], 3), _iqr(g["quality"]), _types(g),
+                             _deg(g["mean_wrist_rpy_deg"]), "best" if abs(float(d) - o["best_distance_m"]) < 1e-9 else ""])
+        lines += _table(["object", "distance (m)", "wrist x bounds (m)", "Q", "grasp types", "mean final rpy (°)", ""],
+                        rows)
         lines += ["", "![Case 1](plots/case1_distance.png)", ""]
 
     lines += ["## Case 2: wide orientation bounds", "",
@@ -678,8 +707,8 @@ def render_markdown(results: dict) -> str:
                              f"refused: {t['refused']}", "", "", ""])
             else:
                 rows.append([name, str(t["trial"]), _deg(t["centre"], 3), _fmt(t["quality"]), t["grasp_type"], "executed",
-                             _fmt(t["wrist_position_error_m"] * 1e3, 3),
-                             _fmt(math.degrees(t["wrist_orientation_error_rad"]), 3), "yes" if t["lifted"] else "no"])
+                             f"{t['wrist_position_error_m'] * 1e3:.3g}",
+                             f"{math.degrees(t['wrist_orientation_error_rad']):.3g}", "yes" if t["lifted"] else "no"])
     lines += _table(["object", "trial", "centre (m)", "Q", "grasp type", "execution", "wrist error (mm)",
                      "wrist error (°)", "lifted"], rows)
     lines += ["", "![Fig. 7](plots/fig7_wrist_error.png)", "", "![Fig. 9](plots/fig9_preshape_error.png)", "",
@@ -823,7 +852,8 @@ def write_plots(results: dict, out: Path) -> list[Path]:
     for fname, key, scale, ylabel, title in (
         ("fig9_preshape_error.png", "preshape_error_rad", math.degrees(1), "reached − planned (°)",
          "Fig. 9 counterpart: preshape joint errors (mean ± SD over trials)"),
-        ("fig10_torques.png", "torque_nm", 1.0, "torque (N·m)", "Fig. 10 counterpart: joint torques at closing (mean ± SD over trials)"),
+        ("fig10_torques.png", "torque_nm", 1.0, "torque (N·m)",
+         "Fig. 10 counterpart: joint torques at closing (mean ± SD over trials)"),
     ):
         fig, ax = plt.subplots(figsize=(11, 3.8))
         width = 0.8 / len(objects)

@@ -7,13 +7,12 @@ their task frames (the seed's Table II).
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from synergrasp.atomic import write_json
+from synergrasp.atomic import read_json, write_json
 from synergrasp.errors import FormatError
 
 FORMAT = "synergrasp.synergies/1"
@@ -110,10 +109,4 @@ class Synergies:
 
     @classmethod
     def load(cls, path: str | Path) -> "Synergies":
-        try:
-            data = json.loads(Path(path).read_text())
-        except FileNotFoundError:
-            raise FormatError(f"{path}: no such file") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise FormatError(f"{path}: not JSON ({exc})") from None
-        return cls.from_dict(data)
+        return cls.from_dict(read_json(path))

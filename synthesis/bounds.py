@@ -11,10 +11,19 @@ world frame of DESIGN.md (X reaching, Z up; at zero orientation the palm faces +
 
 The amplitudes are bounded by the synergy file's ``amplitude_limits`` (the seed's ±2).
 
-``wide`` is the seed's Case 2: roll and yaw over the whole circle, pitch over [−π/2, π/2]; since the
-palm may then face any way, the wrist may sit on any side of the object, a hand's length beyond its
-surface (x, y ∈ c ± (r + l_hand), z ∈ [0, top + l_hand]). With ``paper`` an empty interval is an
-error naming the variable (e.g. a small object lying low leaves z_c + r < h_hand/2).
+``wide`` is the seed's Case 2 (issue #8): the positions as in ``paper``, the orientations widened to
+roll φ ∈ [−70°, 65°], pitch θ ∈ [−15°, 30°], yaw ψ ∈ [−90°, 90°].
+
+Case 1, the hand–object distance d along the reaching direction X (``distance``): the gap between
+the palm's leading edge (the front face of the palm box, ``l_palm`` = 0.105 m ahead of the wrist
+along hand X, just behind the finger bases) and the object's near surface x_c − r, with the hand at
+zero orientation. The wrist's x interval becomes x_d ± ``DISTANCE_BAND`` around
+x_d = x_c − r − l_palm − d (the wrist where that gap is exactly d), replacing Table I's
+[x_c − l_hand, x_c]; y, z and the orientations stay as the mode gives them. The seed's 3, 5 and 8 cm
+give bands that do not overlap. ``distance=None`` is Table I as it is.
+
+An empty interval is an error naming the variable (e.g. a small object lying low leaves
+z_c + r < h_hand/2).
 """
 
 from __future__ import annotations
@@ -30,6 +39,10 @@ from synergrasp.synthesis.objects import Solid
 VARIABLES = ("a1", "a2", "x", "y", "z", "roll", "pitch", "yaw")
 MODES = ("paper", "wide")
 PAPER_ANGLE = math.pi / 4
+#: Case 2's orientation bounds (rad): roll, pitch, yaw.
+WIDE_ANGLES = tuple((math.radians(lo), math.radians(hi)) for lo, hi in ((-70.0, 65.0), (-15.0, 30.0), (-90.0, 90.0)))
+#: Half width (m) of the wrist's x interval about the position that sets a Case 1 hand–object distance.
+DISTANCE_BAND = 0.01
 
 
 @dataclass(frozen=True)
@@ -50,8 +63,13 @@ class Bounds:
         return {"mode": self.mode, **{v: [float(lo), float(hi)] for v, lo, hi in zip(VARIABLES, self.lower, self.upper)}}
 
 
-def table_one(target: Solid, l_hand: float, h_hand: float, amplitude_limits: np.ndarray, mode: str = "paper") -> Bounds:
-    """The bounds for grasping ``target``; amplitude_limits (≥2, 2) rad, the first two are used."""
+def table_one(target: Solid, l_hand: float, h_hand: float, amplitude_limits: np.ndarray, mode: str = "paper",
+              distance: float | None = None, l_palm: float = 0.105) -> Bounds:
+    """The bounds for grasping ``target``; amplitude_limits (≥2, 2) rad, the first two are used.
+
+    ``distance`` (m, ≥ 0): Case 1's hand–object distance along X (module docstring); ``l_palm`` (m) the
+    palm's leading edge ahead of the wrist along hand X.
+    """
     if mode not in MODES:
         raise SynthesisError(f"unknown bounds {mode!r}; choose paper or wide")
     limits = np.asarray(amplitude_limits, dtype=float)
@@ -59,13 +77,13 @@ def table_one(target: Solid, l_hand: float, h_hand: float, amplitude_limits: np.
         raise SynthesisError("synthesis needs two eigengrasps with amplitude limits")
     xc, yc, zc = (float(v) for v in target.centre)
     r = float(target.radius)
-    if mode == "paper":
-        pos = [(xc - l_hand, xc), (yc - r - h_hand, yc - r), (h_hand / 2, zc + r)]
-        ang = [(-PAPER_ANGLE, PAPER_ANGLE)] * 3
-    else:
-        reach = r + l_hand
-        pos = [(xc - reach, xc + reach), (yc - reach, yc + reach), (0.0, target.top + l_hand)]
-        ang = [(-math.pi, math.pi), (-math.pi / 2, math.pi / 2), (-math.pi, math.pi)]
+    pos = [(xc - l_hand, xc), (yc - r - h_hand, yc - r), (h_hand / 2, zc + r)]
+    ang = [(-PAPER_ANGLE, PAPER_ANGLE)] * 3 if mode == "paper" else list(WIDE_ANGLES)
+    if distance is not None:
+        if not (math.isfinite(distance) and distance >= 0):
+            raise SynthesisError(f"the hand–object distance must be a finite number ≥ 0 m, got {distance}")
+        x_d = xc - r - l_palm - distance
+        pos[0] = (x_d - DISTANCE_BAND, x_d + DISTANCE_BAND)
     lower = np.array([limits[0, 0], limits[1, 0]] + [p[0] for p in pos] + [a[0] for a in ang])
     upper = np.array([limits[0, 1], limits[1, 1]] + [p[1] for p in pos] + [a[1] for a in ang])
     for name, lo, hi in zip(VARIABLES, lower, upper):

@@ -70,6 +70,11 @@ class HandModel:
     l_hand: float
     h_hand: float
 
+    @property
+    def l_palm(self) -> float:
+        """The palm's leading edge (front face of the palm box) ahead of the wrist along hand X (m)."""
+        return float(self.palm_centre[0] + self.palm_half[0])
+
     def clamp(self, q) -> np.ndarray:
         """Joint postures (..., 15) clamped into the joint limits."""
         return np.clip(np.asarray(q, dtype=float), self.lower, self.upper)

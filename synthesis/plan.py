@@ -6,12 +6,11 @@ ones a consumer relies on, so a foreign or truncated file is one clear error.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
-from synergrasp.atomic import write_json
+from synergrasp.atomic import read_json, write_json
 from synergrasp.errors import FormatError
 
 FORMAT = "synergrasp.plan/1"
@@ -69,10 +68,4 @@ def save_plan(path: str | Path, plan: dict) -> None:
 
 def load_plan(path: str | Path) -> dict:
     """Read and validate a plan file."""
-    try:
-        data = json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise FormatError(f"{path}: no such file") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise FormatError(f"{path}: not JSON ({exc})") from None
-    return validate_plan(data)
+    return validate_plan(read_json(path))

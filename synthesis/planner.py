@@ -41,6 +41,7 @@ class PlannerSettings:
     iterations: int = 1000
     seed: int = 0
     bounds: str = "paper"                         # paper | wide
+    distance_m: float | None = None               # Case 1 hand–object distance along X (bounds.py); None: Table I
     temperature: str = "eq5"                      # eq5 | 100 | vector
     alpha: float = 0.05                           # m, eq. 2
     fixed_wrist: tuple[float, ...] | None = None  # (x, y, z, roll, pitch, yaw) world, m / rad
@@ -76,7 +77,8 @@ def build_problem(scene: Scene, synergies: Synergies, settings: PlannerSettings,
         free = np.array([True, True] + [False] * 6)
         x0 = np.concatenate([[0.0, 0.0], wrist])
     else:
-        bounds = table_one(scene.target, hand.l_hand, hand.h_hand, limits, settings.bounds)
+        bounds = table_one(scene.target, hand.l_hand, hand.h_hand, limits, settings.bounds, distance=settings.distance_m,
+                           l_palm=hand.l_palm)
         rpy = np.asarray(settings.wrist_rpy_start if settings.wrist_rpy_start is not None else synergies.wrist_rpy_start, float)
         clipped = np.clip(rpy, bounds.lower[5:], bounds.upper[5:])
         if not np.allclose(clipped, rpy):
@@ -134,6 +136,7 @@ def plan(scene: Scene, synergies: Synergies, settings: PlannerSettings | None = 
     q_check = float(quality(scene.target, pre.contacts[0], pre.normals[0], settings.alpha))
     return {
         "object": scene.target.to_dict() | {"name": scene.name},
+        "obstacles": [solid.to_dict() for solid in scene.obstacles],  # the stand: part of the scene for collisions
         "amplitudes": x[:2].tolist(),
         "wrist_world": {"xyz": t.tolist(), "rpy": x[5:8].tolist()},
         "wrist_robot_base": wrist_in_robot_base(t, x[5:8], settings.robot_base_world),

@@ -25,18 +25,15 @@ CLAIM_IDS = {"distance_5cm", "eq5_best", "start_decides_type", "more_iterations_
 
 
 @pytest.fixture(scope="module")
-def quick_runs(tmp_path_factory):
-    """The quick command run twice with the same seed (into two folders)."""
-    outs = []
-    for k in range(2):
-        out = tmp_path_factory.mktemp(f"paper{k}")
-        assert main(["experiments", "paper", "--out", str(out), "--quick", "--seed", "4"]) == 0
-        outs.append(out)
-    return outs
+def quick_out(tmp_path_factory):
+    """The quick command, run once."""
+    out = tmp_path_factory.mktemp("paper")
+    assert main(["experiments", "paper", "--out", str(out), "--quick", "--seed", "4"]) == 0
+    return out
 
 
-def test_report_has_every_case_claim_and_plot(quick_runs):
-    out = quick_runs[0]
+def test_report_has_every_case_claim_and_plot(quick_out):
+    out = quick_out
     report = (out / "report.md").read_text()
     for heading in ("## Case 1", "## Case 2", "## Case 3", "## Case 4", "## Case 5", "## Wrist against fixed wrist",
                     "Figs. 7, 9, 10"):
@@ -68,9 +65,18 @@ def test_report_has_every_case_claim_and_plot(quick_runs):
             assert all(r["iterations"] == int(n) and 1 <= r["min_iteration"] <= int(n) for r in g["runs"])
 
 
-def test_results_are_deterministic_for_a_seed(quick_runs):
-    a, b = (json.loads((out / "results.json").read_text()) for out in quick_runs)
+def test_results_are_deterministic_for_a_seed(quick_out):
+    # every case (robot included) on a setting smaller than --quick, twice; and once more written and read back
+    s = ExperimentSettings(seed=4, seeds=2, objects=("cylinder",), iteration_grid=(100, 300, 1000), trials=1,
+                           reach_duration_s=3.0, quick=True)
+    a, b = run_paper(s), run_paper(s)
     assert deterministic_view(a) == deterministic_view(b)
+    assert a["timings"] and "timings" not in deterministic_view(a)
+    # the command's results (another run, written and read back) agree for the same seeds
+    written = json.loads((quick_out / "results.json").read_text())
+    ours = a["cases"]["case3_temperature"]["objects"]["cylinder"]["eq5"]["runs"]
+    theirs = written["cases"]["case3_temperature"]["objects"]["cylinder"]["eq5"]["runs"][:2]
+    assert deterministic_view(theirs) == json.loads(json.dumps(deterministic_view(ours)))
 
 
 def test_different_seeds_give_different_runs():

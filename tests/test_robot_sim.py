@@ -107,7 +107,7 @@ def test_the_object_is_free_and_only_pushed_by_contacts(ball_execution):
     phase = np.asarray(log["phase"])
     pos = log["object_pos"]
     # on its stand (at most nudged by a light touch) until the hand closes on it, then carried up
-    before = pos[np.isin(phase, ["settle", "reach", "preshape"])]
+    before = pos[np.isin(phase, ["settle", "reach", "preshape", "approach"])]
     assert np.ptp(before, axis=0).max() < 5e-3
     assert pos[-1, 2] - pos[phase == "preshape"][-1, 2] > 0.08
 
@@ -116,7 +116,6 @@ def test_without_fingers_the_ball_is_not_lifted():
     plan = _plan("ball")
     hand = load_hand()
     settings = ex.ExecuteSettings(**FAST)
-    settings.hand.squeeze = (0.0, 0.0, 0.0)
     settings.hand.kp = (6.0, 0.0, 0.0)          # a limp hand cannot hold anything
     settings.hand.kd = (0.25, 0.0, 0.0)
     result = ex.execute(plan, settings)
@@ -215,7 +214,27 @@ def test_cli_execute_writes_report_mcap_and_rrd(tmp_path, capsys):
     assert out["format"] == "synergrasp.execution/1"
     assert json.loads(report.read_text())["wrist_planned"] == out["wrist_planned"]
     assert mcap.stat().st_size > 0
-    assert {"/robot/arm", "/robot/hand", "/object"} <= entity_paths(rrd)
+    assert {"/robot/arm", "/robot/hand", "/robot/object"} <= entity_paths(rrd)
+
+
+def test_log_execution_puts_every_entity_under_its_prefix(tmp_path):
+    from synergrasp.robot.recording import log_execution, record_execution
+    from synergrasp.viz import entity_paths, recording
+
+    settings = ex.ExecuteSettings(**FAST)
+    runs = {name: (ex.execute(_plan(name), settings, sim="kinematic"), _plan(name)) for name in ("ball", "cylinder")}
+    path = tmp_path / "two.rrd"
+    with recording(path) as rec:
+        for name, (execution, plan) in runs.items():
+            log_execution(rec, execution, plan, prefix=f"robot/{name}")
+    paths = entity_paths(path)
+    for name in runs:
+        assert {f"/robot/{name}/arm", f"/robot/{name}/hand", f"/robot/{name}/object",
+                f"/robot/{name}/plots/wrist_z"} <= paths
+    assert all(p.startswith(("/robot/ball/", "/robot/cylinder/")) for p in paths)
+    single = tmp_path / "one.rrd"
+    record_execution(single, *runs["ball"], prefix="exec")
+    assert {"/exec/arm", "/exec/object"} <= entity_paths(single)
 
 
 def test_cli_refuses_a_bad_plan_in_one_line(tmp_path, capsys):
@@ -232,33 +251,67 @@ def test_cli_refuses_a_bad_plan_in_one_line(tmp_path, capsys):
     assert len(err) == 1 and "unreachable" in err[0]
 
 
-def test_closing_command_stops_on_contact_then_squeezes():
-    from synergrasp.robot.hand_control import ClosingCommand, HandControlSettings, pd_torque
+def test_closing_command_closes_together_and_stops_at_the_grip_force():
+    from synergrasp.robot.hand_control import ClosingCommand, HandControlSettings, opened_preshape, pd_torque
 
     hand = load_hand()
-    settings = HandControlSettings(closing_speed=1.0, squeeze=(0.0, 0.2, 0.1), squeeze_ramp_s=0.1)
-    start = hand.open_posture()
-    cmd = ClosingCommand(start, settings)
-    none = np.zeros(5, dtype=bool)
-    q_ref, dq_ref = cmd.update(0.01, start, none, none)
-    np.testing.assert_allclose(q_ref[1::3], start[1::3] + 0.01)           # every mcp advances
-    np.testing.assert_allclose(q_ref[0::3], start[0::3])                  # abduction holds
-    assert np.all(dq_ref[1::3] == 1.0)
+    settings = HandControlSettings(closing_speed=1.0, grip_force_n=4.0, release_fraction=0.5, max_lead=(0.0, 10.0, 10.0))
+    preshape = hand.lower + np.tile([0.1, 0.6, 0.3], 5)
+    preshape[0::3] = 0.1
+    start = opened_preshape(preshape, 0.25, hand)
+    np.testing.assert_allclose(start[0::3], 0.1)                          # abductions as planned
+    np.testing.assert_allclose(start[1::3], hand.lower[1::3] + 0.15)      # flexions a quarter of the way
+    cmd = ClosingCommand(start, preshape, settings)
+    none = np.zeros(5)
+    assert cmd.t_preshape == pytest.approx(0.45)                          # the longest travel at 1 rad/s
+    q_ref, dq_ref = cmd.update(0.45, start, none, none)
+    np.testing.assert_allclose(q_ref, preshape)                           # every joint there at once
+    np.testing.assert_allclose(q_ref[0::3], preshape[0::3])
     q = q_ref.copy()
-    prox = none.copy()
-    prox[1] = True                                                        # index proximal link touches
-    dist = none.copy()
-    dist[2] = True                                                        # middle distal link touches
-    q_ref, _ = cmd.update(0.01, q, prox, dist)
-    assert q_ref[4] == q[4] and q_ref[5] > q[5]                           # index: mcp stops, pip goes on
-    assert q_ref[7] == q[7] and q_ref[8] == q[8]                          # middle: both stop
-    for _ in range(300):                                                  # the rest close to their limits
-        q_ref, _ = cmd.update(0.01, q, none, none)
-    assert not cmd.moving.any()
-    q_ref, _ = cmd.update(0.2, q, none, none)                             # the squeeze is ramped in
-    assert q_ref[4] == pytest.approx(q[4] + 0.2) and q_ref[7] == pytest.approx(q[7] + 0.2)
+    prox, dist = none.copy(), none.copy()
+    prox[1] = 5.0                                                         # index presses with its proximal link
+    dist[2] = 5.0                                                         # middle with its distal link
+    q_ref, _ = cmd.update(0.1, q, prox, dist)
+    assert q_ref[4] == pytest.approx(q[4]) and q_ref[5] == pytest.approx(q[5] + 0.1)   # index: mcp holds, pip wraps
+    assert q_ref[7] == pytest.approx(q[7]) and q_ref[8] == pytest.approx(q[8])         # middle: both hold
+    assert q_ref[10] == pytest.approx(q[10] + 0.1)                        # the others go on
+    dist[2] = 3.0                                                         # above the release force: still held
+    q_ref, _ = cmd.update(0.1, q, prox, dist)
+    assert q_ref[8] == pytest.approx(q[8])
+    dist[2] = 1.0                                                         # the object yielded: press again
+    q_ref, _ = cmd.update(0.1, q, prox, dist)
     assert q_ref[8] == pytest.approx(q[8] + 0.1)
     assert cmd.fingers_in_contact == ["index", "middle"]
+    for _ in range(300):                                                  # the free fingers stop at their limits
+        q_ref, dq_ref = cmd.update(0.01, q, none, none)
+    np.testing.assert_allclose(q_ref[13::3], hand.upper[13::3])
+    assert np.all(dq_ref[13::3] == 0.0)
     tau = pd_torque(np.zeros(15), np.zeros(15), np.full(15, 10.0), np.zeros(15), np.full(15, 5.0), np.zeros(15),
                     hand.effort)
     np.testing.assert_allclose(tau, hand.effort)                          # clipped to the datasheet torques
+
+
+def test_closing_references_never_lead_a_blocked_joint_by_more_than_the_limit():
+    from synergrasp.robot.hand_control import ClosingCommand, HandControlSettings
+
+    hand = load_hand()
+    settings = HandControlSettings(closing_speed=1.0, max_lead=(0.0, 0.1, 0.1))
+    start = hand.open_posture()
+    cmd = ClosingCommand(start, start, settings)
+    for _ in range(100):                                                  # the joints cannot move at all
+        q_ref, _ = cmd.update(0.01, start, np.zeros(5), np.zeros(5))
+    assert np.all(q_ref - start <= 0.1 + 0.01 + 1e-12)
+
+
+def test_the_hand_approaches_open_and_ends_at_the_plan_pose():
+    settings = ex.ExecuteSettings(**FAST)
+    motion = ex.plan_motion(_plan("ball"), settings)
+    from synergrasp.robot.arm import forward_kinematics
+
+    end = forward_kinematics(motion.approach.q[-1]) @ motion.mount
+    np.testing.assert_allclose(end, motion.wrist_planned, atol=1e-6)
+    start = forward_kinematics(motion.reach.q[-1]) @ motion.mount
+    back = motion.wrist_planned[:3, 3] - start[:3, 3]                     # the pre-grasp: back along the palm normal
+    np.testing.assert_allclose(back, settings.approach_distance_m * motion.wrist_planned[:3, 1], atol=1e-6)
+    assert motion.approach_clearance_m >= settings.approach_clearance_m
+    assert np.all(motion.preshape_open <= motion.preshape + 1e-12)

@@ -14,7 +14,8 @@ from synergrasp.synthesis.annealing import (
     AnnealSettings, _neighbours_np, _propose_batch_nb, anneal, anneal_batched, cooling_constant, start_temperature,
 )
 from synergrasp.synthesis.bounds import table_one
-from synergrasp.synthesis.closing import close_hand
+from synergrasp.synthesis.closing import close_hand, opposition_abduction
+from synergrasp.synthesis.collisions import check
 from synergrasp.synthesis.collisions import segment_clearance
 from synergrasp.synthesis.epsilon import epsilon_quality
 from synergrasp.synthesis.hand import JOINT_NAMES, load_hand
@@ -38,13 +39,37 @@ def test_table_one_as_stated():
     b = table_one(ball, 0.2244, 0.10, [[-2, 2], [-1, 1]], "paper")
     np.testing.assert_allclose(b.lower, [-2, -1, -0.2244, -0.13, 0.05, -math.pi / 4, -math.pi / 4, -math.pi / 4])
     np.testing.assert_allclose(b.upper, [2, 1, 0.0, -0.03, 0.16, math.pi / 4, math.pi / 4, math.pi / 4])
+    # Case 2 (issue #8): the positions as in paper, roll −70°…65°, pitch −15°…30°, yaw −90°…90°
     wide = table_one(ball, 0.2244, 0.10, [[-2, 2], [-1, 1]], "wide")
-    np.testing.assert_allclose(wide.lower[5:], [-math.pi, -math.pi / 2, -math.pi])
-    assert wide.lower[3] < b.lower[3] and wide.upper[3] > ball.centre[1]
+    np.testing.assert_allclose(wide.lower[:5], b.lower[:5])
+    np.testing.assert_allclose(wide.upper[:5], b.upper[:5])
+    np.testing.assert_allclose(np.degrees(wide.lower[5:]), [-70, -15, -90])
+    np.testing.assert_allclose(np.degrees(wide.upper[5:]), [65, 30, 90])
     with pytest.raises(SynthesisError, match="empty for z"):
         table_one(catalogue_scene("cube").target, 0.2244, 0.1002, [[-2, 2], [-2, 2]], "paper")
     with pytest.raises(SynthesisError, match="unknown bounds"):
         table_one(ball, 0.2244, 0.1, [[-2, 2], [-2, 2]], "narrow")
+
+
+def test_case_one_distance_sets_the_wrist_x_band():
+    ball = catalogue_scene("ball").target
+    paper = table_one(ball, 0.2244, 0.10, [[-2, 2], [-1, 1]], "paper")
+    assert table_one(ball, 0.2244, 0.10, [[-2, 2], [-1, 1]], "paper", distance=None).to_dict() == paper.to_dict()
+    bands = []
+    for d in (0.03, 0.05, 0.08):
+        b = table_one(ball, 0.2244, 0.10, [[-2, 2], [-1, 1]], "paper", distance=d, l_palm=HAND.l_palm)
+        mid = 0.5 * (b.lower[2] + b.upper[2])
+        # at the band's middle and zero orientation the palm's front face is d short of the ball's near surface
+        assert (ball.centre[0] - 0.03) - (mid + HAND.l_palm) == pytest.approx(d)
+        np.testing.assert_allclose(b.lower[3:], paper.lower[3:])  # only x changes
+        bands.append((b.lower[2], b.upper[2]))
+    assert bands[0][0] >= bands[1][1] - 1e-12 and bands[1][0] > bands[2][1]  # farther is further back, no overlap
+    with pytest.raises(SynthesisError, match="distance"):
+        table_one(ball, 0.2244, 0.10, [[-2, 2], [-1, 1]], "paper", distance=-0.01)
+    p = _plan("ball", distance_m=0.05, iterations=200)
+    lo, hi = p["settings"]["bounds_used"]["x"]
+    assert lo <= p["wrist_world"]["xyz"][0] <= hi and hi - lo == pytest.approx(0.02)
+    assert p["settings"]["distance_m"] == 0.05
 
 
 def test_schedule_constants():
@@ -120,6 +145,36 @@ def test_closing_stops_at_the_surface():
     for c in touching:
         assert abs(scene.target.signed_distance(c["point"])) < 1e-9
     assert np.all(closed.q <= HAND.upper + 1e-12)
+
+
+@pytest.mark.parametrize("name,seed", [("ball", 0), ("cylinder", 2), ("ball", 5)])
+def test_every_finger_closes_until_it_is_stopped(name, seed):
+    """Simultaneous closing: each finger ends touching (the object within 1 mm) or blocked by another part,
+    or at its limits; a finger whose proximal link alone stopped has wrapped its distal links on."""
+    scene = catalogue_scene(name)
+    p = _plan(name, seed=seed, iterations=300)
+    R, t = rpy_to_matrix(p["wrist_world"]["rpy"]), np.array(p["wrist_world"]["xyz"])
+    q = np.array([p["closed"][n] for n in JOINT_NAMES])
+    rep = check(HAND, HAND.forward_placed(q, R, t), scene)
+    stopped = (rep.link_solid[0] <= 0.0011) | (rep.link_other[0] <= -0.001 + 0.0011)
+    for f in range(5):
+        mcp, pip = 3 * f + 1, 3 * f + 2
+        at_limit = q[pip] >= HAND.upper[pip] - 1e-9
+        assert stopped[3 * f:3 * f + 3].any() or (at_limit and q[mcp] >= HAND.upper[mcp] - 1e-9), JOINT_NAMES[mcp]
+        if stopped[3 * f] and not stopped[3 * f + 1:3 * f + 3].any():
+            assert at_limit, f"{JOINT_NAMES[pip]} stopped although only the proximal link touched"
+
+
+def test_thumb_abduction_turns_to_face_the_object():
+    for a0 in (-0.2, 0.0, 0.15):
+        xb, yb, zb = HAND.base_R[0].T
+        core = HAND.base_p[0] + 0.06 * (np.cos(a0) * xb + np.sin(a0) * yb) + 0.04 * zb  # in the abducted flexion plane
+        ball = Sphere(0.02, core + np.array([0.0, 0.0, 0.5]))
+        R = np.eye(3)
+        t = np.array([0.0, 0.0, 0.5])
+        assert opposition_abduction(HAND, ball, np.zeros(15), R, t) == pytest.approx(a0, abs=1e-9)
+    far = Sphere(0.02, HAND.base_p[0] + 0.06 * (np.cos(1.0) * xb + np.sin(1.0) * yb))
+    assert opposition_abduction(HAND, far, np.zeros(15), np.eye(3), np.zeros(3)) == pytest.approx(HAND.upper[0])
 
 
 def test_epsilon():
@@ -230,7 +285,16 @@ def test_cli_writes_a_valid_plan_and_a_recording(tmp_path, capsys):
     assert summary["quality"] == pytest.approx(p["quality"]) and p["seed"] == 2
     from synergrasp.viz import entity_paths
 
-    assert {"/world/object", "/quality/best_q", "/world/preshape_contacts"} <= entity_paths(rrd)
+    paths = entity_paths(rrd)
+    expected = {"/synthesis/world/object", "/synthesis/quality/best_q", "/synthesis/contacts/preshape",
+                "/synthesis/contacts/preshape_normals", "/synthesis/contacts/closed", "/synthesis/hand/preshape/links",
+                "/synthesis/hand/closed/links", "/synthesis/hand/closed/fingers", "/synthesis/hand/preshape/palm"}
+    assert expected <= paths, expected - paths
+    ball_rrd = tmp_path / "ball.rrd"
+    assert main(["synthesize", "--object", "ball", "-o", str(out), "--iterations", "50", "--distance", "0.05",
+                 "--rrd", str(ball_rrd)]) == 0
+    assert "/synthesis/world/obstacles/0" in entity_paths(ball_rrd)  # the stand
+    assert load_plan(out)["settings"]["distance_m"] == 0.05
     assert main(["synthesize", "--object", "ball", "-o", str(out), "--iterations", "100", "--bounds", "wide",
                  "--temperature", "vector", "--fixed-wrist=-0.12,-0.075,0.12,0,0,0"]) == 0
     assert load_plan(out)["settings"]["fixed_wrist"] == [-0.12, -0.075, 0.12, 0, 0, 0]

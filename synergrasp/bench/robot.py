@@ -37,7 +37,7 @@ def _synthesised_plans(quick: bool) -> tuple[list[tuple[str, dict]], str]:
     from synergrasp.synthesis.plan import load_plan
 
     out = []
-    seeds = (1,) if quick else (1, 2, 3)
+    seeds = (1,) if quick else (1, 2, 3, 4, 5)
     with tempfile.TemporaryDirectory() as tmp:
         for name in ("ball", "cylinder"):
             for seed in seeds:

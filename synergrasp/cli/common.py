@@ -9,6 +9,8 @@ from typing import Iterable, Iterator, TypeVar
 from rich.console import Console
 from rich.table import Table
 
+from synergrasp.atomic import json_default
+
 T = TypeVar("T")
 
 console = Console()
@@ -17,18 +19,8 @@ err_console = Console(stderr=True)
 
 def emit_json(obj: dict) -> None:
     """Print one JSON object on stdout (for ``--json``)."""
-    sys.stdout.write(json.dumps(obj, default=_json_default) + "\n")
+    sys.stdout.write(json.dumps(obj, default=json_default) + "\n")
     sys.stdout.flush()
-
-
-def _json_default(value):
-    import numpy as np
-
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    return str(value)
 
 
 def progress(items: Iterable[T], total: int | None = None, description: str = "") -> Iterator[T]:

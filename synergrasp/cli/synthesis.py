@@ -45,6 +45,8 @@ def synthesize(
     iterations: int = typer.Option(1000, "--iterations", min=1, help="Annealing iterations (candidates evaluated)."),
     seed: int = typer.Option(0, "--seed"),
     bounds: str = typer.Option("paper", "--bounds", help="paper (Table I) or wide (Case 2 orientations)."),
+    distance: float | None = typer.Option(None, "--distance", help="Case 1: hand–object distance along the reaching direction (m): "
+                                          "the palm's leading edge this far short of the object's near surface."),
     temperature: str = typer.Option("eq5", "--temperature", help="Start temperature: eq5, 100 or vector."),
     fixed_wrist: str | None = typer.Option(None, "--fixed-wrist", help="x,y,z,roll,pitch,yaw (m, rad): search only the amplitudes."),
     start_rpy: str | None = typer.Option(None, "--start-rpy", help="Start wrist roll,pitch,yaw (rad; default: the synergies' Table II values)."),
@@ -58,7 +60,7 @@ def synthesize(
 
     scene = load_scene(object_, _numbers(at, 3, "--at"))
     syn = load_synergies(synergies)
-    settings = PlannerSettings(iterations=iterations, seed=seed, bounds=bounds, temperature=temperature,
+    settings = PlannerSettings(iterations=iterations, seed=seed, bounds=bounds, temperature=temperature, distance_m=distance,
                                fixed_wrist=_numbers(fixed_wrist, 6, "--fixed-wrist"), chains=chains,
                                wrist_rpy_start=_numbers(start_rpy, 3, "--start-rpy"))
     with warnings.catch_warnings():
@@ -68,7 +70,11 @@ def synthesize(
         err_console.print(f"warning: {note}", style="yellow")
     save_plan(out, result)
     if rrd is not None:
-        record(rrd, scene, result)
+        from synergrasp.synthesis.visual import log_plan
+        from synergrasp.viz import recording
+
+        with recording(rrd, "synergrasp-synthesize") as rec:
+            log_plan(rec, result)
     summary = {
         "plan": str(out),
         "object": result["object"]["name"],
@@ -98,61 +104,3 @@ def synthesize(
         "plan": str(out),
     }
     console.print(key_value_table("synthesize", rows))
-
-
-def record(path: Path, scene, result: dict) -> None:
-    """A rerun recording: the object, the hand at the preshape and closed, contacts with normals, the Q trace."""
-    import numpy as np
-    import rerun as rr
-    from scipy.spatial.transform import Rotation
-
-    from synergrasp.synthesis.hand import JOINT_NAMES, load_hand
-    from synergrasp.viz import recording
-
-    hand = load_hand()
-    xyz = np.asarray(result["wrist_world"]["xyz"])
-    rpy = np.asarray(result["wrist_world"]["rpy"])
-    with recording(path, "synergrasp-synthesize") as rec:
-        for i, q in enumerate(result["trace"]):
-            rec.set_time("iteration", sequence=i)
-            rec.log("quality/best_q", rr.Scalars(q))
-        rec.set_time("iteration", sequence=len(result["trace"]))
-        _log_solid(rec, "world/object", scene.target, rr)
-        for k, s in enumerate(scene.obstacles):
-            _log_solid(rec, f"world/obstacle_{k}", s, rr)
-        for stage in ("preshape", "closed"):
-            q = np.array([result[stage][n] for n in JOINT_NAMES])
-            pose = hand.forward(q, xyz, rpy)
-            seg = pose.segments
-            d = seg[:, 1] - seg[:, 0]
-            lengths = np.linalg.norm(d, axis=-1)
-            rot, _ = zip(*[Rotation.align_vectors([v], [[0, 0, 1.0]]) for v in d])
-            quats = np.array([r.as_quat() for r in rot])
-            rec.log(f"world/hand_{stage}/links", rr.Capsules3D(lengths=lengths, radii=np.full(15, hand.radius),
-                                                              translations=seg[:, 0], quaternions=quats))
-            R = pose.R
-            rec.log(f"world/hand_{stage}/palm", rr.Boxes3D(half_sizes=[hand.palm_half], centers=[R @ hand.palm_centre + xyz],
-                                                           quaternions=[Rotation.from_matrix(R).as_quat()]))
-        pts = np.array([c["point"] for c in result["preshape_contacts"]])
-        nrm = np.array([c["normal"] for c in result["preshape_contacts"]])
-        rec.log("world/preshape_contacts", rr.Points3D(pts, radii=0.003, labels=[c["name"] for c in result["preshape_contacts"]]))
-        rec.log("world/preshape_normals", rr.Arrows3D(origins=pts, vectors=0.03 * nrm))
-        if result["closed_contacts"]:
-            cp = np.array([c["point"] for c in result["closed_contacts"]])
-            cn = np.array([c["normal"] for c in result["closed_contacts"]])
-            rec.log("world/closed_contacts", rr.Points3D(cp, radii=0.004, colors=[255, 60, 60]))
-            rec.log("world/closed_normals", rr.Arrows3D(origins=cp, vectors=0.03 * cn, colors=[255, 60, 60]))
-
-
-def _log_solid(rec, entity: str, solid, rr) -> None:
-    import numpy as np
-
-    if solid.kind == "sphere":
-        rec.log(entity, rr.Ellipsoids3D(radii=[solid.radius_m], centers=[solid.centre]))
-    elif solid.kind == "cylinder":
-        rec.log(entity, rr.Cylinders3D(lengths=[solid.height], radii=[solid.radius_m], centers=[solid.centre]))
-    elif solid.kind == "box":
-        rec.log(entity, rr.Boxes3D(half_sizes=[solid.size / 2], centers=[solid.centre]))
-    else:
-        m = solid.mesh
-        rec.log(entity, rr.Mesh3D(vertex_positions=np.asarray(m.vertices), triangle_indices=np.asarray(m.faces)))
