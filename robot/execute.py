@@ -4,8 +4,10 @@ Phases (the seed's validation on the LWR 4+ with the DLR/HIT Hand II):
 
 1. settle: the arm holds its home configuration (the object settles on its support);
 2. reach: a minimum-jerk Cartesian path of the hand frame from the home pose to the pre-grasp
-   pose, the plan's ``wrist_robot_base`` retracted ``approach_distance_m`` against the palm's
-   normal (20 s at 1 kHz by default), inverted by CLIK; the arm tracks the joint path;
+   pose, the plan's ``wrist_robot_base`` retracted ``approach_distance_m`` (20 s at 1 kHz by
+   default), inverted by CLIK; the arm tracks the joint path. The retreat direction is the first of
+   ``approach_directions`` (back along the palm's normal first) along which the opened hand keeps
+   ``approach_clearance_m`` from the object and its stand, else the one that keeps the most;
 3. preshape: cubic joint paths of the hand from its open start posture to the plan's preshape
    opened (every flexion scaled towards its open limit, abductions as planned), as a guarded move
    (a finger that touches the object stops there). A planner's preshape may already touch the
@@ -13,8 +15,8 @@ Phases (the seed's validation on the LWR 4+ with the DLR/HIT Hand II):
    object off its support: the hand comes in open. The opening is the least of
    ``HandControlSettings.opening`` whose hand keeps ``approach_clearance_m`` from the object and its
    stand along the whole approach (checked kinematically before any motion);
-4. approach: a minimum-jerk straight line of the open hand along the palm's normal onto the plan's
-   wrist pose (the pose the wrist errors are measured at);
+4. approach: a minimum-jerk straight line of the open hand onto the plan's wrist pose (the pose the
+   wrist errors are measured at);
 5. close: the contact-aware closing command (:mod:`synergrasp.robot.hand_control`): all fingers
    together through the plan's preshape onto the object, each stopping where it presses with the
    grip force; it keeps running through the lift;
@@ -45,7 +47,7 @@ from synergrasp.errors import FormatError, RobotError
 from synergrasp.robot.arm import JOINT_NAMES as ARM_JOINTS, forward_kinematics, load_arm
 from synergrasp.robot.clik import ClikSettings, JointPath, plan_joint_path
 from synergrasp.robot.hand import JOINT_NAMES as HAND_JOINTS, default_mount, load_hand, posture_vector
-from synergrasp.robot.hand_control import ClosingCommand, HandControlSettings, opened_preshape
+from synergrasp.robot.hand_control import ClosingCommand, HandControlSettings, grip_force, opened_preshape
 from synergrasp.robot.mjcf import SceneSettings
 from synergrasp.robot.simulation import ArmControlSettings, Simulation
 from synergrasp.robot.trajectory import cubic_joint_path, minimum_jerk_pose_path
@@ -68,7 +70,11 @@ class ExecuteSettings:
     reach_duration_s: float = 20.0
     rate_hz: float = 1000.0
     settle_s: float = 0.3
-    approach_distance_m: float = 0.06        # the pre-grasp pose: this far back along the palm's normal
+    approach_distance_m: float = 0.06        # the pre-grasp pose: this far back from the plan's wrist pose
+    #: retreat directions tried in turn (hand frame): back along the palm's normal first, then
+    #: tilted back along the fingers and away from the thumb's side
+    approach_directions: tuple = ((0.0, -1.0, 0.0), (-1.0, -1.0, 0.0), (0.0, -1.0, -1.0), (-1.0, -1.0, -1.0),
+                                  (-1.0, 0.0, 0.0), (0.0, -1.0, 1.0))
     approach_duration_s: float = 1.5
     approach_clearance_m: float = 0.003      # the opened hand keeps this from the object and stand
     lift_height_m: float = 0.10
@@ -213,9 +219,38 @@ def plan_motion(plan: dict, settings: ExecuteSettings | None = None) -> MotionPl
     hand_start = np.asarray(s.hand_start if s.hand_start is not None else hand.open_posture(), dtype=float)
     q_home = np.asarray(s.home, dtype=float)
     home_pose = forward_kinematics(q_home, arm) @ mount
-    pregrasp = wrist.copy()
-    pregrasp[:3, 3] -= s.approach_distance_m * wrist[:3, 1]          # back along the palm's normal (hand +Y)
     t0 = time.perf_counter()
+    grasp_path = minimum_jerk_pose_path(home_pose, wrist, s.reach_duration_s, s.rate_hz)
+    q_grasp = plan_joint_path(q_home, grasp_path, mount, s.clik, arm, "reach").q[-1]
+    kin = _KinematicScene(plan["object"], base_world, mount, s.scene)
+    kin.pose(q_grasp, preshape)
+    if kin.lowest_point() < s.table_clearance_m:
+        raise RobotError(f"plan: the hand reaches below the table at the preshape (lowest point z = {kin.lowest_point():.3f} m)")
+    best = None
+    for direction in s.approach_directions:
+        back = wrist[:3, :3] @ (np.asarray(direction, dtype=float) / np.linalg.norm(direction))
+        pregrasp = wrist.copy()
+        pregrasp[:3, 3] += s.approach_distance_m * back
+        try:    # the approach's poses, planned backwards from the grasp (the hand's clearance is the same)
+            retreat = plan_joint_path(q_grasp, minimum_jerk_pose_path(wrist, pregrasp, s.approach_duration_s, s.rate_hz),
+                                      mount, s.clik, arm, "approach")
+        except RobotError:
+            continue
+        for opening in s.hand.opening:
+            q_open = opened_preshape(preshape, opening, hand)
+            clearance = np.inf
+            for q in retreat.q[::max(len(retreat.q) // 15, 1)]:
+                kin.pose(q, q_open)
+                clearance = min(clearance, kin.clearance())
+            if best is None or clearance > best[0] + 1e-9:
+                best = (clearance, pregrasp, q_open, opening)
+            if clearance >= s.approach_clearance_m:
+                break
+        if best[0] >= s.approach_clearance_m:
+            break
+    if best is None:
+        raise RobotError("approach: no pre-grasp pose around the plan's wrist pose is reachable")
+    clearance, pregrasp, q_open, opening = best
     reach_path = minimum_jerk_pose_path(home_pose, pregrasp, s.reach_duration_s, s.rate_hz)
     reach = plan_joint_path(q_home, reach_path, mount, s.clik, arm, "reach")
     approach_path = minimum_jerk_pose_path(pregrasp, wrist, s.approach_duration_s, s.rate_hz)
@@ -225,19 +260,6 @@ def plan_motion(plan: dict, settings: ExecuteSettings | None = None) -> MotionPl
     lift_path = minimum_jerk_pose_path(wrist, lift_goal, s.lift_duration_s, s.rate_hz)
     lift = plan_joint_path(approach.q[-1], lift_path, mount, s.clik, arm, "lift")
     clik_s = time.perf_counter() - t0
-    kin = _KinematicScene(plan["object"], base_world, mount, s.scene)
-    kin.pose(approach.q[-1], preshape)
-    if kin.lowest_point() < s.table_clearance_m:
-        raise RobotError(f"plan: the hand reaches below the table at the preshape (lowest point z = {kin.lowest_point():.3f} m)")
-    samples = np.linspace(0, len(approach.t) - 1, 16).astype(int)
-    for opening in s.hand.opening:
-        q_open = opened_preshape(preshape, opening, hand)
-        clearance = np.inf
-        for k in samples:
-            kin.pose(approach.q[k], q_open)
-            clearance = min(clearance, kin.clearance())
-        if clearance >= s.approach_clearance_m:
-            break
     pt, pq, pdq = cubic_joint_path(hand_start, q_open, s.hand.preshape_duration_s, s.rate_hz)
     if np.abs(pdq).max() > hand.velocity_limit:
         raise RobotError(f"preshape: a hand joint would exceed {hand.velocity_limit} rad/s; lengthen the preshape")
@@ -335,7 +357,8 @@ def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
     wrist_reached = base_inv @ sim.hand_pose_world()
     q_arm_reached = sim.arm_joints()
     q_hold_arm = approach.q[-1]
-    command = ClosingCommand(q_open, motion.preshape, s.hand, load_hand())
+    grip = grip_force(s.hand, float(sim.model.body_mass[sim.object_body]), scene.friction)
+    command = ClosingCommand(q_open, motion.preshape, grip, s.hand, load_hand())
     n = int(round(s.hand.closing_duration_s * s.rate_hz))
     sim.grasp(*hold_arm(q_hold_arm, n), command, "close")
     torques = np.asarray(lg.tau_hand[-window:])
@@ -373,6 +396,8 @@ def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
         "preshape_stopped_fingers": stopped,
         "closed_links": closed_links,
         "fingers_in_contact": command.fingers_in_contact,
+        "object_mass_kg": float(sim.model.body_mass[sim.object_body]),
+        "grip_force_n": grip,
         "object_rise_m": rise,
         "object_slip_m": slip,
         "object_hold_drift_m": drift,

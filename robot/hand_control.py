@@ -11,8 +11,11 @@ The closing command starts from the opened preshape the hand approached with and
 flexion references, all fingers together on one time scale, first back to the plan's preshape
 (every joint arrives there at the same instant, so the fingers reach the object together, as the
 planner closed them) and then on towards the flexion limits at ``closing_speed``. It is
-contact-aware: a joint stops pushing once the links it moves press on the object with
-``grip_force_n`` on anything (the MCP by the whole finger's contact force, the PIP by the medial and distal
+contact-aware. First a joint whose links touch (``touch_force_n``) waits there until every finger
+has touched, reached its limit or stalled (or half the closing time has passed), so a finger that
+arrives early does not push a light object off its support before the others hold it; then all
+squeeze together, and a joint stops pushing once its links press with the grip force
+(:func:`grip_force`) on anything (the MCP by the whole finger's contact force, the PIP by the medial and distal
 links' force, so a finger whose proximal link touches first still wraps with its distal links);
 its reference then holds, so the finger keeps pressing with about that force however the object
 yields. A joint whose force falls below ``release_fraction`` of the grip force (the object slipped
@@ -40,10 +43,22 @@ class HandControlSettings:
     preshape_duration_s: float = 2.0
     opening: tuple[float, ...] = (0.5, 0.25, 0.0)          # flexion scales of the approach posture, tried in turn
     closing_speed: float = 0.5                             # rad/s of the references beyond the preshape
-    grip_force_n: float = 4.0                              # N per finger joint's links: stop pushing there
-    max_lead: tuple[float, float, float] = (0.0, 0.12, 0.15)  # rad the reference may lead the joint
+    grip_force_n: float | None = None                      # N per joint's links: stop pushing there (None: below)
+    grip_safety: float = 2.0                               # grip force = max(min, safety · m g / μ)
+    grip_force_min_n: float = 2.0
+    touch_force_n: float = 0.2                             # N: a joint whose links feel this waits for the others
+    max_lead: tuple[float, float, float] = (0.0, 0.25, 0.25)  # rad the reference may lead the joint
     release_fraction: float = 0.5                          # resume below this fraction of the grip force
     closing_duration_s: float = 3.0                        # the closing phase
+
+
+def grip_force(settings: HandControlSettings, object_mass_kg: float, friction: float) -> float:
+    """N: the force at which a closing joint stops pushing. Unless set, each finger presses with
+    ``grip_safety`` times the force that would carry the object's weight on friction alone, and at
+    least ``grip_force_min_n`` (a light object is not squeezed harder than it needs)."""
+    if settings.grip_force_n is not None:
+        return float(settings.grip_force_n)
+    return max(settings.grip_force_min_n, settings.grip_safety * object_mass_kg * 9.81 / friction)
 
 
 def _per_joint(values: tuple[float, float, float]) -> np.ndarray:
@@ -71,12 +86,14 @@ def opened_preshape(preshape: np.ndarray, scale: float, hand: HandData | None = 
 class ClosingCommand:
     """The references of the closing phase, advanced one control step at a time.
 
-    q_start: (15,) rad, the opened preshape the hand is at; q_preshape: (15,) rad, the plan's preshape.
+    q_start: (15,) rad, the opened preshape the hand is at; q_preshape: (15,) rad, the plan's preshape;
+    grip_force_n: N, the force at which a joint stops pushing (see :func:`grip_force`).
     """
 
-    def __init__(self, q_start: np.ndarray, q_preshape: np.ndarray, settings: HandControlSettings | None = None,
-                 hand: HandData | None = None):
+    def __init__(self, q_start: np.ndarray, q_preshape: np.ndarray, grip_force_n: float,
+                 settings: HandControlSettings | None = None, hand: HandData | None = None):
         self.settings = s = settings or HandControlSettings()
+        self.grip_force_n = float(grip_force_n)
         self.hand = hand or load_hand()
         self.start = np.clip(np.asarray(q_start, dtype=float), self.hand.lower, self.hand.upper)
         self.preshape = np.clip(np.asarray(q_preshape, dtype=float), self.hand.lower, self.hand.upper)
@@ -86,6 +103,7 @@ class ClosingCommand:
         self.rate = travel / self.t_preshape                                          # rad/s up to the preshape
         self.tau = np.zeros(len(JOINT_NAMES))        # each joint's own time along the closing path
         self.pressing = np.zeros(len(JOINT_NAMES), dtype=bool)
+        self.all_touched = False
         self.max_lead = _per_joint(s.max_lead)
         self.contact_posture = np.full(len(JOINT_NAMES), np.nan)
         self.q_ref = self._reference(self.tau)
@@ -111,11 +129,15 @@ class ClosingCommand:
         force = self.joint_forces(np.asarray(force_proximal), np.asarray(force_distal))
         first = self.flex & (force > 0) & ~np.isfinite(self.contact_posture)
         self.contact_posture[first] = q[first]
-        self.pressing = self.flex & np.where(self.pressing, force >= s.release_fraction * s.grip_force_n,
-                                             force >= s.grip_force_n)
+        self.pressing = self.flex & np.where(self.pressing, force >= s.release_fraction * self.grip_force_n,
+                                             force >= self.grip_force_n)
         at_limit = self.q_ref >= self.hand.upper
         stalled = self.q_ref - q >= self.max_lead
-        advancing = self.flex & ~self.pressing & ~at_limit & ~stalled
+        touching = force >= s.touch_force_n
+        done = (touching | at_limit | stalled | ~self.flex).reshape(len(FINGERS), 3)
+        self.all_touched |= bool(done.all(axis=1).all() or self.tau.max() > self.t_preshape + s.closing_duration_s / 2)
+        waiting = touching & ~self.all_touched
+        advancing = self.flex & ~self.pressing & ~at_limit & ~stalled & ~waiting
         self.tau = np.where(advancing, self.tau + dt, self.tau)
         self.q_ref = self._reference(self.tau)
         speed = np.where(self.tau <= self.t_preshape, self.rate, s.closing_speed)

@@ -1,12 +1,18 @@
-"""The closing-finger command: from the preshape, flex each finger until it touches or is stopped.
+"""The closing-finger command: from the preshape, the fingers flex together until they touch or are stopped.
 
-Each finger in turn (thumb to little, the others where they already are) flexes its ``mcp`` and
-``pip`` joints together (the distal joint follows ``pip``) towards their upper limits. The motion
-stops where a link first touches the object (clearance 0) or would interpenetrate another finger,
-the palm or the table by more than the tolerance; the stopping angle is found by marching and then
-bisecting, so nothing interpenetrates the object. If it was the proximal link that touched, ``pip``
-goes on alone (the fingertip wraps), as an underactuated finger would. A link touches when its
-clearance to the object is within ``contact_distance`` (1 mm).
+1. Opposition: the thumb first turns its abduction towards the angle whose flexion plane passes
+   through the object's core (:func:`opposition_abduction`), as far as it is free to.
+2. Closing, all five fingers together (the thumb included), in rounds: each finger advances its
+   ``mcp`` and ``pip`` joints by ``step`` rad towards their upper limits (the distal joint follows
+   ``pip``). A blocked step is bisected, so a link stops where it first touches the object or an
+   obstacle (clearance 0: nothing interpenetrates the object) or would interpenetrate another finger,
+   the palm or the table by more than the tolerance. A proximal link touching the object stops the
+   ``mcp``; ``pip`` goes on alone (the distal links wrap on), as an underactuated finger would; a
+   medial or distal link touching stops the finger. A finger held up by another finger, the palm
+   or the table waits and goes on when that finger has moved away; closing ends when a round moves
+   nothing.
+
+A link touches when its clearance to the object is within ``contact_distance`` (1 mm).
 """
 
 from __future__ import annotations
@@ -90,19 +96,22 @@ def clearances_nb(q, R, t, base_R, base_p, lengths, radius, palm_contact, palm_c
     return palm_clearances_nb(R, t, palm_centre, palm_half, palm_samples, target)[0]
 
 
-def _blocked_links(clear, links, tol) -> np.ndarray:
-    """Which of ``links`` touch the object or an obstacle, or interpenetrate the rest beyond ``tol``."""
+def _blocked_links(clear, links, tol) -> tuple[np.ndarray, np.ndarray]:
+    """Masks over ``links``: touching the object or an obstacle; interpenetrating the rest beyond ``tol``."""
     target, obst, other, _ = clear
-    return (target[links] <= 0.0) | (obst[links] <= 0.0) | (other[links] < -tol)
+    return (target[links] <= 0.0) | (obst[links] <= 0.0), other[links] < -tol
 
 
 def _advance(q, finger, joints, goal, step, measure, settings):
     """Move ``joints`` of ``finger`` from q towards ``goal`` by at most ``step`` rad each, until blocked.
 
-    Returns (posture, blocked link indices): the furthest free posture on the way (found by
-    bisection when the full step is blocked) and the links that block the next bit of motion.
+    Returns (posture, touching links, links blocked by the hand or the table): the furthest free
+    posture on the way (found by bisection when the full step is blocked) and the links that block
+    the next bit of motion.
     """
-    links = np.arange(3 * finger, 3 * finger + 3)
+    # the links these joints move: all three for abd and mcp, the medial and distal for pip alone
+    first = 1 if np.all(joints % 3 == 2) else 0
+    links = np.arange(3 * finger + first, 3 * finger + 3)
     target = q[joints] + np.clip(goal - q[joints], -step, step)
 
     def at(s):
@@ -111,21 +120,21 @@ def _advance(q, finger, joints, goal, step, measure, settings):
         return out
 
     tol = settings.collision.tolerance
-    hit = _blocked_links(measure(at(1.0), finger), links, tol)
-    if not hit.any():
-        return at(1.0), links[:0]
+    touch, other = _blocked_links(measure(at(1.0), finger), links, tol)
+    if not (touch.any() or other.any()):
+        return at(1.0), links[:0], links[:0]
     free, stop = 0.0, 1.0
     for _ in range(settings.bisections):
         mid = 0.5 * (free + stop)
-        b = _blocked_links(measure(at(mid), finger), links, tol)
-        if b.any():
-            stop, hit = mid, b
+        t_mid, o_mid = _blocked_links(measure(at(mid), finger), links, tol)
+        if t_mid.any() or o_mid.any():
+            stop, touch, other = mid, t_mid, o_mid
         else:
             free = mid
-    return at(free), links[hit]
+    return at(free), links[touch], links[other]
 
 
-def opposition_abduction(hand: HandModel, target: Solid, q: np.ndarray, R: np.ndarray, t: np.ndarray) -> float:
+def opposition_abduction(hand: HandModel, target: Solid, R: np.ndarray, t: np.ndarray) -> float:
     """The thumb abduction (rad, within its limits) whose flexion plane passes through the object's core.
 
     The core is the object's surface point nearest the thumb base pushed inwards along the normal by
@@ -147,26 +156,27 @@ def close_hand(hand: HandModel, scene: Scene, q0: np.ndarray, R: np.ndarray, t: 
     measure = _Clearances(hand, scene, R, t)
     q = hand.clamp(q0).copy()
     if settings.oppose_thumb:
-        goal = np.array([opposition_abduction(hand, scene.target, q, R, t)])
+        goal = np.array([opposition_abduction(hand, scene.target, R, t)])
         for _ in range(settings.max_steps):
-            q, hit = _advance(q, 0, np.array([0]), goal, settings.step, measure, settings)
-            if len(hit) or abs(q[0] - goal[0]) < 1e-12:
+            q, touch, other = _advance(q, 0, np.array([0]), goal, settings.step, measure, settings)
+            if len(touch) or len(other) or abs(q[0] - goal[0]) < 1e-12:
                 break
-    # the joints each finger still drives: mcp and pip, then pip alone once the proximal link is stopped
+    # the joints each finger still drives: mcp and pip, then pip alone once the proximal link touches
     moving = [np.array([3 * f + 1, 3 * f + 2]) for f in range(len(FINGERS))]
     for _ in range(settings.max_steps):
-        if not any(len(j) for j in moving):
-            break
+        before = q.copy()
         for f, joints in enumerate(moving):
             if not len(joints):
                 continue
-            q, hit = _advance(q, f, joints, hand.upper[joints], settings.step, measure, settings)
-            if not len(hit):
-                if np.all(q[joints] >= hand.upper[joints]):
-                    moving[f] = joints[:0]
-                continue
-            # a stopped proximal link stops the mcp only; a stopped medial or distal link the whole finger
-            moving[f] = joints[1:] if np.all(hit == 3 * f) and len(joints) == 2 else joints[:0]
+            q, touch, _ = _advance(q, f, joints, hand.upper[joints], settings.step, measure, settings)
+            if len(touch):
+                # the object stops the proximal link's mcp, or the whole finger at a medial or distal link
+                moving[f] = joints[1:] if np.all(touch == 3 * f) and len(joints) == 2 else joints[:0]
+            elif np.all(q[joints] >= hand.upper[joints]):
+                moving[f] = joints[:0]
+            # blocked by another finger, the palm or the table: wait, that finger may move on
+        if np.array_equal(q, before):
+            break
     target, _, _, palm = measure(q)
     contacts = _contacts(hand, scene, q, R, t, target, palm, settings.contact_distance)
     return ClosingResult(q, target, palm, contacts)

@@ -255,13 +255,13 @@ def test_closing_command_closes_together_and_stops_at_the_grip_force():
     from synergrasp.robot.hand_control import ClosingCommand, HandControlSettings, opened_preshape, pd_torque
 
     hand = load_hand()
-    settings = HandControlSettings(closing_speed=1.0, grip_force_n=4.0, release_fraction=0.5, max_lead=(0.0, 10.0, 10.0))
+    settings = HandControlSettings(closing_speed=1.0, release_fraction=0.5, max_lead=(0.0, 10.0, 10.0))
     preshape = hand.lower + np.tile([0.1, 0.6, 0.3], 5)
     preshape[0::3] = 0.1
     start = opened_preshape(preshape, 0.25, hand)
     np.testing.assert_allclose(start[0::3], 0.1)                          # abductions as planned
     np.testing.assert_allclose(start[1::3], hand.lower[1::3] + 0.15)      # flexions a quarter of the way
-    cmd = ClosingCommand(start, preshape, settings)
+    cmd = ClosingCommand(start, preshape, 4.0, settings)
     none = np.zeros(5)
     assert cmd.t_preshape == pytest.approx(0.45)                          # the longest travel at 1 rad/s
     q_ref, dq_ref = cmd.update(0.45, start, none, none)
@@ -269,19 +269,29 @@ def test_closing_command_closes_together_and_stops_at_the_grip_force():
     np.testing.assert_allclose(q_ref[0::3], preshape[0::3])
     q = q_ref.copy()
     prox, dist = none.copy(), none.copy()
-    prox[1] = 5.0                                                         # index presses with its proximal link
-    dist[2] = 5.0                                                         # middle with its distal link
+    prox[1] = 0.5                                                         # index touches with its proximal link
     q_ref, _ = cmd.update(0.1, q, prox, dist)
-    assert q_ref[4] == pytest.approx(q[4]) and q_ref[5] == pytest.approx(q[5] + 0.1)   # index: mcp holds, pip wraps
+    assert q_ref[4] == pytest.approx(q[4]) and q_ref[5] == pytest.approx(q[5] + 0.1)   # mcp waits, pip wraps
+    assert q_ref[7] == pytest.approx(q[7] + 0.1)                          # the others go on
+    assert cmd.fingers_in_contact == ["index"]
+    q = q_ref.copy()
+    dist[:] = 0.5                                                         # every finger touches: all squeeze
+    q_ref, _ = cmd.update(0.1, q, prox, dist)
+    np.testing.assert_allclose(q_ref[1::3], q[1::3] + 0.1)
+    q = q_ref.copy()
+    dist[2] = 5.0                                                         # middle presses with the grip force
+    q_ref, _ = cmd.update(0.1, q, prox, dist)
     assert q_ref[7] == pytest.approx(q[7]) and q_ref[8] == pytest.approx(q[8])         # middle: both hold
-    assert q_ref[10] == pytest.approx(q[10] + 0.1)                        # the others go on
+    assert q_ref[10] == pytest.approx(q[10] + 0.1)                        # the others press on
+    q = q_ref.copy()
     dist[2] = 3.0                                                         # above the release force: still held
     q_ref, _ = cmd.update(0.1, q, prox, dist)
     assert q_ref[8] == pytest.approx(q[8])
     dist[2] = 1.0                                                         # the object yielded: press again
     q_ref, _ = cmd.update(0.1, q, prox, dist)
     assert q_ref[8] == pytest.approx(q[8] + 0.1)
-    assert cmd.fingers_in_contact == ["index", "middle"]
+    assert cmd.fingers_in_contact == list(FINGERS)
+    none = np.zeros(5)
     for _ in range(300):                                                  # the free fingers stop at their limits
         q_ref, dq_ref = cmd.update(0.01, q, none, none)
     np.testing.assert_allclose(q_ref[13::3], hand.upper[13::3])
@@ -291,13 +301,23 @@ def test_closing_command_closes_together_and_stops_at_the_grip_force():
     np.testing.assert_allclose(tau, hand.effort)                          # clipped to the datasheet torques
 
 
+def test_grip_force_follows_the_object_weight():
+    from synergrasp.robot.hand_control import HandControlSettings, grip_force
+
+    settings = HandControlSettings(grip_safety=2.0, grip_force_min_n=2.0)
+    assert grip_force(settings, 0.5, 1.0) == pytest.approx(2.0 * 0.5 * 9.81)
+    assert grip_force(settings, 0.5, 0.5) == pytest.approx(4.0 * 0.5 * 9.81)      # slipperier: press harder
+    assert grip_force(settings, 0.01, 1.0) == 2.0                                  # at least the minimum
+    assert grip_force(HandControlSettings(grip_force_n=7.0), 0.5, 1.0) == 7.0
+
+
 def test_closing_references_never_lead_a_blocked_joint_by_more_than_the_limit():
     from synergrasp.robot.hand_control import ClosingCommand, HandControlSettings
 
     hand = load_hand()
     settings = HandControlSettings(closing_speed=1.0, max_lead=(0.0, 0.1, 0.1))
     start = hand.open_posture()
-    cmd = ClosingCommand(start, start, settings)
+    cmd = ClosingCommand(start, start, 4.0, settings)
     for _ in range(100):                                                  # the joints cannot move at all
         q_ref, _ = cmd.update(0.01, start, np.zeros(5), np.zeros(5))
     assert np.all(q_ref - start <= 0.1 + 0.01 + 1e-12)

@@ -172,9 +172,9 @@ def test_thumb_abduction_turns_to_face_the_object():
         ball = Sphere(0.02, core + np.array([0.0, 0.0, 0.5]))
         R = np.eye(3)
         t = np.array([0.0, 0.0, 0.5])
-        assert opposition_abduction(HAND, ball, np.zeros(15), R, t) == pytest.approx(a0, abs=1e-9)
+        assert opposition_abduction(HAND, ball, R, t) == pytest.approx(a0, abs=1e-5)  # 6-digit datasheet rotations
     far = Sphere(0.02, HAND.base_p[0] + 0.06 * (np.cos(1.0) * xb + np.sin(1.0) * yb))
-    assert opposition_abduction(HAND, far, np.zeros(15), np.eye(3), np.zeros(3)) == pytest.approx(HAND.upper[0])
+    assert opposition_abduction(HAND, far, np.eye(3), np.zeros(3)) == pytest.approx(HAND.upper[0])
 
 
 def test_epsilon():
