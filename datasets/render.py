@@ -10,7 +10,7 @@ where the table top is seen.
 Hand — :func:`draw_hand`, numba, per frame, only inside each primitive's screen bounding box:
 capsules (bones, palm edges, forearm), triangles (palm faces) and one-sided discs (the paper
 markers), z-buffered against the static scene. Every pixel also records which marker, if any, is its
-front surface, so a marker is visible exactly when its centre pixel shows it.
+front surface; a marker is visible when its centre pixel shows it or enough of its disc does.
 
 :class:`FrameRenderer` puts the two together per frame: the hand's shadow on the table
 (:func:`cast_hand_shadows`, a ray to the light from each table pixel near it) and, when asked,
@@ -508,18 +508,40 @@ def blend_half(color, other, rows0, rows1, cols0, cols1):
                 color[v, u, c] = (np.uint16(color[v, u, c]) + np.uint16(other[v, u, c])) >> 1
 
 
-def marker_visibility(ident: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """(21,) bool: marker m is visible when the pixel nearest its projected centre shows it.
+#: A marker whose centre pixel is covered still shows when at least this fraction of its disc does.
+VISIBLE_FRACTION = 0.4
+#: ... and at least this many pixels (a disc seen edge-on is a line no detector can call a marker).
+MIN_SHOWN_PX = 4
 
-    ident: (H, W) int8 from :func:`draw_hand`; uv: (21, 2) projected marker centres (px).
+
+def marker_visibility(idents: list[np.ndarray], uv: np.ndarray, expected_px: np.ndarray | None = None) -> np.ndarray:
+    """(21,) bool: marker m is visible when the pixel nearest its projected centre shows it, or
+    when at least VISIBLE_FRACTION of the pixels its unoccluded disc would cover (and MIN_SHOWN_PX)
+    show it — in every one of ``idents`` (the instants of a blurred exposure).
+
+    idents: (H, W) int8 arrays from :func:`draw_hand`; uv: (21, 2) projected marker centres (px);
+    expected_px: (21,) the unoccluded disc's area in pixels (None: the centre rule alone).
     """
-    h, w = ident.shape
+    h, w = idents[0].shape
     px = np.rint(uv).astype(int)
     inside = (px[:, 0] >= 0) & (px[:, 0] < w) & (px[:, 1] >= 0) & (px[:, 1] < h)
-    vis = np.zeros(len(uv), bool)
     idx = np.nonzero(inside)[0]
-    vis[idx] = ident[px[idx, 1], px[idx, 0]] == idx
+    vis = np.zeros(len(uv), bool)
+    vis[idx] = np.all([ident[px[idx, 1], px[idx, 0]] == idx for ident in idents], axis=0)
+    if expected_px is not None:
+        ident = idents[0]
+        same = np.all([other == ident for other in idents[1:]], axis=0) if len(idents) > 1 else True
+        shown = np.bincount(ident[same & (ident >= 0) & (ident < len(uv))].astype(np.intp), minlength=len(uv))
+        vis |= shown >= np.maximum(VISIBLE_FRACTION * expected_px, MIN_SHOWN_PX)
     return vis
+
+
+def disc_area_px(centres: np.ndarray, normals: np.ndarray, radius: float, fx: float, fy: float) -> np.ndarray:
+    """(M,) projected area (px) of discs of ``radius`` m at centres (M, 3) with normals (M, 3), camera
+    frame: π·(f·r/z)²·|cos θ| for the angle θ between the normal and the line of sight."""
+    dist = np.linalg.norm(centres, axis=1)
+    cos = np.abs(np.einsum("mi,mi->m", normals, centres)) / np.maximum(dist, 1e-9)
+    return np.pi * fx * fy * (radius / np.maximum(centres[:, 2], 1e-9)) ** 2 * cos
 
 
 class FrameRenderer:
@@ -565,17 +587,19 @@ class FrameRenderer:
         prim: the hand's skin this frame (camera frame); uv (21, 2) its projected markers; drawn
         (21,) which markers are painted. earlier: the skin at the exposure's start for motion blur
         — the colour is then the mean of both instants (depth stays sharp), and a marker is visible
-        when its centre pixel shows it at both.
+        when it shows at both (see :func:`marker_visibility`).
         The buffers are reused by the next call.
         """
         color, depth, ident = self._draw(0, prim, drawn)
-        visible = marker_visibility(ident, uv) & drawn
+        area = disc_area_px(prim.markers, prim.normals, self.marker_radius, self.fx, self.fy)
+        idents = [ident]
         if earlier is not None:
             h, w = depth.shape
             box = hand_box(np.stack([prim.capsules, earlier.capsules]), prim.radii, self.fx, self.fy, self.cx, self.cy, w, h)
             other, _, ident_b = self._draw(1, earlier, drawn, box)
             blend_half(color, other, box[0].start, box[0].stop, box[1].start, box[1].stop)
-            visible &= marker_visibility(ident_b, uv)
+            idents.append(ident_b)
+        visible = marker_visibility(idents, uv, area) & drawn
         if self.table_xy is not None:
             self._shadow(color, ident, prim)
         return color, depth, visible

@@ -124,7 +124,8 @@ class ClosingCommand:
 
     def update(self, dt: float, q: np.ndarray, force_proximal: np.ndarray, force_distal: np.ndarray):
         """Advance by dt (s) given the measured joints q (15,) and the contact normal forces (5,) N
-        on each finger's proximal and medial/distal links. Returns (q_ref, dq_ref) (15,) each."""
+        on each finger's proximal and medial/distal links (from the object or anything else they
+        press on). Returns (q_ref, dq_ref) (15,) each."""
         s = self.settings
         force = self.joint_forces(np.asarray(force_proximal), np.asarray(force_distal))
         first = self.flex & (force > 0) & ~np.isfinite(self.contact_posture)

@@ -153,13 +153,15 @@ def _hand_xml(hand: HandData, mount: np.ndarray, s: SceneSettings) -> str:
 
 def _stand_xml(centre: np.ndarray, bottom: float, sphere_radius: float | None) -> str:
     """A static stand from the table to the object's underside. Under a sphere, its top carries three
-    nubs on the stand's rim, 120° apart, that the sphere rests on, as on a golf tee: a sphere on a
-    flat 16 mm disc would be balanced on one point and roll off at the least touch."""
+    nubs just inside the stand's rim (within the planner's stand cylinder, so nothing sticks out for
+    a finger to catch on), 120° apart, that the sphere rests on, as on a golf tee: a sphere on a
+    flat 16 mm disc would be balanced on one point and roll away at the least touch."""
     x, y = centre[0], centre[1]
     if sphere_radius is None:
         return (f'<geom name="stand" type="cylinder" pos="{_fmt([x, y, bottom / 2])}" '
                 f'size="{STAND_RADIUS} {bottom / 2}" class="static" rgba="0.5 0.5 0.5 1"/>')
-    rho, r = STAND_RADIUS, STAND_NUB_RADIUS
+    r = STAND_NUB_RADIUS
+    rho = STAND_RADIUS - r
     top = centre[2] - np.sqrt((sphere_radius + r) ** 2 - rho ** 2)     # the nubs' centres touch the sphere
     nubs = "".join(
         f'<geom name="stand_nub{k}" type="sphere" pos="{_fmt([x + rho * np.cos(a), y + rho * np.sin(a), top])}" '

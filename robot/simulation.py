@@ -232,6 +232,5 @@ class Simulation:
         """Step through arm references (N, 7) while the closing command drives the hand from the
         contact forces it measures each step (closing with the arm held, then lifting and holding)."""
         for k in range(len(qa)):
-            prox, dist = self.finger_forces()
-            q_ref, dq_ref = command.update(self.dt, self.data.qpos[self.hand_q], prox, dist)
+            q_ref, dq_ref = command.update(self.dt, self.data.qpos[self.hand_q], *self.finger_forces())
             self.step(qa[k], dqa[k], ddqa[k], q_ref, dq_ref, phase)

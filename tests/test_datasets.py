@@ -58,23 +58,38 @@ def test_same_spec_gives_the_same_bytes_and_another_seed_does_not(session, tmp_p
     assert other.mcap.read_bytes() != generated.mcap.read_bytes()
 
 
+def _nearest_blue(color: np.ndarray, u: float, v: float, radius_px: float) -> tuple[int, int] | None:
+    """The blue pixel nearest (u, v) within radius_px (a partly covered marker shows off-centre)."""
+    r = int(np.ceil(radius_px)) + 1
+    v0, u0 = max(int(round(v)) - r, 0), max(int(round(u)) - r, 0)
+    window = is_blue(color[v0:int(round(v)) + r + 1, u0:int(round(u)) + r + 1])
+    vs, us = np.nonzero(window)
+    if len(vs) == 0:
+        return None
+    d = (vs + v0 - v) ** 2 + (us + u0 - u) ** 2
+    best = np.argmin(d)
+    return (int(us[best] + u0), int(vs[best] + v0)) if d[best] <= (radius_px + 1) ** 2 else None
+
+
 def test_every_visible_marker_is_blue_in_the_image_and_its_depth_fits_the_noise_model(session):
     _, frames, _, k, truth = session
     xyz, visible = truth.markers()
     sensor = SensorModel()
+    radius = SMALL.skin.marker_radius
     assert visible[:30].mean() > 0.9  # the flat calibration hand shows nearly all its markers
     checked_depth = 0
     for f in frames:
-        vis = visible[f.index]
-        uv = np.rint(k.project(xyz[f.index, vis])).astype(int)
-        assert np.all(is_blue(f.color[uv[:, 1], uv[:, 0]])), f"frame {f.index}: a visible marker is not blue"
-        z_true = xyz[f.index, vis, 2]
-        z_img = f.depth[uv[:, 1], uv[:, 0]]
-        ok = np.isfinite(z_img)
-        # 4σ of the axial noise, one disparity step, the 1 mm of 16UC1, and a tilted disc's slope.
-        tol = 4 * sensor.sigma(z_true) + sensor.quantisation_step(z_true, k.fx) + 0.001 + 0.002
-        assert np.all(np.abs(z_img[ok] - z_true[ok]) <= tol[ok]), f"frame {f.index}: depth disagrees"
-        checked_depth += ok.sum()
+        for m in np.nonzero(visible[f.index])[0]:
+            p = xyz[f.index, m]
+            u, v = k.project(p)
+            pixel = _nearest_blue(f.color, u, v, k.fx * radius / p[2])
+            assert pixel is not None, f"frame {f.index}: visible marker {m} shows no blue within its disc"
+            z_img = f.depth[pixel[1], pixel[0]]
+            # 4σ of the axial noise, one disparity step, the 1 mm of 16UC1, and a tilted disc's slope.
+            tol = 4 * sensor.sigma(p[2]) + sensor.quantisation_step(p[2], k.fx) + 0.001 + 0.004
+            if np.isfinite(z_img):
+                assert abs(z_img - p[2]) <= tol, f"frame {f.index}: marker {m} depth disagrees"
+                checked_depth += 1
     assert checked_depth > 0.8 * visible.sum()
 
 

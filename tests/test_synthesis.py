@@ -129,6 +129,17 @@ def test_default_bounds_admit_a_collision_free_grasp_with_three_contacts(name):
     assert any(found)
 
 
+@pytest.mark.parametrize("name", ["ball", "cylinder"])
+def test_case_one_distance_lets_the_thumb_oppose(name):
+    """With the palm's leading edge 3–5 cm short of the object the thumb closes against the fingers."""
+    ok = 0
+    for seed in range(3):
+        p = _plan(name, seed=seed, distance_m=0.04)
+        thumb = any(c["link"].startswith("thumb") for c in p["closed_contacts"])
+        ok += bool(p["collision_free"] and p["contacts"] >= 3 and p["epsilon"] > 0 and thumb)
+    assert ok >= 2
+
+
 def test_closing_stops_at_the_surface():
     scene = catalogue_scene("cylinder")
     p = _plan("cylinder", seed=1)

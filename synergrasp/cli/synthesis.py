@@ -93,6 +93,7 @@ def synthesize(
     rows = {
         "object": f"{summary['object']} ({result['object']['kind']}) at {[round(v, 3) for v in result['object']['centre']]} m",
         "Q (eq. 2)": f"{result['quality']:.3f}  (α = {result['alpha']} m, {iterations} iterations)",
+        "bounds": bounds + ("" if distance is None else f", hand–object distance {distance * 100:.1f} cm (Case 1)"),
         "collision-free": result["collision_free"],
         "closed contacts": f"{result['contacts']}: {', '.join(c['link'] for c in result['closed_contacts']) or '-'}",
         "epsilon": f"{result['epsilon']:.4f}",
