@@ -9,7 +9,8 @@
   equality constraint; armature and damping make the light links controllable at the control rate.
 - Actuators: torque motors on the 7 arm joints and on the 15 hand joints (abd, mcp, pip), limited to
   the datasheet torques; the controllers compute the torques each step.
-- Scene: the table top at z = 0, a thin stand under an object that floats above the table, and the
+- Scene: the table top at z = 0, a thin stand under an object that floats above the table (a sphere
+  rests on three nubs on its top, as on a tee), and the
   plan's object as a free body with a density-derived mass and friction (never attached to the hand).
 
 Collision classes: table/stand (contype 1), hand (contype 2, touches table and object), object

@@ -150,7 +150,8 @@ def test_closing_stops_at_the_surface():
     seg = HAND.forward_placed(closed.q, R, t).segments[0]
     exact = segment_clearance(scene.target, seg[:, 0], seg[:, 1]) - HAND.radius
     assert exact.min() >= -0.001                  # nothing interpenetrates beyond 1 mm
-    assert np.all(closed.q >= q - 1e-12)          # fingers only flex
+    flex = np.array([not n.endswith("_abd") for n in JOINT_NAMES])
+    assert np.all(closed.q[flex] >= q[flex] - 1e-12)  # fingers only flex (the thumb's abduction turns to oppose)
     touching = [c for c in closed.contacts if c["link"] != "palm"]
     assert len(touching) >= 3
     for c in touching:

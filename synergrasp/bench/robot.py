@@ -9,7 +9,7 @@
   other jobs on a shared machine do not inflate;
 - ``lift_success_rate``: fraction of the plans whose object was lifted and held.
 
-Plans: synthesised by ``synergrasp synthesize`` (ball and cylinder, a few seeds, executed with the
+Plans: synthesised by ``synergrasp synthesize`` (ball and cylinder, seeds 1–5, executed with the
 robot base the plan carries) when the planner is installed, otherwise the robot stage's hand-built
 plans; ``plans_source`` says which. The hand-built plans are always run too, under ``handbuilt``
 (the same figures), so the executor's own figures stay visible whatever the synthesised grasps do.

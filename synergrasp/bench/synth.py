@@ -13,8 +13,9 @@ and the same collision rules; for the peers a colliding candidate costs a fixed 
 - a GraspIt!-style schedule: T₀ = 1e6, c = 7, D = 8, energies × 1e-6, 40,000 steps, same neighbours.
 - batched: 16 chains of 400 iterations in lock-step (numpy bookkeeping, one compiled proposal call
   over all chains per iteration), best chain reported.
-- ``case1_distance``: the same sequential plans with the seed's Case 1 hand–object distance
-  (``PlannerSettings.distance_m`` = ``CASE1_DISTANCE``, bounds.py): success rate, median Q and time.
+- ``table_one_whole_x``: the same sequential plans without the default Case 1 hand–object
+  distance (``PlannerSettings.distance_m = None``: Table I's whole x interval): success rate,
+  median Q and time, to show what the distance buys.
 """
 
 from __future__ import annotations
@@ -34,8 +35,6 @@ GRASPIT = AnnealSettings(iterations=40_000, fixed_t0=1e6, cooling_c=7.0, dimensi
 #: The batched mode: 16 chains of 400 iterations each (the schedule adapts c to N), lock-step.
 BATCH_CHAINS = 16
 BATCH_ITERATIONS = 400
-#: Case 1 distance (m) reported beside Table I: the palm's leading edge 3–5 cm short of the object.
-CASE1_DISTANCE = 0.04
 
 
 def _cpu_ms(fn):
@@ -99,14 +98,14 @@ def run(quick: bool = False) -> dict:
             b, ms = _cpu_ms(lambda: anneal_batched(problem, AnnealSettings(iterations=BATCH_ITERATIONS), chains=BATCH_CHAINS, seed=seed))
             ba_q.append(b.q)
             ba_ms.append(ms)
-    case1 = {"ms": [], "q": [], "ok": []}
+    whole_x = {"ms": [], "q": [], "ok": []}
     for name in OBJECTS:
         scene = catalogue_scene(name)
         for seed in seeds:
-            p = plan(scene, syn, PlannerSettings(seed=seed, distance_m=CASE1_DISTANCE))
-            case1["ms"].append(p["timings"]["anneal_cpu_ms"] + p["timings"]["closing_cpu_ms"])
-            case1["q"].append(p["quality"])
-            case1["ok"].append(_success(p))
+            p = plan(scene, syn, PlannerSettings(seed=seed, distance_m=None))
+            whole_x["ms"].append(p["timings"]["anneal_cpu_ms"] + p["timings"]["closing_cpu_ms"])
+            whole_x["q"].append(p["quality"])
+            whole_x["ok"].append(_success(p))
     ours_peer = float(np.median(ours_q_peer))
     return {
         "median_ms_per_plan": float(np.median(rows["ms"])),
@@ -127,9 +126,9 @@ def run(quick: bool = False) -> dict:
         "dual_annealing_local": {"median_q": float(np.median(dal_q)), "q_ratio": ours_peer / float(np.median(dal_q))},
         "peer_runs_ours_median_q": ours_peer,
         "per_object": per_object,
-        "case1_distance": {"distance_m": CASE1_DISTANCE, "success_rate": float(np.mean(case1["ok"])),
-                           "median_q": float(np.median(case1["q"])), "median_ms_per_plan": float(np.median(case1["ms"])),
-                           "per_object_success": {n: float(np.mean(case1["ok"][i * len(seeds):(i + 1) * len(seeds)]))
+        "table_one_whole_x": {"distance_m": None, "success_rate": float(np.mean(whole_x["ok"])),
+                           "median_q": float(np.median(whole_x["q"])), "median_ms_per_plan": float(np.median(whole_x["ms"])),
+                           "per_object_success": {n: float(np.mean(whole_x["ok"][i * len(seeds):(i + 1) * len(seeds)]))
                                                   for i, n in enumerate(OBJECTS)}},
         "seeds": len(seeds),
         "peer_seeds": len(peer_seeds),

@@ -45,8 +45,9 @@ def synthesize(
     iterations: int = typer.Option(1000, "--iterations", min=1, help="Annealing iterations (candidates evaluated)."),
     seed: int = typer.Option(0, "--seed"),
     bounds: str = typer.Option("paper", "--bounds", help="paper (Table I) or wide (Case 2 orientations)."),
-    distance: float | None = typer.Option(None, "--distance", help="Case 1: hand–object distance along the reaching direction (m): "
-                                          "the palm's leading edge this far short of the object's near surface."),
+    distance: str | None = typer.Option(None, "--distance", help="Case 1: hand–object distance along the reaching direction (m): "
+                                        "the palm's leading edge this far short of the object's near surface "
+                                        "(default 0.04; 'none': Table I's whole x interval)."),
     temperature: str = typer.Option("eq5", "--temperature", help="Start temperature: eq5, 100 or vector."),
     fixed_wrist: str | None = typer.Option(None, "--fixed-wrist", help="x,y,z,roll,pitch,yaw (m, rad): search only the amplitudes."),
     start_rpy: str | None = typer.Option(None, "--start-rpy", help="Start wrist roll,pitch,yaw (rad; default: the synergies' Table II values)."),
@@ -60,7 +61,8 @@ def synthesize(
 
     scene = load_scene(object_, _numbers(at, 3, "--at"))
     syn = load_synergies(synergies)
-    settings = PlannerSettings(iterations=iterations, seed=seed, bounds=bounds, temperature=temperature, distance_m=distance,
+    distance_m = PlannerSettings.distance_m if distance is None else (None if distance.lower() == "none" else _numbers(distance, 1, "--distance")[0])
+    settings = PlannerSettings(iterations=iterations, seed=seed, bounds=bounds, temperature=temperature, distance_m=distance_m,
                                fixed_wrist=_numbers(fixed_wrist, 6, "--fixed-wrist"), chains=chains,
                                wrist_rpy_start=_numbers(start_rpy, 3, "--start-rpy"))
     with warnings.catch_warnings():
@@ -93,7 +95,7 @@ def synthesize(
     rows = {
         "object": f"{summary['object']} ({result['object']['kind']}) at {[round(v, 3) for v in result['object']['centre']]} m",
         "Q (eq. 2)": f"{result['quality']:.3f}  (α = {result['alpha']} m, {iterations} iterations)",
-        "bounds": bounds + ("" if distance is None else f", hand–object distance {distance * 100:.1f} cm (Case 1)"),
+        "bounds": bounds + ("" if distance_m is None else f", hand–object distance {distance_m * 100:.1f} cm (Case 1)"),
         "collision-free": result["collision_free"],
         "closed contacts": f"{result['contacts']}: {', '.join(c['link'] for c in result['closed_contacts']) or '-'}",
         "epsilon": f"{result['epsilon']:.4f}",
