@@ -237,7 +237,7 @@ def case4_start_orientation(s: ExperimentSettings, runner: Runner) -> dict:
 
     A start outside the active bounds is clipped into them by the planner, with a warning that the
     plan carries (and this case reports). ``start_collision_free`` says whether the chain actually
-    started at the given orientation (a colliding start is replaced by a random collision-free one).
+    started at the given orientation (a colliding start keeps it and redraws amplitudes and position).
     """
     from synergrasp.synthesis.objects import catalogue_scene
     from synergrasp.synthesis.planner import PlannerSettings, build_problem
@@ -652,7 +652,7 @@ def render_markdown(results: dict) -> str:
     for name, o in cases["case4_start_orientation"]["objects"].items():
         for label, g in o.items():
             rows.append([name, label, _deg(cases["case4_start_orientation"]["starts"][label]), _deg(g["start_used_deg"]),
-                         "yes" if g["start_collision_free"] else "no (random collision-free start)",
+                         "yes" if g["start_collision_free"] else "no (amplitudes and position redrawn)",
                          _types(g), g["modal_grasp_type"], _deg(g["mean_wrist_rpy_deg"]), _iqr(g["quality"])])
             notes += [f"- {name}, {label}: warning: {w}" for w in g["clip_warnings"]]
     lines += _table(["object", "start", "given (°)", "used (°)", "start collision-free", "grasp types",
@@ -660,8 +660,8 @@ def render_markdown(results: dict) -> str:
     lines += [""] + (notes or ["Both starts lie inside Table I's bounds: nothing was clipped."])
     if not all(g["start_collision_free"] for o in cases["case4_start_orientation"]["objects"].values() for g in o.values()):
         lines += ["", "Where the start is not collision-free (the hand at the start orientation, zero amplitudes and the "
-                  "centre of Table I's box intersects the object), the planner starts from a random collision-free "
-                  "draw instead, so the given start orientation cannot influence that run."]
+                  "centre of Table I's box intersects the object), the planner keeps the start orientation and "
+                  "redraws the amplitudes and the position until the hand is collision-free."]
     lines += ["", "![Case 4](plots/case4_start_orientation.png)", ""]
 
     c5 = cases["case5_iterations"]

@@ -271,19 +271,24 @@ def _schedule(problem: Problem, settings: AnnealSettings) -> tuple[int, float]:
 
 
 def collision_free_start(problem: Problem, settings: AnnealSettings, rng: np.random.Generator) -> tuple[np.ndarray, float]:
-    """The start x0 clipped into the bounds, or if it collides the first collision-free uniform draw."""
+    """The start x0 clipped into the bounds; if it collides, the first collision-free uniform draw
+    that keeps the start's wrist orientation (the seed's Table II start must keep its say), and only
+    when none does, the first collision-free draw of every free variable."""
     lo, hi = problem.bounds.lower, problem.bounds.upper
     x = np.clip(problem.x0, lo, hi)
     q0 = float(problem.costs(x)[0])
     if np.isfinite(q0):
         return x, q0
     batch = 200
-    for start in range(0, settings.start_tries, batch):
-        X = np.where(problem.free, rng.uniform(lo, hi, (batch, 8)), x)
-        Q = problem.costs(X)
-        ok = np.flatnonzero(np.isfinite(Q))
-        if ok.size:
-            return X[ok[0]], float(Q[ok[0]])
+    keep_orientation = problem.free.copy()
+    keep_orientation[5:8] = False
+    for redrawn in (keep_orientation, problem.free):
+        for start in range(0, settings.start_tries, batch):
+            X = np.where(redrawn, rng.uniform(lo, hi, (batch, 8)), x)
+            Q = problem.costs(X)
+            ok = np.flatnonzero(np.isfinite(Q))
+            if ok.size:
+                return X[ok[0]], float(Q[ok[0]])
     raise SynthesisError(f"no collision-free start found in {settings.start_tries} draws inside the bounds")
 
 
