@@ -18,7 +18,10 @@ Schedule (Ingber's very fast simulated re-annealing, VFSR):
   redraw with halved generating temperatures (beyond GraspIt!: near contact, where the optimum lies,
   shorter steps are the ones that stay free); if all draws collide the chain stays put. The chain
   never enters a colliding state. One iteration evaluates Q of one collision-free candidate (none
-  if every draw collided); colliding draws only cost a collision check and are counted apart.
+  if every draw collided); colliding draws only cost a collision check and are counted apart;
+- besides its best state the chain keeps the ``keep`` best *distinct* collision-free candidates it
+  evaluated (no two closer than ``min_separation`` of every free variable's range, max norm), for the
+  planner's success-aware final choice (planner.py): the search itself still minimises eq. 2 alone.
 
 The sequential chain is compiled (numba) for analytic objects. :func:`anneal_batched` runs many
 chains at once with numpy (and serves meshes, whose signed distance is not compiled).
@@ -61,6 +64,8 @@ class AnnealSettings:
     energy_scale: float = 1.0        # Q is multiplied by this in the acceptance test (GraspIt!: 1e-6)
     fixed_t0: float | None = None    # start temperature overriding eq. 5 (GraspIt!: 1e6)
     start_tries: int = 2000          # uniform draws to find a collision-free start
+    keep: int = 16                   # best distinct collision-free candidates remembered
+    min_separation: float = 0.05     # of each free variable's range (max norm): what "distinct" means
 
 
 def start_temperature(q_start: float) -> float:
@@ -129,6 +134,8 @@ class AnnealResult:
     collision_draws: int   # colliding neighbours drawn (and redrawn)
     accepted: int
     chain_q: np.ndarray | None = None  # (chains,) best Q of each chain (batched mode)
+    kept_x: np.ndarray | None = None   # (K, 8) best distinct collision-free candidates, best first
+    kept_q: np.ndarray | None = None   # (K,) their Q
 
 
 # --- compiled one-candidate evaluation and the sequential chain ---------------------------------------
@@ -203,12 +210,42 @@ def _propose_nb(cur, lo, hi, free, gen_t0, decay, max_redraws, cand, mean, eig, 
 
 
 @njit(cache=True)
+def _remember_nb(kept_x, kept_q, x, qx, lo, hi, free, min_sep):
+    """Keep x (Q qx) among the best distinct candidates kept_x (K, 8), kept_q (K,) (unsorted, +inf empty).
+
+    A candidate within ``min_sep`` of a kept one (max over free variables of |Δ|/range) replaces it
+    only when better; otherwise it replaces the worst kept one when better than that.
+    """
+    worst = 0
+    for i in range(kept_q.shape[0]):
+        if kept_q[i] > kept_q[worst]:
+            worst = i
+    if qx >= kept_q[worst]:
+        return
+    for i in range(kept_q.shape[0]):
+        if kept_q[i] == np.inf:
+            continue
+        near = True
+        for d in range(x.shape[0]):
+            if free[d] and hi[d] > lo[d] and abs(x[d] - kept_x[i, d]) > min_sep * (hi[d] - lo[d]):
+                near = False
+                break
+        if near:
+            if qx < kept_q[i]:
+                kept_x[i] = x
+                kept_q[i] = qx
+            return
+    kept_x[worst] = x
+    kept_q[worst] = qx
+
+
+@njit(cache=True)
 def _seed_nb(seed):
     np.random.seed(seed)
 
 
 @njit(cache=True)
-def _chain_nb(x0, q0, lo, hi, free, n_iter, t_in, gen_t0, c, dim, max_redraws, energy_scale, seed,
+def _chain_nb(x0, q0, lo, hi, free, n_iter, t_in, gen_t0, c, dim, max_redraws, energy_scale, seed, keep, min_sep,
               mean, eig, lower, upper, base_R, base_p, lengths, radius, palm_contact, palm_centre, palm_half,
               palm_samples, solids, alpha, tol):
     np.random.seed(seed)
@@ -222,6 +259,9 @@ def _chain_nb(x0, q0, lo, hi, free, n_iter, t_in, gen_t0, c, dim, max_redraws, e
     trace = np.empty(n_iter)
     hits = 0
     accepted = 0
+    kept_x = np.zeros((keep, x0.shape[0]))
+    kept_q = np.full(keep, np.inf)
+    _remember_nb(kept_x, kept_q, x0, q0, lo, hi, free, min_sep)
     for k in range(1, n_iter + 1):
         decay = math.exp(-c * k ** (1.0 / dim))
         temp = t_in * decay
@@ -230,6 +270,7 @@ def _chain_nb(x0, q0, lo, hi, free, n_iter, t_in, gen_t0, c, dim, max_redraws, e
                             q, R, seg, contacts, normals)
         hits += h
         if qn < np.inf:
+            _remember_nb(kept_x, kept_q, cand, qn, lo, hi, free, min_sep)
             dq = (qn - cur_q) * energy_scale
             if dq <= 0.0 or np.random.random() < math.exp(-dq / temp):
                 cur[:] = cand
@@ -239,7 +280,7 @@ def _chain_nb(x0, q0, lo, hi, free, n_iter, t_in, gen_t0, c, dim, max_redraws, e
                     best[:] = cand
                     best_q = qn
         trace[k - 1] = best_q
-    return best, best_q, trace, hits, accepted
+    return best, best_q, trace, hits, accepted, kept_x, kept_q
 
 
 @njit(cache=True)
@@ -338,12 +379,15 @@ def anneal(problem: Problem, settings: AnnealSettings = AnnealSettings(), seed: 
     dim, c = _schedule(problem, settings)
     x0, q0 = collision_free_start(problem, settings, rng)
     t_in, gen_t0 = _temperatures(problem, settings, x0, q0)
-    best, best_q, trace, hits, accepted = _chain_nb(
+    best, best_q, trace, hits, accepted, kept_x, kept_q = _chain_nb(
         x0, q0, problem.bounds.lower, problem.bounds.upper, problem.free, int(settings.iterations), t_in, gen_t0,
         c, float(dim), int(settings.max_redraws), float(settings.energy_scale), int(rng.integers(2**31 - 1)),
-        *problem.kernel(),
+        max(1, int(settings.keep)), float(settings.min_separation), *problem.kernel(),
     )
-    return AnnealResult(best, float(best_q), trace, q0, t_in, c, dim, int(hits), int(accepted))
+    filled = np.isfinite(kept_q)
+    order = np.argsort(kept_q[filled], kind="stable")
+    return AnnealResult(best, float(best_q), trace, q0, t_in, c, dim, int(hits), int(accepted),
+                        kept_x=kept_x[filled][order], kept_q=kept_q[filled][order])
 
 
 def _ingber_np(t: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -393,7 +437,7 @@ def anneal_batched(problem: Problem, settings: AnnealSettings = AnnealSettings()
     arrays for meshes), then accepts, tracks bests and traces with numpy array operations.
 
     Same schedule, neighbours, redraw and acceptance rules as :func:`anneal`; the result is the best
-    chain's. Deterministic for a seed.
+    chain's, and the kept candidates are every chain's best, best first. Deterministic for a seed.
     """
     rng = np.random.default_rng(seed)
     dim, c = _schedule(problem, settings)
@@ -425,4 +469,6 @@ def anneal_batched(problem: Problem, settings: AnnealSettings = AnnealSettings()
         best[better], best_q[better] = cur[better], cur_q[better]
         trace[k - 1] = best_q.min()
     i = int(np.argmin(best_q))
-    return AnnealResult(best[i], float(best_q[i]), trace, q0, t_in, c, dim, hits, accepted, chain_q=best_q)
+    order = np.argsort(best_q, kind="stable")
+    return AnnealResult(best[i], float(best_q[i]), trace, q0, t_in, c, dim, hits, accepted, chain_q=best_q,
+                        kept_x=best[order], kept_q=best_q[order])

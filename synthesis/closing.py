@@ -69,6 +69,8 @@ class _Clearances:
             obst = np.full(15, np.inf)
             for s in self.scene.obstacles:
                 obst = np.minimum(obst, segment_clearance(s, seg[:, 0], seg[:, 1]) - h.radius)
+            # the links against the stand are ``obst`` above; this check gives the rest (fingers, palm,
+            # table: scene-independent) and the palm's clearance to the target alone (palm contacts)
             rep = check(h, pose, Scene(self.scene.name, self.scene.target, ()))
             return target, obst, rep.link_other[0], float(rep.palm_solid[0])
         out = np.empty((3, 15))

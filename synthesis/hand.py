@@ -17,6 +17,10 @@ Collision geometry: each link is a capsule of radius 10 mm around its axis; the 
 hand frame. Contact points (11) lie ON the palmar surface of the capsules (axis point + radius·normal)
 and of the palm box, so Q = 0 means touching, not interpenetrating.
 
+Joint limits: the datasheet's mechanical ranges with the lower ones raised to its software lower
+limits (mcp and pip ≥ 5°, ``software_lower_limits``): the robot's controller clips commands there,
+so every posture planned, closed or stored stays inside what the hand executes.
+
 ``h_hand`` (the palm width across the finger bases) is computed from the model: the spread of the
 four long fingers' bases along Z (little −43.4 mm … index +36.8 mm) plus one finger diameter,
 0.1002 m.
@@ -57,7 +61,7 @@ PALM_SAMPLE_SPACING = 0.010
 class HandModel:
     """Kinematic and collision model of the hand, all arrays in the hand frame (m, rad)."""
 
-    lower: np.ndarray          # (15,) joint limits, JOINT_NAMES order
+    lower: np.ndarray          # (15,) joint limits, JOINT_NAMES order: the datasheet's, raised to its software lower limits
     upper: np.ndarray          # (15,)
     base_R: np.ndarray         # (5, 3, 3) finger base frames (columns x, y, z)
     base_p: np.ndarray         # (5, 3) finger base origins
@@ -183,7 +187,9 @@ def load_hand(path: str | None = None) -> HandModel:
     src = Path(path) if path else DATA
     data = json.loads(src.read_text())
     lim = data["joint_limits"]
-    lower = np.array([lim[j][0] for _ in FINGERS for j in ("abd", "mcp", "pip")], dtype=float)
+    # plan within the controller's software limits (it clips mcp/pip to 5°), so the executed hand is the planned one
+    soft = data.get("software_lower_limits", {})
+    lower = np.array([max(lim[j][0], soft.get(j, -np.inf)) for _ in FINGERS for j in ("abd", "mcp", "pip")], dtype=float)
     upper = np.array([lim[j][1] for _ in FINGERS for j in ("abd", "mcp", "pip")], dtype=float)
     base_R = np.stack([P_TO_HAND @ np.asarray(data["finger_base_in_palm"][f]["R"], float) for f in FINGERS])
     base_p = np.stack([P_TO_HAND @ np.asarray(data["finger_base_in_palm"][f]["p"], float) for f in FINGERS])

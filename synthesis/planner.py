@@ -1,11 +1,16 @@
 """Grasp planning end to end: bounds, annealing, closing, ε and the plan dict of DESIGN.md.
 
+The annealing minimises eq. 2; the final choice is success-aware (selection.py): of the chain's
+best distinct collision-free states, the best-Q one whose closed grasp holds (≥ 3 contacts, the
+thumb opposing, ε > 0), else the best-Q state with a warning in the plan.
+
 The free-wrist mode is the seed's (eigengrasp amplitudes and wrist searched together); the
 fixed-wrist mode is Ciocarlie & Allen's eigengrasp planner (only the amplitudes, the wrist given).
 """
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from dataclasses import asdict, dataclass, field
@@ -18,12 +23,13 @@ from synergrasp.rotations import matrix_to_rpy, pose_matrix, rpy_to_matrix
 from synergrasp.synergies import Synergies
 from synergrasp.synthesis.annealing import AnnealSettings, Problem, anneal, anneal_batched
 from synergrasp.synthesis.bounds import Bounds, table_one
-from synergrasp.synthesis.closing import ClosingSettings, close_hand
+from synergrasp.synthesis.closing import ClosingSettings
 from synergrasp.synthesis.collisions import CollisionSettings, check
-from synergrasp.synthesis.epsilon import EpsilonSettings, epsilon_quality, grasp_type
+from synergrasp.synthesis.epsilon import EpsilonSettings, grasp_type
 from synergrasp.synthesis.hand import CONTACT_NAMES, JOINT_NAMES, HandModel, check_synergies, load_hand
 from synergrasp.synthesis.objects import Scene
 from synergrasp.synthesis.quality import quality
+from synergrasp.synthesis.selection import SelectionSettings, choose
 
 DEFAULT_SYNERGIES = Path(__file__).resolve().parent / "data" / "default_synergies.json"
 #: Hand frame on the flange: the DLR palm frame p coincides with the flange frame, and the hand frame
@@ -53,6 +59,11 @@ class PlannerSettings:
     max_redraws: int = 5
     tolerance: float = 0.001                      # m of interpenetration allowed
     friction: float = 0.5
+    keep: int = 16                                # best distinct states the chain keeps for the final choice
+    min_separation: float = 0.05                  # "distinct": this fraction of some free variable's range apart
+    max_closings: int = 8                         # of them closed at most (1: the best-Q state, no choice)
+    max_epsilon: int = 3                          # ε evaluations at most while choosing
+    opposition_angle: float = math.radians(120.0) # thumb vs another contact's object normal, more than this
     robot_base_world: dict = field(default_factory=lambda: {"xyz": list(ROBOT_BASE_XYZ), "rpy": [0.0, 0.0, 0.0]})
     mount: list = field(default_factory=lambda: [row[:] for row in DEFAULT_MOUNT])
 
@@ -95,7 +106,8 @@ def build_problem(scene: Scene, synergies: Synergies, settings: PlannerSettings,
 
 
 def anneal_settings(settings: PlannerSettings) -> AnnealSettings:
-    return AnnealSettings(iterations=settings.iterations, temperature=settings.temperature, max_redraws=settings.max_redraws)
+    return AnnealSettings(iterations=settings.iterations, temperature=settings.temperature, max_redraws=settings.max_redraws,
+                          keep=settings.keep, min_separation=settings.min_separation)
 
 
 def _joints(q: np.ndarray) -> dict:
@@ -123,19 +135,21 @@ def plan(scene: Scene, synergies: Synergies, settings: PlannerSettings | None = 
     else:
         result = anneal(problem, a_set, seed=settings.seed)
     t1, c1 = time.perf_counter(), time.thread_time()
-    x = result.x
+    sel = choose(hand, scene, synergies, result.kept_x, ClosingSettings(collision=CollisionSettings(settings.tolerance)),
+                 EpsilonSettings(settings.friction),
+                 SelectionSettings(max_closings=settings.max_closings, max_epsilon=settings.max_epsilon,
+                                   opposition_angle=settings.opposition_angle))
+    if not sel.holds:
+        notes.append(f"none of the {sel.closings} best distinct states closed to a grasp that holds (≥ 3 contacts, "
+                     f"the thumb opposing, ε > 0): kept the best Q (ε = {sel.epsilon:.3g})")
+        warnings.warn(notes[-1], stacklevel=2)
+    x, closed, eps = result.kept_x[sel.index], sel.closed, sel.epsilon
     q = hand.posture(synergies, x[:2] @ np.eye(2, synergies.n_components))
     R = rpy_to_matrix(x[5:8])
     t = x[2:5]
-    closed = close_hand(hand, scene, q, R, t, ClosingSettings(collision=CollisionSettings(settings.tolerance)))
-    t2, c2 = time.perf_counter(), time.thread_time()
     pre = hand.forward_placed(q, R, t)
     post = hand.forward_placed(closed.q, R, t)
     collision_free = not bool(check(hand, pre, scene, CollisionSettings(settings.tolerance)).collides[0])
-    points = np.array([c["point"] for c in closed.contacts]).reshape(-1, 3)
-    normals = np.array([c["normal"] for c in closed.contacts]).reshape(-1, 3)
-    eps = epsilon_quality(points, normals, scene.target.centre, EpsilonSettings(settings.friction))
-    t3, c3 = time.perf_counter(), time.thread_time()
     q_check = float(quality(scene.target, pre.contacts[0], pre.normals[0], settings.alpha))
     return {
         "object": scene.target.to_dict() | {"name": scene.name},
@@ -166,11 +180,15 @@ def plan(scene: Scene, synergies: Synergies, settings: PlannerSettings | None = 
             "dimension": result.dimension,
             "collision_draws": result.collision_draws,  # colliding neighbours drawn and redrawn (collision checks only)
             "accepted_moves": result.accepted,
+            # the success-aware final choice (selection.py): rank 0 is the chain's best Q
+            "selection": {"rank": sel.index, "holds": sel.holds, "best_q": result.q, "kept": len(result.kept_q),
+                          "closings": sel.closings, "epsilon_evaluations": sel.epsilon_evaluations},
             "synergies_source": synergies.source,
         },
         "seed": settings.seed,
         "warnings": notes,
         # wall clock, and this thread's CPU time (what one core spends, whatever else runs)
-        "timings": {"anneal_ms": 1e3 * (t1 - t0), "closing_ms": 1e3 * (t2 - t1), "epsilon_ms": 1e3 * (t3 - t2),
-                    "anneal_cpu_ms": 1e3 * (c1 - c0), "closing_cpu_ms": 1e3 * (c2 - c1), "epsilon_cpu_ms": 1e3 * (c3 - c2)},
+        # closing covers every state closed while choosing (and the cheap filter), epsilon every ε computed
+        "timings": {"anneal_ms": 1e3 * (t1 - t0), "closing_ms": sel.closing_ms, "epsilon_ms": sel.epsilon_ms,
+                    "anneal_cpu_ms": 1e3 * (c1 - c0), "closing_cpu_ms": sel.closing_cpu_ms, "epsilon_cpu_ms": sel.epsilon_cpu_ms},
     }

@@ -21,19 +21,10 @@ from synergrasp.database.ingest import IngestSettings, ingest
 from synergrasp.database.mapping import ROBOT_LIMITS
 from synergrasp.database.schema import ROBOT_COLUMNS, TRAJECTORY_COLUMNS
 from synergrasp.database.store import GraspDatabase
+from synergrasp.estimation.grasp import GraspInstant
 from synergrasp.estimation.handmodel import JOINT_NAMES, WRIST_NAMES
 
 TESTS = Path(__file__).resolve().parent
-
-
-@dataclass
-class FakeGrasp:
-    frame_start: int
-    frame_end: int
-    joints: np.ndarray
-    wrist_camera: np.ndarray
-    wrist_task: np.ndarray
-    stability: float
 
 
 @dataclass
@@ -41,7 +32,7 @@ class FakeProcessed:
     metadata: dict
     frames: int
     trajectory: pd.DataFrame
-    grasp: FakeGrasp | None
+    grasp: GraspInstant | None
     task_frame: np.ndarray
 
 
@@ -63,7 +54,7 @@ def fake_processor(path: Path) -> FakeProcessed:
     table["residual_m"] = 0.001
     table["status"] = ["calibrating"] * 3 + ["tracking"] * (n - 3)
     wrist = np.array([0.0, 0.1, 0.5, *spec.get("rpy", [-1.5708, 0.0, 0.0])])
-    grasp = FakeGrasp(n - 10, n - 1, joints, wrist, wrist, 0.01)
+    grasp = GraspInstant(n - 10, n - 1, joints, wrist, wrist, 0.01)
     return FakeProcessed(spec["metadata"], n, table[TRAJECTORY_COLUMNS], grasp, np.eye(4))
 
 
