@@ -10,7 +10,6 @@ fixed-wrist mode is Ciocarlie & Allen's eigengrasp planner (only the amplitudes,
 
 from __future__ import annotations
 
-import math
 import time
 import warnings
 from dataclasses import asdict, dataclass, field
@@ -61,9 +60,11 @@ class PlannerSettings:
     friction: float = 0.5
     keep: int = 16                                # best distinct states the chain keeps for the final choice
     min_separation: float = 0.05                  # "distinct": this fraction of some free variable's range apart
-    max_closings: int = 8                         # of them closed at most (1: the best-Q state, no choice)
-    max_epsilon: int = 3                          # ε evaluations at most while choosing
-    opposition_angle: float = math.radians(120.0) # thumb vs another contact's object normal, more than this
+    # the final choice (selection.py): states closed at most (1: the best Q, no choice), ε evaluations
+    # at most, and the angle (rad) the thumb's contact normal must make with another contact's
+    max_closings: int = SelectionSettings.max_closings
+    max_epsilon: int = SelectionSettings.max_epsilon
+    opposition_angle: float = SelectionSettings.opposition_angle
     robot_base_world: dict = field(default_factory=lambda: {"xyz": list(ROBOT_BASE_XYZ), "rpy": [0.0, 0.0, 0.0]})
     mount: list = field(default_factory=lambda: [row[:] for row in DEFAULT_MOUNT])
 

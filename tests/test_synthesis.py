@@ -3,6 +3,7 @@
 import json
 import math
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,7 +26,10 @@ from synergrasp.synthesis.planner import PlannerSettings, build_problem, load_sy
 from synergrasp.rotations import rpy_to_matrix
 
 HAND = load_hand()
-SYN = load_synergies()
+#: The tests of mechanics plan with a fixed synergy set of hand-made DLR postures (the package's
+#: provisional default before the generated study), independent of the shipped default.
+TEMPLATES = Path(__file__).parent / "data" / "synergies_templates.json"
+SYN = load_synergies(TEMPLATES)
 
 
 def _plan(name, **kw):
@@ -290,8 +294,9 @@ def test_mesh_object_sdf_and_planning(tmp_path):
 def test_cli_writes_a_valid_plan_and_a_recording(tmp_path, capsys):
     out = tmp_path / "plan.json"
     rrd = tmp_path / "grasp.rrd"
+    syn = ["--synergies", str(TEMPLATES)]
     assert main(["synthesize", "--object", "cylinder", "-o", str(out), "--iterations", "200", "--seed", "2",
-                 "--rrd", str(rrd), "--json"]) == 0
+                 "--rrd", str(rrd), "--json", *syn]) == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     p = load_plan(out)
     assert summary["quality"] == pytest.approx(p["quality"]) and p["seed"] == 2
@@ -304,14 +309,14 @@ def test_cli_writes_a_valid_plan_and_a_recording(tmp_path, capsys):
     assert expected <= paths, expected - paths
     ball_rrd = tmp_path / "ball.rrd"
     assert main(["synthesize", "--object", "ball", "-o", str(out), "--iterations", "50", "--distance", "0.05",
-                 "--rrd", str(ball_rrd)]) == 0
+                 "--rrd", str(ball_rrd), *syn]) == 0
     assert "/synthesis/world/obstacles/0" in entity_paths(ball_rrd)  # the stand
     assert load_plan(out)["settings"]["distance_m"] == 0.05
     assert main(["synthesize", "--object", "ball", "-o", str(out), "--iterations", "100", "--bounds", "wide",
-                 "--temperature", "vector", "--fixed-wrist=-0.12,-0.075,0.12,0,0,0"]) == 0
+                 "--temperature", "vector", "--fixed-wrist=-0.12,-0.075,0.12,0,0,0", *syn]) == 0
     assert load_plan(out)["settings"]["fixed_wrist"] == [-0.12, -0.075, 0.12, 0, 0, 0]
     assert main(["synthesize", "--object", "ball", "-o", str(out), "--iterations", "50", "--start-rpy", "0.1,0,0.2",
-                 "--chains", "3"]) == 0
+                 "--chains", "3", *syn]) == 0
     assert load_plan(out)["settings"]["wrist_rpy_start"] == [0.1, 0.0, 0.2]
     assert main(["synthesize", "--object", "ball", "-o", str(out), "--start-rpy", "0.1,0"]) == 1
     with pytest.raises(FormatError):
