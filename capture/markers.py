@@ -95,6 +95,8 @@ class DetectorSettings:
     max_aspect: float = 8.0
     max_length_ratio: float = 2.0
     split_length_ratio: float = 1.4
+    sliver_width_ratio: float = 0.5
+    max_chain: float = 3.0
     split_area_ratio: float = 1.6
     min_fill: float = 0.55
     min_area_px: int = 3
@@ -351,8 +353,17 @@ class MarkerDetector:
             return _empty_blobs()
 
         # 1. proposals at reduced resolution
-        hsv = cv2.cvtColor(small, cv2.COLOR_RGB2HSV)
-        classified = _classify(hsv, model, s.proposal_prob)
+        import os
+        if os.environ.get('PROTO'):
+            full = _classify(cv2.cvtColor(color, cv2.COLOR_RGB2HSV), model, float(os.environ.get('PP', s.mask_prob)))
+            if full is None:
+                return _empty_blobs()
+            hh, ww = h // ds, w // ds
+            pooled = cv2.dilate(full[0], np.ones((ds, ds), np.uint8), anchor=(0, 0))
+            classified = (cv2.resize(pooled, (ww, hh), interpolation=cv2.INTER_NEAREST),)
+        else:
+            hsv = cv2.cvtColor(small, cv2.COLOR_RGB2HSV)
+            classified = _classify(hsv, model, s.proposal_prob)
         if classified is None:
             return _empty_blobs()
         # Labelling only the box around the blue pixels (a small part of the frame) saves most
@@ -458,6 +469,19 @@ class MarkerDetector:
                 mom = _moments(lab, k, px, py, prob, sat)
                 z = self._surface_depth(lab, k, dvals)
                 isolation, cut, win = isolation[parent], cut[parent], win[parent]
+                d_blob = self._expected_diameter(np.where(np.isfinite(z), z, np.inf))
+        # partly hidden markers along a finger's edge join end to end into one thin streak with no
+        # neck: a disc seen obliquely is never longer than its diameter, so cut it into its discs
+        pieces = np.rint(mom.length / d_blob)
+        chained = np.nonzero(~cut & (mom.length > s.split_length_ratio * d_blob)
+                             & (mom.length <= s.max_chain * d_blob)
+                             & (mom.length / mom.aspect < s.sliver_width_ratio * d_blob))[0]
+        if len(chained):
+            lab, parent = _split_chain(lab, k, px, py, chained, np.maximum(pieces[chained], 2).astype(int))
+            k = len(parent)
+            mom = _moments(lab, k, px, py, prob, sat)
+            z = self._surface_depth(lab, k, dvals)
+            isolation, cut, win = isolation[parent], cut[parent], win[parent]
         return _BlobTable(
             u=mom.cx - layout.mx0[win] + layout.x0[win], v=mom.cy + layout.y0[win], z=z, area=mom.area,
             length=mom.length, aspect=mom.aspect, fill=mom.fill, colour=mom.colour, isolation=isolation, cut=cut,
@@ -700,6 +724,30 @@ def _split_touching(lab: np.ndarray, k: int, px: np.ndarray, py: np.ndarray, can
         _, nearest = cv2.distanceTransformWithLabels(1 - cores, cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_CCOMP)
         part = nearest[y, x]
         for p in np.unique(part)[1:]:
+            lab[idx[part == p]] = len(parent)
+            parent.append(i)
+    return lab, np.asarray(parent, dtype=np.intp)
+
+
+def _split_chain(lab: np.ndarray, k: int, px: np.ndarray, py: np.ndarray, candidates: np.ndarray,
+                 pieces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cut candidate blobs into ``pieces`` (per candidate) equal lengths along their major axis.
+
+    Returns the new per-pixel blob index and (k',) the original blob of every blob.
+    """
+    lab = lab.copy()
+    parent = list(range(k))
+    order = np.argsort(lab, kind="stable")
+    starts = np.concatenate([[0], np.cumsum(np.bincount(lab, minlength=k))])
+    for i, n in zip(candidates, pieces):
+        idx = order[starts[i] : starts[i + 1]]
+        x, y = px[idx].astype(float), py[idx].astype(float)
+        x, y = x - x.mean(), y - y.mean()
+        cxx, cyy, cxy = (x * x).mean(), (y * y).mean(), (x * y).mean()
+        angle = 0.5 * np.arctan2(2 * cxy, cxx - cyy)
+        t = x * np.cos(angle) + y * np.sin(angle)
+        part = np.minimum(((t - t.min()) / max(t.max() - t.min(), 1e-9) * n).astype(int), n - 1)
+        for p in range(1, n):
             lab[idx[part == p]] = len(parent)
             parent.append(i)
     return lab, np.asarray(parent, dtype=np.intp)

@@ -47,8 +47,9 @@ class PlannerSettings:
     seed: int = 0
     bounds: str = "paper"                         # paper | wide
     # Case 1 hand–object distance along X (bounds.py); None: Table I's whole x interval. 4 cm by
-    # measurement (bench synth, 20 seeds each): ball/cylinder success 0.95/0.95, against 0.15/0.65 with
-    # None, 0.75/0.80 at 3 cm and 1.00/0.65 at 5 cm (the seed found 5 cm best).
+    # measurement (bench synth, 20 seeds each, the provisional template synergies, 0° lower limits):
+    # ball/cylinder success 0.95/0.95, against 0.15/0.65 with None, 0.75/0.80 at 3 cm and 1.00/0.65
+    # at 5 cm (the seed found 5 cm best).
     distance_m: float | None = 0.04
     temperature: str = "eq5"                      # eq5 | 100 | vector
     alpha: float = 0.05                           # m, eq. 2

@@ -33,7 +33,7 @@ from synergrasp.synergies import Synergies
 
 @dataclass(frozen=True)
 class SelectionSettings:
-    max_closings: int = 4             # kept states closed at most (~1.7 ms each)
+    max_closings: int = 6             # kept states closed at most (~1.7 ms each)
     max_epsilon: int = 3              # ε computed at most this often (~15 ms each)
     min_contacts: int = 3
     opposition_angle: float = math.radians(120.0)  # thumb normal vs another contact's normal, more than this

@@ -19,10 +19,11 @@ from synergrasp.synthesis.closing import close_hand, opposition_abduction
 from synergrasp.synthesis.collisions import check
 from synergrasp.synthesis.collisions import segment_clearance
 from synergrasp.synthesis.epsilon import epsilon_quality
-from synergrasp.synthesis.hand import JOINT_NAMES, load_hand
-from synergrasp.synthesis.objects import Cylinder, Sphere, catalogue_scene, load_mesh
+from synergrasp.synthesis.hand import DATA as HAND_DATA, JOINT_NAMES, load_hand
+from synergrasp.synthesis.objects import Cylinder, Scene, Sphere, catalogue_scene, load_mesh
 from synergrasp.synthesis.plan import load_plan, validate_plan
 from synergrasp.synthesis.planner import PlannerSettings, build_problem, load_synergies, plan
+from synergrasp.synthesis.selection import thumb_opposes
 from synergrasp.rotations import rpy_to_matrix
 
 HAND = load_hand()
@@ -286,7 +287,8 @@ def test_mesh_object_sdf_and_planning(tmp_path):
     assert d[1] < 0
     np.testing.assert_allclose(mesh.normal(pts[:1]), [[1, 0, 0]], atol=0.05)
     out = tmp_path / "mesh_plan.json"
-    assert main(["synthesize", "--object", str(path), "--at", "0,0,0.12", "--iterations", "15", "-o", str(out)]) == 0
+    assert main(["synthesize", "--object", str(path), "--at", "0,0,0.12", "--iterations", "15", "-o", str(out),
+                 "--synergies", str(TEMPLATES)]) == 0
     p = load_plan(out)
     assert p["object"]["kind"] == "mesh" and len(p["trace"]) == 15
 
@@ -321,3 +323,106 @@ def test_cli_writes_a_valid_plan_and_a_recording(tmp_path, capsys):
     assert main(["synthesize", "--object", "ball", "-o", str(out), "--start-rpy", "0.1,0"]) == 1
     with pytest.raises(FormatError):
         validate_plan({"format": "synergrasp.plan/1"})
+
+
+def test_shipped_default_synergies_plan_a_collision_free_grasp():
+    syn = load_synergies()
+    assert syn.source.get("kind") == "pca" and not syn.source.get("provisional", False)
+    for name in ("ball", "cylinder"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            p = plan(catalogue_scene(name), syn, PlannerSettings(seed=0))
+        assert p["collision_free"] and len(p["closed_contacts"]) >= 1, name
+        assert p["settings"]["synergies_source"]["kind"] == "pca"
+
+
+def test_postures_stay_within_the_software_limits():
+    """The robot clips mcp/pip to their 5° software lower limits: the planner never goes below them."""
+    data = json.loads(HAND_DATA.read_text())
+    soft = data["software_lower_limits"]
+    for k, name in enumerate(JOINT_NAMES):
+        joint = name.split("_")[1]
+        assert HAND.lower[k] == pytest.approx(max(data["joint_limits"][joint][0], soft.get(joint, -np.inf)))
+    assert HAND.lower[1] == pytest.approx(math.radians(5.0))
+    very_open = HAND.posture(SYN, [-2.0, 0.0])
+    assert np.all(very_open >= HAND.lower - 1e-12) and np.any(np.isclose(very_open, math.radians(5.0)))
+    p = _plan("ball", seed=1, iterations=300)
+    for key in ("preshape", "closed"):
+        q = np.array([p[key][n] for n in JOINT_NAMES])
+        assert np.all(q >= HAND.lower - 1e-12) and np.all(q <= HAND.upper + 1e-12), key
+
+
+def test_the_chain_keeps_its_best_distinct_collision_free_states():
+    problem, _ = build_problem(catalogue_scene("cylinder"), SYN, PlannerSettings())
+    settings = AnnealSettings(iterations=400, keep=8, min_separation=0.05)
+    r = anneal(problem, settings, seed=4)
+    assert 2 <= len(r.kept_q) <= 8 and r.kept_x.shape == (len(r.kept_q), 8)
+    assert r.kept_q[0] == r.q and np.array_equal(r.kept_x[0], r.x)
+    assert np.all(np.diff(r.kept_q) >= 0)
+    Q, hit = problem.evaluate(r.kept_x)
+    assert not hit.any()
+    np.testing.assert_allclose(Q, r.kept_q, rtol=1e-9, atol=1e-9)
+    span = problem.bounds.upper - problem.bounds.lower
+    apart = np.abs(r.kept_x[:, None] - r.kept_x[None]) / span
+    np.fill_diagonal(apart[..., 0], np.inf)
+    assert np.all(apart.max(-1)[~np.eye(len(r.kept_q), dtype=bool)] > 0.05)  # pairwise distinct
+    b = anneal_batched(problem, AnnealSettings(iterations=50), chains=3, seed=0)
+    assert b.kept_q[0] == b.q and np.all(np.diff(b.kept_q) >= 0) and len(b.kept_q) == 3
+
+
+def test_the_final_choice_prefers_a_grasp_that_holds():
+    held = 0
+    for seed in range(3):
+        p = _plan("ball", seed=seed, iterations=400)
+        sel = p["settings"]["selection"]
+        assert sel["closings"] <= PlannerSettings().max_closings and sel["rank"] < sel["closings"]
+        assert p["quality"] >= sel["best_q"] - 1e-12  # the choice may trade Q for a grasp that holds
+        if sel["holds"]:
+            held += 1
+            assert p["epsilon"] > 0 and len(p["closed_contacts"]) >= 3
+            assert thumb_opposes(p["closed_contacts"])
+            assert not any("hold" in w for w in p["warnings"])
+    assert held >= 2
+    # nothing can oppose by more than 180°: the best-Q state is kept, with a warning in the plan
+    with pytest.warns(UserWarning, match="holds"):
+        p = plan(catalogue_scene("ball"), SYN, PlannerSettings(seed=0, iterations=200, opposition_angle=math.pi))
+    assert p["settings"]["selection"]["rank"] == 0 and not p["settings"]["selection"]["holds"]
+    assert p["quality"] == pytest.approx(p["settings"]["selection"]["best_q"]) and any("holds" in w for w in p["warnings"])
+
+
+def test_thumb_opposition_filter():
+    def c(link, n):
+        return {"link": link, "point": [0, 0, 0], "normal": list(n)}
+
+    opposed = [c("thumb_distal", [0, 1, 0]), c("index_distal", [0, -1, 0]), c("middle_distal", [0.3, -0.95, 0])]
+    assert thumb_opposes(opposed)
+    assert not thumb_opposes(opposed[:2])                                   # fewer than 3 contacts
+    assert not thumb_opposes([c("index_distal", [0, -1, 0])] * 3)            # no thumb
+    one_side = [c("thumb_distal", [0, 0, 1]), c("index_distal", [0, -1, 0]), c("ring_distal", [0.1, -1, 0])]
+    assert not thumb_opposes(one_side)                                       # 90°: not opposing
+
+
+@pytest.mark.parametrize("mesh_target", [False, True])
+def test_closing_stops_at_the_stand(mesh_target, tmp_path):
+    """A finger closing towards an obstacle (the stand) stops at it, for compiled and mesh scenes alike."""
+    R, t = np.eye(3), np.array([0.0, 0.0, 0.3])
+    q_open = HAND.lower.copy()
+    q_mid = q_open.copy()
+    q_mid[4:6] = (0.6, 0.4)  # the index half closed
+    mid = HAND.forward_placed(q_mid, R, t).segments[0, 5]
+    stand = Sphere(0.008, 0.5 * (mid[0] + mid[1]))
+    far = [0.6, 0.6, 0.3]
+    if mesh_target:
+        import trimesh
+
+        trimesh.creation.icosphere(subdivisions=1, radius=0.03).export(tmp_path / "s.stl")
+        target = load_mesh(tmp_path / "s.stl").at(far)
+    else:
+        target = Sphere(0.03, far)
+    closed = close_hand(HAND, Scene("probe", target, (stand,)), q_open, R, t)
+    seg = HAND.forward_placed(closed.q, R, t).segments[0]
+    clearance = segment_clearance(stand, seg[:, 0], seg[:, 1]) - HAND.radius
+    assert clearance.min() >= -1e-3
+    assert clearance[3:6].min() < 2e-3                 # the index stopped at the stand ...
+    assert closed.q[4] < HAND.upper[4] - 0.1            # ... well before its limit
+    assert closed.contacts == []                        # the stand is no contact with the object

@@ -1,5 +1,7 @@
 """Synthesis kernels: hand kinematics, eq. 2, collisions; the compiled twins agree with numpy."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -15,6 +17,7 @@ from synergrasp.synthesis.quality import quality, quality_nb
 from synergrasp.rotations import rpy_to_matrix
 
 HAND = load_hand()
+TEMPLATES = Path(__file__).parent / "data" / "synergies_templates.json"
 
 
 def test_hand_dimensions_from_the_model():
@@ -56,7 +59,7 @@ def test_q_of_constructed_contacts():
 
 
 def test_compiled_kernels_agree_with_numpy(rng):
-    syn = load_synergies()
+    syn = load_synergies(TEMPLATES)
     for name in ("ball", "cylinder", "box"):
         scene = catalogue_scene(name)
         packed = pack_solids(scene.solids())

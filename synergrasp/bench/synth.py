@@ -5,8 +5,12 @@ Every method searches the same 8 variables within the same Table I bounds with t
 and the same collision rules; for the peers a colliding candidate costs a fixed penalty.
 
 - ours: one compiled sequential chain of 1000 iterations + closing, as ``synergrasp synthesize``
-  runs it (:func:`synergrasp.synthesis.planner.plan`). Times are this thread's CPU time (one core,
-  robust to other load on the machine); JIT compilation (a warm-up plan) and ε are timed apart.
+  runs it (:func:`synergrasp.synthesis.planner.plan`), with its success-aware final choice (the
+  closing of up to ``max_closings`` kept states counts in the plan time; the ε evaluations of the
+  choice are timed apart, ``median_epsilon_ms``, and together, ``median_total_ms_per_plan``).
+  Times are this thread's CPU time (one core, robust to other load on the machine); JIT
+  compilation (a warm-up plan) is timed apart. ``best_q_only``: the same plans keeping the best-Q
+  state whatever its grasp (``max_closings = 1``), what the final choice is measured against.
 - scipy's ``dual_annealing`` with ``maxfun`` = 1000 evaluations, ``no_local_search=True`` (the key
   ratio), with its local search (``dual_annealing_local``), and with as many calls as our chain made
   collision checks (its 1000 Q evaluations plus its colliding draws, ``dual_annealing_equal_checks``).
@@ -56,12 +60,12 @@ def run(quick: bool = False) -> dict:
     warnings.simplefilter("ignore")
     warm = {}
     _, warm["jit_warmup_ms"] = _cpu_ms(lambda: plan(catalogue_scene("ball"), syn, PlannerSettings(iterations=50)))
-    rows = {k: [] for k in ("ms", "wall_ms", "q", "ok", "eps_ms", "draws")}
+    rows = {k: [] for k in ("ms", "wall_ms", "q", "ok", "eps_ms", "draws", "rank", "holds", "closings", "ok_best_q", "q_best_q")}
     per_object = {}
     da_q, dal_q, dae_q, gr_q, gr_ms, ba_q, ba_ms, ours_q_peer = ([] for _ in range(8))
     for name in OBJECTS:
         scene = catalogue_scene(name)
-        obj = {"q": [], "ok": []}
+        obj = {"q": [], "ok": [], "ok_best_q": []}
         for seed in seeds:
             p, _ = _cpu_ms(lambda: plan(scene, syn, PlannerSettings(seed=seed)))
             t = p["timings"]
@@ -71,9 +75,18 @@ def run(quick: bool = False) -> dict:
             rows["q"].append(p["quality"])
             rows["draws"].append(p["settings"]["collision_draws"])
             rows["ok"].append(_success(p))
+            sel = p["settings"]["selection"]
+            rows["rank"].append(sel["rank"])
+            rows["holds"].append(sel["holds"])
+            rows["closings"].append(sel["closings"])
             obj["q"].append(p["quality"])
             obj["ok"].append(_success(p))
-        per_object[name] = {"median_q": float(np.median(obj["q"])), "success_rate": float(np.mean(obj["ok"]))}
+            only = plan(scene, syn, PlannerSettings(seed=seed, max_closings=1))
+            rows["ok_best_q"].append(_success(only))
+            rows["q_best_q"].append(only["quality"])
+            obj["ok_best_q"].append(_success(only))
+        per_object[name] = {"median_q": float(np.median(obj["q"])), "success_rate": float(np.mean(obj["ok"])),
+                            "success_rate_best_q_only": float(np.mean(obj["ok_best_q"]))}
 
         problem, _ = build_problem(scene, syn, PlannerSettings())
         lo, hi = problem.bounds.lower, problem.bounds.upper
@@ -118,6 +131,11 @@ def run(quick: bool = False) -> dict:
         "q_spread": {"p10": float(np.percentile(rows["q"], 10)), "p90": float(np.percentile(rows["q"], 90))},
         "median_wall_ms_per_plan": float(np.median(rows["wall_ms"])),
         "median_epsilon_ms": float(np.median(rows["eps_ms"])),
+        "median_total_ms_per_plan": float(np.median(np.add(rows["ms"], rows["eps_ms"]))),
+        # the final choice: how often a kept state held, which one (0: the best Q), states closed
+        "selection": {"held_rate": float(np.mean(rows["holds"])), "mean_rank": float(np.mean(rows["rank"])),
+                      "mean_closings": float(np.mean(rows["closings"]))},
+        "best_q_only": {"success_rate": float(np.mean(rows["ok_best_q"])), "median_q": float(np.median(rows["q_best_q"]))},
         # besides its 1000 Q evaluations a chain draws this many colliding neighbours (collision check only)
         "median_collision_draws_per_plan": float(np.median(rows["draws"])),
         "dual_annealing": {"median_q": float(np.median(da_q)), "maxfun": 1000},

@@ -15,6 +15,11 @@ from synergrasp.errors import SynthesisError
 MESH_SUFFIXES = (".stl", ".obj", ".ply", ".off")
 
 
+def _choice(sel: dict) -> str:
+    held = "holds (≥ 3 contacts, thumb opposing, ε > 0)" if sel["holds"] else "none held: best Q kept"
+    return f"state {sel['rank'] + 1} of {sel['kept']} kept by Q (best Q {sel['best_q']:.3f}), {sel['closings']} closed; {held}"
+
+
 def _numbers(text: str | None, n: int, flag: str) -> list[float] | None:
     if text is None:
         return None
@@ -85,6 +90,7 @@ def synthesize(
         "contacts": result["contacts"],
         "epsilon": result["epsilon"],
         "grasp_type": result["grasp_type"],
+        "holds": result["settings"]["selection"]["holds"],
         "wrist_world": result["wrist_world"],
         "timings": result["timings"],
     }
@@ -95,6 +101,7 @@ def synthesize(
     rows = {
         "object": f"{summary['object']} ({result['object']['kind']}) at {[round(v, 3) for v in result['object']['centre']]} m",
         "Q (eq. 2)": f"{result['quality']:.3f}  (α = {result['alpha']} m, {iterations} iterations)",
+        "final choice": _choice(result["settings"]["selection"]),
         "bounds": bounds + ("" if distance_m is None else f", hand–object distance {distance_m * 100:.1f} cm (Case 1)"),
         "collision-free": result["collision_free"],
         "closed contacts": f"{result['contacts']}: {', '.join(c['link'] for c in result['closed_contacts']) or '-'}",
