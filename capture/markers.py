@@ -95,8 +95,9 @@ class DetectorSettings:
     max_aspect: float = 8.0
     max_length_ratio: float = 2.0
     split_length_ratio: float = 1.4
-    sliver_width_ratio: float = 0.5
+    sliver_width_ratio: float = 0.7
     max_chain: float = 3.0
+    chain_length_ratio: float = 1.6
     split_area_ratio: float = 1.6
     min_fill: float = 0.55
     min_area_px: int = 3
@@ -348,32 +349,23 @@ class MarkerDetector:
         model = self.model
         ds = s.downsample
         h, w = color.shape[:2]
-        small = self._downsampled(color)
-        if small.size == 0:
-            return _empty_blobs()
-
-        # 1. proposals at reduced resolution
-        import os
-        if os.environ.get('PROTO'):
-            full = _classify(cv2.cvtColor(color, cv2.COLOR_RGB2HSV), model, float(os.environ.get('PP', s.mask_prob)))
-            if full is None:
-                return _empty_blobs()
-            hh, ww = h // ds, w // ds
-            pooled = cv2.dilate(full[0], np.ones((ds, ds), np.uint8), anchor=(0, 0))
-            classified = (cv2.resize(pooled, (ww, hh), interpolation=cv2.INTER_NEAREST),)
-        else:
-            hsv = cv2.cvtColor(small, cv2.COLOR_RGB2HSV)
-            classified = _classify(hsv, model, s.proposal_prob)
+        # 1. classification at full resolution, proposals from it at reduced resolution
+        hsv = cv2.cvtColor(color, cv2.COLOR_RGB2HSV)
+        classified = _classify(hsv, model, s.mask_prob)
         if classified is None:
             return _empty_blobs()
+        fine_full, pmap_full = classified
         # Labelling only the box around the blue pixels (a small part of the frame) saves most
-        # of its cost; dilating joins fragments of one marker and widens each window a little.
-        bx, by, bw, bh = cv2.boundingRect(classified[0])
-        bx0, by0 = max(bx - 1, 0), max(by - 1, 0)
-        mask = cv2.dilate(classified[0][by0 : by + bh + 1, bx0 : bx + bw + 1], _DILATE_KERNEL)
-        stats = _components(mask, 8)[2][1:]
-        stats[:, 0] += bx0
-        stats[:, 1] += by0
+        # of its cost. The mask is max-pooled, not the image averaged: a marker seen edge-on is a
+        # line one pixel wide, which averaging with its surround would wash out.
+        bx, by, bw, bh = cv2.boundingRect(fine_full)
+        bx0, by0 = max(bx - ds, 0) // ds * ds, max(by - ds, 0) // ds * ds
+        box = fine_full[by0 : by + bh + ds, bx0 : bx + bw + ds]
+        pooled = cv2.dilate(box, np.ones((ds, ds), np.uint8), anchor=(0, 0))[::ds, ::ds] if ds > 1 else box
+        # dilating joins fragments of one marker and widens each window a little
+        stats = _components(cv2.dilate(pooled, _DILATE_KERNEL), 8)[2][1:]
+        stats[:, 0] += bx0 // ds
+        stats[:, 1] += by0 // ds
         # Blue objects much larger than a marker still go on: a marker in front of one merges
         # with it and only depth can take them apart. A blue wall does not.
         stats = stats[stats[:, cv2.CC_STAT_AREA] * ds * ds <= s.max_proposal_px]
@@ -388,34 +380,36 @@ class MarkerDetector:
         y1 = np.minimum((stats[:, 1] + stats[:, 3]) * ds + m, h)
         widths = x1 - x0
         mx0 = np.concatenate([[0], np.cumsum(widths + _MOSAIC_GAP)[:-1]])
-        mosaic = np.zeros((int((y1 - y0).max()), int(mx0[-1] + widths[-1]), 3), np.uint8)
-        mdepth = None if depth is None else np.full(mosaic.shape[:2], np.nan, np.float32)
+        shape = (int((y1 - y0).max()), int(mx0[-1] + widths[-1]))
+        mhsv = np.zeros(shape + (3,), np.uint8)
+        mmask, pmap = np.zeros(shape, np.uint8), np.zeros(shape, np.uint8)
+        mdepth = None if depth is None else np.full(shape, np.nan, np.float32)
         for i in range(len(stats)):
-            mosaic[: y1[i] - y0[i], mx0[i] : mx0[i] + widths[i]] = color[y0[i] : y1[i], x0[i] : x1[i]]
+            dst = (slice(0, y1[i] - y0[i]), slice(mx0[i], mx0[i] + widths[i]))
+            src = (slice(y0[i], y1[i]), slice(x0[i], x1[i]))
+            mhsv[dst] = hsv[src]
+            mmask[dst] = fine_full[src]
+            pmap[dst] = pmap_full[src]
             if mdepth is not None:
-                mdepth[: y1[i] - y0[i], mx0[i] : mx0[i] + widths[i]] = depth[y0[i] : y1[i], x0[i] : x1[i]]
-        mhsv = cv2.cvtColor(mosaic, cv2.COLOR_RGB2HSV)
-        classified = _classify(mhsv, model, s.mask_prob)
-        if classified is None:
-            return _empty_blobs()
-        fine, pmap = _fill_holes(classified[0]), classified[1]
+                mdepth[dst] = depth[src]
+        fine = _fill_holes(mmask)
         layout = _Layout(x0, y0, x1, y1, mx0, w, h, inner)
         table = self._blob_table([(fine, pmap)], mhsv, mdepth, layout)
         if mdepth is not None:
-            far = self._far_pixels(table)
-            if far is not None:
-                # a marker in front of a blue object merges with it: measure the near and the far
-                # part of such blobs again as blobs of their own
-                split = np.unique(table.lab[far])
-                part = np.isin(table.lab, split)
-                near_mask, far_mask = np.zeros_like(fine), np.zeros_like(fine)
-                near_mask[table.py[part & ~far], table.px[part & ~far]] = 1
-                far_mask[table.py[far], table.px[far]] = 1
-                table = _BlobTable.concat([
-                    table.without(split),
-                    self._blob_table([(near_mask, pmap * (1 - far_mask)), (far_mask, pmap * far_mask)], mhsv, mdepth,
-                                     layout),
-                ])
+            layer = self._depth_layers(table)
+            if layer is not None:
+                # a marker in front of a blue object merges with it: measure each depth layer of
+                # such blobs again as blobs of their own
+                split = np.unique(table.lab[layer >= 0])
+                layers = []
+                for j in range(int(layer.max()) + 1):
+                    on = layer == j
+                    mask, others = np.zeros_like(fine), np.zeros_like(fine)
+                    mask[table.py[on], table.px[on]] = 1
+                    off = (layer >= 0) & ~on
+                    others[table.py[off], table.px[off]] = 1
+                    layers.append((mask, pmap * (1 - others)))
+                table = _BlobTable.concat([table.without(split), self._blob_table(layers, mhsv, mdepth, layout)])
         return self._accept(table, depth)
 
     def _blob_table(self, layers: list[tuple[np.ndarray, np.ndarray]], mhsv: np.ndarray,
@@ -472,10 +466,12 @@ class MarkerDetector:
                 d_blob = self._expected_diameter(np.where(np.isfinite(z), z, np.inf))
         # partly hidden markers along a finger's edge join end to end into one thin streak with no
         # neck: a disc seen obliquely is never longer than its diameter, so cut it into its discs
-        pieces = np.rint(mom.length / d_blob)
-        chained = np.nonzero(~cut & (mom.length > s.split_length_ratio * d_blob)
-                             & (mom.length <= s.max_chain * d_blob)
-                             & (mom.length / mom.aspect < s.sliver_width_ratio * d_blob))[0]
+        pieces = np.rint(mom.length / np.maximum(d_blob, 1e-9))
+        import os
+        width = mom.length / mom.aspect
+        chained = np.nonzero(~cut & (mom.length <= s.max_chain * d_blob) & (
+            ((mom.length > s.chain_length_ratio * d_blob) & (width < s.sliver_width_ratio * d_blob))
+            | ((mom.length > float(os.environ.get('CL2', 9)) * d_blob) & (width < float(os.environ.get('CW2', 0)) * d_blob))))[0]
         if len(chained):
             lab, parent = _split_chain(lab, k, px, py, chained, np.maximum(pieces[chained], 2).astype(int))
             k = len(parent)
@@ -495,17 +491,20 @@ class MarkerDetector:
         d_exp = self._expected_diameter(t.z)
         return (t.area > s.area_ratio[1] * np.pi / 4 * d_exp**2) | (t.length > s.max_length_ratio * d_exp)
 
-    def _far_pixels(self, t: "_BlobTable") -> np.ndarray | None:
-        """Pixels (bool over t's pixels) of too-big blobs lying behind a depth gap of more than
-        ``surface_band_m`` (a hand in front of a blue object) or without depth, or None when no
-        blob has such a gap.
+    def _depth_layers(self, t: "_BlobTable") -> np.ndarray | None:
+        """Depth layer (int over t's pixels) of the pixels of too-big blobs that span depth gaps
+        of more than ``surface_band_m`` (a hand in front of a blue object, a finger in front of
+        the palm): 0 for the nearest surface, 1 behind the first gap, ...; pixels without depth go
+        to the last layer; −1 for the pixels of every other blob. None when no blob has a gap.
 
-        A gap, not a spread: a blue box seen at a slant covers many depths without one."""
+        A gap, not a spread: a blue box seen at a slant covers many depths without one. A layer
+        in front of a gap must be able to be a marker, not a few stray depths.
+        """
         s = self.settings
         big = np.nonzero(np.isfinite(t.z) & self._too_big(t))[0]
         if len(big) == 0:
             return None
-        far = np.zeros(len(t.lab), bool)
+        layer = np.full(len(t.lab), -1, np.intp)
         order = np.argsort(t.lab, kind="stable")
         starts = np.concatenate([[0], np.cumsum(np.bincount(t.lab, minlength=len(t.z)))])
         lo, hi = s.depth_range_m
@@ -514,12 +513,17 @@ class MarkerDetector:
             d = t.pixel_depth[idx]
             vals = np.sort(d[np.isfinite(d) & (d >= lo) & (d <= hi)])
             gaps = np.nonzero(np.diff(vals) > s.surface_band_m)[0]
-            # the part in front must be able to be a marker, not a few stray depths
-            if len(gaps) and gaps[0] + 1 >= max(s.min_area_px, s.sliver_ratio * np.pi / 4 * float(
-                    self._expected_diameter(vals[0])) ** 2):
-                # pixels without depth go behind too: along a silhouette they would bridge markers
-                far[idx[~(d <= vals[gaps[0]])]] = True
-        return far if far.any() else None
+            min_px = max(s.min_area_px, s.sliver_ratio * np.pi / 4 * float(self._expected_diameter(vals[0])) ** 2)
+            keep, last = [], -1
+            for g in gaps:
+                if g - last >= min_px:
+                    keep.append(g)
+                    last = g
+            if keep:
+                # pixels without depth go behind: along a silhouette they would bridge markers
+                cuts = vals[keep]
+                layer[idx] = np.where(np.isfinite(d), np.searchsorted(cuts, d, side="left"), len(cuts))
+        return layer if (layer >= 0).any() else None
 
     def _accept(self, t: "_BlobTable", depth: np.ndarray | None) -> _Blobs:
         """Depth for blobs without their own, plausibility at the blob's depth, score, duplicates."""
