@@ -2,20 +2,23 @@
 
 Per frame (or per region of interest the tracker passes):
 
-1. Proposals at reduced resolution: the colour image is averaged down (2× by default), converted to
-   HSV, gated by the colour model's box and looked up in its hue–saturation table
-   (:mod:`synergrasp.capture.colour_model`); ``cv2.connectedComponentsWithStats`` gives blobs
-   (only a blue wall is dropped at once: a marker in front of a blue object merges with it).
+1. Classification and proposals: the colour image is converted to HSV, gated by the colour
+   model's box and looked up in its hue–saturation table
+   (:mod:`synergrasp.capture.colour_model`) at full resolution; the mask is max-pooled (2× by
+   default, so a marker seen edge-on, a line one pixel wide, survives) and
+   ``cv2.connectedComponentsWithStats`` gives proposals (only a blue wall is dropped at once: a
+   marker in front of a blue object merges with it).
 2. Refinement at full resolution: a small window around each proposal is copied into one mosaic
-   image, which is classified at full resolution, cleaned (enclosed holes, e.g. specular
-   highlights, are filled) and labelled again, so markers merged at the coarse scale separate.
-   Blobs too big for a marker at their depth that span a depth gap (a hand in front of a blue
-   object) are split into their near and far parts; blobs made of touching discs (fingers
-   together) are split at the necks of their distance transform. Every blob gets a sub-pixel
-   centroid (weighted by colour probability × saturation, so mixed edge pixels count partly), its
-   area, its second moments (length, aspect, fill) and its depth: a robust middle (interquartile
-   mean) of the valid depths of its pixels on the nearest surface, or of a ring around it when it
-   has none, or NaN (2-D only, never dropped for that).
+   image, which is cleaned (enclosed holes, e.g. specular highlights, are filled) and labelled
+   again, so markers merged at the coarse scale separate. Blobs too big for a marker at their
+   depth that span depth gaps (a hand in front of a blue object, a finger in front of another)
+   are split into their depth layers; blobs made of touching discs (fingers together) are split
+   at the necks of their distance transform; thin streaks longer than any one disc (partly
+   hidden markers end to end along a finger's edge) are cut into their discs. Every blob gets a
+   sub-pixel centroid (weighted by colour probability × saturation, so mixed edge pixels count
+   partly), its area, its second moments (length, aspect, fill) and its depth: a robust middle
+   (interquartile mean) of the valid depths of its pixels on the nearest surface, or of a ring
+   around it when it has none, or NaN (2-D only, never dropped for that).
 3. Filters by what a marker of diameter d looks like at depth z: f·d/z px long and up to
    π/4·(f·d/z)² px in area, with slack for partial occlusion, oblique views (a disc seen edge-on
    is a thin ellipse as long as the disc) and motion blur; a compact shape; an island of colour,
@@ -47,8 +50,8 @@ class DetectorSettings:
 
     marker_diameter_m: physical diameter of a marker (the seed's paper markers: 10–15 mm).
     depth_range_m: depths at which markers can be (valid depth outside it is ignored).
-    downsample: factor of the proposal stage (1 = full resolution throughout).
-    proposal_prob, mask_prob: colour probability thresholds of the coarse and the fine stage.
+    downsample: max-pooling factor of the proposal stage (1 = full resolution throughout).
+    mask_prob: colour probability threshold of a marker pixel.
     area_ratio: accepted range of observed / expected area at the blob's depth (partial
         occlusion and obliquity shrink a marker; blur spreads it).
     sliver_ratio, sliver_colour: blobs smaller than ``sliver_ratio`` × the expected area (a
@@ -61,6 +64,11 @@ class DetectorSettings:
     split_length_ratio, split_area_ratio: blobs longer than this × the expected diameter or
         larger than this × the expected area are split into their discs when they are several
         (markers touching).
+    chain_length_ratio, sliver_width_ratio, max_chain: blobs longer than ``chain_length_ratio``
+        (and at most ``max_chain``) × the expected diameter and narrower than
+        ``sliver_width_ratio`` × it are cut into round(length / diameter) equal pieces along their
+        major axis: a disc seen obliquely is never longer than its diameter, and a blurred disc is
+        as wide as the disc, so such a streak is several partly hidden markers end to end.
     min_fill: smallest accepted area / area of the moment-equivalent ellipse (rings, L shapes and
         fragments score low; a filled disc or ellipse scores 1).
     min_area_px: smaller blobs are noise.
@@ -87,7 +95,6 @@ class DetectorSettings:
     marker_diameter_m: float = 0.012
     depth_range_m: tuple[float, float] = (0.25, 2.0)
     downsample: int = 2
-    proposal_prob: float = 0.3
     mask_prob: float = 0.4
     area_ratio: tuple[float, float] = (0.04, 3.5)
     sliver_ratio: float = 0.15
@@ -95,10 +102,10 @@ class DetectorSettings:
     max_aspect: float = 8.0
     max_length_ratio: float = 2.0
     split_length_ratio: float = 1.4
+    split_area_ratio: float = 1.6
+    chain_length_ratio: float = 1.6
     sliver_width_ratio: float = 0.7
     max_chain: float = 3.0
-    chain_length_ratio: float = 1.6
-    split_area_ratio: float = 1.6
     min_fill: float = 0.55
     min_area_px: int = 3
     min_isolation: float = 0.85
@@ -467,11 +474,9 @@ class MarkerDetector:
         # partly hidden markers along a finger's edge join end to end into one thin streak with no
         # neck: a disc seen obliquely is never longer than its diameter, so cut it into its discs
         pieces = np.rint(mom.length / np.maximum(d_blob, 1e-9))
-        import os
-        width = mom.length / mom.aspect
-        chained = np.nonzero(~cut & (mom.length <= s.max_chain * d_blob) & (
-            ((mom.length > s.chain_length_ratio * d_blob) & (width < s.sliver_width_ratio * d_blob))
-            | ((mom.length > float(os.environ.get('CL2', 9)) * d_blob) & (width < float(os.environ.get('CW2', 0)) * d_blob))))[0]
+        chained = np.nonzero(~cut & (mom.length > s.chain_length_ratio * d_blob)
+                             & (mom.length <= s.max_chain * d_blob)
+                             & (mom.length / mom.aspect < s.sliver_width_ratio * d_blob))[0]
         if len(chained):
             lab, parent = _split_chain(lab, k, px, py, chained, np.maximum(pieces[chained], 2).astype(int))
             k = len(parent)
@@ -480,7 +485,9 @@ class MarkerDetector:
             isolation, cut, win = isolation[parent], cut[parent], win[parent]
         return _BlobTable(
             u=mom.cx - layout.mx0[win] + layout.x0[win], v=mom.cy + layout.y0[win], z=z, area=mom.area,
-            length=mom.length, aspect=mom.aspect, fill=mom.fill, colour=mom.colour, isolation=isolation, cut=cut,
+            length=mom.length, aspect=mom.aspect, fill=mom.fill, colour=mom.colour,
+            strong=np.bincount(lab, (prob >= s.strong_prob).astype(float), k) / np.maximum(mom.area, 1.0),
+            isolation=isolation, cut=cut,
             lab=lab, px=px, py=py, hue=hue, sat=sat,
             pixel_depth=np.full(len(px), np.nan) if dvals is None else dvals,
         )
@@ -554,7 +561,8 @@ class MarkerDetector:
             ~t.cut
             & (t.area >= max(s.min_area_px, 1))
             & (t.area >= a_lo)
-            & ((t.area >= s.sliver_ratio * a_lo / s.area_ratio[0]) | (t.colour >= s.sliver_colour))
+            & ((t.area >= s.sliver_ratio * a_lo / s.area_ratio[0]) | (t.colour >= s.sliver_colour)
+               | (t.strong >= float(__import__('os').environ.get('SF', 2))))
             & (t.area <= a_hi)
             & (small_blob | ((t.aspect <= s.max_aspect) & (t.fill >= s.min_fill)))
             & (t.length <= s.max_length_ratio * np.where(known, d_exp, d_near))
@@ -621,6 +629,7 @@ class _BlobTable:
     aspect: np.ndarray
     fill: np.ndarray
     colour: np.ndarray
+    strong: np.ndarray
     isolation: np.ndarray
     cut: np.ndarray
     lab: np.ndarray
@@ -630,7 +639,7 @@ class _BlobTable:
     sat: np.ndarray
     pixel_depth: np.ndarray
 
-    BLOB_FIELDS = ("u", "v", "z", "area", "length", "aspect", "fill", "colour", "isolation", "cut")
+    BLOB_FIELDS = ("u", "v", "z", "area", "length", "aspect", "fill", "colour", "strong", "isolation", "cut")
     PIXEL_FIELDS = ("px", "py", "hue", "sat", "pixel_depth")
 
     @classmethod

@@ -24,6 +24,10 @@ Phases (the seed's validation on the LWR 4+ with the DLR/HIT Hand II):
    the hand (≥ ``lift_tolerance`` of the lift), stayed in it through the hold (moved less than
    ``hold_tolerance_m`` relative to the hand) and still touches it. ``object_slip_m`` reports how
    far it moved in the hand between the end of closing and the end of the hold (settling, tilting).
+   ``closing_hand_force_n`` is the net contact force (world, N) the hand exerts on the object at the
+   end of closing: a grasp that holds squeezes in balance (≈ 0, the support carrying the weight);
+   one whose contacts cannot oppose each other presses the object into its support (many times its
+   weight, ``closing_hand_force_to_weight``) and lets it slide out once the support is gone.
 
 Everything the arm will do (reach and lift) is inverted and checked first: an unreachable pose, a
 joint position or velocity limit, a singularity, or a hand below the table refuses the plan with
@@ -363,6 +367,7 @@ def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
     sim.grasp(*hold_arm(q_hold_arm, n), command, "close")
     torques = np.asarray(lg.tau_hand[-window:])
     closed_links = sim.touching_links()
+    hand_force = sim.hand_force_on_object()      # what the squeeze leaves for the support to carry
     closed_posture = sim.hand_joints()
     object_closed = sim.object_position()
     hand_closed = sim.hand_pose_world()
@@ -397,6 +402,9 @@ def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
         "closed_links": closed_links,
         "fingers_in_contact": command.fingers_in_contact,
         "object_mass_kg": float(sim.model.body_mass[sim.object_body]),
+        "closing_hand_force_n": hand_force.tolist(),
+        "closing_hand_force_to_weight": float(np.linalg.norm(hand_force)
+                                              / (sim.model.body_mass[sim.object_body] * 9.81)),
         "grip_force_n": grip,
         "object_rise_m": rise,
         "object_slip_m": slip,

@@ -165,6 +165,23 @@ class Simulation:
             (dist if part else prox)[k] += self._wrench[0]
         return prox, dist
 
+    def hand_force_on_object(self) -> np.ndarray:
+        """(3,) N in the world: the net contact force the hand's links and palm exert on the object."""
+        total = np.zeros(3)
+        d = self.data
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if self.object_geom not in (g1, g2):
+                continue
+            other = g2 if g1 == self.object_geom else g1
+            if other not in self.finger_geoms and other not in self.palm_geoms:
+                continue
+            self._mj.mj_contactForce(self.model, d, i, self._wrench)
+            force = c.frame.reshape(3, 3).T @ self._wrench[:3]      # on geom2, in the world
+            total += force if g2 == self.object_geom else -force
+        return total
+
     def touching_links(self) -> list[str]:
         """Names of the hand geoms that touch the object now."""
         names = []

@@ -12,6 +12,7 @@ session) and ``sessions/`` (a couple of raw sessions kept for looking at, unless
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -100,13 +101,16 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None,
     lap("synergies_s")
 
     plans, executions = {}, {}
-    # Load the compiled annealing kernels before timing anything (they are cached after the first run).
-    synthesize(catalogue_scene(s.synthesis_objects[0]), fit.synergies, PlannerSettings(iterations=5, seed=s.seed))
-    for name in s.synthesis_objects:
-        step(f"synthesising a grasp of the {name}")
-        plan = synthesize(catalogue_scene(name), fit.synergies, PlannerSettings(iterations=s.iterations, seed=s.seed))
-        save_plan(out / "plans" / f"{name}.json", plan)
-        plans[name] = load_plan(out / "plans" / f"{name}.json")  # what the robot reads is the file
+    with warnings.catch_warnings():
+        # the planner's warnings are kept in each plan ("warnings") and the summary
+        warnings.simplefilter("ignore")
+        # Load the compiled annealing kernels before timing anything (they are cached after the first run).
+        synthesize(catalogue_scene(s.synthesis_objects[0]), fit.synergies, PlannerSettings(iterations=5, seed=s.seed))
+        for name in s.synthesis_objects:
+            step(f"synthesising a grasp of the {name}")
+            plan = synthesize(catalogue_scene(name), fit.synergies, PlannerSettings(iterations=s.iterations, seed=s.seed))
+            save_plan(out / "plans" / f"{name}.json", plan)
+            plans[name] = load_plan(out / "plans" / f"{name}.json")  # what the robot reads is the file
     lap("synthesis_s")
 
     if s.execute:
@@ -146,6 +150,7 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None,
                 "quality": p["quality"], "contacts": len(p["closed_contacts"]), "epsilon": p["epsilon"],
                 "grasp_type": p.get("grasp_type"), "collision_free": p["collision_free"],
                 "planning_ms": round(p["timings"]["anneal_ms"] + p["timings"]["closing_ms"], 2),
+                "warnings": p.get("warnings", []),
             }
             for name, p in plans.items()
         },

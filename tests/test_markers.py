@@ -325,3 +325,57 @@ def test_zero_depth_is_invalid_like_nan(learnt):
     assert len(a) == len(b) == len(truth)
     np.testing.assert_allclose(b.uv, a.uv, atol=1e-9)
     np.testing.assert_allclose(b.depth_m, a.depth_m, atol=0.004)
+
+
+def _background(seed: int, z: float = 0.7):
+    """Skin-coloured hand at depth z in front of a table (no markers)."""
+    return make_frame(np.zeros((0, 3)), seed=seed, hand_z=z, noise=1.0)
+
+
+def test_marker_seen_edge_on_is_detected(learnt):
+    # a disc seen edge-on is a line one pixel wide and one diameter long: averaging the image
+    # down would wash it out, max-pooling the mask keeps it
+    color, depth = _background(30)
+    z = 0.7
+    d = INTR.fx * DIAMETER / z
+    u, v0 = 321, 250
+    color[int(v0 - d / 2) : int(v0 + d / 2), u] = BLUE
+    color[int(v0 - d) : int(v0 + d), u - 11 : u] = (200, 75, 30)  # an orange object beside it
+    color[int(v0 - d) : int(v0 + d), u + 1 : u + 12] = (200, 75, 30)
+    dets = learnt.detect(color, depth)
+    near = np.linalg.norm(dets.uv - [u, v0 - 0.5], axis=1) < 1.5
+    assert near.sum() == 1
+    assert abs(dets.depth_m[near][0] - z) < 0.01
+
+
+def test_partly_hidden_markers_end_to_end_are_split(learnt):
+    # two markers along a finger's edge, each showing a thin sliver, touching end to end: one
+    # streak twice a disc long with no neck, which no single disc seen at any angle can make
+    color, depth = _background(31)
+    z = 0.7
+    d = INTR.fx * DIAMETER / z
+    centres = np.array([[300.0, 250.0], [300.0 + d, 250.0]])
+    color[249:252, int(300 - d / 2) : int(300 + 1.5 * d)] = BLUE
+    dets = learnt.detect(color, depth)
+    assert len(dets) == 2
+    err = np.linalg.norm(dets.uv[np.argsort(dets.uv[:, 0])] - centres, axis=1)
+    assert err.max() < 2.0
+
+
+def test_markers_at_two_depths_in_front_of_blue_object(learnt):
+    # a blue object behind the hand touching two markers at different depths (one finger in
+    # front of another): each depth layer of the merged blob is measured on its own
+    truth = np.array([[307.0, 255.0, 0.62], [314.0, 262.0, 0.68]])
+    color, depth = make_frame(truth, seed=32)
+    yy, xx = np.mgrid[0:H, 0:W]
+    radius = INTR.fx * DIAMETER / truth[:, 2] / 2
+    on_marker = np.any([np.hypot(xx - u, yy - v) <= r for (u, v, _), r in zip(truth, radius)], axis=0)
+    for (u, v, z), r in sorted(zip(truth, radius), key=lambda m: -m[0][2]):  # the nearer in front
+        depth[np.hypot(xx - u, yy - v) <= r + 1] = z
+    behind = (np.hypot(xx - 330, yy - 300) <= 40) & ~on_marker
+    color[behind] = (30, 60, 180)
+    depth[behind] = 0.9
+    dets = learnt.detect(color, depth)
+    idx = match(dets, truth)
+    assert (idx >= 0).all()
+    np.testing.assert_allclose(dets.depth_m[idx], truth[:, 2], atol=0.01)

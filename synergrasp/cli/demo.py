@@ -60,6 +60,8 @@ def summary_table(summary: dict):
         table.add_row(f"synthesis: {name}", "Q / contacts / ε",
                       f"{p['quality']:.3f} / {p['contacts']} / {p['epsilon']:.3g}")
         table.add_row("", "planning time", fmt(p["planning_ms"], " ms", 1))
+        for note in p["warnings"]:
+            table.add_row("", "note", note)
     for name, e in summary["executions"].items():
         table.add_row(f"robot: {name}", "lifted", "yes" if e["lifted"] else "no")
         table.add_row("", "wrist error", f"{e['wrist_position_error_mm']:.3f} mm, {e['wrist_orientation_error_deg']:.3f}°")
