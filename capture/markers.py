@@ -485,9 +485,7 @@ class MarkerDetector:
             isolation, cut, win = isolation[parent], cut[parent], win[parent]
         return _BlobTable(
             u=mom.cx - layout.mx0[win] + layout.x0[win], v=mom.cy + layout.y0[win], z=z, area=mom.area,
-            length=mom.length, aspect=mom.aspect, fill=mom.fill, colour=mom.colour,
-            strong=np.bincount(lab, (prob >= s.strong_prob).astype(float), k) / np.maximum(mom.area, 1.0),
-            isolation=isolation, cut=cut,
+            length=mom.length, aspect=mom.aspect, fill=mom.fill, colour=mom.colour, isolation=isolation, cut=cut,
             lab=lab, px=px, py=py, hue=hue, sat=sat,
             pixel_depth=np.full(len(px), np.nan) if dvals is None else dvals,
         )
@@ -561,8 +559,7 @@ class MarkerDetector:
             ~t.cut
             & (t.area >= max(s.min_area_px, 1))
             & (t.area >= a_lo)
-            & ((t.area >= s.sliver_ratio * a_lo / s.area_ratio[0]) | (t.colour >= s.sliver_colour)
-               | (t.strong >= float(__import__('os').environ.get('SF', 2))))
+            & ((t.area >= s.sliver_ratio * a_lo / s.area_ratio[0]) | (t.colour >= s.sliver_colour))
             & (t.area <= a_hi)
             & (small_blob | ((t.aspect <= s.max_aspect) & (t.fill >= s.min_fill)))
             & (t.length <= s.max_length_ratio * np.where(known, d_exp, d_near))
@@ -629,7 +626,6 @@ class _BlobTable:
     aspect: np.ndarray
     fill: np.ndarray
     colour: np.ndarray
-    strong: np.ndarray
     isolation: np.ndarray
     cut: np.ndarray
     lab: np.ndarray
@@ -639,7 +635,7 @@ class _BlobTable:
     sat: np.ndarray
     pixel_depth: np.ndarray
 
-    BLOB_FIELDS = ("u", "v", "z", "area", "length", "aspect", "fill", "colour", "strong", "isolation", "cut")
+    BLOB_FIELDS = ("u", "v", "z", "area", "length", "aspect", "fill", "colour", "isolation", "cut")
     PIXEL_FIELDS = ("px", "py", "hue", "sat", "pixel_depth")
 
     @classmethod

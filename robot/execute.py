@@ -19,15 +19,23 @@ Phases (the seed's validation on the LWR 4+ with the DLR/HIT Hand II):
    wrist errors are measured at);
 5. close: the contact-aware closing command (:mod:`synergrasp.robot.hand_control`): all fingers
    together through the plan's preshape onto the object, each stopping where it presses with the
-   grip force; it keeps running through the lift;
+   grip force; it keeps running through the envelop, the lift and the hold;
+5b. envelop: unless the palm already touches the object, a guarded move of the wrist from the
+   palm towards the object (``envelop_speed_m_s``, at most ``envelop_max_m``, stopping when the palm
+   touches; :meth:`Simulation.envelop`). A plan whose fingers closed on the object's far side only
+   (its contacts all on one side, ε ≈ 0) pulls the object towards the palm and presses it into its
+   support; nothing opposes them, and the object slides out once the support is gone. Advancing,
+   the proximal links or the palm wrap its near side. This small motion is the one the arm makes
+   without planning it beforehand (the later arm references are offset by it);
 6. lift: a minimum-jerk path 10 cm straight up, then a hold; the object is lifted when it rose with
    the hand (≥ ``lift_tolerance`` of the lift), stayed in it through the hold (moved less than
    ``hold_tolerance_m`` relative to the hand) and still touches it. ``object_slip_m`` reports how
    far it moved in the hand between the end of closing and the end of the hold (settling, tilting).
    ``closing_hand_force_n`` is the net contact force (world, N) the hand exerts on the object at the
-   end of closing: a grasp that holds squeezes in balance (≈ 0, the support carrying the weight);
-   one whose contacts cannot oppose each other presses the object into its support (many times its
-   weight, ``closing_hand_force_to_weight``) and lets it slide out once the support is gone.
+   end of closing, the part of the squeeze that its support takes (``closing_hand_force_to_weight``
+   in object weights): fingers that close on one side of the object (no palm or thumb opposing
+   them) press it into the support, and it slides out of them once the support is gone;
+   ``hold_hand_force_n`` the same at the end of the hold (the object's weight, upwards, if held).
 
 Everything the arm will do (reach and lift) is inverted and checked first: an unreachable pose, a
 joint position or velocity limit, a singularity, or a hand below the table refuses the plan with
@@ -84,6 +92,9 @@ class ExecuteSettings:
     lift_height_m: float = 0.10
     lift_duration_s: float = 3.0
     hold_s: float = 1.0
+    envelop_speed_m_s: float = 0.02          # the wrist's guarded advance after closing (0: none)
+    envelop_max_m: float = 0.07              # at most this far, unless the palm touches first
+    envelop_settle_s: float = 0.5
     error_window_s: float = 0.25
     home: tuple = HOME
     hand_start: tuple | None = None          # None: the software lower limits (an open hand)
@@ -365,6 +376,9 @@ def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
     command = ClosingCommand(q_open, motion.preshape, grip, s.hand, load_hand())
     n = int(round(s.hand.closing_duration_s * s.rate_hz))
     sim.grasp(*hold_arm(q_hold_arm, n), command, "close")
+    envelop_travel, palm_touched = (sim.envelop(q_hold_arm, command, s.envelop_speed_m_s, s.envelop_max_m,
+                                                int(round(s.envelop_settle_s * s.rate_hz)))
+                                    if s.envelop_speed_m_s > 0 else (0.0, False))
     torques = np.asarray(lg.tau_hand[-window:])
     closed_links = sim.touching_links()
     hand_force = sim.hand_force_on_object()      # what the squeeze leaves for the support to carry
@@ -378,6 +392,7 @@ def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
     sim.grasp(*hold_arm(lift.q[-1], n), command, "hold")
     simulate_s, simulate_cpu_s = time.perf_counter() - t1, time.process_time() - c1
     object_end = sim.object_position()
+    hold_force = sim.hand_force_on_object()
     hand_end = sim.hand_pose_world()
     rise = float(object_end[2] - object_closed[2])
     rel_closed = hand_closed[:3, :3].T @ (object_closed - hand_closed[:3, 3])
@@ -402,9 +417,12 @@ def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
         "closed_links": closed_links,
         "fingers_in_contact": command.fingers_in_contact,
         "object_mass_kg": float(sim.model.body_mass[sim.object_body]),
+        "envelop_travel_m": envelop_travel,
+        "envelop_palm_contact": palm_touched,
         "closing_hand_force_n": hand_force.tolist(),
         "closing_hand_force_to_weight": float(np.linalg.norm(hand_force)
                                               / (sim.model.body_mass[sim.object_body] * 9.81)),
+        "hold_hand_force_n": hold_force.tolist(),
         "grip_force_n": grip,
         "object_rise_m": rise,
         "object_slip_m": slip,

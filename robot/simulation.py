@@ -93,6 +93,7 @@ class Simulation:
         self._res = np.zeros(m.nv)
         self._wrench = np.zeros(6)
         self.log = SimLog()
+        self.arm_offset = np.zeros(7)      # rad: added to every arm reference once the wrist enveloped
         self.reset(q_arm0, q_hand0)
 
     def reset(self, q_arm: np.ndarray, q_hand: np.ndarray) -> None:
@@ -247,7 +248,39 @@ class Simulation:
 
     def grasp(self, qa, dqa, ddqa, command: ClosingCommand, phase: str) -> None:
         """Step through arm references (N, 7) while the closing command drives the hand from the
-        contact forces it measures each step (closing with the arm held, then lifting and holding)."""
+        contact forces it measures each step (closing with the arm held, then lifting and holding).
+        The arm references are offset by ``arm_offset`` (the wrist's advance in :meth:`envelop`)."""
         for k in range(len(qa)):
             q_ref, dq_ref = command.update(self.dt, self.data.qpos[self.hand_q], *self.finger_forces())
-            self.step(qa[k], dqa[k], ddqa[k], q_ref, dq_ref, phase)
+            self.step(qa[k] + self.arm_offset, dqa[k], ddqa[k], q_ref, dq_ref, phase)
+
+    def envelop(self, qa_hold: np.ndarray, command: ClosingCommand, speed: float, max_travel: float,
+                settle_steps: int) -> tuple[float, bool]:
+        """A guarded move of the wrist after the fingers closed: the hand frame advances at ``speed``
+        (m/s, orientation kept, the arm's Jacobian inverted each step) from the palm's centre towards
+        the object's, the closing command still running, until the palm touches the object or
+        ``max_travel`` (m); then it holds ``settle_steps`` steps. Fingers closed around the far side
+        of an object pull it only towards the palm, and the support takes that pull; advancing, the
+        hand wraps its proximal links (or the palm) round the object's near side, which opposes them.
+        Returns (travel m, whether the palm touched); ``arm_offset`` keeps the advance for the lift."""
+        mj, m, d = self._mj, self.model, self.data
+        palm = m.geom("palm_box").id
+        jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        zero = np.zeros(7)
+        travel, n = 0.0, int(np.ceil(max_travel / (speed * self.dt)))
+        touched = self.contacts()[2]
+        for _ in range(n if not touched else 0):
+            u = d.xpos[self.object_body] - d.geom_xpos[palm]
+            mj.mj_jacSite(m, d, jp, jr, self.hand_site)
+            jac = np.vstack([jp[:, self.arm_v], jr[:, self.arm_v]])
+            dq = np.linalg.lstsq(jac, np.concatenate([speed * u / np.linalg.norm(u), np.zeros(3)]), rcond=None)[0]
+            self.arm_offset = self.arm_offset + dq * self.dt
+            travel += speed * self.dt
+            q_ref, dq_ref = command.update(self.dt, d.qpos[self.hand_q], *self.finger_forces())
+            self.step(qa_hold + self.arm_offset, dq, zero, q_ref, dq_ref, "envelop")
+            touched = self.contacts()[2]
+            if touched:
+                break
+        self.grasp(np.broadcast_to(qa_hold, (settle_steps, 7)), np.zeros((settle_steps, 7)),
+                   np.zeros((settle_steps, 7)), command, "envelop")
+        return travel, bool(touched)

@@ -91,6 +91,16 @@ def test_reach_preshape_close_lift_holds_the_ball(ball_execution):
     json.dumps(report, allow_nan=False)
 
 
+def test_the_held_object_hangs_on_the_hand_and_the_squeeze_is_balanced(ball_execution):
+    report = ball_execution.report
+    weight = report["object_mass_kg"] * 9.81
+    # held at rest: the hand's contacts carry exactly the weight, upwards (sign and frame of the forces)
+    np.testing.assert_allclose(report["hold_hand_force_n"], [0.0, 0.0, weight], atol=0.1 * weight)
+    # the hand-built ball grasp opposes its fingers with the palm: the closed squeeze barely loads the stand
+    assert np.linalg.norm(report["closing_hand_force_n"]) < weight
+    assert report["closing_hand_force_to_weight"] == pytest.approx(np.linalg.norm(report["closing_hand_force_n"]) / weight)
+
+
 def test_simulated_motion_respects_the_joint_limits(ball_execution):
     from synergrasp.robot.arm import load_arm
 
