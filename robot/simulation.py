@@ -257,8 +257,8 @@ class Simulation:
     def envelop(self, qa_hold: np.ndarray, command: ClosingCommand, speed: float, max_travel: float,
                 settle_steps: int) -> tuple[float, bool]:
         """A guarded move of the wrist after the fingers closed: the hand frame advances at ``speed``
-        (m/s, orientation kept, the arm's Jacobian inverted each step) from the palm's centre towards
-        the object's, the closing command still running, until the palm touches the object or
+        (m/s, orientation kept, the arm's Jacobian inverted each step) level, from the palm's centre
+        towards the object's, the closing command still running, until the palm touches the object or
         ``max_travel`` (m); then it holds ``settle_steps`` steps. Fingers closed around the far side
         of an object pull it only towards the palm, and the support takes that pull; advancing, the
         hand wraps its proximal links (or the palm) round the object's near side, which opposes them.
@@ -271,6 +271,7 @@ class Simulation:
         touched = self.contacts()[2]
         for _ in range(n if not touched else 0):
             u = d.xpos[self.object_body] - d.geom_xpos[palm]
+            u[2] = max(u[2], 0.0)  # never down: that would only press the object into its support
             mj.mj_jacSite(m, d, jp, jr, self.hand_site)
             jac = np.vstack([jp[:, self.arm_v], jr[:, self.arm_v]])
             dq = np.linalg.lstsq(jac, np.concatenate([speed * u / np.linalg.norm(u), np.zeros(3)]), rcond=None)[0]
