@@ -257,10 +257,10 @@ class Simulation:
     def envelop(self, qa_hold: np.ndarray, command: ClosingCommand, speed: float, max_travel: float,
                 settle_steps: int) -> tuple[float, bool]:
         """A guarded move of the wrist after the fingers closed: the hand frame advances at ``speed``
-        (m/s, orientation kept, the arm's Jacobian inverted each step) level, from the palm's centre
-        towards the object's, the closing command still running, until the palm touches the object or
-        ``max_travel`` (m); then it holds ``settle_steps`` steps. Fingers closed around the far side
-        of an object pull it only towards the palm, and the support takes that pull; advancing, the
+        (m/s, orientation kept, the arm's Jacobian inverted each step) from the palm's centre towards
+        the object's, never downwards, the closing command still running, until the palm touches the
+        object or ``max_travel`` (m); then it holds ``settle_steps`` steps (no move at all if the palm
+        touches already). Fingers closed around the far side of an object pull it only towards the palm, and the support takes that pull; advancing, the
         hand wraps its proximal links (or the palm) round the object's near side, which opposes them.
         Returns (travel m, whether the palm touched); ``arm_offset`` keeps the advance for the lift."""
         mj, m, d = self._mj, self.model, self.data
@@ -268,8 +268,10 @@ class Simulation:
         jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
         zero = np.zeros(7)
         travel, n = 0.0, int(np.ceil(max_travel / (speed * self.dt)))
-        touched = self.contacts()[2]
-        for _ in range(n if not touched else 0):
+        if self.contacts()[2]:
+            return 0.0, True
+        touched = False
+        for _ in range(n):
             u = d.xpos[self.object_body] - d.geom_xpos[palm]
             u[2] = max(u[2], 0.0)  # never down: that would only press the object into its support
             mj.mj_jacSite(m, d, jp, jr, self.hand_site)

@@ -99,6 +99,8 @@ def test_the_held_object_hangs_on_the_hand_and_the_squeeze_is_balanced(ball_exec
     # the hand-built ball grasp opposes its fingers with the palm: the closed squeeze barely loads the stand
     assert np.linalg.norm(report["closing_hand_force_n"]) < weight
     assert report["closing_hand_force_to_weight"] == pytest.approx(np.linalg.norm(report["closing_hand_force_n"]) / weight)
+    # the palm already touches, so the wrist does not advance after closing
+    assert report["envelop_palm_contact"] is True and report["envelop_travel_m"] == 0.0
 
 
 def test_simulated_motion_respects_the_joint_limits(ball_execution):
