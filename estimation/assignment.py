@@ -88,3 +88,19 @@ def assign(cost: np.ndarray, gate: float) -> tuple[np.ndarray, np.ndarray]:
     rows, cols = linear_sum_assignment(c)
     keep = c[rows, cols] < _FORBIDDEN
     return rows[keep], cols[keep]
+
+
+def unambiguous(nll: np.ndarray, rows: np.ndarray, cols: np.ndarray, margin: float) -> np.ndarray:
+    """Which assigned pairs are not explained much better by another marker.
+
+    nll: (N, M) negative log-likelihood (d² + ln det) of every detection under every marker,
+    including markers already matched to other detections; rows, cols: (K,) the assigned pairs.
+    Returns (K,) bool, False where some other marker's nll is lower by more than ``margin``: such
+    a detection is most likely a second fragment of that marker (a partly hidden marker split by
+    an occluder's edge), and fusing it into the assigned marker would drag its finger there.
+    """
+    if not len(rows):
+        return np.zeros(0, dtype=bool)
+    other = nll[rows].copy()
+    other[np.arange(len(rows)), cols] = np.inf
+    return ~(np.nanmin(other, axis=1, initial=np.inf) < nll[rows, cols] - margin)

@@ -33,7 +33,7 @@ from scipy.spatial.transform import Rotation
 from synergrasp.capture.camera import Intrinsics
 from synergrasp.capture.markers import DetectorSettings
 from synergrasp.errors import TrackingError
-from synergrasp.estimation.assignment import assign, gated_cost, mahalanobis_cost
+from synergrasp.estimation.assignment import assign, gated_cost, mahalanobis_cost, unambiguous
 from synergrasp.estimation.calibration import Calibration, CalibrationSettings
 from synergrasp.estimation.grasp import GraspSettings
 from synergrasp.estimation.handmodel import JOINT_LIMITS, N_JOINTS, N_MARKERS, N_STATE, HandGeometry
@@ -90,6 +90,7 @@ class TrackerSettings:
     reacquire_min: int = 10       # markers the robust fit must explain
     roi_margin_px: float = 25.0   # px around the predicted markers searched by the detector
     partial_area_ratio: float = 0.2  # blobs below this fraction of a marker's area are used in 2-D only
+    ambiguity_nll: float = 4.6    # a 2-D blob another marker explains 10× likelier (2 ln 10 in d² + ln det) is not used
     calibration_roi_margin_px: float = 60.0  # px around the first frame's detections while calibrating
     sigma: SigmaSettings = field(default_factory=SigmaSettings)
     calibration: CalibrationSettings = field(default_factory=CalibrationSettings)
@@ -394,13 +395,15 @@ class HandTracker:
             rows3, cols3 = assign(gated_cost(d2, logdet, s.gate_3d), np.inf)
         if len(q2):
             free = np.setdiff1d(np.arange(N_MARKERS), cols3)
-            U = self.intrinsics.project(H[:, free])
+            U = self.intrinsics.project(H)
             mean2 = np.tensordot(wm, U, axes=1)
             cov2 = _weighted_cov(wc, U - mean2)
-            noise = self._noise_2d(np.tensordot(wm, H[:, free, 2], axes=1))
+            noise = self._noise_2d(np.tensordot(wm, H[:, :, 2], axes=1))
             d2, logdet = mahalanobis_cost(mean2, cov2 + noise[:, None, None] * np.eye(2), q2, np.zeros((len(q2), 2, 2)))
-            rows2, c = assign(gated_cost(d2, logdet, s.gate_2d), np.inf)
+            rows2, c = assign(gated_cost(d2[:, free], logdet[:, free], s.gate_2d), np.inf)
             cols2 = free[c]
+            keep = unambiguous(d2 + logdet, rows2, cols2, s.ambiguity_nll)
+            rows2, cols2 = rows2[keep], cols2[keep]
         return rows3, cols3, rows2, cols2
 
     def _priors(self, seen: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

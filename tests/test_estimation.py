@@ -12,7 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from synergrasp.capture.camera import Intrinsics
 from synergrasp.errors import TrackingError
-from synergrasp.estimation.assignment import assign, gated_cost, mahalanobis_cost
+from synergrasp.estimation.assignment import assign, gated_cost, mahalanobis_cost, unambiguous
 from synergrasp.estimation.calibration import (
     MotionWatch, calibrate, fit_table_plane, kabsch, label_markers, task_frame,
 )
@@ -193,6 +193,14 @@ def test_permuted_detections_are_assigned_to_their_markers(rng):
 def test_gate_leaves_far_detections_unassigned():
     rows, cols = assign(np.array([[1.0, 50.0], [60.0, np.nan]]), 10.0)
     assert rows.tolist() == [0] and cols.tolist() == [0]
+
+
+def test_a_detection_another_marker_explains_much_better_is_not_used():
+    nll = np.array([[1.0, 2.0, 30.0], [1.5, 9.0, 40.0], [np.nan, 20.0, 3.0]])
+    # row 1 went to marker 1 (marker 0 was taken), but marker 0 explains it far better
+    keep = unambiguous(nll, np.array([0, 1, 2]), np.array([0, 1, 2]), 4.6)
+    assert keep.tolist() == [True, False, True]
+    assert unambiguous(nll, np.zeros(0, dtype=int), np.zeros(0, dtype=int), 4.6).shape == (0,)
 
 
 # --- grasp instant ---------------------------------------------------------------------------

@@ -5,7 +5,7 @@ from scipy.spatial.transform import Rotation
 
 from synergrasp.estimation.handmodel import HandGeometry
 from synergrasp.estimation.tracker import CALIBRATING, LOST, TRACKING, HandTracker, TrackerSettings
-from test_estimation import CAM, DISTRACTOR, calibrated, detections, motion, true_markers
+from test_estimation import CAM, DISTRACTOR, GRASP, calibrated, detections, motion, true_markers
 
 
 def run(tracker, dets):
@@ -153,6 +153,33 @@ def test_partly_hidden_markers_are_used_in_2d_only():
     out = _trusted_xyz(det, detector, 0.2)
     assert np.isfinite(out[0]).all() and np.isnan(out[1]).all() and np.isnan(out[2]).all()
     assert np.isfinite(det.xyz[1]).all()  # the detections themselves are left alone
+
+
+def test_a_second_fragment_of_a_seen_marker_does_not_hold_a_hidden_finger(rng):
+    # middle PIP, DIP and tip hidden (their predictions spread wide); a 2-D sliver of the index PIP
+    # marker, beside its whole blob, falls inside the hidden middle PIP's gate (no curl prior: seen from the side)
+    g = HandGeometry.reference()
+    cal = calibrated(g, rng)
+    q = GRASP * 0.3
+    pos, rot, _ = motion(n_cal=45, n_reach=1, n_hold=0)
+    truth = true_markers(pos[:45], rot[:45], np.tile(q, (45, 1)), g)
+
+    def fragment_went_to_the_middle_pip(settings):
+        tracker = HandTracker(cal, CAM, 1 / 30, 45, settings, initial_joints=q)
+        for k, m in enumerate(truth):
+            seen = np.setdiff1d(np.arange(21), [10, 11, 12]) if k >= 20 else np.arange(21)
+            uv, xyz = CAM.project(m[seen]), m[seen]
+            if k == 44:
+                a, b = CAM.project(m[[6, 10]])
+                uv = np.vstack([uv, a + 2.0 * (b - a) / np.linalg.norm(b - a)])
+                xyz = np.vstack([xyz, np.full(3, np.nan)])
+            tracker.step(uv, xyz)
+        return tracker.assignment[44, 10] == len(seen), rmse_deg(tracker.joints[44, 8:11], q[8:11])
+
+    went, error = fragment_went_to_the_middle_pip(TrackerSettings(ambiguity_nll=np.inf, curl_view_cos=1.01))
+    assert went and error > 5.0  # the failure without the rule
+    went, error = fragment_went_to_the_middle_pip(TrackerSettings(curl_view_cos=1.01))
+    assert not went and error < 1.0
 
 
 def test_compiled_pose_kinematics_match_the_hand_model(rng):
