@@ -20,13 +20,14 @@ from importlib import resources
 import numpy as np
 
 from synergrasp.errors import RobotError
+from synergrasp.synthesis.hand import P_TO_HAND
 
 FINGERS = ("thumb", "index", "middle", "ring", "little")
 SUFFIXES = ("abd", "mcp", "pip")
 JOINT_NAMES = tuple(f"{f}_{s}" for f in FINGERS for s in SUFFIXES)
 
 #: p's axes expressed in the hand frame (columns x_p, y_p, z_p): x_p = Y, y_p = Z, z_p = X.
-HAND_FROM_PALM = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+HAND_FROM_PALM = P_TO_HAND
 
 
 def default_mount() -> np.ndarray:

@@ -234,6 +234,7 @@ def _record(path: Path, session, plans: dict, executions: dict) -> None:
     from synergrasp.synthesis.visual import log_plan
     from synergrasp.viz import recording
 
+    # The database keeps trajectories, not detections: track this one session again to draw its blobs.
     result = process_session(session.mcap, keep_detections=True)
     with recording(path, "synergrasp-demo") as rec, open_session(session.mcap) as reader:
         log_tracked_session(rec, reader, result, prefix="capture")

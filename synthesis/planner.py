@@ -25,7 +25,7 @@ from synergrasp.synthesis.bounds import Bounds, table_one
 from synergrasp.synthesis.closing import ClosingSettings
 from synergrasp.synthesis.collisions import CollisionSettings, check
 from synergrasp.synthesis.epsilon import EpsilonSettings, grasp_type
-from synergrasp.synthesis.hand import CONTACT_NAMES, JOINT_NAMES, HandModel, check_synergies, load_hand
+from synergrasp.synthesis.hand import CONTACT_NAMES, JOINT_NAMES, P_TO_HAND, HandModel, check_synergies, load_hand
 from synergrasp.synthesis.objects import Scene
 from synergrasp.synthesis.quality import quality
 from synergrasp.synthesis.selection import SelectionSettings, choose
@@ -33,7 +33,7 @@ from synergrasp.synthesis.selection import SelectionSettings, choose
 DEFAULT_SYNERGIES = Path(__file__).resolve().parent / "data" / "default_synergies.json"
 #: Hand frame on the flange: the DLR palm frame p coincides with the flange frame, and the hand frame
 #: is X = z_p, Y = x_p, Z = y_p (columns of the rotation), so hand X is the flange's z.
-DEFAULT_MOUNT = [[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+DEFAULT_MOUNT = [[*row, 0.0] for row in P_TO_HAND.T.tolist()] + [[0.0, 0.0, 0.0, 1.0]]
 
 
 #: The KUKA base in the world (m): far enough behind the object that the LWR's elbow limit (A4 ±120°)
