@@ -35,6 +35,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import cv2
+import numba
 import numpy as np
 
 from synergrasp.capture.colour_model import SAT_STEP, ColourModel, ColourSettings, colour_histogram
@@ -361,11 +362,10 @@ class MarkerDetector:
         classified = _classify(hsv, model, s.mask_prob)
         if classified is None:
             return _empty_blobs()
-        fine_full, pmap_full = classified
+        fine_full, pmap_full, (bx, by, bw, bh) = classified
         # Labelling only the box around the blue pixels (a small part of the frame) saves most
         # of its cost. The mask is max-pooled, not the image averaged: a marker seen edge-on is a
         # line one pixel wide, which averaging with its surround would wash out.
-        bx, by, bw, bh = cv2.boundingRect(fine_full)
         bx0, by0 = max(bx - ds, 0) // ds * ds, max(by - ds, 0) // ds * ds
         box = fine_full[by0 : by + bh + ds, bx0 : bx + bw + ds]
         pooled = cv2.dilate(box, np.ones((ds, ds), np.uint8), anchor=(0, 0))[::ds, ::ds] if ds > 1 else box
@@ -762,23 +762,46 @@ def _split_chain(lab: np.ndarray, k: int, px: np.ndarray, py: np.ndarray, candid
     return lab, np.asarray(parent, dtype=np.intp)
 
 
-def _classify(hsv: np.ndarray, model: ColourModel, threshold: float) -> tuple[np.ndarray, np.ndarray] | None:
-    """uint8 mask (1 = marker colour) and uint8 probability map (0–255) of an HSV image, or None
-    when no pixel passes the threshold. Only pixels inside the model's gate box are looked up."""
-    pts = cv2.findNonZero(cv2.inRange(hsv, model.gate_low, model.gate_high))
-    if pts is None:
-        return None
-    pts = pts.reshape(-1, 2)
-    xs, ys = pts[:, 0], pts[:, 1]
-    p = model.lut[hsv[ys, xs, 0], hsv[ys, xs, 1] // SAT_STEP]
-    hit = p >= int(np.ceil(threshold * 255))
-    if not hit.any():
-        return None
+def _classify(hsv: np.ndarray, model: ColourModel, threshold: float
+              ) -> tuple[np.ndarray, np.ndarray, tuple[int, int, int, int]] | None:
+    """uint8 mask (1 = marker colour), uint8 probability map (0–255) and the mask's bounding box
+    (x, y, w, h) of an HSV image, or None when no pixel passes the threshold. Only pixels inside
+    the model's gate box are looked up; one compiled pass, since the vectorised gate, lookup and
+    box cost twice as much."""
     mask = np.zeros(hsv.shape[:2], np.uint8)
-    mask[ys[hit], xs[hit]] = 1
     pmap = np.zeros(hsv.shape[:2], np.uint8)
-    pmap[ys, xs] = p
-    return mask, pmap
+    x0, y0, x1, y1 = _classify_kernel(hsv, model.lut, model.gate_low, model.gate_high,
+                                      int(np.ceil(threshold * 255)), mask, pmap)
+    if x1 < 0:
+        return None
+    return mask, pmap, (x0, y0, x1 - x0 + 1, y1 - y0 + 1)
+
+
+@numba.njit(cache=True, nogil=True)
+def _copy_windows(src, dst, x0, y0, x1, y1, mx0):
+    """Copy src[y0[i]:y1[i], x0[i]:x1[i]] to dst[0:y1[i]-y0[i], mx0[i]:...] for every window i
+    (src, dst: (H, W, C) arrays)."""
+    for i in range(len(x0)):
+        for y in range(y0[i], y1[i]):
+            for x in range(x0[i], x1[i]):
+                for c in range(src.shape[2]):
+                    dst[y - y0[i], mx0[i] + x - x0[i], c] = src[y, x, c]
+
+
+@numba.njit(cache=True, nogil=True)
+def _classify_kernel(hsv, lut, lo, hi, level, mask, pmap):
+    h, w = hsv.shape[0], hsv.shape[1]
+    x0, y0, x1, y1 = w, h, -1, -1
+    for y in range(h):
+        for x in range(w):
+            hue, sat, val = hsv[y, x, 0], hsv[y, x, 1], hsv[y, x, 2]
+            if lo[0] <= hue <= hi[0] and lo[1] <= sat <= hi[1] and lo[2] <= val <= hi[2]:
+                p = lut[hue, sat // SAT_STEP]
+                pmap[y, x] = p
+                if p >= level:
+                    mask[y, x] = 1
+                    x0, x1, y0, y1 = min(x0, x), max(x1, x), min(y0, y), y
+    return x0, y0, x1, y1
 
 
 def _surround_mean(pmap: np.ndarray, stats: np.ndarray, own_sum: np.ndarray, own_count: np.ndarray,
