@@ -686,24 +686,44 @@ def _moments(lab: np.ndarray, k: int, px: np.ndarray, py: np.ndarray, prob: np.n
     count in proportion to how blue they are; the shape uses binary moments (+1/12 px² per pixel
     for its own extent).
     """
-    x, y = px.astype(float), py.astype(float)
-    wgt = prob * (sat / 255.0)
-    sw = np.bincount(lab, wgt, k)
+    sums = _moment_sums(lab, k, px, py, prob, sat)
+    area, sw, swx, swy, sx, sy, sxx, syy, sxy, sp = sums
     sw = np.where(sw > 0, sw, 1e-12)
-    area = np.bincount(lab, minlength=k).astype(float)
     n = np.maximum(area, 1.0)
-    mx, my = np.bincount(lab, x, k) / n, np.bincount(lab, y, k) / n
-    cxx = np.bincount(lab, x * x, k) / n - mx**2 + 1 / 12
-    cyy = np.bincount(lab, y * y, k) / n - my**2 + 1 / 12
-    cxy = np.bincount(lab, x * y, k) / n - mx * my
+    mx, my = sx / n, sy / n
+    cxx = sxx / n - mx**2 + 1 / 12
+    cyy = syy / n - my**2 + 1 / 12
+    cxy = sxy / n - mx * my
     half_tr = 0.5 * (cxx + cyy)
     disc = np.sqrt(np.maximum(half_tr**2 - (cxx * cyy - cxy**2), 0.0))
     lam1, lam2 = half_tr + disc, np.maximum(half_tr - disc, 1e-6)
     return _Moments(
-        area=area, cx=np.bincount(lab, wgt * x, k) / sw, cy=np.bincount(lab, wgt * y, k) / sw,
+        area=area, cx=swx / sw, cy=swy / sw,
         length=4.0 * np.sqrt(lam1), aspect=np.sqrt(lam1 / lam2),
-        fill=area / (4 * np.pi * np.sqrt(lam1 * lam2)), colour=np.bincount(lab, prob, k) / n,
+        fill=area / (4 * np.pi * np.sqrt(lam1 * lam2)), colour=sp / n,
     )
+
+
+@numba.njit(cache=True, nogil=True)
+def _moment_sums(lab, k, px, py, prob, sat):
+    """(10, k) per blob: count, Σw, Σw·x, Σw·y, Σx, Σy, Σx², Σy², Σxy, Σprob, w = prob·sat/255
+    (one pass instead of ten bincounts)."""
+    out = np.zeros((10, k))
+    for i in range(len(lab)):
+        j = lab[i]
+        x, y, p = float(px[i]), float(py[i]), prob[i]
+        w = p * (sat[i] / 255.0)
+        out[0, j] += 1.0
+        out[1, j] += w
+        out[2, j] += w * x
+        out[3, j] += w * y
+        out[4, j] += x
+        out[5, j] += y
+        out[6, j] += x * x
+        out[7, j] += y * y
+        out[8, j] += x * y
+        out[9, j] += p
+    return out
 
 
 def _split_touching(lab: np.ndarray, k: int, px: np.ndarray, py: np.ndarray, candidates: np.ndarray,
@@ -778,17 +798,6 @@ def _classify(hsv: np.ndarray, model: ColourModel, threshold: float
 
 
 @numba.njit(cache=True, nogil=True)
-def _copy_windows(src, dst, x0, y0, x1, y1, mx0):
-    """Copy src[y0[i]:y1[i], x0[i]:x1[i]] to dst[0:y1[i]-y0[i], mx0[i]:...] for every window i
-    (src, dst: (H, W, C) arrays)."""
-    for i in range(len(x0)):
-        for y in range(y0[i], y1[i]):
-            for x in range(x0[i], x1[i]):
-                for c in range(src.shape[2]):
-                    dst[y - y0[i], mx0[i] + x - x0[i], c] = src[y, x, c]
-
-
-@numba.njit(cache=True, nogil=True)
 def _classify_kernel(hsv, lut, lo, hi, level, mask, pmap):
     h, w = hsv.shape[0], hsv.shape[1]
     x0, y0, x1, y1 = w, h, -1, -1
@@ -857,24 +866,35 @@ def _grouped_surface_depth(group: np.ndarray, values: np.ndarray, k: int,
     change nothing) but averages half the pixels, so it resolves depth finer than the sensor's
     quantisation step.
     """
+    return _surface_depth_kernel(np.ascontiguousarray(group, dtype=np.intp), np.ascontiguousarray(values, dtype=np.float64),
+                                 k, float(valid_range[0]), float(valid_range[1]), float(band))
+
+
+@numba.njit(cache=True, nogil=True)
+def _surface_depth_kernel(group, values, k, lo, hi, band):
     out = np.full(k, np.nan)
-    good = np.isfinite(values) & (values >= valid_range[0]) & (values <= valid_range[1])
-    if not good.any():
-        return out
-    g = group[good]
-    span = 2.0 * valid_range[1] + band  # groups stay apart in one sorted key
-    key = np.sort(g * span + values[good])
-    g = (key // span).astype(np.intp)
-    val = key - g * span
-    counts = np.bincount(g, minlength=k)
-    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    has = counts > 0
-    p10 = val[start[has] + ((counts[has] - 1) * 0.1).astype(np.intp)]
-    end = np.searchsorted(key, np.nonzero(has)[0] * span + p10 + band, side="right")
-    n = end - start[has]
-    a, b = start[has] + n // 4, end - 1 - n // 4
-    total = np.concatenate([[0.0], np.cumsum(val)])
-    out[has] = (total[b + 1] - total[a]) / (b - a + 1)
+    counts = np.zeros(k + 1, np.intp)
+    for i in range(len(values)):
+        v = values[i]
+        if lo <= v <= hi:  # False for NaN
+            counts[group[i] + 1] += 1
+    start = np.cumsum(counts)
+    fill = start[:-1].copy()
+    vals = np.empty(start[-1])
+    for i in range(len(values)):
+        v = values[i]
+        if lo <= v <= hi:
+            vals[fill[group[i]]] = v
+            fill[group[i]] += 1
+    for j in range(k):
+        a, b = start[j], start[j + 1]
+        if b == a:
+            continue
+        g = np.sort(vals[a:b])
+        near = g[int((b - a - 1) * 0.1)] + band
+        end = np.searchsorted(g, near, side="right")
+        q = end // 4
+        out[j] = g[q:end - q].mean()
     return out
 
 
