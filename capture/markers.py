@@ -73,6 +73,11 @@ class DetectorSettings:
     min_fill: smallest accepted area / area of the moment-equivalent ellipse (rings, L shapes and
         fragments score low; a filled disc or ellipse scores 1).
     min_area_px: smaller blobs are noise.
+    speck_px, speck_clearance: blobs of ``speck_px`` px up to ``min_area_px`` (a marker almost
+        wholly hidden, its centre still showing) are kept, whatever their depth, only when
+        clearly marker-coloured and no other detection lies within
+        ``speck_clearance`` × the expected diameter: a speck beside a marker is a fragment of
+        it, cut off by an occluding edge, not a marker of its own.
     min_isolation, strong_prob: smallest accepted 1 − (mean colour probability of the pixels
         around the blob, those of probability ≥ ``strong_prob`` left out) / (mean inside): a
         marker is a blue island, not a speckle of a large region whose colour hovers at the
@@ -109,6 +114,8 @@ class DetectorSettings:
     max_chain: float = 3.0
     min_fill: float = 0.55
     min_area_px: int = 3
+    speck_px: int = 2
+    speck_clearance: float = 1.0
     min_isolation: float = 0.85
     strong_prob: float = 0.7
     max_proposal_px: int = 20000
@@ -539,7 +546,7 @@ class MarkerDetector:
         z = t.z.copy()
         if depth is not None:
             # blobs without depth of their own: the surface in a ring around them, else NaN
-            for i in np.nonzero(np.isnan(z) & ~t.cut & (t.area >= s.min_area_px))[0]:
+            for i in np.nonzero(np.isnan(z) & ~t.cut & (t.area >= min(s.min_area_px, s.speck_px)))[0]:
                 z[i] = _ring_depth(depth, t.u[i], t.v[i], np.sqrt(t.area[i] / np.pi), s)
         known = np.isfinite(z)
         # a piece of a blue object seen through a gap in the hand has the hand in front of it
@@ -555,20 +562,21 @@ class MarkerDetector:
         small_blob = t.area < 12  # moments of a few pixels say little about shape
         shape_score = np.minimum(np.where(small_blob, np.maximum(t.fill, 0.8), t.fill), 1.0)
         score = np.clip(t.colour * size_score * shape_score * t.isolation, 0.0, 1.0)
+        speck = (t.area >= s.speck_px) & (t.area < s.min_area_px) & (t.colour >= s.sliver_colour)
         ok = (
             ~t.cut
-            & (t.area >= max(s.min_area_px, 1))
-            & (t.area >= a_lo)
+            & (((t.area >= max(s.min_area_px, 1)) & (t.area >= a_lo)) | speck)
             & ((t.area >= s.sliver_ratio * a_lo / s.area_ratio[0]) | (t.colour >= s.sliver_colour))
             & (t.area <= a_hi)
             & (small_blob | ((t.aspect <= s.max_aspect) & (t.fill >= s.min_fill)))
             & (t.length <= s.max_length_ratio * np.where(known, d_exp, d_near))
             & (t.isolation >= s.min_isolation)
             & (behind <= s.max_occluded)
-            & (score >= s.min_score)
+            & ((score >= s.min_score) | speck)  # a speck's size score is low by definition
         )
         keep = np.nonzero(ok)[0]
         keep = keep[_suppress_duplicates(np.stack([t.u[keep], t.v[keep]], axis=1), score[keep], s.duplicate_px)]
+        keep = keep[~_crowded_specks(t.u[keep], t.v[keep], speck[keep], s.speck_clearance * np.where(known, d_exp, d_near)[keep])]
         index = np.full(k, -1, np.intp)
         index[keep] = np.arange(len(keep))
         on = index[t.lab] >= 0
@@ -928,6 +936,17 @@ def _ring_depth(depth: np.ndarray, u: float, v: float, radius: float, s: Detecto
     rr = np.hypot(xx - u, yy - v)
     vals = patch[(rr > radius + 1.0) & (rr <= r_out)]
     return float(_grouped_surface_depth(np.zeros(len(vals), np.intp), vals, 1, s.depth_range_m, s.surface_band_m)[0])
+
+
+def _crowded_specks(u: np.ndarray, v: np.ndarray, speck: np.ndarray, clearance: np.ndarray) -> np.ndarray:
+    """(n,) True for the specks with another detection closer than their ``clearance`` (px)."""
+    out = np.zeros(len(u), bool)
+    if not speck.any() or len(u) < 2:
+        return out
+    d = np.hypot(u[speck, None] - u[None], v[speck, None] - v[None])
+    d[np.arange(int(speck.sum())), np.nonzero(speck)[0]] = np.inf
+    out[speck] = d.min(axis=1) < clearance[speck]
+    return out
 
 
 def _suppress_duplicates(uv: np.ndarray, score: np.ndarray, radius: float) -> np.ndarray:

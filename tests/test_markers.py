@@ -379,3 +379,20 @@ def test_markers_at_two_depths_in_front_of_blue_object(learnt):
     idx = match(dets, truth)
     assert (idx >= 0).all()
     np.testing.assert_allclose(dets.depth_m[idx], truth[:, 2], atol=0.01)
+
+
+def test_speck_of_an_almost_hidden_marker_alone_is_kept_beside_a_marker_is_not(learnt):
+    # two pixels of a marker whose centre still shows past an occluding finger are a detection;
+    # two pixels cut off a detected marker by an occluding edge are a fragment of it
+    color, depth = _background(31)
+    z = 0.7
+    d = INTR.fx * DIAMETER / z
+    color[200, 300:302] = BLUE
+    u, v = 380.0, 260.0
+    cv2.circle(color, (int(u), int(v)), int(d / 2), BLUE, -1)
+    color[int(v), int(u + d / 2) + 2 : int(u + d / 2) + 4] = BLUE
+    dets = learnt.detect(color, depth)
+    assert np.linalg.norm(dets.uv - [300.5, 200.0], axis=1).min() < 0.5
+    near = np.linalg.norm(dets.uv - [u, v], axis=1) < d
+    assert near.sum() == 1
+    assert np.linalg.norm(dets.uv[near][0] - [u, v]) < 1.0
