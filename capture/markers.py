@@ -208,9 +208,13 @@ class _Blobs:
     pixel_sat: np.ndarray
     pixel_blob: np.ndarray
 
-    def marker_histogram(self, min_score: float) -> np.ndarray:
+    def marker_colours(self, min_score: float) -> tuple[np.ndarray, np.ndarray]:
+        """Hue and saturation (n,) of the pixels of blobs scoring at least ``min_score``."""
         good = self.score[self.pixel_blob] >= min_score if self.pixel_blob.size else np.zeros(0, bool)
-        return colour_histogram(self.pixel_hue[good], self.pixel_sat[good])
+        return self.pixel_hue[good], self.pixel_sat[good]
+
+    def marker_histogram(self, min_score: float) -> np.ndarray:
+        return colour_histogram(*self.marker_colours(min_score))
 
 
 def _empty_blobs() -> _Blobs:
@@ -236,7 +240,7 @@ class MarkerDetector:
         self.model = ColourModel(s.colour)
         self._focal = 0.5 * (float(intrinsics.fx) + float(intrinsics.fy))
         self._frames_seen = 0
-        self._pending = None
+        self._pending: list[tuple[np.ndarray, np.ndarray]] = []
 
     # ----------------------------------------------------------------------------------- learning
     def learn(self, colors: list[np.ndarray]) -> None:
@@ -290,12 +294,13 @@ class MarkerDetector:
         s = self.settings
         if s.adapt_rate <= 0 or s.adapt_every <= 0 or not self.model.learnt:
             return
-        hist = blobs.marker_histogram(s.adapt_min_score)
-        self._pending = hist if self._pending is None else self._pending + hist
+        # the colours are collected and counted once per adaptation, not per frame
+        self._pending.append(blobs.marker_colours(s.adapt_min_score))
         self._frames_seen += 1
         if self._frames_seen % s.adapt_every == 0:
-            self.model.adapt(self._pending, s.adapt_rate)
-            self._pending = None
+            hue, sat = zip(*self._pending)
+            self.model.adapt(colour_histogram(np.concatenate(hue), np.concatenate(sat)), s.adapt_rate)
+            self._pending = []
 
     def _check(self, color, depth) -> tuple[np.ndarray, np.ndarray | None]:
         if not isinstance(color, np.ndarray) or color.ndim != 3 or color.shape[2] != 3:
@@ -855,14 +860,14 @@ def _components(mask: np.ndarray, connectivity: int) -> tuple[int, np.ndarray, n
 
 def _fill_holes(mask: np.ndarray) -> np.ndarray:
     """The mask with its enclosed holes filled (specular highlights inside a marker): the
-    morphological clean-up that, unlike a closing, never bridges two markers a pixel apart."""
-    n, labels, stats = _components((mask == 0).view(np.uint8), 4)
+    morphological clean-up that, unlike a closing, never bridges two markers a pixel apart.
+    The background is flooded (4-connected) from a border around the mask; what the flood does
+    not reach is a hole."""
     h, w = mask.shape
-    x, y = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_TOP]
-    enclosed = (x > 0) & (y > 0) & (x + stats[:, cv2.CC_STAT_WIDTH] < w) & (y + stats[:, cv2.CC_STAT_HEIGHT] < h)
-    if not enclosed.any():
-        return mask
-    return (mask | enclosed[labels]).astype(np.uint8)
+    padded = np.zeros((h + 2, w + 2), np.uint8)
+    padded[1:-1, 1:-1] = mask
+    cv2.floodFill(padded, None, (0, 0), 2, flags=4)
+    return (padded[1:-1, 1:-1] != 2).view(np.uint8)
 
 
 def _grouped_surface_depth(group: np.ndarray, values: np.ndarray, k: int,

@@ -28,7 +28,6 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.spatial.transform import Rotation
 
 from synergrasp.capture.camera import Intrinsics
 from synergrasp.capture.markers import DetectorSettings
@@ -38,6 +37,7 @@ from synergrasp.estimation.calibration import Calibration, CalibrationSettings
 from synergrasp.estimation.grasp import GraspSettings
 from synergrasp.estimation.handmodel import JOINT_LIMITS, N_JOINTS, N_MARKERS, N_STATE, HandGeometry
 from synergrasp.estimation.ukf import BatchUKF, SigmaSettings, make_points
+from synergrasp.rotations import rotvec_to_matrix
 
 STATUS = ("calibrating", "tracking", "lost")
 CALIBRATING, TRACKING, LOST = 0, 1, 2
@@ -224,7 +224,7 @@ def robust_fit(points: np.ndarray, guess: np.ndarray, reference: np.ndarray, geo
         sol = least_squares(resid, np.clip(x, lo + 1e-9, hi - 1e-9), jac=jac, bounds=(lo, hi),
                             loss="soft_l1", f_scale=0.005, max_nfev=30)
         x = sol.x
-        ref = ref @ Rotation.from_rotvec(x[3:6]).as_matrix()
+        ref = ref @ rotvec_to_matrix(x[3:6])
         x[3:6] = 0.0
     pred = pose_markers(x, ref, geometry)
     rows, cols = assign(((points[:, None] - pred[None]) ** 2).sum(axis=2), 0.012**2)
@@ -481,7 +481,7 @@ class HandTracker:
     def _fold_orientation(self) -> None:
         x = self.ukf.x
         x[6:N_STATE] = np.clip(x[6:N_STATE], JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1])
-        self.reference = self.reference @ Rotation.from_rotvec(x[3:6]).as_matrix()
+        self.reference = self.reference @ rotvec_to_matrix(x[3:6])
         x[3:6] = 0.0
 
     def _near(self, cloud: np.ndarray, markers: np.ndarray) -> int:

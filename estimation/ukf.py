@@ -44,12 +44,13 @@ class SigmaSettings:
 class BatchSigmaPoints(MerweScaledSigmaPoints):
     """filterpy's Merwe points and weights; the points built in one array operation instead of a
     Python loop over the state (identical values: x, x + U_k, x − U_k with U the upper Cholesky
-    factor of (λ + n)·P)."""
+    factor of (λ + n)·P, here the transposed lower factor of numpy's Cholesky, which costs a
+    third of scipy's wrapper per call)."""
 
     def sigma_points(self, x, P):
         n = self.n
         lambda_ = self.alpha**2 * (n + self.kappa) - n
-        U = self.sqrt((lambda_ + n) * np.atleast_2d(P))
+        U = np.linalg.cholesky((lambda_ + n) * np.atleast_2d(P)).T
         x = np.asarray(x, dtype=float)
         return np.concatenate([x[None, :], x + U, x - U])
 
@@ -120,13 +121,14 @@ class BatchUKF(UnscentedKalmanFilter):
             return
         self.sigmas_h = hx(self.sigmas_f, **hx_args) if sigmas_h is None else sigmas_h
         zp, self.S = (UT or weighted_transform)(self.sigmas_h, self.Wm, self.Wc, R)
-        self.SI = np.linalg.inv(self.S)
         Pxz = self.cross_variance(self.x, zp, self.sigmas_f, self.sigmas_h)
-        self.K = Pxz @ self.SI
         self.y = z - zp
-        self.nis = float(self.y @ self.SI @ self.y)
+        # one solve with S for the gain and the innovation, instead of inverting S
+        sol = np.linalg.solve(self.S, np.column_stack([Pxz.T, self.y]))
+        self.K = sol[:, :-1].T
+        self.nis = float(self.y @ sol[:, -1])
         self.x = self.x + self.K @ self.y
-        P = self.P - self.K @ self.S @ self.K.T
+        P = self.P - Pxz @ self.K.T
         self.P = 0.5 * (P + P.T)
         try:
             np.linalg.cholesky(self.P)

@@ -31,6 +31,25 @@ def rpy_to_matrix(rpy: np.ndarray) -> np.ndarray:
     return out
 
 
+def rotvec_to_matrix(rotvec: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) from rotation vectors (..., 3) rad (axis × angle; Rodrigues).
+
+    The same values as scipy's ``Rotation.from_rotvec(...).as_matrix()``, without its per-call
+    overhead (it is on the tracker's per-frame path).
+    """
+    v = np.asarray(rotvec, dtype=float)
+    th2 = (v * v).sum(axis=-1)[..., None, None]
+    th = np.sqrt(th2)
+    small = th2 < 1e-12
+    # sin θ/θ and (1 − cos θ)/θ², by their series near 0
+    a = np.where(small, 1.0 - th2 / 6.0, np.sin(th) / np.where(small, 1.0, th))
+    b = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(th)) / np.where(small, 1.0, th2))
+    k = np.zeros(v.shape[:-1] + (3, 3))
+    k[..., 0, 1], k[..., 0, 2], k[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
+    k[..., 1, 0], k[..., 2, 0], k[..., 2, 1] = v[..., 2], -v[..., 1], v[..., 0]
+    return np.eye(3) + a * k + b * (k @ k)
+
+
 def matrix_to_rpy(matrix: np.ndarray) -> np.ndarray:
     """Roll-pitch-yaw (rad) of rotation matrices (..., 3, 3). Returns (..., 3); pitch in [-π/2, π/2]."""
     matrix = np.asarray(matrix, dtype=float)

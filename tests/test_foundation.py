@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 from synergrasp.atomic import write_json
 from synergrasp.cli import main
 from synergrasp.errors import FormatError
-from synergrasp.rotations import matrix_to_rpy, mean_rpy, pose_matrix, rpy_to_matrix
+from synergrasp.rotations import matrix_to_rpy, mean_rpy, pose_matrix, rotvec_to_matrix, rpy_to_matrix
 from synergrasp.synergies import Synergies
 
 angles = st.floats(-3.0, 3.0)
@@ -32,6 +32,15 @@ def test_rpy_is_rz_ry_rx_and_round_trips(roll, pitch, yaw):
     expected = rz(yaw) @ ry(pitch) @ rx(roll)
     np.testing.assert_allclose(rpy_to_matrix([roll, pitch, yaw]), expected, atol=1e-12)
     np.testing.assert_allclose(rpy_to_matrix(matrix_to_rpy(expected)), expected, atol=1e-9)
+
+
+@given(st.lists(st.floats(-4.0, 4.0), min_size=3, max_size=3), st.sampled_from([1.0, 1e-5, 1e-9, 0.0]))
+@settings(max_examples=60, deadline=None)
+def test_rotvec_to_matrix_matches_scipy(v, scale):
+    v = np.asarray(v) * scale
+    np.testing.assert_allclose(rotvec_to_matrix(v), Rotation.from_rotvec(v).as_matrix(), atol=1e-12)
+    batch = np.stack([v, 0.5 * v, -v])
+    np.testing.assert_allclose(rotvec_to_matrix(batch), Rotation.from_rotvec(batch).as_matrix(), atol=1e-12)
 
 
 def test_pose_matrix_and_rotation_mean():
