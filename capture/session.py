@@ -28,7 +28,6 @@ from synergrasp.capture import encodings, foxglove, ros2msg
 from synergrasp.capture.camera import Intrinsics
 from synergrasp.capture.mcapscan import Channel, McapFile, MessageRef
 from synergrasp.capture.pairing import frame_period_ns, pair_nearest
-from synergrasp.capture.prefetch import prefetched
 from synergrasp.capture.writer import METADATA_NAME
 from synergrasp.errors import SessionError
 
@@ -203,14 +202,8 @@ class SessionReader:
         m = ros2msg.decode_image(d_data) if depth.codec == "ros2" else foxglove.decode_raw_image(d_data)
         return rgb, encodings.depth_from_raw(m.data, m.width, m.height, m.encoding, m.step, m.is_bigendian)
 
-    def frames(self, start: int = 0, stop: int | None = None, prefetch: int = 0) -> Iterator[Frame]:
-        """The paired frames ``start`` .. ``stop - 1`` in time order; with ``prefetch`` > 0 decoded
-        by a background thread up to that many frames ahead (see :mod:`synergrasp.capture.prefetch`)."""
-        if prefetch > 0:
-            return prefetched(self._frames(start, stop), prefetch)
-        return self._frames(start, stop)
-
-    def _frames(self, start: int, stop: int | None) -> Iterator[Frame]:
+    def frames(self, start: int = 0, stop: int | None = None) -> Iterator[Frame]:
+        """The paired frames ``start`` .. ``stop - 1`` in time order."""
         self._file.forget()
         for index in range(*slice(start, stop).indices(self.frame_count)):
             color_ref, depth_ref = self._pairs[index]
