@@ -11,7 +11,6 @@ paired frame with the columns of DESIGN.md.
 
 from __future__ import annotations
 
-import contextlib
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -101,12 +100,8 @@ def _calibrate(path, clouds: list[np.ndarray], table_points, settings: TrackerSe
 
 def process_session(path, settings: TrackerSettings | None = None, *, color_topic: str | None = None,
                     depth_topic: str | None = None, info_topic: str | None = None, intrinsics=None,
-                    learn_frames: int = 5, keep_detections: bool = False, prefetch: int = 2) -> ProcessedSession:
+                    learn_frames: int = 5, keep_detections: bool = False) -> ProcessedSession:
     """Decode, detect, track and extract the grasp of one session file (see the module docstring).
-
-    prefetch: frames decoded ahead by a background thread (0: decode in this thread), so that
-    decoding overlaps detection and tracking; ``timings["decode_s"]`` is then the time spent
-    waiting for frames.
 
     Raises SessionError for an unreadable file, TrackingError when no hand can be calibrated.
     """
@@ -116,7 +111,7 @@ def process_session(path, settings: TrackerSettings | None = None, *, color_topi
     s = settings or TrackerSettings()
     timings = {"decode_s": 0.0, "detect_s": 0.0, "track_s": 0.0}
     with open_session(Path(path), color_topic=color_topic, depth_topic=depth_topic, info_topic=info_topic,
-                      intrinsics=intrinsics) as reader, contextlib.closing(reader.frames(prefetch=prefetch)) as it:
+                      intrinsics=intrinsics) as reader:
         intr = reader.intrinsics
         n = reader.frame_count
         detector = MarkerDetector(intr, s.detector)
@@ -131,6 +126,7 @@ def process_session(path, settings: TrackerSettings | None = None, *, color_topi
         calibration: Calibration | None = None
         count = 0
         clock = time.perf_counter()
+        it = reader.frames()
         opening = []
         for frame in it:
             opening.append(frame)
