@@ -202,3 +202,16 @@ def test_frames_are_independent_of_later_reads(tmp_path, rng):
     for f, c in zip(again, colors):
         assert np.array_equal(f.color, c)
         assert not np.any(f.depth == 0)
+
+
+def test_16uc1_every_millimetre_value_is_the_nearest_float32_metre():
+    from synergrasp.capture.encodings import depth_from_raw
+
+    mm = np.arange(65536, dtype=np.uint16).reshape(256, 256)
+    expected = (mm.astype(np.float64) / 1000.0).astype(np.float32)
+    expected[mm == 0] = np.nan
+    little = depth_from_raw(mm.astype("<u2").tobytes(), 256, 256, "16UC1", 512)
+    big = depth_from_raw(mm.astype(">u2").tobytes(), 256, 256, "16UC1", 512, is_bigendian=True)
+    np.testing.assert_array_equal(little, expected)
+    np.testing.assert_array_equal(big, expected)
+    assert little.dtype == np.float32
