@@ -20,6 +20,7 @@ flexion/abduction add to them for the distal segments, IP flexion bends the last
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 
@@ -82,6 +83,13 @@ class HandGeometry:
     thumb_splay: float
     thumb_lengths: np.ndarray
     dip_ratio: np.ndarray = field(default_factory=lambda: np.full(4, 2.0 / 3.0))
+
+    @cached_property
+    def chains(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The five chains as arrays, thumb first: base (5, 3), splay (5,), lengths (5, 3) and
+        dip_ratio (4,) (what the compiled kinematics take; built once per hand)."""
+        return (np.vstack([self.thumb_cmc, self.mcp]), np.concatenate([[self.thumb_splay], self.splay]),
+                np.vstack([self.thumb_lengths, self.lengths]), np.asarray(self.dip_ratio, dtype=float))
 
     @classmethod
     def reference(cls) -> "HandGeometry":

@@ -119,14 +119,8 @@ def pose_markers(state: np.ndarray, reference: np.ndarray, geometry: HandGeometr
     """
     flat = np.ascontiguousarray(state.reshape(-1, state.shape[-1]), dtype=float)
     out = np.empty((len(flat), N_MARKERS, 3))
-    _pose_markers_kernel(flat, np.ascontiguousarray(reference, dtype=float), *_geometry_arrays(geometry), out)
+    _pose_markers_kernel(flat, np.ascontiguousarray(reference, dtype=float), *geometry.chains, out)
     return out.reshape(state.shape[:-1] + (N_MARKERS, 3))
-
-
-def _geometry_arrays(g: HandGeometry) -> tuple[np.ndarray, ...]:
-    """(base (5, 3), splay (5,), lengths (5, 3), dip_ratio (4,)): thumb first, then the long fingers."""
-    return (np.vstack([g.thumb_cmc, g.mcp]), np.concatenate([[g.thumb_splay], g.splay]),
-            np.vstack([g.thumb_lengths, g.lengths]), np.asarray(g.dip_ratio, dtype=float))
 
 
 @numba.njit(cache=True)
