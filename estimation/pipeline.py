@@ -73,21 +73,28 @@ def _table_points(depth: np.ndarray, intrinsics, stride: int = 6) -> np.ndarray:
     return np.asarray(intrinsics.backproject(np.stack([u[ok], v[ok]], axis=-1).astype(float), z[ok])).reshape(-1, 3)
 
 
-def _trusted_xyz(det, detector, ratio: float) -> np.ndarray:
-    """The detections' 3-D positions, with NaN (2-D only) for blobs much smaller than a whole marker
-    at their depth: a partly hidden marker's depth is mostly the occluder's surface, its centroid
-    still usable in the image. Returns (N, 3) m."""
+def _measurement(det, detector, ratio: float) -> tuple[np.ndarray, np.ndarray]:
+    """What the tracker gets of one frame's detections: 3-D positions (N, 3) m, with NaN (2-D
+    only) for blobs much smaller than a whole marker at their depth (a partly hidden marker's
+    depth is mostly the occluder's surface, its centroid still usable in the image), and the
+    centroid uncertainty (N,) px of partly hidden markers: the centroid of the visible part of a
+    disc of radius r with a fraction φ showing lies up to about r·(1 − φ) from its centre (0 for
+    whole markers)."""
     xyz = det.xyz
+    sigma = np.zeros(len(xyz))
     if not len(xyz) or ratio <= 0:
-        return xyz
+        return xyz, sigma
     z = det.depth_m
     diameter = 0.5 * (detector.intrinsics.fx + detector.intrinsics.fy) * detector.settings.marker_diameter_m / z
-    partial = np.isfinite(z) & (det.area_px < ratio * np.pi / 4 * diameter**2)
+    with np.errstate(invalid="ignore"):
+        shown = det.area_px / (np.pi / 4 * diameter**2)
+    partial = np.isfinite(z) & (shown < ratio)
     if not partial.any():
-        return xyz
+        return xyz, sigma
     out = xyz.copy()
     out[partial] = np.nan
-    return out
+    sigma[partial] = 0.5 * diameter[partial] * (1.0 - shown[partial])
+    return out, sigma
 
 
 def _calibrate(path, clouds: list[np.ndarray], table_points, settings: TrackerSettings, end: int) -> Calibration:
@@ -153,13 +160,13 @@ def process_session(path, settings: TrackerSettings | None = None, *, color_topi
                     calibration_roi = pixel_box(det.uv, s.calibration_roi_margin_px, intr.width, intr.height)
                 clock = time.perf_counter()
                 timings["detect_s"] += clock - now
-                pending.append((det.uv, _trusted_xyz(det, detector, s.partial_area_ratio)))
+                pending.append((det.uv, *_measurement(det, detector, s.partial_area_ratio)))
                 if watch.push(det.xyz):
                     calibration = _calibrate(path, [p[1] for p in pending[: watch.end]], table_points, s, watch.end)
                     tracker = HandTracker(calibration, intr, 1.0 / reader.rate_hz, n, s)
-                    for uv, xyz in pending:
-                        tracker.step(uv, xyz)
-                    kept.extend(pending if keep_detections else [])
+                    for uv, xyz, sigma in pending:
+                        tracker.step(uv, xyz, sigma)
+                    kept.extend([p[:2] for p in pending] if keep_detections else [])
                     pending = []
                     timings["track_s"] += time.perf_counter() - clock
             else:
@@ -168,8 +175,8 @@ def process_session(path, settings: TrackerSettings | None = None, *, color_topi
                 t1 = time.perf_counter()
                 det = detector.detect(frame.color, frame.depth, roi)
                 t2 = time.perf_counter()
-                xyz = _trusted_xyz(det, detector, s.partial_area_ratio)
-                tracker.update(det.uv, xyz)
+                xyz, sigma = _measurement(det, detector, s.partial_area_ratio)
+                tracker.update(det.uv, xyz, sigma)
                 if keep_detections:
                     kept.append((det.uv, xyz))
                 clock = time.perf_counter()
@@ -182,9 +189,9 @@ def process_session(path, settings: TrackerSettings | None = None, *, color_topi
                 raise TrackingError(f"{Path(path).name}: {count} frames are too few to calibrate the hand")
             calibration = _calibrate(path, [p[1] for p in pending], table_points, s, count)
             tracker = HandTracker(calibration, intr, 1.0 / reader.rate_hz, n, s)
-            for uv, xyz in pending:
-                tracker.step(uv, xyz)
-            kept.extend(pending if keep_detections else [])
+            for uv, xyz, sigma in pending:
+                tracker.step(uv, xyz, sigma)
+            kept.extend([p[:2] for p in pending] if keep_detections else [])
         metadata = dict(reader.metadata)
         problems = list(reader.problems) + list(calibration.problems)
     traj = trajectory_frame(tracker, index[:count], times[:count])

@@ -80,6 +80,7 @@ class TrackerSettings:
     curl_view_cos: float = 0.75   # the curl prior needs the back of the hand facing the camera (≤ 41°)
     pip_mcp_ratio: float = 1.15   # PIP ≈ ratio·MCP flexion when only the PIP marker of a finger is seen
     coupling_sigma: float = 0.15  # rad
+    thumb_abd_sigma: float = 0.15  # rad, thumb MCP abduction drawn to 0 while its marker is unseen
     prior_after_frames: int = 5   # frames a finger must stay partly unseen before its prior applies
     outlier_m: float = 0.010      # posterior residual that marks an assigned pair as wrong
     max_sigma_pos: float = 0.05   # prediction never spreads wider than this (m) ...
@@ -269,7 +270,8 @@ class HandTracker:
         #: per frame and marker, the row of the detection assigned to it (−1: none)
         self.assignment = np.full((capacity, N_MARKERS), -1, dtype=np.int32)
         self._prior_markers: np.ndarray | None = None
-        self._gone = np.zeros((4, 4), dtype=int)  # frames since each long finger's 4 markers were seen
+        self._gone = np.zeros((5, 4), dtype=int)  # frames since each finger's 4 markers were seen (thumb first)
+        self._thumb_mcp_gone = 0  # frames since the thumb's MCP marker was seen whole
 
     # --- models -------------------------------------------------------------------------------
     def _fx(self, sigmas: np.ndarray, dt: float) -> np.ndarray:
@@ -337,8 +339,10 @@ class HandTracker:
         f = 0.5 * (self.intrinsics.fx + self.intrinsics.fy)
         return self.s.pixel_sigma**2 + (f * self.s.model_sigma / depth) ** 2
 
-    def update(self, uv: np.ndarray, xyz: np.ndarray) -> None:
-        """Assign and fuse one frame's detections: uv (N, 2) px, xyz (N, 3) m with NaN rows for 2-D only.
+    def update(self, uv: np.ndarray, xyz: np.ndarray, centroid_px: np.ndarray | None = None) -> None:
+        """Assign and fuse one frame's detections: uv (N, 2) px, xyz (N, 3) m with NaN rows for 2-D
+        only, centroid_px (N,) extra centroid uncertainty of each 2-D detection (px, a partly hidden
+        marker's; None: 0).
 
         Pairs the posterior still cannot explain (further than ``outlier_m`` from their marker,
         typically a detection taken by a neighbouring marker whose own detection dropped out) are
@@ -350,11 +354,12 @@ class HandTracker:
         has3 = np.isfinite(xyz).all(axis=1) & (xyz[:, 2] > 0) if len(xyz) else np.zeros(0, dtype=bool)
         has2 = ~has3 & np.isfinite(uv).all(axis=1)
         p3, q2 = xyz[has3], uv[has2]
+        e2 = np.zeros(len(q2)) if centroid_px is None else np.asarray(centroid_px, dtype=float)[has2] ** 2
         r3 = self._noise_3d(p3) if len(p3) else np.zeros((0, 3, 3))
-        rows3, cols3, rows2, cols2 = self._associate(p3, q2, r3)
-        priors = self._priors(np.concatenate([cols3, cols2]))
+        rows3, cols3, rows2, cols2 = self._associate(p3, q2, r3, e2)
+        priors = self._priors(np.concatenate([cols3, cols2]), np.concatenate([cols3, cols2[e2[rows2] == 0]]))
         prior = (self.ukf.x.copy(), self.ukf.P.copy())
-        nis = self._fuse(p3, q2, r3, rows3, cols3, rows2, cols2, priors)
+        nis = self._fuse(p3, q2, r3, rows3, cols3, rows2, cols2, priors, e2)
         if not (np.isfinite(self.ukf.x).all() and np.isfinite(self.ukf.P).all()):  # numerically failed update
             self.ukf.x, self.ukf.P = prior
             rows3 = cols3 = rows2 = cols2 = np.zeros(0, dtype=int)
@@ -367,7 +372,7 @@ class HandTracker:
             if bad3.any() or bad2.any():
                 rows3, cols3, rows2, cols2 = rows3[~bad3], cols3[~bad3], rows2[~bad2], cols2[~bad2]
                 self.ukf.x, self.ukf.P = prior
-                nis = self._fuse(p3, q2, r3, rows3, cols3, rows2, cols2, priors)
+                nis = self._fuse(p3, q2, r3, rows3, cols3, rows2, cols2, priors, e2)
                 post = pose_markers(self.ukf.x[:N_STATE], self.reference, self.geometry)
         if self.count < len(self.assignment):
             self.assignment[self.count, cols3] = np.flatnonzero(has3)[rows3]
@@ -375,9 +380,9 @@ class HandTracker:
         self._fold_orientation()
         self._finish_frame(len(rows3) + len(rows2), p3[rows3], post[cols3], nis, p3, post)
 
-    def _associate(self, p3: np.ndarray, q2: np.ndarray, r3: np.ndarray) -> tuple[np.ndarray, ...]:
+    def _associate(self, p3: np.ndarray, q2: np.ndarray, r3: np.ndarray, e2: np.ndarray) -> tuple[np.ndarray, ...]:
         """Gated Hungarian assignment of 3-D detections (N3, 3) with noise r3 (N3, 3, 3), then of
-        2-D ones (N2, 2) to the markers left. Returns (rows3, cols3, rows2, cols2): detection rows and marker indices."""
+        2-D ones (N2, 2) with extra centroid variance e2 (N2,) px² to the markers left. Returns (rows3, cols3, rows2, cols2): detection rows and marker indices."""
         s = self.s
         H = self._prior_markers
         wm, wc = self.ukf.Wm, self.ukf.Wc
@@ -393,17 +398,18 @@ class HandTracker:
             mean2 = np.tensordot(wm, U, axes=1)
             cov2 = _weighted_cov(wc, U - mean2)
             noise = self._noise_2d(np.tensordot(wm, H[:, :, 2], axes=1))
-            d2, logdet = mahalanobis_cost(mean2, cov2 + noise[:, None, None] * np.eye(2), q2, np.zeros((len(q2), 2, 2)))
+            d2, logdet = mahalanobis_cost(mean2, cov2 + noise[:, None, None] * np.eye(2), q2, e2[:, None, None] * np.eye(2))
             rows2, c = assign(gated_cost(d2[:, free], logdet[:, free], s.gate_2d), np.inf)
             cols2 = free[c]
             keep = unambiguous(d2 + logdet, rows2, cols2, s.ambiguity_nll)
             rows2, cols2 = rows2[keep], cols2[keep]
         return rows3, cols3, rows2, cols2
 
-    def _priors(self, seen: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Pseudo-measurements for long-finger joints the camera cannot see this frame.
+    def _priors(self, seen: np.ndarray, whole: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pseudo-measurements for finger joints the camera cannot see this frame.
 
-        seen: marker indices assigned this frame. Returns (A (k, 23), b (k,), σ (k,)): measurements
+        seen: marker indices assigned this frame; whole: those of them seen whole (not partly
+        hidden). Returns (A (k, 23), b (k,), σ (k,)): measurements
         A·x ≈ b with standard deviations σ on the pose state.
 
         - A finger whose MCP marker is seen (within 3 frames) but none of its PIP, DIP and tip
@@ -414,18 +420,24 @@ class HandTracker:
           object or its neighbours at any flexion, and no curl is assumed.
         - A finger whose PIP marker is seen but neither its DIP nor its tip (for as long) has an
           unobservable PIP: it follows the MCP, PIP ≈ ``pip_mcp_ratio``·MCP (the flexion coupling of grasping).
+        - While the thumb's MCP marker is not seen whole, its MCP abduction is drawn to 0
+          (σ ``thumb_abd_sigma``): only that marker's sideways offset of a few mm separates it from
+          the CMC abduction, and a partly hidden marker's centroid is off by as much.
         """
         s = self.s
         hit = np.zeros(N_MARKERS, dtype=bool)
         hit[seen] = True
-        base = np.array([5, 9, 13, 17])
-        # frames since each finger's MCP, PIP, DIP and tip markers were last seen (4, 4)
+        self._thumb_mcp_gone = 0 if 2 in whole else self._thumb_mcp_gone + 1
+        base = np.array([1, 5, 9, 13, 17])
+        # frames since each finger's first four markers were last seen (5, 4): thumb CMC, MCP, IP,
+        # tip; long fingers MCP, PIP, DIP, tip
         self._gone = np.where(hit[base[:, None] + np.arange(4)], 0, self._gone + 1)
-        mcp_seen, pip_seen = self._gone[:, 0] < 3, self._gone[:, 1] < 3
-        distal_gone = self._gone[:, 2:].min(axis=1) >= s.prior_after_frames
+        gone = self._gone[1:]
+        mcp_seen, pip_seen = gone[:, 0] < 3, gone[:, 1] < 3
+        distal_gone = gone[:, 2:].min(axis=1) >= s.prior_after_frames
         view = self.ukf.x[:3] / max(np.linalg.norm(self.ukf.x[:3]), 1e-9)
         back_in_view = float(self.reference[:, 1] @ view) > s.curl_view_cos
-        curled = mcp_seen & distal_gone & (self._gone[:, 1] >= s.prior_after_frames) & back_in_view
+        curled = mcp_seen & distal_gone & (gone[:, 1] >= s.prior_after_frames) & back_in_view
         coupled = pip_seen & distal_gone & ~curled
         rows, b, sig = [], [], []
         for f in np.flatnonzero(curled):
@@ -436,6 +448,12 @@ class HandTracker:
                 rows.append(a)
                 b.append(target)
                 sig.append(s.curl_sigma)
+        if self._thumb_mcp_gone >= s.prior_after_frames:
+            a = np.zeros(N_STATE)
+            a[6 + 3] = 1.0
+            rows.append(a)
+            b.append(0.0)
+            sig.append(s.thumb_abd_sigma)
         for f in np.flatnonzero(coupled):
             a = np.zeros(N_STATE)
             a[6 + 7 + 3 * f], a[6 + 5 + 3 * f] = 1.0, -s.pip_mcp_ratio
@@ -444,7 +462,7 @@ class HandTracker:
             sig.append(s.coupling_sigma)
         return np.array(rows).reshape(-1, N_STATE), np.array(b), np.array(sig)
 
-    def _fuse(self, p3, q2, r3, rows3, cols3, rows2, cols2, priors=None) -> float:
+    def _fuse(self, p3, q2, r3, rows3, cols3, rows2, cols2, priors=None, e2=None) -> float:
         """The UKF update with the assigned markers only, plus the pseudo-measurements ``priors``
         (A, b, σ) of :meth:`_priors`. Returns NIS per measured dof (NaN if none)."""
         A, target, sig = priors if priors is not None else (np.zeros((0, N_STATE)), np.zeros(0), np.zeros(0))
@@ -468,7 +486,8 @@ class HandTracker:
         if n2:
             hs[:, 3 * n3 : m - nc] = self.intrinsics.project(H[:, cols2]).reshape(n_sig, -1)
             idx = 3 * n3 + np.arange(2 * n2)
-            R[idx, idx] = np.repeat(self._noise_2d(np.tensordot(wm, H[:, cols2, 2], axes=1)), 2)
+            var = self._noise_2d(np.tensordot(wm, H[:, cols2, 2], axes=1)) + (0.0 if e2 is None else e2[rows2])
+            R[idx, idx] = np.repeat(var, 2)
         self.ukf.update(z, R=R, sigmas_h=hs)
         return self.ukf.nis / m
 
@@ -560,7 +579,7 @@ class HandTracker:
             self.residual[k] = rms
             return
 
-    def step(self, uv: np.ndarray, xyz: np.ndarray) -> None:
+    def step(self, uv: np.ndarray, xyz: np.ndarray, centroid_px: np.ndarray | None = None) -> None:
         """predict + update for one frame."""
         self.predict()
-        self.update(uv, xyz)
+        self.update(uv, xyz, centroid_px)

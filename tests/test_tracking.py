@@ -1,6 +1,7 @@
 """The UKF hand tracker on synthetic detections with known truth (helpers in test_estimation.py)."""
 
 import numpy as np
+import pytest
 from scipy.spatial.transform import Rotation
 
 from synergrasp.estimation.handmodel import HandGeometry
@@ -144,15 +145,18 @@ def test_track_cli_bad_input_is_one_line(tmp_path, capsys):
 def test_partly_hidden_markers_are_used_in_2d_only():
     from types import SimpleNamespace
 
-    from synergrasp.estimation.pipeline import _trusted_xyz
+    from synergrasp.estimation.pipeline import _measurement
 
     detector = SimpleNamespace(intrinsics=CAM, settings=SimpleNamespace(marker_diameter_m=0.012))
     full = np.pi / 4 * (525.0 * 0.012 / 0.7) ** 2  # a whole marker's area at 0.7 m (px)
     det = SimpleNamespace(xyz=np.array([[0.0, 0.0, 0.7], [0.01, 0.0, 0.7], [np.nan] * 3]),
                           depth_m=np.array([0.7, 0.7, np.nan]), area_px=np.array([full, 0.1 * full, 3.0]))
-    out = _trusted_xyz(det, detector, 0.2)
+    out, sigma = _measurement(det, detector, 0.2)
     assert np.isfinite(out[0]).all() and np.isnan(out[1]).all() and np.isnan(out[2]).all()
     assert np.isfinite(det.xyz[1]).all()  # the detections themselves are left alone
+    # the centroid of 10 % of a disc may lie most of a radius from the disc's centre
+    radius = 0.5 * 525.0 * 0.012 / 0.7
+    assert sigma[0] == 0.0 and sigma[2] == 0.0 and sigma[1] == pytest.approx(0.9 * radius)
 
 
 def test_a_second_fragment_of_a_seen_marker_does_not_hold_a_hidden_finger(rng):
@@ -180,6 +184,32 @@ def test_a_second_fragment_of_a_seen_marker_does_not_hold_a_hidden_finger(rng):
     assert went and error > 5.0  # the failure without the rule
     went, error = fragment_went_to_the_middle_pip(TrackerSettings(curl_view_cos=1.01))
     assert not went and error < 1.0
+
+
+def test_a_partly_hidden_thumb_mcp_marker_does_not_pull_its_abduction(rng):
+    # the thumb MCP marker partly hidden: a 2-D centroid biased 3 px towards its visible side;
+    # declared partial (centroid uncertainty ~ its radius) its bias no longer drives the abduction
+    g = HandGeometry.reference()
+    cal = calibrated(g, rng)
+    q = GRASP * 0.3
+    q[3] = 0.0  # thumb MCP abduction
+    pos, rot, _ = motion(n_cal=60, n_reach=1, n_hold=0)
+    truth = true_markers(pos[:60], rot[:60], np.tile(q, (60, 1)), g)
+
+    def thumb_abduction(partial_sigma):
+        tracker = HandTracker(cal, CAM, 1 / 30, 60, TrackerSettings(), initial_joints=q)
+        for k, m in enumerate(truth):
+            uv, xyz = CAM.project(m), m.copy()
+            sigma = np.zeros(21)
+            if k >= 10:
+                uv[2] += [3.0, 0.0]
+                xyz[2] = np.nan
+                sigma[2] = partial_sigma
+            tracker.step(uv, xyz, sigma)
+        return abs(np.degrees(tracker.joints[59, 3]))
+
+    assert thumb_abduction(0.0) > 4.0   # trusted like a whole marker, the bias is followed
+    assert thumb_abduction(4.0) < 2.0
 
 
 def test_compiled_pose_kinematics_match_the_hand_model(rng):
