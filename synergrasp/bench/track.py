@@ -18,7 +18,8 @@ What each figure includes:
   true posture at the end of the session instead.
 - ``tracked_fraction``: tracking frames / frames after the calibration window.
 - ``end_to_end_fps``: all frames / all wall time of ``process_session`` (decode + detect + track +
-  calibration + grasp extraction), one process, one core.
+  calibration + grasp extraction), one process, on sessions as ``SessionWriter`` writes them by
+  default (chunks uncompressed; lz4 chunks add ≈ 0.4 ms a frame of decoding, see ``bench capture``).
 - ``dropout``: the same figures with 30 % of the markers dropped per frame and the index finger
   hidden for 0.5 s (``diverged_sessions``: sessions with any ``lost`` frame or a wrist position RMSE
   above 10 mm; ``ms_per_frame`` splits the time into decoding, detection and tracking).
@@ -95,7 +96,7 @@ def run(quick: bool = False) -> dict:
     """Figures of DESIGN.md's track keys (see the module docstring for what each includes)."""
     from synergrasp.datasets.generator import GeneratorSettings, SessionSpec, with_robustness
 
-    settings = GeneratorSettings(compression="lz4")
+    settings = GeneratorSettings()
     if quick:
         cases = [(s, g, o) for s, (g, o) in zip(SCALES, GRASPS)]
     else:
