@@ -181,6 +181,11 @@ def _pose_markers_kernel(states, ref, base, splay, lengths, dip_ratio, out):
                 out[s, m, i] = rot[i, 0] * local[m, 0] + rot[i, 1] * local[m, 1] + rot[i, 2] * local[m, 2] + x[i]
 
 
+def _weighted_mean(w: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Σ_s w_s a_s: w (S,), a (S, ...) → (...) (a matrix product; tensordot's overhead is per frame)."""
+    return (w @ a.reshape(len(w), -1)).reshape(a.shape[1:])
+
+
 def _weighted_cov(w: np.ndarray, d: np.ndarray) -> np.ndarray:
     """Per-marker covariances Σ_s w_s d_s d_sᵀ: w (S,), d (S, M, k) → (M, k, k)."""
     return np.matmul(d.transpose(1, 2, 0), (d * w[:, None, None]).transpose(1, 0, 2))
@@ -388,16 +393,18 @@ class HandTracker:
         wm, wc = self.ukf.Wm, self.ukf.Wc
         rows3 = cols3 = rows2 = cols2 = np.zeros(0, dtype=int)
         if len(p3):
-            mean3 = np.tensordot(wm, H, axes=1)
+            mean3 = _weighted_mean(wm, H)
             cov3 = _weighted_cov(wc, H - mean3)
             d2, logdet = mahalanobis_cost(mean3, cov3, p3, r3)
             rows3, cols3 = assign(gated_cost(d2, logdet, s.gate_3d), np.inf)
         if len(q2):
-            free = np.setdiff1d(np.arange(N_MARKERS), cols3)
+            taken = np.zeros(N_MARKERS, dtype=bool)
+            taken[cols3] = True
+            free = np.flatnonzero(~taken)
             U = self.intrinsics.project(H)
-            mean2 = np.tensordot(wm, U, axes=1)
+            mean2 = _weighted_mean(wm, U)
             cov2 = _weighted_cov(wc, U - mean2)
-            noise = self._noise_2d(np.tensordot(wm, H[:, :, 2], axes=1))
+            noise = self._noise_2d(mean3[:, 2] if len(p3) else _weighted_mean(wm, H[:, :, 2]))
             d2, logdet = mahalanobis_cost(mean2, cov2 + noise[:, None, None] * np.eye(2), q2, e2[:, None, None] * np.eye(2))
             rows2, c = assign(gated_cost(d2[:, free], logdet[:, free], s.gate_2d), np.inf)
             cols2 = free[c]
@@ -486,7 +493,7 @@ class HandTracker:
         if n2:
             hs[:, 3 * n3 : m - nc] = self.intrinsics.project(H[:, cols2]).reshape(n_sig, -1)
             idx = 3 * n3 + np.arange(2 * n2)
-            var = self._noise_2d(np.tensordot(wm, H[:, cols2, 2], axes=1)) + (0.0 if e2 is None else e2[rows2])
+            var = self._noise_2d(_weighted_mean(wm, H[:, cols2, 2])) + (0.0 if e2 is None else e2[rows2])
             R[idx, idx] = np.repeat(var, 2)
         self.ukf.update(z, R=R, sigmas_h=hs)
         return self.ukf.nis / m
@@ -526,7 +533,7 @@ class HandTracker:
         self._starved = self._starved + 1 if poor else 0
         full = len(self._nis) == s.nis_window
         diverged = self._starved >= s.starve_frames or (
-            full and (float(np.mean(self._nis)) > s.nis_limit or float(np.mean(self._res)) > s.residual_limit)
+            full and (sum(self._nis) / len(self._nis) > s.nis_limit or sum(self._res) / len(self._res) > s.residual_limit)
         )
         if diverged and not self.lost:
             self.lost = True
