@@ -959,12 +959,12 @@ def _suppress_duplicates(uv: np.ndarray, score: np.ndarray, radius: float) -> np
     if len(uv) < 2:
         return np.arange(len(uv))
     order = np.argsort(-score, kind="stable")
-    d = np.linalg.norm(uv[order, None, :] - uv[None, order, :], axis=2)
-    np.fill_diagonal(d, np.inf)
-    if d.min() >= radius:
+    p = uv[order]
+    close = np.triu(((p[:, None, :] - p[None, :, :]) ** 2).sum(axis=2) < radius**2, 1)  # j worse than i, near it
+    if not close.any():
         return np.arange(len(uv))
     keep = np.ones(len(uv), bool)
-    for i in range(len(uv)):
+    for i in np.flatnonzero(close.any(axis=1)):  # greedy: a kept detection removes its worse neighbours
         if keep[i]:
-            keep[i + 1 :] &= d[i, i + 1 :] >= radius
+            keep &= ~close[i]
     return np.sort(order[keep])

@@ -19,7 +19,8 @@ What each figure includes:
 - ``tracked_fraction``: tracking frames / frames after the calibration window.
 - ``end_to_end_fps``: all frames / all wall time of ``process_session`` (decode + detect + track +
   calibration + grasp extraction), one process, on sessions as ``SessionWriter`` writes them by
-  default (chunks uncompressed; lz4 chunks add ≈ 0.4 ms a frame of decoding, see ``bench capture``).
+  default (chunks uncompressed; lz4 chunks add ≈ 0.4 ms a frame of decoding, see ``bench capture``),
+  flushed to disk before the timing starts.
 - ``dropout``: the same figures with 30 % of the markers dropped per frame and the index finger
   hidden for 0.5 s (``diverged_sessions``: sessions with any ``lost`` frame or a wrist position RMSE
   above 10 mm; ``ms_per_frame`` splits the time into decoding, detection and tracking).
@@ -27,6 +28,7 @@ What each figure includes:
 
 from __future__ import annotations
 
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -80,6 +82,9 @@ def _run_case(specs, out_dir: Path, settings, process: str = "constant_velocity"
     rows, seconds, table = [], 0.0, []
     for spec in specs:
         gen = generate_session(spec, out_dir, settings)
+        # a recorded session is on disk, not in the page cache waiting to be written: without
+        # this the kernel's writeback of the ~200 MB just generated runs during the timing
+        os.sync()
         t0 = time.perf_counter()
         result = process_session(gen.mcap, TrackerSettings(process=process))
         seconds += time.perf_counter() - t0
