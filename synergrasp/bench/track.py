@@ -84,7 +84,8 @@ def _run_case(specs, out_dir: Path, settings, process: str = "constant_velocity"
         gen = generate_session(spec, out_dir, settings)
         # a recorded session is on disk, not in the page cache waiting to be written: without
         # this the kernel's writeback of the ~200 MB just generated runs during the timing
-        os.sync()
+        if hasattr(os, "sync"):
+            os.sync()
         t0 = time.perf_counter()
         result = process_session(gen.mcap, TrackerSettings(process=process))
         seconds += time.perf_counter() - t0
