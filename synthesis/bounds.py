@@ -6,10 +6,17 @@ world frame of DESIGN.md (X reaching, Z up; at zero orientation the palm faces +
 
     x ∈ [x_c − l_hand, x_c]            the wrist up to a hand's length behind the object's centre
     y ∈ [y_c − r − h_hand, y_c − r]    on the object's −Y side, the palm towards it, within a palm width
-    z ∈ [h_hand/2, z_c + r]            at least half a palm width above the table, not above the object
+    z ∈ [h_hand/2, z_top]              at least half a palm width above the table, not above the object
     roll, pitch, yaw ∈ [−π/4, π/4]     about the semi-pronated hand (Case 1)
 
 The amplitudes are bounded by the synergy file's ``amplitude_limits`` (the seed's ±2).
+
+"Not above the object": the seed writes z_c + r, its r read here per axis, so the upper bound is the
+object's top z_top = z_c + (its vertical half-extent): z_c + r for a sphere, as written, and the lid
+for a standing cylinder (0.22 m, not z_c + r = 0.15 m). The tall cylinder needs it: the DLR/HIT II's
+thumb base stands 6 cm out of the palm, so at mid-height the cylinder's wall is where the thumb's
+base is, and the hand holds it near its top with the thumb over the lid (the robot stage's hand-built
+cylinder grasp, which lifts, has its wrist at z = 0.195 m).
 
 ``wide`` is the seed's Case 2 (issue #8): the positions as in ``paper``, the orientations widened to
 roll φ ∈ [−70°, 65°], pitch θ ∈ [−15°, 30°], yaw ψ ∈ [−90°, 90°].
@@ -23,7 +30,7 @@ x_d = x_c − r − l_palm − d (the wrist where that gap is exactly d), replac
 give bands that do not overlap. ``distance=None`` is Table I as it is.
 
 An empty interval is an error naming the variable (e.g. a small object lying low leaves
-z_c + r < h_hand/2).
+z_top < h_hand/2).
 """
 
 from __future__ import annotations
@@ -75,9 +82,9 @@ def table_one(target: Solid, l_hand: float, h_hand: float, amplitude_limits: np.
     limits = np.asarray(amplitude_limits, dtype=float)
     if limits.ndim != 2 or limits.shape[0] < 2 or limits.shape[1] != 2:
         raise SynthesisError("synthesis needs two eigengrasps with amplitude limits")
-    xc, yc, zc = (float(v) for v in target.centre)
+    xc, yc, _ = (float(v) for v in target.centre)
     r = float(target.radius)
-    pos = [(xc - l_hand, xc), (yc - r - h_hand, yc - r), (h_hand / 2, zc + r)]
+    pos = [(xc - l_hand, xc), (yc - r - h_hand, yc - r), (h_hand / 2, float(target.top))]
     ang = [(-PAPER_ANGLE, PAPER_ANGLE)] * 3 if mode == "paper" else list(WIDE_ANGLES)
     if distance is not None:
         if not (math.isfinite(distance) and distance >= 0):

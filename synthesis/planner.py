@@ -1,8 +1,11 @@
 """Grasp planning end to end: bounds, annealing, closing, ε and the plan dict of DESIGN.md.
 
 The annealing minimises eq. 2; the final choice is success-aware (selection.py): of the chain's
-best distinct collision-free states, the best-Q one whose closed grasp holds (≥ 3 contacts, the
-thumb opposing, ε > 0), else the best-Q state with a warning in the plan.
+best distinct collision-free states, the best-Q one whose closed grasp holds (a palm grasp, else
+≥ 3 contacts with the thumb opposing and ε > 0). When none of a chain's states holds, another
+chain is annealed from the same start with the next seed (``restarts`` at most; seed ``s + 7919·k``
+for the k-th), and the first chain whose choice holds gives the plan; if none does, the best-Q
+state over all chains is kept, with a warning in the plan.
 
 The free-wrist mode is the seed's (eigengrasp amplitudes and wrist searched together); the
 fixed-wrist mode is Ciocarlie & Allen's eigengrasp planner (only the amplitudes, the wrist given).
@@ -39,6 +42,8 @@ DEFAULT_MOUNT = [[*row, 0.0] for row in P_TO_HAND.T.tolist()] + [[0.0, 0.0, 0.0,
 #: The KUKA base in the world (m): far enough behind the object that the LWR's elbow limit (A4 ±120°)
 #: leaves the Table I wrist region reachable with ~28° of joint margin (measured by the robot stage).
 ROBOT_BASE_XYZ = (-0.80, -0.10, 0.0)
+#: Seed offset of each further chain (a prime, so restarts of nearby seeds do not share chains).
+RESTART_SEED_STEP = 7919
 
 
 @dataclass
@@ -46,11 +51,15 @@ class PlannerSettings:
     iterations: int = 1000
     seed: int = 0
     bounds: str = "paper"                         # paper | wide
-    # Case 1 hand–object distance along X (bounds.py); None: Table I's whole x interval. 4 cm by
-    # measurement (bench synth, 20 seeds each, the provisional template synergies, 0° lower limits):
-    # ball/cylinder success 0.95/0.95, against 0.15/0.65 with None, 0.75/0.80 at 3 cm and 1.00/0.65
-    # at 5 cm (the seed found 5 cm best).
-    distance_m: float | None = 0.04
+    # Case 1 hand–object distance along X (bounds.py); None: Table I's whole x interval. None by
+    # measurement on the robot (the shipped synergies, the MuJoCo executor, seeds 1–10 of the ball and
+    # the cylinder): 4 cm holds the objects at the fingertips, 16 cm along the fingers, where nothing
+    # but the thumb opposes them and the closing fingers push the ball off its stand: 6 of 20 plans
+    # lifted. The whole interval (with the object's top as the z bound, bounds.py) admits palm
+    # grasps, and with the palm-grasp choice (selection.py) and restarts 14 of 20 lifted (ball 10,
+    # cylinder 4). Force closure of the planner's own closing favours 4 cm (bench synth, 20 seeds
+    # each: 0.85 of the plans against 0.125), but it predicts a lift poorly (selection.py).
+    distance_m: float | None = None
     temperature: str = "eq5"                      # eq5 | 100 | vector
     alpha: float = 0.05                           # m, eq. 2
     fixed_wrist: tuple[float, ...] | None = None  # (x, y, z, roll, pitch, yaw) world, m / rad
@@ -58,7 +67,10 @@ class PlannerSettings:
     chains: int = 0                               # 0: one compiled chain; n > 0: n chains batched with numpy
     max_redraws: int = 5
     tolerance: float = 0.001                      # m of interpenetration allowed
+    # ε's Coulomb coefficient: conservative for rubber pads on plastic (0.5–1.0); the simulation uses
+    # 1.0, and force closure at 0.5 implies it at 1.0
     friction: float = 0.5
+    restarts: int = 9                             # chains annealed after the first when no choice holds
     keep: int = 16                                # best distinct states the chain keeps for the final choice
     min_separation: float = 0.05                  # "distinct": this fraction of some free variable's range apart
     # the final choice (selection.py): states closed at most (1: the best Q, no choice), ε evaluations
@@ -130,20 +142,30 @@ def plan(scene: Scene, synergies: Synergies, settings: PlannerSettings | None = 
     problem, notes = build_problem(scene, synergies, settings, hand)
     for note in notes:
         warnings.warn(note, stacklevel=2)
-    t0, c0 = time.perf_counter(), time.thread_time()
     a_set = anneal_settings(settings)
-    if settings.chains > 0:
-        result = anneal_batched(problem, a_set, chains=settings.chains, seed=settings.seed)
-    else:
-        result = anneal(problem, a_set, seed=settings.seed)
-    t1, c1 = time.perf_counter(), time.thread_time()
-    sel = choose(hand, scene, synergies, result.kept_x, ClosingSettings(collision=CollisionSettings(settings.tolerance)),
-                 EpsilonSettings(settings.friction),
-                 SelectionSettings(max_closings=settings.max_closings, max_epsilon=settings.max_epsilon,
-                                   opposition_angle=settings.opposition_angle))
+    closing = ClosingSettings(collision=CollisionSettings(settings.tolerance))
+    choice = SelectionSettings(max_closings=settings.max_closings, max_epsilon=settings.max_epsilon,
+                               opposition_angle=settings.opposition_angle)
+    anneal_ms = anneal_cpu_ms = 0.0
+    chains = []
+    for k in range(1 + max(0, settings.restarts)):
+        t0, c0 = time.perf_counter(), time.thread_time()
+        seed = settings.seed + RESTART_SEED_STEP * k
+        if settings.chains > 0:
+            result = anneal_batched(problem, a_set, chains=settings.chains, seed=seed)
+        else:
+            result = anneal(problem, a_set, seed=seed)
+        anneal_ms += 1e3 * (time.perf_counter() - t0)
+        anneal_cpu_ms += 1e3 * (time.thread_time() - c0)
+        chains.append((result, choose(hand, scene, synergies, result.kept_x, closing, EpsilonSettings(settings.friction), choice)))
+        if chains[-1][1].holds:
+            break
+    pick = len(chains) - 1 if chains[-1][1].holds else min(range(len(chains)), key=lambda k: chains[k][0].q)
+    result, sel = chains[pick]
+    timing = {k: sum(getattr(c[1], k) for c in chains) for k in ("closing_ms", "epsilon_ms", "closing_cpu_ms", "epsilon_cpu_ms")}
     if not sel.holds:
-        notes.append(f"none of the {sel.closings} best distinct states closed to a grasp that holds (≥ 3 contacts, "
-                     f"the thumb opposing, ε > 0): kept the best Q (ε = {sel.epsilon:.3g})")
+        notes.append(f"none of the best distinct states of {len(chains)} chains closed to a grasp that holds (a palm grasp, "
+                     f"or ≥ 3 contacts with the thumb opposing and ε > 0): kept the best Q (ε = {sel.epsilon:.3g})")
         warnings.warn(notes[-1], stacklevel=2)
     x, closed, eps = result.kept_x[sel.index], sel.closed, sel.epsilon
     q = hand.posture(synergies, x[:2] @ np.eye(2, synergies.n_components))
@@ -183,14 +205,16 @@ def plan(scene: Scene, synergies: Synergies, settings: PlannerSettings | None = 
             "collision_draws": result.collision_draws,  # colliding neighbours drawn and redrawn (collision checks only)
             "accepted_moves": result.accepted,
             # the success-aware final choice (selection.py): rank 0 is the chain's best Q
-            "selection": {"rank": sel.index, "holds": sel.holds, "best_q": result.q, "kept": len(result.kept_q),
-                          "closings": sel.closings, "epsilon_evaluations": sel.epsilon_evaluations},
+            "selection": {"rank": sel.index, "holds": sel.holds, "kind": sel.kind, "best_q": result.q, "kept": len(result.kept_q),
+                          "closings": sum(c[1].closings for c in chains), "epsilon_evaluations": sum(c[1].epsilon_evaluations for c in chains),
+                          "chains": len(chains), "chain_seed": settings.seed + RESTART_SEED_STEP * pick},
             "synergies_source": synergies.source,
         },
         "seed": settings.seed,
         "warnings": notes,
         # wall clock, and this thread's CPU time (what one core spends, whatever else runs)
         # closing covers every state closed while choosing (and the cheap filter), epsilon every ε computed
-        "timings": {"anneal_ms": 1e3 * (t1 - t0), "closing_ms": sel.closing_ms, "epsilon_ms": sel.epsilon_ms,
-                    "anneal_cpu_ms": 1e3 * (c1 - c0), "closing_cpu_ms": sel.closing_cpu_ms, "epsilon_cpu_ms": sel.epsilon_cpu_ms},
+        "timings": {"anneal_ms": anneal_ms, "closing_ms": timing["closing_ms"], "epsilon_ms": timing["epsilon_ms"],
+                    "anneal_cpu_ms": anneal_cpu_ms, "closing_cpu_ms": timing["closing_cpu_ms"],
+                    "epsilon_cpu_ms": timing["epsilon_cpu_ms"]},
     }

@@ -10,9 +10,10 @@ holds is chosen, a palm grasp before a fingertip grasp:
    long fingers' bases, and at least ``min_wrap_fingers`` long fingers touch it with their medial or
    distal links only. Closing, such fingers wrap the object's far side and pull it onto the palm,
    which opposes them; a proximal link that touches pushes it out of the hand instead. Measured on
-   the MuJoCo executor (robot stage, 240 closed states of the ball and the cylinder, each executed):
-   30 of the 30 ball states that pass lifted the ball, against 23 of 98 that fail; for the cylinder
-   8 of 24 against 4 of 88;
+   the MuJoCo executor (robot stage, 5 s reaches; 240 kept states of the ball and the cylinder from
+   three bounds settings, each executed): 30 of the 30 ball states that pass lifted the ball, against
+   22 of 98 that fail; for the cylinder 8 of 24 against 4 of 88 (and 19 of 36 palm grasps of the
+   default bounds, seeds 1–6): for the cylinder it is a weak test;
 2. else a fingertip grasp in force closure, first a cheap filter (no hull): at least
    ``min_contacts`` contacts, one of them on the thumb, and the thumb opposing: some other contact's
    outward object normal makes more than ``opposition_angle`` with the thumb's (contacts on both

@@ -23,7 +23,7 @@ from synergrasp.synthesis.hand import DATA as HAND_DATA, JOINT_NAMES, load_hand
 from synergrasp.synthesis.objects import Cylinder, Scene, Sphere, catalogue_scene, load_mesh
 from synergrasp.synthesis.plan import load_plan, validate_plan
 from synergrasp.synthesis.planner import PlannerSettings, build_problem, load_synergies, plan
-from synergrasp.synthesis.selection import thumb_opposes
+from synergrasp.synthesis.selection import palm_grasp, thumb_opposes
 from synergrasp.rotations import rpy_to_matrix
 
 HAND = load_hand()
@@ -50,6 +50,9 @@ def test_table_one_as_stated():
     np.testing.assert_allclose(wide.upper[:5], b.upper[:5])
     np.testing.assert_allclose(np.degrees(wide.lower[5:]), [-70, -15, -90])
     np.testing.assert_allclose(np.degrees(wide.upper[5:]), [65, 30, 90])
+    # "not above the object": the object's top, z_c + r for the ball, the lid for the standing cylinder
+    cylinder = catalogue_scene("cylinder").target
+    assert table_one(cylinder, 0.2244, 0.10, [[-2, 2], [-1, 1]], "paper").upper[4] == pytest.approx(0.22)
     with pytest.raises(SynthesisError, match="empty for z"):
         table_one(catalogue_scene("cube").target, 0.2244, 0.1002, [[-2, 2], [-2, 2]], "paper")
     with pytest.raises(SynthesisError, match="unknown bounds"):
@@ -375,19 +378,50 @@ def test_the_final_choice_prefers_a_grasp_that_holds():
     for seed in range(3):
         p = _plan("ball", seed=seed, iterations=400)
         sel = p["settings"]["selection"]
-        assert sel["closings"] <= PlannerSettings().max_closings and sel["rank"] < sel["closings"]
+        assert sel["closings"] <= sel["chains"] * PlannerSettings().max_closings and sel["rank"] < PlannerSettings().max_closings
         assert p["quality"] >= sel["best_q"] - 1e-12  # the choice may trade Q for a grasp that holds
         if sel["holds"]:
             held += 1
-            assert p["epsilon"] > 0 and len(p["closed_contacts"]) >= 3
-            assert thumb_opposes(p["closed_contacts"])
+            R, t = rpy_to_matrix(p["wrist_world"]["rpy"]), np.array(p["wrist_world"]["xyz"])
+            centre = R.T @ (np.array(p["object"]["centre"]) - t)
+            if sel["kind"] == "palm":
+                assert palm_grasp(p["closed_contacts"], centre, HAND)
+            else:
+                assert sel["kind"] == "force closure" and p["epsilon"] > 0 and thumb_opposes(p["closed_contacts"])
             assert not any("hold" in w for w in p["warnings"])
     assert held >= 2
-    # nothing can oppose by more than 180°: the best-Q state is kept, with a warning in the plan
+
+
+def test_no_grasp_that_holds_anneals_further_chains_then_keeps_the_best_q():
+    # the object at the fingertips (Case 1, 5 cm) is no palm grasp, and nothing opposes by more than 180°
+    settings = dict(seed=0, iterations=200, distance_m=0.05, opposition_angle=math.pi, restarts=2)
     with pytest.warns(UserWarning, match="holds"):
-        p = plan(catalogue_scene("ball"), SYN, PlannerSettings(seed=0, iterations=200, opposition_angle=math.pi))
-    assert p["settings"]["selection"]["rank"] == 0 and not p["settings"]["selection"]["holds"]
-    assert p["quality"] == pytest.approx(p["settings"]["selection"]["best_q"]) and any("holds" in w for w in p["warnings"])
+        p = plan(catalogue_scene("ball"), SYN, PlannerSettings(**settings))
+    sel = p["settings"]["selection"]
+    assert sel["chains"] == 3 and not sel["holds"] and sel["kind"] == "none" and sel["rank"] == 0
+    assert sel["chain_seed"] in (0, 7919, 2 * 7919)
+    assert p["quality"] == pytest.approx(sel["best_q"]) and any("holds" in w for w in p["warnings"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        firsts = [plan(catalogue_scene("ball"), SYN, PlannerSettings(**{**settings, "seed": s, "restarts": 0}))["quality"]
+                  for s in (0, 7919, 2 * 7919)]
+    assert p["quality"] == pytest.approx(min(firsts))   # the best Q over the three chains
+
+
+def test_palm_grasp_rule():
+    """Fingers that wrap the object over the palm hold it; a proximal link pushing, or an object out
+    beyond the finger bases, do not (the robot's lifts, selection.py)."""
+    def c(link):
+        return {"link": link, "point": [0, 0, 0], "normal": [1, 0, 0]}
+
+    over_palm = np.array([0.10, 0.045, 0.0])
+    wrap = [c("middle_distal"), c("ring_distal"), c("thumb_distal")]
+    assert palm_grasp(wrap, over_palm, HAND)
+    assert palm_grasp(wrap + [c("palm"), c("little_medial")], over_palm, HAND)
+    assert not palm_grasp(wrap + [c("ring_proximal")], over_palm, HAND)       # a proximal link pushes it out
+    assert not palm_grasp(wrap, np.array([0.13, 0.045, 0.0]), HAND)            # beyond the finger bases
+    assert not palm_grasp([c("middle_distal"), c("thumb_distal")], over_palm, HAND)  # one long finger
+    assert not palm_grasp([], over_palm, HAND)
 
 
 def test_thumb_opposition_filter():

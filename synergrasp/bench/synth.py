@@ -7,7 +7,9 @@ and the same collision rules; for the peers a colliding candidate costs a fixed 
 - ours: one compiled sequential chain of 1000 iterations + closing, as ``synergrasp synthesize``
   runs it (:func:`synergrasp.synthesis.planner.plan`), with its success-aware final choice (the
   closing of up to ``max_closings`` kept states counts in the plan time; the ε evaluations of the
-  choice are timed apart, ``median_epsilon_ms``, and together, ``median_total_ms_per_plan``).
+  choice are timed apart, ``median_epsilon_ms``, and together, ``median_total_ms_per_plan``). When
+  no state of the chain holds, the planner anneals further chains (``restarts``); the plan time
+  covers them all, ``median_ms_per_chain`` is the same per chain annealed.
   Times are this thread's CPU time (one core, robust to other load on the machine); JIT
   compilation (a warm-up plan) is timed apart. ``best_q_only``: the same plans keeping the best-Q
   state whatever its grasp (``max_closings = 1``), what the final choice is measured against.
@@ -17,9 +19,15 @@ and the same collision rules; for the peers a colliding candidate costs a fixed 
 - a GraspIt!-style schedule: T₀ = 1e6, c = 7, D = 8, energies × 1e-6, 40,000 steps, same neighbours.
 - batched: 16 chains of 400 iterations in lock-step (numpy bookkeeping, one compiled proposal call
   over all chains per iteration), best chain reported.
-- ``table_one_whole_x``: the same sequential plans without the default Case 1 hand–object
-  distance (``PlannerSettings.distance_m = None``: Table I's whole x interval): success rate,
-  median Q and time, to show what the distance buys.
+- ``case_one_4cm``: the same sequential plans with the Case 1 hand–object distance of 4 cm
+  (``PlannerSettings.distance_m = 0.04``, the former default; the default is Table I's whole x
+  interval): success rate, median Q and time, to show what the whole interval buys.
+
+Success (``success_rate``, per object ``per_object``): the plan is collision-free and its final
+choice holds (selection.py: a palm grasp, or ≥ 3 contacts with the thumb opposing and ε > 0), what
+the planner itself predicts. ``force_closure_rate`` is the former, stricter figure: collision-free,
+≥ 3 contacts and ε > 0, whatever the kind of grasp; with the robot's lift (``bench robot``) as the
+judge it predicts poorly (selection.py), which is why the planner no longer requires it.
 """
 
 from __future__ import annotations
@@ -48,6 +56,10 @@ def _cpu_ms(fn):
 
 
 def _success(p: dict) -> bool:
+    return bool(p["collision_free"] and p["settings"]["selection"]["holds"])
+
+
+def _force_closure(p: dict) -> bool:
     return bool(p["collision_free"] and p["contacts"] >= 3 and p["epsilon"] > 0)
 
 
@@ -60,32 +72,39 @@ def run(quick: bool = False) -> dict:
     warnings.simplefilter("ignore")
     warm = {}
     _, warm["jit_warmup_ms"] = _cpu_ms(lambda: plan(catalogue_scene("ball"), syn, PlannerSettings(iterations=50)))
-    rows = {k: [] for k in ("ms", "wall_ms", "q", "ok", "eps_ms", "draws", "rank", "holds", "closings", "ok_best_q", "q_best_q")}
+    rows = {k: [] for k in ("ms", "ms_chain", "wall_ms", "q", "ok", "fc", "eps_ms", "draws", "rank", "holds", "closings", "chains", "ok_best_q",
+                            "q_best_q")}
     per_object = {}
     da_q, dal_q, dae_q, gr_q, gr_ms, ba_q, ba_ms, ours_q_peer = ([] for _ in range(8))
     for name in OBJECTS:
         scene = catalogue_scene(name)
-        obj = {"q": [], "ok": [], "ok_best_q": []}
+        obj = {"q": [], "ok": [], "fc": [], "palm": [], "ok_best_q": []}
         for seed in seeds:
             p, _ = _cpu_ms(lambda: plan(scene, syn, PlannerSettings(seed=seed)))
             t = p["timings"]
             rows["ms"].append(t["anneal_cpu_ms"] + t["closing_cpu_ms"])
+            rows["ms_chain"].append(rows["ms"][-1] / p["settings"]["selection"]["chains"])
             rows["wall_ms"].append(t["anneal_ms"] + t["closing_ms"])
             rows["eps_ms"].append(t["epsilon_cpu_ms"])
             rows["q"].append(p["quality"])
             rows["draws"].append(p["settings"]["collision_draws"])
             rows["ok"].append(_success(p))
+            rows["fc"].append(_force_closure(p))
             sel = p["settings"]["selection"]
             rows["rank"].append(sel["rank"])
             rows["holds"].append(sel["holds"])
             rows["closings"].append(sel["closings"])
+            rows["chains"].append(sel["chains"])
             obj["q"].append(p["quality"])
             obj["ok"].append(_success(p))
-            only = plan(scene, syn, PlannerSettings(seed=seed, max_closings=1))
+            obj["fc"].append(_force_closure(p))
+            obj["palm"].append(sel["kind"] == "palm")
+            only = plan(scene, syn, PlannerSettings(seed=seed, max_closings=1, restarts=0))
             rows["ok_best_q"].append(_success(only))
             rows["q_best_q"].append(only["quality"])
             obj["ok_best_q"].append(_success(only))
         per_object[name] = {"median_q": float(np.median(obj["q"])), "success_rate": float(np.mean(obj["ok"])),
+                            "force_closure_rate": float(np.mean(obj["fc"])), "palm_grasp_rate": float(np.mean(obj["palm"])),
                             "success_rate_best_q_only": float(np.mean(obj["ok_best_q"]))}
 
         problem, _ = build_problem(scene, syn, PlannerSettings())
@@ -111,14 +130,15 @@ def run(quick: bool = False) -> dict:
             b, ms = _cpu_ms(lambda: anneal_batched(problem, AnnealSettings(iterations=BATCH_ITERATIONS), chains=BATCH_CHAINS, seed=seed))
             ba_q.append(b.q)
             ba_ms.append(ms)
-    whole_x = {"ms": [], "q": [], "ok": []}
+    case_one = {"ms": [], "q": [], "ok": [], "fc": []}
     for name in OBJECTS:
         scene = catalogue_scene(name)
         for seed in seeds:
-            p = plan(scene, syn, PlannerSettings(seed=seed, distance_m=None))
-            whole_x["ms"].append(p["timings"]["anneal_cpu_ms"] + p["timings"]["closing_cpu_ms"])
-            whole_x["q"].append(p["quality"])
-            whole_x["ok"].append(_success(p))
+            p = plan(scene, syn, PlannerSettings(seed=seed, distance_m=0.04))
+            case_one["ms"].append(p["timings"]["anneal_cpu_ms"] + p["timings"]["closing_cpu_ms"])
+            case_one["q"].append(p["quality"])
+            case_one["ok"].append(_success(p))
+            case_one["fc"].append(_force_closure(p))
     ours_peer = float(np.median(ours_q_peer))
     return {
         "median_ms_per_plan": float(np.median(rows["ms"])),
@@ -130,11 +150,13 @@ def run(quick: bool = False) -> dict:
                     "iterations": BATCH_ITERATIONS},
         "q_spread": {"p10": float(np.percentile(rows["q"], 10)), "p90": float(np.percentile(rows["q"], 90))},
         "median_wall_ms_per_plan": float(np.median(rows["wall_ms"])),
+        "median_ms_per_chain": float(np.median(rows["ms_chain"])),
         "median_epsilon_ms": float(np.median(rows["eps_ms"])),
         "median_total_ms_per_plan": float(np.median(np.add(rows["ms"], rows["eps_ms"]))),
         # the final choice: how often a kept state held, which one (0: the best Q), states closed
+        "force_closure_rate": float(np.mean(rows["fc"])),
         "selection": {"held_rate": float(np.mean(rows["holds"])), "mean_rank": float(np.mean(rows["rank"])),
-                      "mean_closings": float(np.mean(rows["closings"]))},
+                      "mean_closings": float(np.mean(rows["closings"])), "mean_chains": float(np.mean(rows["chains"]))},
         "best_q_only": {"success_rate": float(np.mean(rows["ok_best_q"])), "median_q": float(np.median(rows["q_best_q"]))},
         # besides its 1000 Q evaluations a chain draws this many colliding neighbours (collision check only)
         "median_collision_draws_per_plan": float(np.median(rows["draws"])),
@@ -144,10 +166,11 @@ def run(quick: bool = False) -> dict:
         "dual_annealing_local": {"median_q": float(np.median(dal_q)), "q_ratio": ours_peer / float(np.median(dal_q))},
         "peer_runs_ours_median_q": ours_peer,
         "per_object": per_object,
-        "table_one_whole_x": {"distance_m": None, "success_rate": float(np.mean(whole_x["ok"])),
-                           "median_q": float(np.median(whole_x["q"])), "median_ms_per_plan": float(np.median(whole_x["ms"])),
-                           "per_object_success": {n: float(np.mean(whole_x["ok"][i * len(seeds):(i + 1) * len(seeds)]))
-                                                  for i, n in enumerate(OBJECTS)}},
+        "case_one_4cm": {"distance_m": 0.04, "success_rate": float(np.mean(case_one["ok"])),
+                         "force_closure_rate": float(np.mean(case_one["fc"])),
+                         "median_q": float(np.median(case_one["q"])), "median_ms_per_plan": float(np.median(case_one["ms"])),
+                         "per_object_success": {n: float(np.mean(case_one["ok"][i * len(seeds):(i + 1) * len(seeds)]))
+                                                for i, n in enumerate(OBJECTS)}},
         "seeds": len(seeds),
         "peer_seeds": len(peer_seeds),
         **warm,

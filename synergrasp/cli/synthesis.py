@@ -16,8 +16,10 @@ MESH_SUFFIXES = (".stl", ".obj", ".ply", ".off")
 
 
 def _choice(sel: dict) -> str:
-    held = "holds (≥ 3 contacts, thumb opposing, ε > 0)" if sel["holds"] else "none held: best Q kept"
-    return f"state {sel['rank'] + 1} of {sel['kept']} kept by Q (best Q {sel['best_q']:.3f}), {sel['closings']} closed; {held}"
+    held = {"palm": "holds: a palm grasp (object over the palm, fingers wrapping it)",
+            "force closure": "holds: ≥ 3 contacts, thumb opposing, ε > 0"}.get(sel["kind"], "none held: best Q kept")
+    return (f"state {sel['rank'] + 1} of {sel['kept']} kept by Q (best Q {sel['best_q']:.3f}) of the chain with seed "
+            f"{sel['chain_seed']} ({sel['chains']} annealed), {sel['closings']} closed; {held}")
 
 
 def _numbers(text: str | None, n: int, flag: str) -> list[float] | None:
@@ -91,6 +93,7 @@ def synthesize(
         "epsilon": result["epsilon"],
         "grasp_type": result["grasp_type"],
         "holds": result["settings"]["selection"]["holds"],
+        "grasp_held_as": result["settings"]["selection"]["kind"],
         "wrist_world": result["wrist_world"],
         "timings": result["timings"],
     }
