@@ -305,9 +305,12 @@ def fit_table_plane(points: np.ndarray, palm_rotation: np.ndarray, palm_origin: 
     if not keep.any():
         return None
     n, d = n[keep], d[keep]
-    counts = (np.abs(pts @ n.T + d) < s.table_tolerance_m).sum(axis=0)
+    # hypotheses are scored on a random subset (the inlier fraction is what matters, and 2000
+    # points measure it to ±1 %); the winner is refined on all of them
+    sample = pts if len(pts) <= 2000 else pts[rng.choice(len(pts), 2000, replace=False)]
+    counts = (np.abs(sample @ n.T + d) < s.table_tolerance_m).sum(axis=0)
     k = int(np.argmax(counts))
-    if counts[k] < 0.2 * len(pts):
+    if counts[k] < 0.2 * len(sample):
         return None
     n, d = n[k], d[k]
     inl = pts[np.abs(pts @ n + d) < s.table_tolerance_m]
