@@ -112,10 +112,21 @@ def process_session(path, settings: TrackerSettings | None = None, *, color_topi
 
     Raises SessionError for an unreadable file, TrackingError when no hand can be calibrated.
     """
+    from threadpoolctl import threadpool_limits
+
+    s = settings or TrackerSettings()
+    # The filter's matrices are small (≤ 100): a multi-threaded BLAS only waits for its threads,
+    # badly so when other processes share the cores (measured: a 46 × 46 Cholesky 12 µs with one
+    # thread, 55 µs with two on a loaded two-core machine).
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _process(path, s, color_topic, depth_topic, info_topic, intrinsics, learn_frames, keep_detections)
+
+
+def _process(path, s: TrackerSettings, color_topic, depth_topic, info_topic, intrinsics, learn_frames: int,
+             keep_detections: bool) -> ProcessedSession:
     from synergrasp.capture.markers import MarkerDetector
     from synergrasp.capture.session import open_session
 
-    s = settings or TrackerSettings()
     timings = {"decode_s": 0.0, "detect_s": 0.0, "track_s": 0.0}
     with open_session(Path(path), color_topic=color_topic, depth_topic=depth_topic, info_topic=info_topic,
                       intrinsics=intrinsics) as reader:
