@@ -835,19 +835,26 @@ def _surround_mean(pmap: np.ndarray, stats: np.ndarray, own_sum: np.ndarray, own
     stats: (k, 5) cv2 component stats; own_sum, own_count: (k,) sum of the blob's own weak
     probabilities (0–255) and their number.
     """
+    total, n = _weak_box_sums(pmap, np.ascontiguousarray(stats[:, :4], dtype=np.int64), strong * 255.0)
+    n -= own_count
+    return np.where(n > 0, (total - own_sum) / np.maximum(n, 1), 0.0)
+
+
+@numba.njit(cache=True, nogil=True)
+def _weak_box_sums(pmap, boxes, strong):
+    """Per box (x, y, w, h) grown by 2 px: the sum and the number of probabilities below ``strong``
+    (direct sums over the small boxes, cheaper than two integral images of the whole mosaic)."""
     h, w = pmap.shape
-    x0 = np.maximum(stats[:, 0] - 2, 0)
-    y0 = np.maximum(stats[:, 1] - 2, 0)
-    x1 = np.minimum(stats[:, 0] + stats[:, 2] + 2, w)
-    y1 = np.minimum(stats[:, 1] + stats[:, 3] + 2, h)
-    weak = (pmap < strong * 255).view(np.uint8)
-
-    def box_sums(image):
-        integral = cv2.integral(image, sdepth=cv2.CV_64F)
-        return integral[y1, x1] - integral[y0, x1] - integral[y1, x0] + integral[y0, x0]
-
-    n = box_sums(weak) - own_count
-    return np.where(n > 0, (box_sums(pmap * weak) - own_sum) / np.maximum(n, 1), 0.0)
+    k = boxes.shape[0]
+    total, count = np.zeros(k), np.zeros(k)
+    for i in range(k):
+        for y in range(max(boxes[i, 1] - 2, 0), min(boxes[i, 1] + boxes[i, 3] + 2, h)):
+            for x in range(max(boxes[i, 0] - 2, 0), min(boxes[i, 0] + boxes[i, 2] + 2, w)):
+                p = pmap[y, x]
+                if p < strong:
+                    total[i] += p
+                    count[i] += 1.0
+    return total, count
 
 
 def _components(mask: np.ndarray, connectivity: int) -> tuple[int, np.ndarray, np.ndarray]:
