@@ -139,9 +139,10 @@ class Runner:
         self.fields = {f.name for f in fields(PlannerSettings)}
 
     def plan(self, scene, **settings) -> dict:
+        """One plan; a single annealing chain like the paper's (no restarts) unless asked."""
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")   # the plan carries its warnings; the report shows them
-            return self._plan(scene, self.synergies, self._settings(**settings))
+            return self._plan(scene, self.synergies, self._settings(**{"restarts": 0, **settings}))
 
     def runs(self, name: str, seeds: list[int], tolerance: float, **settings) -> list[dict]:
         """One summary per seed; a run the planner refuses is ``{"seed", "error"}``."""
