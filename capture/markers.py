@@ -439,25 +439,21 @@ class MarkerDetector:
         isolation is judged against its own layer's probabilities.
         """
         s = self.settings
-        labs, pxs, pys, stats, surrounds = [], [], [], [], []
+        pixels, stats, surrounds = [], [], []
         k = 0
+        no_depth = np.full((1, 1), np.nan, np.float32)
         for mask, pmap in layers:
             nb, labels, bstats = _components(mask, 8)
-            pts = cv2.findNonZero(mask)
-            if pts is None or nb < 2:
+            if nb < 2:
                 continue
-            pts = pts.reshape(-1, 2)
-            pxs.append(pts[:, 0])
-            pys.append(pts[:, 1])
-            labs.append(labels[pts[:, 1], pts[:, 0]].astype(np.intp) - 1 + k)
+            pixels.append(_gather(labels, pmap, mhsv, no_depth if mdepth is None else mdepth, mdepth is not None, k))
             stats.append(bstats[1:])
             surrounds.append((pmap, bstats[1:], k))
             k += nb - 1
         if k == 0:
             return _BlobTable.empty()
-        px, py, lab, bstats = np.concatenate(pxs), np.concatenate(pys), np.concatenate(labs), np.concatenate(stats)
-        hue, sat = mhsv[py, px, 0], mhsv[py, px, 1]
-        prob = np.concatenate([pmap[y, x] for (pmap, _, _), x, y in zip(surrounds, pxs, pys)]) / 255.0
+        px, py, lab, hue, sat, prob, dvals = (np.concatenate(c) for c in zip(*pixels))
+        bstats = np.concatenate(stats)
         mom = _moments(lab, k, px, py, prob, sat)
         # isolation: a marker is a blue island; speckle of a large near-threshold region is not
         weak = prob < s.strong_prob
@@ -468,7 +464,7 @@ class MarkerDetector:
             for pmap, st, o in surrounds]) / 255.0
         isolation = np.clip(1.0 - surround / np.maximum(mom.colour, 1e-6), 0.0, 1.0)
         win, cut = layout.windows(bstats)
-        dvals = None if mdepth is None else mdepth[py, px]
+        dvals = None if mdepth is None else dvals
         z = self._surface_depth(lab, k, dvals)
 
         # markers touching (fingers together) form one blob: split it into its discs
@@ -838,6 +834,33 @@ def _surround_mean(pmap: np.ndarray, stats: np.ndarray, own_sum: np.ndarray, own
     total, n = _weak_box_sums(pmap, np.ascontiguousarray(stats[:, :4], dtype=np.int64), strong * 255.0)
     n -= own_count
     return np.where(n > 0, (total - own_sum) / np.maximum(n, 1), 0.0)
+
+
+@numba.njit(cache=True, nogil=True)
+def _gather(labels, pmap, hsv, depth, has_depth, offset):
+    """The pixels of labelled blobs in row-major order: x, y (int32), blob index (label − 1 +
+    offset), hue, saturation (uint8), colour probability (0–1) and depth (float32, NaN without)."""
+    h, w = labels.shape
+    n = 0
+    for y in range(h):
+        for x in range(w):
+            if labels[y, x] > 0:
+                n += 1
+    px, py = np.empty(n, np.int32), np.empty(n, np.int32)
+    lab = np.empty(n, np.intp)
+    hue, sat = np.empty(n, np.uint8), np.empty(n, np.uint8)
+    prob, d = np.empty(n), np.empty(n, np.float32)
+    i = 0
+    for y in range(h):
+        for x in range(w):
+            label = labels[y, x]
+            if label > 0:
+                px[i], py[i], lab[i] = x, y, label - 1 + offset
+                hue[i], sat[i] = hsv[y, x, 0], hsv[y, x, 1]
+                prob[i] = pmap[y, x] / 255.0
+                d[i] = depth[y, x] if has_depth else np.nan
+                i += 1
+    return px, py, lab, hue, sat, prob, d
 
 
 @numba.njit(cache=True, nogil=True)
