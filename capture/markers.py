@@ -695,43 +695,48 @@ def _moments(lab: np.ndarray, k: int, px: np.ndarray, py: np.ndarray, prob: np.n
     count in proportion to how blue they are; the shape uses binary moments (+1/12 px² per pixel
     for its own extent).
     """
-    sums = _moment_sums(lab, k, px, py, prob, sat)
-    area, sw, swx, swy, sx, sy, sxx, syy, sxy, sp = sums
-    sw = np.where(sw > 0, sw, 1e-12)
-    n = np.maximum(area, 1.0)
-    mx, my = sx / n, sy / n
-    cxx = sxx / n - mx**2 + 1 / 12
-    cyy = syy / n - my**2 + 1 / 12
-    cxy = sxy / n - mx * my
-    half_tr = 0.5 * (cxx + cyy)
-    disc = np.sqrt(np.maximum(half_tr**2 - (cxx * cyy - cxy**2), 0.0))
-    lam1, lam2 = half_tr + disc, np.maximum(half_tr - disc, 1e-6)
-    return _Moments(
-        area=area, cx=swx / sw, cy=swy / sw,
-        length=4.0 * np.sqrt(lam1), aspect=np.sqrt(lam1 / lam2),
-        fill=area / (4 * np.pi * np.sqrt(lam1 * lam2)), colour=sp / n,
-    )
+    m = _moment_kernel(lab, k, px, py, prob, sat)
+    return _Moments(area=m[0], cx=m[1], cy=m[2], length=m[3], aspect=m[4], fill=m[5], colour=m[6])
 
 
 @numba.njit(cache=True, nogil=True)
-def _moment_sums(lab, k, px, py, prob, sat):
-    """(10, k) per blob: count, Σw, Σw·x, Σw·y, Σx, Σy, Σx², Σy², Σxy, Σprob, w = prob·sat/255
-    (one pass instead of ten bincounts)."""
-    out = np.zeros((10, k))
+def _moment_kernel(lab, k, px, py, prob, sat):
+    """(7, k): area, cx, cy, length, aspect, fill, colour of :func:`_moments`, in one pass over the
+    pixels and one over the blobs."""
+    acc = np.zeros((10, k))
     for i in range(len(lab)):
         j = lab[i]
         x, y, p = float(px[i]), float(py[i]), prob[i]
         w = p * (sat[i] / 255.0)
-        out[0, j] += 1.0
-        out[1, j] += w
-        out[2, j] += w * x
-        out[3, j] += w * y
-        out[4, j] += x
-        out[5, j] += y
-        out[6, j] += x * x
-        out[7, j] += y * y
-        out[8, j] += x * y
-        out[9, j] += p
+        acc[0, j] += 1.0
+        acc[1, j] += w
+        acc[2, j] += w * x
+        acc[3, j] += w * y
+        acc[4, j] += x
+        acc[5, j] += y
+        acc[6, j] += x * x
+        acc[7, j] += y * y
+        acc[8, j] += x * y
+        acc[9, j] += p
+    out = np.empty((7, k))
+    for j in range(k):
+        area = acc[0, j]
+        n = max(area, 1.0)
+        sw = acc[1, j] if acc[1, j] > 0 else 1e-12
+        mx, my = acc[4, j] / n, acc[5, j] / n
+        cxx = acc[6, j] / n - mx * mx + 1.0 / 12.0
+        cyy = acc[7, j] / n - my * my + 1.0 / 12.0
+        cxy = acc[8, j] / n - mx * my
+        half_tr = 0.5 * (cxx + cyy)
+        disc = np.sqrt(max(half_tr * half_tr - (cxx * cyy - cxy * cxy), 0.0))
+        lam1, lam2 = half_tr + disc, max(half_tr - disc, 1e-6)
+        out[0, j] = area
+        out[1, j] = acc[2, j] / sw
+        out[2, j] = acc[3, j] / sw
+        out[3, j] = 4.0 * np.sqrt(lam1)
+        out[4, j] = np.sqrt(lam1 / lam2)
+        out[5, j] = area / (4.0 * np.pi * np.sqrt(lam1 * lam2))
+        out[6, j] = acc[9, j] / n
     return out
 
 
