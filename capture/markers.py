@@ -954,14 +954,27 @@ def _occluded_fraction(depth: np.ndarray, u: np.ndarray, v: np.ndarray, radius: 
     """(k,) fraction of the valid ones of 16 depth samples on a circle of ``radius`` px around
     each blob that lie more than ``band`` m in front of the blob's depth z (0 where z is NaN or
     no sample is valid)."""
+    return _occluded_kernel(depth, u, v, radius, z, band, valid_range[0], valid_range[1], _RING_DIRECTIONS)
+
+
+@numba.njit(cache=True, nogil=True)
+def _occluded_kernel(depth, u, v, radius, z, band, lo, hi, directions):
     h, w = depth.shape
-    su = np.clip(np.rint(u[:, None] + radius[:, None] * _RING_DIRECTIONS[None, :, 0]), 0, w - 1).astype(np.intp)
-    sv = np.clip(np.rint(v[:, None] + radius[:, None] * _RING_DIRECTIONS[None, :, 1]), 0, h - 1).astype(np.intp)
-    d = depth[sv, su]
-    with np.errstate(invalid="ignore"):
-        valid = (d >= valid_range[0]) & (d <= valid_range[1])
-        front = valid & (d < z[:, None] - band)
-    return np.where(np.isfinite(z), front.sum(axis=1) / np.maximum(valid.sum(axis=1), 1), 0.0)
+    out = np.zeros(len(u))
+    for i in range(len(u)):
+        if not np.isfinite(z[i]):
+            continue
+        valid = front = 0
+        for k in range(directions.shape[0]):
+            su = min(max(np.rint(u[i] + radius[i] * directions[k, 0]), 0), w - 1)
+            sv = min(max(np.rint(v[i] + radius[i] * directions[k, 1]), 0), h - 1)
+            d = depth[int(sv), int(su)]
+            if lo <= d <= hi:
+                valid += 1
+                if d < z[i] - band:
+                    front += 1
+        out[i] = front / max(valid, 1)
+    return out
 
 
 def _ring_depth(depth: np.ndarray, u: float, v: float, radius: float, s: DetectorSettings) -> float:
@@ -993,13 +1006,22 @@ def _suppress_duplicates(uv: np.ndarray, score: np.ndarray, radius: float) -> np
     """Indices of detections kept when those within ``radius`` px of a better one are dropped."""
     if len(uv) < 2:
         return np.arange(len(uv))
-    order = np.argsort(-score, kind="stable")
-    p = uv[order]
-    close = np.triu(((p[:, None, :] - p[None, :, :]) ** 2).sum(axis=2) < radius**2, 1)  # j worse than i, near it
-    if not close.any():
-        return np.arange(len(uv))
-    keep = np.ones(len(uv), bool)
-    for i in np.flatnonzero(close.any(axis=1)):  # greedy: a kept detection removes its worse neighbours
-        if keep[i]:
-            keep &= ~close[i]
-    return np.sort(order[keep])
+    return _suppress_kernel(np.ascontiguousarray(uv, dtype=np.float64), np.ascontiguousarray(score, dtype=np.float64),
+                            float(radius))
+
+
+@numba.njit(cache=True, nogil=True)
+def _suppress_kernel(uv, score, radius):
+    order = np.argsort(-score, kind="mergesort")  # best first, ties in input order
+    n = len(order)
+    keep = np.ones(n, np.bool_)
+    r2 = radius * radius
+    for a in range(n):
+        i = order[a]
+        if not keep[i]:
+            continue
+        for b in range(a + 1, n):
+            j = order[b]
+            if keep[j] and (uv[i, 0] - uv[j, 0]) ** 2 + (uv[i, 1] - uv[j, 1]) ** 2 < r2:
+                keep[j] = False
+    return np.flatnonzero(keep)
