@@ -76,6 +76,10 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None,
 
     step(f"ingesting {len(generated)} sessions")
     db_path = out / "grasps.sqlite"
+    # A run of the demo is its own study: into a database left by an earlier run, the sessions
+    # generated again (new files, so new sessions to the database) would go in a second time.
+    for stale in (db_path, db_path.with_name(db_path.name + "-wal"), db_path.with_name(db_path.name + "-shm")):
+        stale.unlink(missing_ok=True)
     report = ingest([g.mcap for g in generated], db_path, settings=IngestSettings(workers=s.workers))
     failed = [o for o in report.outcomes if o.status == "failed"]
     lap("ingest_s")
