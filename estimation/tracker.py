@@ -78,6 +78,10 @@ class TrackerSettings:
     curl_prior: tuple[float, float] = (1.4, 1.6)  # rad, MCP, PIP of a finger curled out of sight (≈85 % of range)
     curl_sigma: float = 0.25      # rad
     curl_view_cos: float = 0.75   # the curl prior needs the back of the hand facing the camera (≤ 41°)
+    free_space_band_m: float = 0.02  # depth this far behind a hidden marker: the camera would see it there
+    flex_step: float = 0.087      # rad (5°), search step of the flexion that puts a hidden finger out of sight
+    free_space_patch_px: int = 3  # half-size of the depth patch that must lie behind a hidden marker
+    free_space_markers: int = 1   # hidden markers of a finger the camera must see past to move it
     pip_mcp_ratio: float = 1.15   # PIP ≈ ratio·MCP flexion when only the PIP marker of a finger is seen
     coupling_sigma: float = 0.15  # rad
     thumb_abd_sigma: float = 0.15  # rad, thumb MCP abduction drawn to 0 while its marker is unseen
@@ -277,6 +281,7 @@ class HandTracker:
         self._prior_markers: np.ndarray | None = None
         self._gone = np.zeros((5, 4), dtype=int)  # frames since each finger's 4 markers were seen (thumb first)
         self._thumb_mcp_gone = 0  # frames since the thumb's MCP marker was seen whole
+        self._depth: np.ndarray | None = None  # the depth image of the frame being fused
 
     # --- models -------------------------------------------------------------------------------
     def _fx(self, sigmas: np.ndarray, dt: float) -> np.ndarray:
@@ -344,16 +349,19 @@ class HandTracker:
         f = 0.5 * (self.intrinsics.fx + self.intrinsics.fy)
         return self.s.pixel_sigma**2 + (f * self.s.model_sigma / depth) ** 2
 
-    def update(self, uv: np.ndarray, xyz: np.ndarray, centroid_px: np.ndarray | None = None) -> None:
+    def update(self, uv: np.ndarray, xyz: np.ndarray, centroid_px: np.ndarray | None = None,
+               depth: np.ndarray | None = None) -> None:
         """Assign and fuse one frame's detections: uv (N, 2) px, xyz (N, 3) m with NaN rows for 2-D
         only, centroid_px (N,) extra centroid uncertainty of each 2-D detection (px, a partly hidden
-        marker's; None: 0).
+        marker's; None: 0), depth (H, W) m the frame's depth image (NaN invalid; None: not used),
+        which tells where hidden markers cannot be (see :meth:`_out_of_sight_flexion`).
 
         Pairs the posterior still cannot explain (further than ``outlier_m`` from their marker,
         typically a detection taken by a neighbouring marker whose own detection dropped out) are
         removed and the update is redone from the prior without them.
         """
         s = self.s
+        self._depth = depth
         uv = np.asarray(uv, dtype=float).reshape(-1, 2)
         xyz = np.asarray(xyz, dtype=float).reshape(-1, 3)
         has3 = np.isfinite(xyz).all(axis=1) & (xyz[:, 2] > 0) if len(xyz) else np.zeros(0, dtype=bool)
@@ -424,7 +432,9 @@ class HandTracker:
           hand (palm normal within acos(``curl_view_cos``) of the viewing ray), has curled under the
           palm: its MCP and PIP flexion are drawn to ``curl_prior`` and its abduction to 0 (a fist
           is adducted). Seen from the side (a semi-pronated hand), a finger vanishes behind the
-          object or its neighbours at any flexion, and no curl is assumed.
+          object or its neighbours at any flexion: no curl is assumed, but where the depth image
+          shows the camera seeing past the finger's predicted markers, its MCP and PIP are drawn
+          to the flexion that puts them out of sight (:meth:`_out_of_sight_flexion`).
         - A finger whose PIP marker is seen but neither its DIP nor its tip (for as long) has an
           unobservable PIP: it follows the MCP, PIP ≈ ``pip_mcp_ratio``·MCP (the flexion coupling of grasping).
         - While the thumb's MCP marker is not seen whole, its MCP abduction is drawn to 0
@@ -444,9 +454,20 @@ class HandTracker:
         distal_gone = gone[:, 2:].min(axis=1) >= s.prior_after_frames
         view = self.ukf.x[:3] / max(np.linalg.norm(self.ukf.x[:3]), 1e-9)
         back_in_view = float(self.reference[:, 1] @ view) > s.curl_view_cos
-        curled = mcp_seen & distal_gone & (gone[:, 1] >= s.prior_after_frames) & back_in_view
+        hidden = mcp_seen & distal_gone & (gone[:, 1] >= s.prior_after_frames)
+        curled = hidden & back_in_view
         coupled = pip_seen & distal_gone & ~curled
         rows, b, sig = [], [], []
+        for f in np.flatnonzero(hidden & ~back_in_view):
+            flex = self._out_of_sight_flexion(f)
+            if flex is None:
+                continue
+            for j, target in zip((6 + 5 + 3 * f, 6 + 7 + 3 * f), flex):
+                a = np.zeros(N_STATE)
+                a[j] = 1.0
+                rows.append(a)
+                b.append(target)
+                sig.append(s.coupling_sigma)
         for f in np.flatnonzero(curled):
             mcp, abd, pip = 6 + 5 + 3 * f, 6 + 6 + 3 * f, 6 + 7 + 3 * f
             for j, target in ((mcp, s.curl_prior[0]), (pip, s.curl_prior[1]), (abd, 0.0)):
@@ -468,6 +489,47 @@ class HandTracker:
             b.append(0.0)
             sig.append(s.coupling_sigma)
         return np.array(rows).reshape(-1, N_STATE), np.array(b), np.array(sig)
+
+    def _out_of_sight_flexion(self, f: int) -> tuple[float, float] | None:
+        """(MCP, PIP) flexion (rad) at which long finger f (0 = index), whose PIP, DIP and tip
+        markers are unseen, would be out of sight, or None when it already is where the filter has
+        it (or there is no depth image).
+
+        Out of sight: fewer than ``free_space_markers`` of the three markers' predicted pixels show, over their whole
+        patch (± ``free_space_patch_px``), a surface more than ``free_space_band_m`` behind the
+        marker (the camera would see the marker there). The finger is
+        flexed further (MCP and PIP together, in ``flex_step`` steps, to their limits) until it
+        is; a finger seen from the side vanishes behind the object or its neighbours, and what
+        flexion that takes is what the depth image says, not a fixed curl.
+        """
+        if self._depth is None:
+            return None
+        s = self.s
+        mcp, pip = 6 + 5 + 3 * f, 6 + 7 + 3 * f
+        x = self.ukf.x[:N_STATE]
+        room = min(JOINT_LIMITS[mcp - 6, 1] - x[mcp], JOINT_LIMITS[pip - 6, 1] - x[pip])
+        steps = np.arange(0.0, max(room, 0.0) + 1e-9, s.flex_step)
+        states = np.tile(x, (len(steps), 1))
+        states[:, mcp] += steps
+        states[:, pip] += steps
+        markers = pose_markers(states, self.reference, self.geometry)[:, 6 + 4 * f : 9 + 4 * f]  # PIP, DIP, tip
+        uv = np.rint(self.intrinsics.project(markers.reshape(-1, 3))).astype(int).reshape(len(steps), 3, 1, 2)
+        h, w = self._depth.shape
+        # the whole patch around the pixel, so that a prediction a few pixels off the finger's
+        # silhouette does not count as seeing past it
+        r = s.free_space_patch_px
+        off = np.stack(np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1)), axis=-1).reshape(-1, 2)
+        pix = uv + off
+        inside = ((pix[..., 0] >= 0) & (pix[..., 0] < w) & (pix[..., 1] >= 0) & (pix[..., 1] < h)).all(axis=2)
+        d = self._depth[np.clip(pix[..., 1], 0, h - 1), np.clip(pix[..., 0], 0, w - 1)]
+        with np.errstate(invalid="ignore"):
+            behind = (d > markers[..., 2:3] + s.free_space_band_m).all(axis=2)  # NaN: not behind
+        seen_past = (inside & behind).sum(axis=1) >= s.free_space_markers
+        if not seen_past[0]:
+            return None
+        hid = np.flatnonzero(~seen_past)
+        k = int(hid[0]) if len(hid) else len(steps) - 1
+        return float(states[k, mcp]), float(states[k, pip])
 
     def _fuse(self, p3, q2, r3, rows3, cols3, rows2, cols2, priors=None, e2=None) -> float:
         """The UKF update with the assigned markers only, plus the pseudo-measurements ``priors``
@@ -586,7 +648,8 @@ class HandTracker:
             self.residual[k] = rms
             return
 
-    def step(self, uv: np.ndarray, xyz: np.ndarray, centroid_px: np.ndarray | None = None) -> None:
+    def step(self, uv: np.ndarray, xyz: np.ndarray, centroid_px: np.ndarray | None = None,
+             depth: np.ndarray | None = None) -> None:
         """predict + update for one frame."""
         self.predict()
-        self.update(uv, xyz, centroid_px)
+        self.update(uv, xyz, centroid_px, depth)

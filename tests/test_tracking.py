@@ -212,6 +212,40 @@ def test_a_partly_hidden_thumb_mcp_marker_does_not_pull_its_abduction(rng):
     assert thumb_abduction(4.0) < 2.0
 
 
+def test_a_hidden_finger_the_camera_sees_past_is_flexed_out_of_sight(rng):
+    # the index finger curls behind an occluder while the filter still has it half open: its
+    # PIP, DIP and tip markers are unseen, and the depth image shows the background where the
+    # filter puts them. Flexed until they would be hidden, it comes close to its true flexion.
+    g = HandGeometry.reference()
+    cal = calibrated(g, rng)
+    open_q = GRASP * 0.3
+    curled = open_q.copy()
+    curled[[5, 7]] = [1.2, 1.3]  # index MCP and PIP flexion
+    pos, rot, _ = motion(n_cal=60, n_reach=1, n_hold=0)
+    truth = true_markers(pos[:60], rot[:60], np.tile(curled, (60, 1)), g)
+
+    def depth_image(markers):
+        depth = np.full((480, 640), 1.5, np.float32)  # the far wall
+        near = markers[[i for i in range(21) if i not in (6, 7, 8)]]
+        for p in near:  # the seen markers' surroundings: the hand
+            u, v = np.rint(CAM.project(p)).astype(int)
+            depth[max(v - 12, 0) : v + 13, max(u - 12, 0) : u + 13] = p[2]
+        for p in markers[[6, 7, 8]]:  # an occluder in front of the curled finger
+            u, v = np.rint(CAM.project(p)).astype(int)
+            depth[max(v - 10, 0) : v + 11, max(u - 10, 0) : u + 11] = p[2] - 0.05
+        return depth
+
+    def index_error(use_depth):
+        tracker = HandTracker(cal, CAM, 1 / 30, 60, TrackerSettings(curl_view_cos=1.01), initial_joints=open_q)
+        seen = np.setdiff1d(np.arange(21), [6, 7, 8])
+        for m in truth:
+            tracker.step(CAM.project(m[seen]), m[seen], None, depth_image(m) if use_depth else None)
+        return rmse_deg(tracker.joints[59, [5, 7]], curled[[5, 7]])
+
+    assert index_error(False) > 25.0  # where it was last seen
+    assert index_error(True) < 15.0
+
+
 def test_compiled_pose_kinematics_match_the_hand_model(rng):
     from synergrasp.estimation.handmodel import JOINT_LIMITS, markers_in_camera
     from synergrasp.estimation.tracker import pose_markers
