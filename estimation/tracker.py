@@ -185,6 +185,18 @@ def _pose_markers_kernel(states, ref, base, splay, lengths, dip_ratio, out):
                 out[s, m, i] = rot[i, 0] * local[m, 0] + rot[i, 1] * local[m, 1] + rot[i, 2] * local[m, 2] + x[i]
 
 
+class _PatchOffsets(dict):
+    """(n², 2) pixel offsets of the square patch of half-size r, made once per r."""
+
+    def __missing__(self, r: int) -> np.ndarray:
+        g = np.arange(-r, r + 1)
+        self[r] = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
+        return self[r]
+
+
+_PATCH_OFFSETS = _PatchOffsets()
+
+
 def _weighted_mean(w: np.ndarray, a: np.ndarray) -> np.ndarray:
     """Σ_s w_s a_s: w (S,), a (S, ...) → (...) (a matrix product; tensordot's overhead is per frame)."""
     return (w @ a.reshape(len(w), -1)).reshape(a.shape[1:])
@@ -495,41 +507,45 @@ class HandTracker:
         markers are unseen, would be out of sight, or None when it already is where the filter has
         it (or there is no depth image).
 
-        Out of sight: fewer than ``free_space_markers`` of the three markers' predicted pixels show, over their whole
-        patch (± ``free_space_patch_px``), a surface more than ``free_space_band_m`` behind the
-        marker (the camera would see the marker there). The finger is
-        flexed further (MCP and PIP together, in ``flex_step`` steps, to their limits) until it
-        is; a finger seen from the side vanishes behind the object or its neighbours, and what
-        flexion that takes is what the depth image says, not a fixed curl.
+        Out of sight: not :meth:`_seen_past`. The finger is flexed further (MCP and PIP together,
+        in ``flex_step`` steps, to their limits) until it is; a finger seen from the side vanishes
+        behind the object or its neighbours, and what flexion that takes is what the depth image
+        says, not a fixed curl.
         """
         if self._depth is None:
             return None
         s = self.s
         mcp, pip = 6 + 5 + 3 * f, 6 + 7 + 3 * f
         x = self.ukf.x[:N_STATE]
+        if not self._seen_past(x[None], f)[0]:  # the usual case: nothing to search
+            return None
         room = min(JOINT_LIMITS[mcp - 6, 1] - x[mcp], JOINT_LIMITS[pip - 6, 1] - x[pip])
-        steps = np.arange(0.0, max(room, 0.0) + 1e-9, s.flex_step)
+        steps = np.arange(s.flex_step, max(room, 0.0) + 1e-9, s.flex_step)
+        if not len(steps):
+            return None
         states = np.tile(x, (len(steps), 1))
         states[:, mcp] += steps
         states[:, pip] += steps
-        markers = pose_markers(states, self.reference, self.geometry)[:, 6 + 4 * f : 9 + 4 * f]  # PIP, DIP, tip
-        uv = np.rint(self.intrinsics.project(markers.reshape(-1, 3))).astype(int).reshape(len(steps), 3, 1, 2)
+        hid = np.flatnonzero(~self._seen_past(states, f))
+        k = int(hid[0]) if len(hid) else len(steps) - 1
+        return float(states[k, mcp]), float(states[k, pip])
+
+    def _seen_past(self, states: np.ndarray, f: int) -> np.ndarray:
+        """(K,) for pose states (K, 23): whether at least ``free_space_markers`` of long finger f's
+        PIP, DIP and tip markers have, over their whole depth patch, a surface more than
+        ``free_space_band_m`` behind them (the camera would see them there)."""
+        s = self.s
+        markers = pose_markers(states, self.reference, self.geometry)[:, 6 + 4 * f : 9 + 4 * f]  # (K, 3, 3)
+        uv = np.rint(self.intrinsics.project(markers.reshape(-1, 3))).astype(int).reshape(len(states), 3, 1, 2)
         h, w = self._depth.shape
         # the whole patch around the pixel, so that a prediction a few pixels off the finger's
         # silhouette does not count as seeing past it
-        r = s.free_space_patch_px
-        off = np.stack(np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1)), axis=-1).reshape(-1, 2)
-        pix = uv + off
+        pix = uv + _PATCH_OFFSETS[s.free_space_patch_px]
         inside = ((pix[..., 0] >= 0) & (pix[..., 0] < w) & (pix[..., 1] >= 0) & (pix[..., 1] < h)).all(axis=2)
         d = self._depth[np.clip(pix[..., 1], 0, h - 1), np.clip(pix[..., 0], 0, w - 1)]
         with np.errstate(invalid="ignore"):
             behind = (d > markers[..., 2:3] + s.free_space_band_m).all(axis=2)  # NaN: not behind
-        seen_past = (inside & behind).sum(axis=1) >= s.free_space_markers
-        if not seen_past[0]:
-            return None
-        hid = np.flatnonzero(~seen_past)
-        k = int(hid[0]) if len(hid) else len(steps) - 1
-        return float(states[k, mcp]), float(states[k, pip])
+        return (inside & behind).sum(axis=1) >= s.free_space_markers
 
     def _fuse(self, p3, q2, r3, rows3, cols3, rows2, cols2, priors=None, e2=None) -> float:
         """The UKF update with the assigned markers only, plus the pseudo-measurements ``priors``
