@@ -36,6 +36,10 @@ Phases (the seed's validation on the LWR 4+ with the DLR/HIT Hand II):
    in object weights): fingers that close on one side of the object (no palm or thumb opposing
    them) press it into the support, and it slides out of them once the support is gone;
    ``hold_hand_force_n`` the same at the end of the hold (the object's weight, upwards, if held).
+   ``contact_loads_closed`` / ``contact_loads_hold``: the object's contacts per touching geom at the
+   end of closing and of the hold, each with its normal force and friction use (tangential over μ ×
+   normal; 1: sliding on the edge of its friction cone), which show which links carry the load and
+   how close each is to slipping.
 
 Everything the arm will do (reach and lift) is inverted and checked first: an unreachable pose, a
 joint position or velocity limit, a singularity, or a hand below the table refuses the plan with
@@ -381,6 +385,7 @@ def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
                                     if s.envelop_speed_m_s > 0 else (0.0, False))
     torques = np.asarray(lg.tau_hand[-window:])
     closed_links = sim.touching_links()
+    closed_loads = sim.contact_loads()
     hand_force = sim.hand_force_on_object()      # what the squeeze leaves for the support to carry
     closed_posture = sim.hand_joints()
     object_closed = sim.object_position()
@@ -393,6 +398,7 @@ def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
     simulate_s, simulate_cpu_s = time.perf_counter() - t1, time.process_time() - c1
     object_end = sim.object_position()
     hold_force = sim.hand_force_on_object()
+    hold_loads = sim.contact_loads()
     hand_end = sim.hand_pose_world()
     rise = float(object_end[2] - object_closed[2])
     rel_closed = hand_closed[:3, :3].T @ (object_closed - hand_closed[:3, 3])
@@ -423,6 +429,8 @@ def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
         "closing_hand_force_to_weight": float(np.linalg.norm(hand_force)
                                               / (sim.model.body_mass[sim.object_body] * 9.81)),
         "hold_hand_force_n": hold_force.tolist(),
+        "contact_loads_closed": closed_loads,
+        "contact_loads_hold": hold_loads,
         "grip_force_n": grip,
         "object_rise_m": rise,
         "object_slip_m": slip,

@@ -183,6 +183,29 @@ class Simulation:
             total += force if g2 == self.object_geom else -force
         return total
 
+    def contact_loads(self, min_normal_n: float = 0.05) -> dict:
+        """The object's contacts now, per touching geom (hand links, palm, table, stand):
+        {name: {"normal_n": summed normal force (N), "friction_use": the largest |tangential| /
+        (μ · normal) of its contacts}}. A friction use of 1 is a contact sliding on the edge of its
+        friction cone; contacts pressing with less than ``min_normal_n`` are left out."""
+        loads = {}
+        d = self.data
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if self.object_geom not in (g1, g2):
+                continue
+            self._mj.mj_contactForce(self.model, d, i, self._wrench)
+            normal = float(self._wrench[0])
+            if normal < min_normal_n:
+                continue
+            name = self.model.geom(g2 if g1 == self.object_geom else g1).name
+            use = float(np.hypot(self._wrench[1], self._wrench[2]) / (c.friction[0] * normal))
+            entry = loads.setdefault(name, {"normal_n": 0.0, "friction_use": 0.0})
+            entry["normal_n"] += normal
+            entry["friction_use"] = max(entry["friction_use"], use)
+        return loads
+
     def touching_links(self) -> list[str]:
         """Names of the hand geoms that touch the object now."""
         names = []

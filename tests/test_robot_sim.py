@@ -101,6 +101,13 @@ def test_the_held_object_hangs_on_the_hand_and_the_squeeze_is_balanced(ball_exec
     assert report["closing_hand_force_to_weight"] == pytest.approx(np.linalg.norm(report["closing_hand_force_n"]) / weight)
     # the palm already touches, so the wrist does not advance after closing
     assert report["envelop_palm_contact"] is True and report["envelop_travel_m"] == 0.0
+    # the contact loads: the support carried the object at the end of closing, the hand alone in the
+    # hold, every contact inside its friction cone (μ = 1), and the hand's contact forces hold the weight
+    closed, held = report["contact_loads_closed"], report["contact_loads_hold"]
+    assert any(name == "table" or name.startswith("stand") for name in closed)
+    assert held and not any(name == "table" or name.startswith("stand") for name in held)
+    assert all(0.0 <= v["friction_use"] <= 1.0 + 1e-6 and v["normal_n"] > 0 for v in [*closed.values(), *held.values()])
+    assert sum(v["normal_n"] * np.hypot(1.0, v["friction_use"]) for v in held.values()) >= 0.9 * weight
 
 
 def test_simulated_motion_respects_the_joint_limits(ball_execution):

@@ -13,7 +13,9 @@ Plans: synthesised by ``synergrasp synthesize`` (ball and cylinder, seeds 1–5,
 robot base the plan carries) when the planner is installed, otherwise the robot stage's hand-built
 plans; ``plans_source`` says which. The hand-built plans are always run too, under ``handbuilt``
 (the same figures), so the executor's own figures stay visible whatever the synthesised grasps do.
-The simulated wrist errors at the end of the reach are reported too (``sim_wrist_position_error_m``,
+Each plan's row gives the friction use of the object's contacts at the end of closing
+(``friction_use_closed``: tangential over μ × normal force per touching geom; 1 is sliding). The
+simulated wrist errors at the end of the reach are reported too (``sim_wrist_position_error_m``,
 ``sim_wrist_orientation_error_rad``); a refused plan counts as not lifted.
 """
 
@@ -71,6 +73,7 @@ def _evaluate(plans: list[tuple[str, dict]], settings) -> dict:
         rows.append({"plan": label, "lifted": report["lifted"], "rise_m": report["object_rise_m"],
                      "slip_m": report["object_slip_m"],
                      "hold_drift_m": report["object_hold_drift_m"], "fingers_in_contact": report["fingers_in_contact"],
+                     "friction_use_closed": {k: v["friction_use"] for k, v in report["contact_loads_closed"].items()},
                      "sim_wrist_error_mm": report["wrist_position_error_m"] * 1e3,
                      "sim_wrist_error_deg": float(np.degrees(report["wrist_orientation_error_rad"])),
                      "realtime_factor": report["timings"]["realtime_factor"]})
