@@ -54,7 +54,7 @@ def synthesize(
     bounds: str = typer.Option("paper", "--bounds", help="paper (Table I) or wide (Case 2 orientations)."),
     distance: str | None = typer.Option(None, "--distance", help="Case 1: hand–object distance along the reaching direction (m): "
                                         "the palm's leading edge this far short of the object's near surface "
-                                        "(default 0.04; 'none': Table I's whole x interval)."),
+                                        "(default, or 'none': Table I's whole x interval)."),
     temperature: str = typer.Option("eq5", "--temperature", help="Start temperature: eq5, 100 or vector."),
     fixed_wrist: str | None = typer.Option(None, "--fixed-wrist", help="x,y,z,roll,pitch,yaw (m, rad): search only the amplitudes."),
     start_rpy: str | None = typer.Option(None, "--start-rpy", help="Start wrist roll,pitch,yaw (rad; default: the synergies' Table II values)."),
