@@ -157,8 +157,24 @@ def close_hand(hand: HandModel, scene: Scene, q0: np.ndarray, R: np.ndarray, t: 
     """Close every finger from the preshape q0 (15,) with the hand at rotation R (3, 3), origin t (3,)."""
     measure = _Clearances(hand, scene, R, t)
     q = hand.clamp(q0).copy()
-    if settings.oppose_thumb:
-        goal = np.array([opposition_abduction(hand, scene.target, R, t)])
+    goal = opposition_abduction(hand, scene.target, R, t) if settings.oppose_thumb else np.nan
+    if measure.compiled:
+        q = _close_nb(q, hand.upper, goal, measure.R, measure.t, hand.base_R, hand.base_p, hand.lengths, hand.radius,
+                      hand.palm_contact, hand.palm_centre, hand.palm_half, hand.palm_samples, measure.target,
+                      measure.obstacles, measure.seg, measure.contacts, measure.normals, np.empty((3, 15)),
+                      settings.step, settings.max_steps, settings.bisections, settings.collision.tolerance)
+    else:
+        q = _close_py(hand, q, goal, measure, settings)
+    target, _, _, palm = measure(q)
+    contacts = _contacts(hand, scene, q, R, t, target, palm, settings.contact_distance)
+    return ClosingResult(q, target, palm, contacts)
+
+
+def _close_py(hand: HandModel, q: np.ndarray, goal: float, measure, settings: ClosingSettings) -> np.ndarray:
+    """The closing of the module docstring for any scene (meshes); :func:`_close_nb` is the same
+    compiled for analytic ones (tests hold them equal)."""
+    if not np.isnan(goal):
+        goal = np.array([goal])
         for _ in range(settings.max_steps):
             q, touch, other = _advance(q, 0, np.array([0]), goal, settings.step, measure, settings)
             if len(touch) or len(other) or abs(q[0] - goal[0]) < 1e-12:
@@ -179,9 +195,90 @@ def close_hand(hand: HandModel, scene: Scene, q0: np.ndarray, R: np.ndarray, t: 
             # blocked by another finger, the palm or the table: wait, that finger may move on
         if np.array_equal(q, before):
             break
-    target, _, _, palm = measure(q)
-    contacts = _contacts(hand, scene, q, R, t, target, palm, settings.contact_distance)
-    return ClosingResult(q, target, palm, contacts)
+    return q
+
+
+@njit(cache=True)
+def _advance_nb(q, finger, j0, j1, goal0, goal1, step, tol, bisections, measure_args, out):
+    """:func:`_advance` compiled: joints j0 (and j1 ≥ 0) of ``finger`` towards goal0 (goal1).
+    Returns (posture, touching mask (3,) over the finger's links, other-blocked mask (3,))."""
+    (upper_unused, R, t, base_R, base_p, lengths, radius, palm_contact, palm_centre, palm_half, palm_samples,
+     target, obstacles, seg, contacts, normals) = measure_args
+    first = 1 if (j0 % 3 == 2 and (j1 < 0 or j1 % 3 == 2)) else 0
+    a0 = q[j0] + min(max(goal0 - q[j0], -step), step)
+    a1 = q[j1] + min(max(goal1 - q[j1], -step), step) if j1 >= 0 else 0.0
+    trial = q.copy()
+    touch = np.zeros(3, np.bool_)
+    other = np.zeros(3, np.bool_)
+
+    def blocked(s, touch, other):
+        trial[j0] = q[j0] + s * (a0 - q[j0])
+        if j1 >= 0:
+            trial[j1] = q[j1] + s * (a1 - q[j1])
+        clearances_nb(trial, R, t, base_R, base_p, lengths, radius, palm_contact, palm_centre, palm_half, palm_samples,
+                      target, obstacles, seg, contacts, normals, finger, out)
+        hit = False
+        for k in range(first, 3):
+            link = 3 * finger + k
+            touch[k] = out[0, link] <= 0.0 or out[1, link] <= 0.0
+            other[k] = out[2, link] < -tol
+            hit = hit or touch[k] or other[k]
+        return hit
+
+    if not blocked(1.0, touch, other):
+        return trial.copy(), touch, other
+    free, stop = 0.0, 1.0
+    t_mid, o_mid = np.zeros(3, np.bool_), np.zeros(3, np.bool_)
+    for _ in range(bisections):
+        mid = 0.5 * (free + stop)
+        if blocked(mid, t_mid, o_mid):
+            stop = mid
+            touch[:], other[:] = t_mid, o_mid
+        else:
+            free = mid
+    res = q.copy()
+    res[j0] = q[j0] + free * (a0 - q[j0])
+    if j1 >= 0:
+        res[j1] = q[j1] + free * (a1 - q[j1])
+    return res, touch, other
+
+
+@njit(cache=True)
+def _close_nb(q, upper, goal, R, t, base_R, base_p, lengths, radius, palm_contact, palm_centre, palm_half,
+              palm_samples, target, obstacles, seg, contacts, normals, out, step, max_steps, bisections, tol):
+    """:func:`_close_py` compiled for analytic scenes; goal NaN: no thumb opposition."""
+    args = (upper, R, t, base_R, base_p, lengths, radius, palm_contact, palm_centre, palm_half, palm_samples,
+            target, obstacles, seg, contacts, normals)
+    if not np.isnan(goal):
+        for _ in range(max_steps):
+            q, touch, other = _advance_nb(q, 0, 0, -1, goal, 0.0, step, tol, bisections, args, out)
+            if touch.any() or other.any() or abs(q[0] - goal) < 1e-12:
+                break
+    n = len(q) // 3
+    moving = np.full(n, 2)  # joints still driven: 2 = mcp and pip, 1 = pip alone, 0 = none
+    for _ in range(max_steps):
+        before = q.copy()
+        for f in range(n):
+            if moving[f] == 0:
+                continue
+            mcp, pip = 3 * f + 1, 3 * f + 2
+            if moving[f] == 2:
+                q, touch, _ = _advance_nb(q, f, mcp, pip, upper[mcp], upper[pip], step, tol, bisections, args, out)
+            else:
+                q, touch, _ = _advance_nb(q, f, pip, -1, upper[pip], 0.0, step, tol, bisections, args, out)
+            if touch.any():
+                # the object stops the proximal link's mcp, or the whole finger at a medial or distal link
+                moving[f] = 1 if (touch[0] and not touch[1] and not touch[2] and moving[f] == 2) else 0
+            elif q[pip] >= upper[pip] and (moving[f] == 1 or q[mcp] >= upper[mcp]):
+                moving[f] = 0
+            # blocked by another finger, the palm or the table: wait, that finger may move on
+        same = True
+        for i in range(len(q)):
+            if q[i] != before[i]:
+                same = False
+        if same:
+            break
+    return q
 
 
 def _contacts(hand, scene, q, R, t, target, palm, distance) -> list[dict]:
