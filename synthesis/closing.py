@@ -64,7 +64,7 @@ class _Clearances:
         h = self.hand
         if not self.compiled:
             pose = h.forward_placed(q, self.R, self.t)
-            seg = pose.segments[0]
+            seg = self.seg = pose.segments[0]
             target = segment_clearance(self.scene.target, seg[:, 0], seg[:, 1]) - h.radius
             obst = np.full(15, np.inf)
             for s in self.scene.obstacles:
@@ -166,7 +166,7 @@ def close_hand(hand: HandModel, scene: Scene, q0: np.ndarray, R: np.ndarray, t: 
     else:
         q = _close_py(hand, q, goal, measure, settings)
     target, _, _, palm = measure(q)
-    contacts = _contacts(hand, scene, q, R, t, target, palm, settings.contact_distance)
+    contacts = _contacts(hand, scene, measure.seg, measure.R, measure.t, target, palm, settings.contact_distance)
     return ClosingResult(q, target, palm, contacts)
 
 
@@ -281,16 +281,15 @@ def _close_nb(q, upper, goal, R, t, base_R, base_p, lengths, radius, palm_contac
     return q
 
 
-def _contacts(hand, scene, q, R, t, target, palm, distance) -> list[dict]:
-    """The touching links' contacts: the object's surface point nearest each link axis, and its normal."""
-    pose = hand.forward_placed(q, R, t)
-    seg = pose.segments[0]
+def _contacts(hand, scene, seg, R, t, target, palm, distance) -> list[dict]:
+    """The touching links' contacts: the object's surface point nearest each link axis, and its normal.
+    seg: (15, 2, 3) the links' axes (world) as the last clearances saw them; R, t: the hand's placement."""
     links = np.flatnonzero(target <= distance)
     s = np.linspace(0.0, 1.0, 41)[None, :, None]
     probes = [seg[links, 0][:, None, :] + s * (seg[links, 1] - seg[links, 0])[:, None, :]]
     names = [LINK_NAMES[k] for k in links]
     if palm <= distance:
-        probes.append((pose.R[0] @ hand.palm_samples.T).T[None] + pose.t[0])
+        probes.append((R @ hand.palm_samples.T).T[None] + t)
         names.append("palm")
     if not names:
         return []
