@@ -27,7 +27,7 @@ from synergrasp.synthesis.collisions import (
     CollisionSettings, check, link_other_clearance_nb, link_solid_clearance_nb, palm_clearances_nb, segment_clearance,
 )
 from synergrasp.synthesis.hand import FINGERS, LINK_NAMES, HandModel, forward_nb
-from synergrasp.synthesis.objects import Scene, Solid, pack_solids
+from synergrasp.synthesis.objects import Scene, Solid, pack_solids, solid_sdf
 
 
 @dataclass(frozen=True)
@@ -166,7 +166,8 @@ def close_hand(hand: HandModel, scene: Scene, q0: np.ndarray, R: np.ndarray, t: 
     else:
         q = _close_py(hand, q, goal, measure, settings)
     target, _, _, palm = measure(q)
-    contacts = _contacts(hand, scene, measure.seg, measure.R, measure.t, target, palm, settings.contact_distance)
+    contacts = _contacts(hand, scene, measure.seg, measure.R, measure.t, target, palm, settings.contact_distance,
+                         measure.target if measure.compiled else None)
     return ClosingResult(q, target, palm, contacts)
 
 
@@ -281,19 +282,53 @@ def _close_nb(q, upper, goal, R, t, base_R, base_p, lengths, radius, palm_contac
     return q
 
 
-def _contacts(hand, scene, seg, R, t, target, palm, distance) -> list[dict]:
+def _contacts(hand, scene, seg, R, t, target, palm, distance, packed=None) -> list[dict]:
     """The touching links' contacts: the object's surface point nearest each link axis, and its normal.
-    seg: (15, 2, 3) the links' axes (world) as the last clearances saw them; R, t: the hand's placement."""
+    seg: (15, 2, 3) the links' axes (world) as the last clearances saw them; R, t: the hand's placement;
+    packed: the target as a compiled solid (analytic scenes), None for the numpy path."""
     links = np.flatnonzero(target <= distance)
-    s = np.linspace(0.0, 1.0, 41)[None, :, None]
-    probes = [seg[links, 0][:, None, :] + s * (seg[links, 1] - seg[links, 0])[:, None, :]]
     names = [LINK_NAMES[k] for k in links]
-    if palm <= distance:
-        probes.append((R @ hand.palm_samples.T).T[None] + t)
+    palm_points = (R @ hand.palm_samples.T).T + t if palm <= distance else np.empty((0, 3))
+    if len(palm_points):
         names.append("palm")
     if not names:
         return []
-    nearest = np.concatenate([p[np.arange(len(p)), np.argmin(scene.target.signed_distance(p), axis=1)] for p in probes if len(p)])
-    d, g = scene.target.sdf_and_gradient(nearest)
-    surface = nearest - d[:, None] * g
+    if packed is not None:
+        surface, g = _contact_points_nb(seg, links, palm_points, packed[0])
+    else:
+        s = np.linspace(0.0, 1.0, _PROBES)[None, :, None]
+        probes = [seg[links, 0][:, None, :] + s * (seg[links, 1] - seg[links, 0])[:, None, :]]
+        if len(palm_points):
+            probes.append(palm_points[None])
+        nearest = np.concatenate([p[np.arange(len(p)), np.argmin(scene.target.signed_distance(p), axis=1)]
+                                  for p in probes if len(p)])
+        d, g = scene.target.sdf_and_gradient(nearest)
+        surface = nearest - d[:, None] * g
     return [{"link": n, "point": p.tolist(), "normal": v.tolist()} for n, p, v in zip(names, surface, g)]
+
+
+_PROBES = 41  # points along a link's axis searched for the one nearest the object
+
+
+@njit(cache=True)
+def _contact_points_nb(seg, links, palm_points, solid):
+    """:func:`_contacts`' surface points and normals (n, 3) compiled: per link the probe along its
+    axis nearest the packed solid, then the palm's sample nearest it (when palm_points is not empty)."""
+    n = len(links) + (1 if len(palm_points) else 0)
+    surface, normal = np.empty((n, 3)), np.empty((n, 3))
+    for i in range(n):
+        best, bx, by, bz = np.inf, 0.0, 0.0, 0.0
+        count = _PROBES if i < len(links) else len(palm_points)
+        for j in range(count):
+            if i < len(links):
+                a, b, u = seg[links[i], 0], seg[links[i], 1], j / (_PROBES - 1)
+                px, py, pz = a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1]), a[2] + u * (b[2] - a[2])
+            else:
+                px, py, pz = palm_points[j, 0], palm_points[j, 1], palm_points[j, 2]
+            d = solid_sdf(solid, px, py, pz)[0]
+            if d < best:
+                best, bx, by, bz = d, px, py, pz
+        d, gx, gy, gz = solid_sdf(solid, bx, by, bz)
+        surface[i, 0], surface[i, 1], surface[i, 2] = bx - d * gx, by - d * gy, bz - d * gz
+        normal[i, 0], normal[i, 1], normal[i, 2] = gx, gy, gz
+    return surface, normal
