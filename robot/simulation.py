@@ -169,19 +169,24 @@ class Simulation:
     def hand_force_on_object(self) -> np.ndarray:
         """(3,) N in the world: the net contact force the hand's links and palm exert on the object."""
         total = np.zeros(3)
+        for c, other, wrench in self._object_contacts():
+            if other not in self.finger_geoms and other not in self.palm_geoms:
+                continue
+            force = c.frame.reshape(3, 3).T @ wrench[:3]      # on geom2, in the world
+            total += force if int(c.geom2) == self.object_geom else -force
+        return total
+
+    def _object_contacts(self):
+        """(contact, the other geom's id, its contact wrench (6,) in the contact frame) for each of
+        the object's contacts now (the wrench array is reused: read it before the next item)."""
         d = self.data
         for i in range(d.ncon):
             c = d.contact[i]
             g1, g2 = int(c.geom1), int(c.geom2)
             if self.object_geom not in (g1, g2):
                 continue
-            other = g2 if g1 == self.object_geom else g1
-            if other not in self.finger_geoms and other not in self.palm_geoms:
-                continue
             self._mj.mj_contactForce(self.model, d, i, self._wrench)
-            force = c.frame.reshape(3, 3).T @ self._wrench[:3]      # on geom2, in the world
-            total += force if g2 == self.object_geom else -force
-        return total
+            yield c, (g2 if g1 == self.object_geom else g1), self._wrench
 
     def contact_loads(self, min_normal_n: float = 0.05) -> dict:
         """The object's contacts now, per touching geom (hand links, palm, table, stand):
@@ -189,18 +194,12 @@ class Simulation:
         (μ · normal) of its contacts}}. A friction use of 1 is a contact sliding on the edge of its
         friction cone; contacts pressing with less than ``min_normal_n`` are left out."""
         loads = {}
-        d = self.data
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = int(c.geom1), int(c.geom2)
-            if self.object_geom not in (g1, g2):
-                continue
-            self._mj.mj_contactForce(self.model, d, i, self._wrench)
-            normal = float(self._wrench[0])
+        for c, other, wrench in self._object_contacts():
+            normal = float(wrench[0])
             if normal < min_normal_n:
                 continue
-            name = self.model.geom(g2 if g1 == self.object_geom else g1).name
-            use = float(np.hypot(self._wrench[1], self._wrench[2]) / (c.friction[0] * normal))
+            name = self.model.geom(other).name
+            use = float(np.hypot(wrench[1], wrench[2]) / (c.friction[0] * normal))
             entry = loads.setdefault(name, {"normal_n": 0.0, "friction_use": 0.0})
             entry["normal_n"] += normal
             entry["friction_use"] = max(entry["friction_use"], use)
