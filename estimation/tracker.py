@@ -22,6 +22,7 @@ curled under the palm.
 
 from __future__ import annotations
 
+import functools
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -185,16 +186,11 @@ def _pose_markers_kernel(states, ref, base, splay, lengths, dip_ratio, out):
                 out[s, m, i] = rot[i, 0] * local[m, 0] + rot[i, 1] * local[m, 1] + rot[i, 2] * local[m, 2] + x[i]
 
 
-class _PatchOffsets(dict):
-    """(n², 2) pixel offsets of the square patch of half-size r, made once per r."""
-
-    def __missing__(self, r: int) -> np.ndarray:
-        g = np.arange(-r, r + 1)
-        self[r] = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
-        return self[r]
-
-
-_PATCH_OFFSETS = _PatchOffsets()
+@functools.cache
+def _patch_offsets(r: int) -> np.ndarray:
+    """(n², 2) pixel offsets of the square patch of half-size r."""
+    g = np.arange(-r, r + 1)
+    return np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
 
 
 def _weighted_mean(w: np.ndarray, a: np.ndarray) -> np.ndarray:
@@ -291,9 +287,8 @@ class HandTracker:
         #: per frame and marker, the row of the detection assigned to it (−1: none)
         self.assignment = np.full((capacity, N_MARKERS), -1, dtype=np.int32)
         self._prior_markers: np.ndarray | None = None
-        self._gone = np.zeros((5, 4), dtype=int)  # frames since each finger's 4 markers were seen (thumb first)
+        self._gone = np.zeros((4, 4), dtype=int)  # frames since each long finger's 4 markers were seen
         self._thumb_mcp_gone = 0  # frames since the thumb's MCP marker was seen whole
-        self._depth: np.ndarray | None = None  # the depth image of the frame being fused
 
     # --- models -------------------------------------------------------------------------------
     def _fx(self, sigmas: np.ndarray, dt: float) -> np.ndarray:
@@ -373,7 +368,6 @@ class HandTracker:
         removed and the update is redone from the prior without them.
         """
         s = self.s
-        self._depth = depth
         uv = np.asarray(uv, dtype=float).reshape(-1, 2)
         xyz = np.asarray(xyz, dtype=float).reshape(-1, 3)
         has3 = np.isfinite(xyz).all(axis=1) & (xyz[:, 2] > 0) if len(xyz) else np.zeros(0, dtype=bool)
@@ -382,7 +376,7 @@ class HandTracker:
         e2 = np.zeros(len(q2)) if centroid_px is None else np.asarray(centroid_px, dtype=float)[has2] ** 2
         r3 = self._noise_3d(p3) if len(p3) else np.zeros((0, 3, 3))
         rows3, cols3, rows2, cols2 = self._associate(p3, q2, r3, e2)
-        priors = self._priors(np.concatenate([cols3, cols2]), np.concatenate([cols3, cols2[e2[rows2] == 0]]))
+        priors = self._priors(np.concatenate([cols3, cols2]), np.concatenate([cols3, cols2[e2[rows2] == 0]]), depth)
         prior = (self.ukf.x.copy(), self.ukf.P.copy())
         nis = self._fuse(p3, q2, r3, rows3, cols3, rows2, cols2, priors, e2)
         if not (np.isfinite(self.ukf.x).all() and np.isfinite(self.ukf.P).all()):  # numerically failed update
@@ -432,11 +426,12 @@ class HandTracker:
             rows2, cols2 = rows2[keep], cols2[keep]
         return rows3, cols3, rows2, cols2
 
-    def _priors(self, seen: np.ndarray, whole: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _priors(self, seen: np.ndarray, whole: np.ndarray, depth: np.ndarray | None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pseudo-measurements for finger joints the camera cannot see this frame.
 
         seen: marker indices assigned this frame; whole: those of them seen whole (not partly
-        hidden). Returns (A (k, 23), b (k,), σ (k,)): measurements
+        hidden); depth: the frame's depth image or None. Returns (A (k, 23), b (k,), σ (k,)): measurements
         A·x ≈ b with standard deviations σ on the pose state.
 
         - A finger whose MCP marker is seen (within 3 frames) but none of its PIP, DIP and tip
@@ -457,11 +452,9 @@ class HandTracker:
         hit = np.zeros(N_MARKERS, dtype=bool)
         hit[seen] = True
         self._thumb_mcp_gone = 0 if 2 in whole else self._thumb_mcp_gone + 1
-        base = np.array([1, 5, 9, 13, 17])
-        # frames since each finger's first four markers were last seen (5, 4): thumb CMC, MCP, IP,
-        # tip; long fingers MCP, PIP, DIP, tip
-        self._gone = np.where(hit[base[:, None] + np.arange(4)], 0, self._gone + 1)
-        gone = self._gone[1:]
+        base = np.array([5, 9, 13, 17])
+        # frames since each long finger's MCP, PIP, DIP and tip markers were last seen (4, 4)
+        gone = self._gone = np.where(hit[base[:, None] + np.arange(4)], 0, self._gone + 1)
         mcp_seen, pip_seen = gone[:, 0] < 3, gone[:, 1] < 3
         distal_gone = gone[:, 2:].min(axis=1) >= s.prior_after_frames
         view = self.ukf.x[:3] / max(np.linalg.norm(self.ukf.x[:3]), 1e-9)
@@ -470,39 +463,32 @@ class HandTracker:
         curled = hidden & back_in_view
         coupled = pip_seen & distal_gone & ~curled
         rows, b, sig = [], [], []
+
+        def pull(coefficients: dict[int, float], target: float, sigma: float) -> None:
+            """Σ coefficient·x[joint] ≈ target (± sigma), joints as state indices."""
+            a = np.zeros(N_STATE)
+            for j, c in coefficients.items():
+                a[j] = c
+            rows.append(a)
+            b.append(target)
+            sig.append(sigma)
+
         for f in np.flatnonzero(hidden & ~back_in_view):
-            flex = self._out_of_sight_flexion(f)
-            if flex is None:
-                continue
-            for j, target in zip((6 + 5 + 3 * f, 6 + 7 + 3 * f), flex):
-                a = np.zeros(N_STATE)
-                a[j] = 1.0
-                rows.append(a)
-                b.append(target)
-                sig.append(s.coupling_sigma)
+            flex = self._out_of_sight_flexion(f, depth)
+            if flex is not None:
+                pull({6 + 5 + 3 * f: 1.0}, flex[0], s.coupling_sigma)
+                pull({6 + 7 + 3 * f: 1.0}, flex[1], s.coupling_sigma)
         for f in np.flatnonzero(curled):
-            mcp, abd, pip = 6 + 5 + 3 * f, 6 + 6 + 3 * f, 6 + 7 + 3 * f
-            for j, target in ((mcp, s.curl_prior[0]), (pip, s.curl_prior[1]), (abd, 0.0)):
-                a = np.zeros(N_STATE)
-                a[j] = 1.0
-                rows.append(a)
-                b.append(target)
-                sig.append(s.curl_sigma)
+            pull({6 + 5 + 3 * f: 1.0}, s.curl_prior[0], s.curl_sigma)
+            pull({6 + 7 + 3 * f: 1.0}, s.curl_prior[1], s.curl_sigma)
+            pull({6 + 6 + 3 * f: 1.0}, 0.0, s.curl_sigma)
         if self._thumb_mcp_gone >= s.prior_after_frames:
-            a = np.zeros(N_STATE)
-            a[6 + 3] = 1.0
-            rows.append(a)
-            b.append(0.0)
-            sig.append(s.thumb_abd_sigma)
+            pull({6 + 3: 1.0}, 0.0, s.thumb_abd_sigma)
         for f in np.flatnonzero(coupled):
-            a = np.zeros(N_STATE)
-            a[6 + 7 + 3 * f], a[6 + 5 + 3 * f] = 1.0, -s.pip_mcp_ratio
-            rows.append(a)
-            b.append(0.0)
-            sig.append(s.coupling_sigma)
+            pull({6 + 7 + 3 * f: 1.0, 6 + 5 + 3 * f: -s.pip_mcp_ratio}, 0.0, s.coupling_sigma)
         return np.array(rows).reshape(-1, N_STATE), np.array(b), np.array(sig)
 
-    def _out_of_sight_flexion(self, f: int) -> tuple[float, float] | None:
+    def _out_of_sight_flexion(self, f: int, depth: np.ndarray | None) -> tuple[float, float] | None:
         """(MCP, PIP) flexion (rad) at which long finger f (0 = index), whose PIP, DIP and tip
         markers are unseen, would be out of sight, or None when it already is where the filter has
         it (or there is no depth image).
@@ -512,12 +498,12 @@ class HandTracker:
         behind the object or its neighbours, and what flexion that takes is what the depth image
         says, not a fixed curl.
         """
-        if self._depth is None:
+        if depth is None:
             return None
         s = self.s
         mcp, pip = 6 + 5 + 3 * f, 6 + 7 + 3 * f
         x = self.ukf.x[:N_STATE]
-        if not self._seen_past(x[None], f)[0]:  # the usual case: nothing to search
+        if not self._seen_past(x[None], f, depth)[0]:  # the usual case: nothing to search
             return None
         room = min(JOINT_LIMITS[mcp - 6, 1] - x[mcp], JOINT_LIMITS[pip - 6, 1] - x[pip])
         steps = np.arange(s.flex_step, max(room, 0.0) + 1e-9, s.flex_step)
@@ -526,23 +512,23 @@ class HandTracker:
         states = np.tile(x, (len(steps), 1))
         states[:, mcp] += steps
         states[:, pip] += steps
-        hid = np.flatnonzero(~self._seen_past(states, f))
+        hid = np.flatnonzero(~self._seen_past(states, f, depth))
         k = int(hid[0]) if len(hid) else len(steps) - 1
         return float(states[k, mcp]), float(states[k, pip])
 
-    def _seen_past(self, states: np.ndarray, f: int) -> np.ndarray:
+    def _seen_past(self, states: np.ndarray, f: int, depth: np.ndarray) -> np.ndarray:
         """(K,) for pose states (K, 23): whether at least ``free_space_markers`` of long finger f's
         PIP, DIP and tip markers have, over their whole depth patch, a surface more than
         ``free_space_band_m`` behind them (the camera would see them there)."""
         s = self.s
         markers = pose_markers(states, self.reference, self.geometry)[:, 6 + 4 * f : 9 + 4 * f]  # (K, 3, 3)
         uv = np.rint(self.intrinsics.project(markers.reshape(-1, 3))).astype(int).reshape(len(states), 3, 1, 2)
-        h, w = self._depth.shape
+        h, w = depth.shape
         # the whole patch around the pixel, so that a prediction a few pixels off the finger's
         # silhouette does not count as seeing past it
-        pix = uv + _PATCH_OFFSETS[s.free_space_patch_px]
+        pix = uv + _patch_offsets(s.free_space_patch_px)
         inside = ((pix[..., 0] >= 0) & (pix[..., 0] < w) & (pix[..., 1] >= 0) & (pix[..., 1] < h)).all(axis=2)
-        d = self._depth[np.clip(pix[..., 1], 0, h - 1), np.clip(pix[..., 0], 0, w - 1)]
+        d = depth[np.clip(pix[..., 1], 0, h - 1), np.clip(pix[..., 0], 0, w - 1)]
         with np.errstate(invalid="ignore"):
             behind = (d > markers[..., 2:3] + s.free_space_band_m).all(axis=2)  # NaN: not behind
         return (inside & behind).sum(axis=1) >= s.free_space_markers
