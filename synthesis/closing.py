@@ -58,6 +58,10 @@ class _Clearances:
             self.target = pack_solids([scene.target])
             self.obstacles = pack_solids(scene.obstacles)
             self.seg, self.contacts, self.normals = np.empty((15, 2, 3)), np.empty((11, 3)), np.empty((11, 3))
+            #: the arguments of :func:`clearances_nb` between the posture and the finger
+            self.args = (self.R, self.t, hand.base_R, hand.base_p, hand.lengths, hand.radius, hand.palm_contact,
+                         hand.palm_centre, hand.palm_half, hand.palm_samples, self.target, self.obstacles, self.seg,
+                         self.contacts, self.normals)
 
     def __call__(self, q: np.ndarray, finger: int = -1):
         """Clearances at posture q; with ``finger`` ≥ 0 only that finger's links are exact (others +inf)."""
@@ -74,9 +78,7 @@ class _Clearances:
             rep = check(h, pose, Scene(self.scene.name, self.scene.target, ()))
             return target, obst, rep.link_other[0], float(rep.palm_solid[0])
         out = np.empty((3, 15))
-        palm = clearances_nb(q, self.R, self.t, h.base_R, h.base_p, h.lengths, h.radius, h.palm_contact, h.palm_centre,
-                             h.palm_half, h.palm_samples, self.target, self.obstacles, self.seg, self.contacts, self.normals,
-                             finger, out)
+        palm = clearances_nb(q, *self.args, finger, out)
         return out[0], out[1], out[2], palm
 
 
@@ -159,10 +161,8 @@ def close_hand(hand: HandModel, scene: Scene, q0: np.ndarray, R: np.ndarray, t: 
     q = hand.clamp(q0).copy()
     goal = opposition_abduction(hand, scene.target, R, t) if settings.oppose_thumb else np.nan
     if measure.compiled:
-        q = _close_nb(q, hand.upper, goal, measure.R, measure.t, hand.base_R, hand.base_p, hand.lengths, hand.radius,
-                      hand.palm_contact, hand.palm_centre, hand.palm_half, hand.palm_samples, measure.target,
-                      measure.obstacles, measure.seg, measure.contacts, measure.normals, np.empty((3, 15)),
-                      settings.step, settings.max_steps, settings.bisections, settings.collision.tolerance)
+        q = _close_nb(q, hand.upper, goal, measure.args, np.empty((3, 15)), settings.step, settings.max_steps,
+                      settings.bisections, settings.collision.tolerance)
     else:
         q = _close_py(hand, q, goal, measure, settings)
     target, _, _, palm = measure(q)
@@ -200,11 +200,10 @@ def _close_py(hand: HandModel, q: np.ndarray, goal: float, measure, settings: Cl
 
 
 @njit(cache=True)
-def _advance_nb(q, finger, j0, j1, goal0, goal1, step, tol, bisections, measure_args, out):
-    """:func:`_advance` compiled: joints j0 (and j1 ≥ 0) of ``finger`` towards goal0 (goal1).
-    Returns (posture, touching mask (3,) over the finger's links, other-blocked mask (3,))."""
-    (upper_unused, R, t, base_R, base_p, lengths, radius, palm_contact, palm_centre, palm_half, palm_samples,
-     target, obstacles, seg, contacts, normals) = measure_args
+def _advance_nb(q, finger, j0, j1, goal0, goal1, step, tol, bisections, args, out):
+    """:func:`_advance` compiled: joints j0 (and j1 ≥ 0) of ``finger`` towards goal0 (goal1);
+    args: :attr:`_Clearances.args`. Returns (posture, touching mask (3,) over the finger's links,
+    other-blocked mask (3,))."""
     first = 1 if (j0 % 3 == 2 and (j1 < 0 or j1 % 3 == 2)) else 0
     a0 = q[j0] + min(max(goal0 - q[j0], -step), step)
     a1 = q[j1] + min(max(goal1 - q[j1], -step), step) if j1 >= 0 else 0.0
@@ -216,8 +215,7 @@ def _advance_nb(q, finger, j0, j1, goal0, goal1, step, tol, bisections, measure_
         trial[j0] = q[j0] + s * (a0 - q[j0])
         if j1 >= 0:
             trial[j1] = q[j1] + s * (a1 - q[j1])
-        clearances_nb(trial, R, t, base_R, base_p, lengths, radius, palm_contact, palm_centre, palm_half, palm_samples,
-                      target, obstacles, seg, contacts, normals, finger, out)
+        clearances_nb(trial, *args, finger, out)
         hit = False
         for k in range(first, 3):
             link = 3 * finger + k
@@ -245,11 +243,9 @@ def _advance_nb(q, finger, j0, j1, goal0, goal1, step, tol, bisections, measure_
 
 
 @njit(cache=True)
-def _close_nb(q, upper, goal, R, t, base_R, base_p, lengths, radius, palm_contact, palm_centre, palm_half,
-              palm_samples, target, obstacles, seg, contacts, normals, out, step, max_steps, bisections, tol):
-    """:func:`_close_py` compiled for analytic scenes; goal NaN: no thumb opposition."""
-    args = (upper, R, t, base_R, base_p, lengths, radius, palm_contact, palm_centre, palm_half, palm_samples,
-            target, obstacles, seg, contacts, normals)
+def _close_nb(q, upper, goal, args, out, step, max_steps, bisections, tol):
+    """:func:`_close_py` compiled for analytic scenes (args: :attr:`_Clearances.args`); goal NaN:
+    no thumb opposition."""
     if not np.isnan(goal):
         for _ in range(max_steps):
             q, touch, other = _advance_nb(q, 0, 0, -1, goal, 0.0, step, tol, bisections, args, out)
