@@ -453,6 +453,8 @@ class MarkerDetector:
         if k == 0:
             return _BlobTable.empty()
         px, py, lab, hue, sat, prob, dvals = (np.concatenate(c) for c in zip(*pixels))
+        if mdepth is None:
+            dvals = None
         bstats = np.concatenate(stats)
         mom = _moments(lab, k, px, py, prob, sat)
         # isolation: a marker is a blue island; speckle of a large near-threshold region is not
@@ -464,7 +466,6 @@ class MarkerDetector:
             for pmap, st, o in surrounds]) / 255.0
         isolation = np.clip(1.0 - surround / np.maximum(mom.colour, 1e-6), 0.0, 1.0)
         win, cut = layout.windows(bstats)
-        dvals = None if mdepth is None else dvals
         z = self._surface_depth(lab, k, dvals)
 
         # markers touching (fingers together) form one blob: split it into its discs
