@@ -107,14 +107,19 @@ def test_cubic_joint_path():
     assert len(t) == 201
 
 
+def _at_home():
+    """(hand mount, the home joints, the hand's pose there): where the reach tests start."""
+    mount = default_mount()
+    q0 = np.asarray(HOME)
+    return mount, q0, arm.forward_kinematics(q0) @ mount
+
+
 def _goal(xyz, rpy):
     return pose_matrix(xyz, rpy)
 
 
 def test_clik_reaches_a_reachable_pose():
-    mount = default_mount()
-    q0 = np.asarray(HOME)
-    start = arm.forward_kinematics(q0) @ mount
+    mount, q0, start = _at_home()
     goal = _goal([0.66, 0.04, 0.13], [0.0, 0.1, 0.05])
     path = trajectory.minimum_jerk_pose_path(start, goal, 4.0, 1000)
     result = clik.plan_joint_path(q0, path, mount)
@@ -131,9 +136,7 @@ def test_clik_reaches_a_reachable_pose():
 
 
 def test_clik_refuses_an_unreachable_pose():
-    mount = default_mount()
-    q0 = np.asarray(HOME)
-    start = arm.forward_kinematics(q0) @ mount
+    mount, q0, start = _at_home()
     goal = _goal([1.3, 0.0, 0.3], [0.0, 0.0, 0.0])
     path = trajectory.minimum_jerk_pose_path(start, goal, 4.0, 500)
     with pytest.raises(RobotError, match="unreachable"):
@@ -144,9 +147,7 @@ def test_clik_refuses_an_unreachable_pose():
 
 
 def test_clik_refuses_a_path_that_is_too_fast():
-    mount = default_mount()
-    q0 = np.asarray(HOME)
-    start = arm.forward_kinematics(q0) @ mount
+    mount, q0, start = _at_home()
     goal = _goal([0.66, 0.04, 0.13], [0.0, 0.0, 0.0])
     path = trajectory.minimum_jerk_pose_path(start, goal, 0.2, 1000)
     with pytest.raises(RobotError, match="velocity limit"):
