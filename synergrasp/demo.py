@@ -7,6 +7,8 @@ execute them in MuJoCo → a summary with the tracking error against the generat
 Everything lands in one folder: ``grasps.sqlite``, ``synergies.json`` (+ scree plot), ``plans/``,
 ``reports/``, ``plots/``, ``demo.rrd`` (one rerun recording of the run, with the images of one
 session) and ``sessions/`` (a couple of raw sessions kept for looking at, unless asked for all).
+A run replaces the database of an earlier run into the same folder, and refuses a folder whose
+``grasps.sqlite`` the demo did not write.
 """
 
 from __future__ import annotations
@@ -20,6 +22,11 @@ from typing import Callable
 import numpy as np
 
 from synergrasp.atomic import write_json
+from synergrasp.errors import DatabaseError
+
+
+#: The file that marks a folder as the demo's own (its database may be replaced by the next run).
+DEMO_MARKER = ".synergrasp-demo"
 
 
 @dataclass
@@ -59,7 +66,14 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None,
     step = step or (lambda message: None)
     out = Path(out)
     sessions_dir = out / "sessions"
+    db_path = out / "grasps.sqlite"
+    marker = out / DEMO_MARKER
+    if db_path.exists() and not marker.exists():
+        # the demo replaces its own database; one it did not write may be somebody's data
+        raise DatabaseError(f"{db_path} was not written by the demo (no {DEMO_MARKER} beside it); "
+                            "choose another --out")
     out.mkdir(parents=True, exist_ok=True)
+    marker.touch()
     timings: dict[str, float] = {}
     clock = time.perf_counter()
 
@@ -75,7 +89,6 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None,
     lap("generate_s")
 
     step(f"ingesting {len(generated)} sessions")
-    db_path = out / "grasps.sqlite"
     # A run of the demo is its own study: into a database left by an earlier run, the sessions
     # generated again (new files, so new sessions to the database) would go in a second time.
     for stale in (db_path, db_path.with_name(db_path.name + "-wal"), db_path.with_name(db_path.name + "-shm")):

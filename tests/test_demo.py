@@ -37,3 +37,15 @@ def test_quick_demo_end_to_end(tmp_path, capsys):
     assert len(list((out / "sessions").glob("*.mcap"))) == 2
     # a second run into the same folder skips nothing it should redo and stays consistent
     assert json.loads((out / "summary.json").read_text())["sessions"] == 6
+
+
+def test_demo_leaves_a_database_it_did_not_write_alone(tmp_path, capsys):
+    out = tmp_path / "lab"
+    out.mkdir()
+    db = out / "grasps.sqlite"
+    db.write_bytes(b"somebody's grasps")
+    assert main(["demo", "--quick", "--out", str(out)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not written by the demo" in err[0]
+    assert db.read_bytes() == b"somebody's grasps"
+    assert sorted(p.name for p in out.iterdir()) == ["grasps.sqlite"]
