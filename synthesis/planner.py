@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import time
 import warnings
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -31,7 +32,7 @@ from synergrasp.synthesis.epsilon import EpsilonSettings, grasp_type
 from synergrasp.synthesis.hand import CONTACT_NAMES, JOINT_NAMES, P_TO_HAND, HandModel, check_synergies, load_hand
 from synergrasp.synthesis.objects import Scene
 from synergrasp.synthesis.quality import quality
-from synergrasp.synthesis.selection import SelectionSettings, choose
+from synergrasp.synthesis.selection import SelectionSettings, holding
 
 DEFAULT_SYNERGIES = Path(__file__).resolve().parent / "data" / "default_synergies.json"
 #: Hand frame on the flange: the DLR palm frame p coincides with the flange frame, and the hand frame
@@ -135,8 +136,16 @@ def wrist_in_robot_base(xyz, rpy, robot_base_world: dict) -> dict:
     return {"xyz": base_hand[:3, 3].tolist(), "rpy": matrix_to_rpy(base_hand[:3, :3]).tolist()}
 
 
-def plan(scene: Scene, synergies: Synergies, settings: PlannerSettings | None = None, hand: HandModel | None = None) -> dict:
-    """Synthesise a grasp of ``scene``'s object: the plan dict of DESIGN.md (not yet written)."""
+def candidates(scene: Scene, synergies: Synergies, settings: PlannerSettings | None = None,
+               hand: HandModel | None = None) -> Iterator[dict]:
+    """Plan dicts of DESIGN.md (not yet written) for every state whose grasp holds, best choice first.
+
+    Chain after chain (the first, then up to ``restarts`` more, each annealed only when the states of
+    those before are used up), each chain's holding states in the order of the final choice
+    (selection.py); last, when ``restarts`` chains are used up, the best-Q state over all chains with
+    a warning that none held. :func:`plan` is the first of them; a consumer that checks each
+    candidate further (a lift in simulation, robot/verify.py) takes the next.
+    """
     settings = settings or PlannerSettings()
     hand = hand or load_hand()
     problem, notes = build_problem(scene, synergies, settings, hand)
@@ -146,8 +155,9 @@ def plan(scene: Scene, synergies: Synergies, settings: PlannerSettings | None = 
     closing = ClosingSettings(collision=CollisionSettings(settings.tolerance))
     choice = SelectionSettings(max_closings=settings.max_closings, max_epsilon=settings.max_epsilon,
                                opposition_angle=settings.opposition_angle)
-    anneal_ms = anneal_cpu_ms = 0.0
-    chains = []
+    spent = {"anneal_ms": 0.0, "anneal_cpu_ms": 0.0, "closing_ms": 0.0, "epsilon_ms": 0.0, "closing_cpu_ms": 0.0,
+             "epsilon_cpu_ms": 0.0, "closings": 0, "epsilon_evaluations": 0}
+    fallbacks = []
     for k in range(1 + max(0, settings.restarts)):
         t0, c0 = time.perf_counter(), time.thread_time()
         seed = settings.seed + RESTART_SEED_STEP * k
@@ -155,18 +165,30 @@ def plan(scene: Scene, synergies: Synergies, settings: PlannerSettings | None = 
             result = anneal_batched(problem, a_set, chains=settings.chains, seed=seed)
         else:
             result = anneal(problem, a_set, seed=seed)
-        anneal_ms += 1e3 * (time.perf_counter() - t0)
-        anneal_cpu_ms += 1e3 * (time.thread_time() - c0)
-        chains.append((result, choose(hand, scene, synergies, result.kept_x, closing, EpsilonSettings(settings.friction), choice)))
-        if chains[-1][1].holds:
-            break
-    pick = len(chains) - 1 if chains[-1][1].holds else min(range(len(chains)), key=lambda k: chains[k][0].q)
-    result, sel = chains[pick]
-    timing = {k: sum(getattr(c[1], k) for c in chains) for k in ("closing_ms", "epsilon_ms", "closing_cpu_ms", "epsilon_cpu_ms")}
-    if not sel.holds:
-        notes.append(f"none of the best distinct states of {len(chains)} chains closed to a grasp that holds (a palm grasp, "
-                     f"or ≥ 3 contacts with the thumb opposing and ε > 0): kept the best Q (ε = {sel.epsilon:.3g})")
-        warnings.warn(notes[-1], stacklevel=2)
+        spent["anneal_ms"] += 1e3 * (time.perf_counter() - t0)
+        spent["anneal_cpu_ms"] += 1e3 * (time.thread_time() - c0)
+        before = dict(spent)
+        for sel in holding(hand, scene, synergies, result.kept_x, closing, EpsilonSettings(settings.friction), choice):
+            for key in ("closing_ms", "epsilon_ms", "closing_cpu_ms", "epsilon_cpu_ms", "closings", "epsilon_evaluations"):
+                spent[key] = before[key] + getattr(sel, key)
+            if sel.holds:
+                yield _plan_dict(problem, settings, hand, synergies, scene, result, sel, seed, k + 1, spent, notes)
+            else:
+                fallbacks.append((result, sel, seed))
+    result, sel, seed = min(fallbacks, key=lambda f: f[0].q)
+    notes = notes + [f"none of the best distinct states of {len(fallbacks)} chains closed to a grasp that holds (a palm "
+                     f"grasp, or ≥ 3 contacts with the thumb opposing and ε > 0): kept the best Q (ε = {sel.epsilon:.3g})"]
+    warnings.warn(notes[-1], stacklevel=2)
+    yield _plan_dict(problem, settings, hand, synergies, scene, result, sel, seed, len(fallbacks), spent, notes)
+
+
+def plan(scene: Scene, synergies: Synergies, settings: PlannerSettings | None = None, hand: HandModel | None = None) -> dict:
+    """Synthesise a grasp of ``scene``'s object: the plan dict of DESIGN.md (not yet written)."""
+    return next(candidates(scene, synergies, settings, hand))
+
+
+def _plan_dict(problem: Problem, settings: PlannerSettings, hand: HandModel, synergies: Synergies, scene: Scene,
+               result, sel, chain_seed: int, chains: int, spent: dict, notes: list[str]) -> dict:
     x, closed, eps = result.kept_x[sel.index], sel.closed, sel.epsilon
     q = hand.posture(synergies, x[:2] @ np.eye(2, synergies.n_components))
     R = rpy_to_matrix(x[5:8])
@@ -206,15 +228,14 @@ def plan(scene: Scene, synergies: Synergies, settings: PlannerSettings | None = 
             "accepted_moves": result.accepted,
             # the success-aware final choice (selection.py): rank 0 is the chain's best Q
             "selection": {"rank": sel.index, "holds": sel.holds, "kind": sel.kind, "best_q": result.q, "kept": len(result.kept_q),
-                          "closings": sum(c[1].closings for c in chains), "epsilon_evaluations": sum(c[1].epsilon_evaluations for c in chains),
-                          "chains": len(chains), "chain_seed": settings.seed + RESTART_SEED_STEP * pick},
+                          "closings": spent["closings"], "epsilon_evaluations": spent["epsilon_evaluations"],
+                          "chains": chains, "chain_seed": chain_seed},
             "synergies_source": synergies.source,
         },
         "seed": settings.seed,
-        "warnings": notes,
+        "warnings": list(notes),
         # wall clock, and this thread's CPU time (what one core spends, whatever else runs)
         # closing covers every state closed while choosing (and the cheap filter), epsilon every ε computed
-        "timings": {"anneal_ms": anneal_ms, "closing_ms": timing["closing_ms"], "epsilon_ms": timing["epsilon_ms"],
-                    "anneal_cpu_ms": anneal_cpu_ms, "closing_cpu_ms": timing["closing_cpu_ms"],
-                    "epsilon_cpu_ms": timing["epsilon_cpu_ms"]},
+        "timings": {k: spent[k] for k in ("anneal_ms", "closing_ms", "epsilon_ms", "anneal_cpu_ms", "closing_cpu_ms",
+                                          "epsilon_cpu_ms")},
     }

@@ -28,7 +28,9 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
+from itertools import islice
 
 import numpy as np
 
@@ -99,11 +101,15 @@ def _points_normals(closed: ClosingResult) -> tuple[np.ndarray, np.ndarray]:
     return points, normals
 
 
-def choose(hand: HandModel, scene: Scene, synergies: Synergies, kept_x: np.ndarray, closing: ClosingSettings,
-           epsilon: EpsilonSettings, settings: SelectionSettings = SelectionSettings()) -> Selection:
-    """Close the kept states kept_x (K, 8) (best Q first); the first palm grasp, else the first in force
-    closure, else the first (best Q)."""
+def holding(hand: HandModel, scene: Scene, synergies: Synergies, kept_x: np.ndarray, closing: ClosingSettings,
+            epsilon: EpsilonSettings, settings: SelectionSettings = SelectionSettings()) -> Iterator[Selection]:
+    """The kept states kept_x (K, 8) (best Q first) whose grasps hold, in the order of the final choice:
+    the palm grasps in Q order, then those in force closure in Q order; last the best-Q state, marked
+    as not holding (``holds`` False). Lazy: a state is closed, and its ε computed, only when asked for,
+    so the first item costs what the choice of one state costs. The counters and clocks of each item
+    cover all the work done up to it."""
     clock = {"closing": [0.0, 0.0], "epsilon": [0.0, 0.0]}
+    count = {"closings": 0, "epsilon": 0}
 
     def timed(key, fn):
         w, c = time.perf_counter(), time.thread_time()
@@ -114,32 +120,47 @@ def choose(hand: HandModel, scene: Scene, synergies: Synergies, kept_x: np.ndarr
 
     def closed_at(x):
         q = hand.posture(synergies, x[:2] @ np.eye(2, synergies.n_components))
+        count["closings"] += 1
         return close_hand(hand, scene, q, rpy_to_matrix(x[5:8]), x[2:5], closing)
 
     def eps_of(closed):
+        count["epsilon"] += 1
         return timed("epsilon", lambda: epsilon_quality(*_points_normals(closed), scene.target.centre, epsilon))
 
+    def selection(i, closed, eps, holds, kind):
+        return Selection(i, closed, eps, holds, kind, count["closings"], count["epsilon"], 1e3 * clock["closing"][1],
+                         1e3 * clock["epsilon"][1], 1e3 * clock["closing"][0], 1e3 * clock["epsilon"][0])
+
     centre = np.asarray(scene.target.centre, dtype=float)
-    closed_states, evaluations, palm, tip = [], 0, None, None
-    for i, x in enumerate(kept_x[:max(1, settings.max_closings)]):
-        closed = timed("closing", lambda: closed_at(x))
-        closed_states.append(closed)
+    states = kept_x[:max(1, settings.max_closings)]
+    closed_states = [None] * len(states)
+
+    def closed_state(i):
+        if closed_states[i] is None:
+            closed_states[i] = timed("closing", lambda: closed_at(states[i]))
+        return closed_states[i]
+
+    # a state whose object centre lies beyond the finger bases is no palm grasp whatever its
+    # contacts: it is closed only if the force-closure pass below needs it
+    base_line = float(hand.base_p[1:, 0].mean())
+    palm = set()
+    for i, x in enumerate(states):
         centre_in_hand = rpy_to_matrix(x[5:8]).T @ (centre - x[2:5])
-        if timed("closing", lambda: palm_grasp(closed.contacts, centre_in_hand, hand, settings)):
-            palm = i
-            break
-        if tip is None and evaluations < settings.max_epsilon and timed("closing", lambda: thumb_opposes(closed.contacts, settings)):
-            eps = eps_of(closed)
-            evaluations += 1
-            if eps > 0:
-                tip = (i, eps)
-    if palm is not None:
-        chosen = (palm, closed_states[palm], eps_of(closed_states[palm]), True, "palm")
-        evaluations += 1
-    elif tip is not None:
-        chosen = (tip[0], closed_states[tip[0]], tip[1], True, "force closure")
-    else:
-        chosen = (0, closed_states[0], eps_of(closed_states[0]), False, "none")
-        evaluations += 1
-    return Selection(*chosen, len(closed_states), evaluations, 1e3 * clock["closing"][1], 1e3 * clock["epsilon"][1],
-                     1e3 * clock["closing"][0], 1e3 * clock["epsilon"][0])
+        if centre_in_hand[0] <= base_line and timed("closing", lambda: palm_grasp(closed_state(i).contacts, centre_in_hand,
+                                                                                    hand, settings)):
+            palm.add(i)
+            yield selection(i, closed_states[i], eps_of(closed_states[i]), True, "palm")
+    opposed = (i for i in range(len(states)) if i not in palm and timed("closing", lambda: thumb_opposes(closed_state(i).contacts, settings)))
+    for i in islice(opposed, settings.max_epsilon):
+        eps = eps_of(closed_states[i])
+        if eps > 0:
+            yield selection(i, closed_states[i], eps, True, "force closure")
+    closed_state(0)
+    yield selection(0, closed_states[0], eps_of(closed_states[0]), False, "none")
+
+
+def choose(hand: HandModel, scene: Scene, synergies: Synergies, kept_x: np.ndarray, closing: ClosingSettings,
+           epsilon: EpsilonSettings, settings: SelectionSettings = SelectionSettings()) -> Selection:
+    """The final choice over the kept states kept_x (K, 8) (best Q first): the first palm grasp, else
+    the first in force closure, else the best-Q state (``holds`` False)."""
+    return next(holding(hand, scene, synergies, kept_x, closing, epsilon, settings))

@@ -22,7 +22,7 @@ from synergrasp.synthesis.epsilon import epsilon_quality
 from synergrasp.synthesis.hand import DATA as HAND_DATA, JOINT_NAMES, load_hand
 from synergrasp.synthesis.objects import Cylinder, Scene, Sphere, catalogue_scene, load_mesh
 from synergrasp.synthesis.plan import load_plan, validate_plan
-from synergrasp.synthesis.planner import PlannerSettings, build_problem, load_synergies, plan
+from synergrasp.synthesis.planner import PlannerSettings, build_problem, candidates, load_synergies, plan
 from synergrasp.synthesis.selection import palm_grasp, thumb_opposes
 from synergrasp.rotations import rpy_to_matrix
 
@@ -406,6 +406,24 @@ def test_no_grasp_that_holds_anneals_further_chains_then_keeps_the_best_q():
         firsts = [plan(catalogue_scene("ball"), SYN, PlannerSettings(**{**settings, "seed": s, "restarts": 0}))["quality"]
                   for s in (0, 7919, 2 * 7919)]
     assert p["quality"] == pytest.approx(min(firsts))   # the best Q over the three chains
+
+
+def test_candidates_start_with_the_plan_then_every_holding_state_then_the_best_q():
+    settings = PlannerSettings(seed=1, iterations=300, restarts=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        first = plan(catalogue_scene("ball"), SYN, settings)
+        every = list(candidates(catalogue_scene("ball"), SYN, settings))
+    assert every[0]["wrist_world"] == first["wrist_world"] and every[0]["closed"] == first["closed"]
+    sels = [p["settings"]["selection"] for p in every]
+    assert all(s["holds"] for s in sels[:-1]) and not sels[-1]["holds"] and sels[-1]["kind"] == "none"
+    assert any("holds" in w for w in every[-1]["warnings"]) and not any("holds" in w for w in every[0]["warnings"])
+    chains = [s["chain_seed"] for s in sels[:-1]]
+    assert chains == sorted(chains, key=[1, 1 + 7919].index)          # chain after chain
+    for seed in (1, 1 + 7919):                                        # palm grasps first, each in Q order
+        ranks = [(s["kind"] != "palm", s["rank"]) for s in sels[:-1] if s["chain_seed"] == seed]
+        assert ranks == sorted(ranks) and len(set(ranks)) == len(ranks)
+    assert [s["closings"] for s in sels] == sorted(s["closings"] for s in sels)   # the work so far, growing
 
 
 def test_palm_grasp_rule():
