@@ -101,6 +101,9 @@ class ExecuteSettings:
     envelop_settle_s: float = 0.5
     error_window_s: float = 0.25
     home: tuple = HOME
+    # the simulation starts where the reach ends (reset there; the reach is planned and checked but
+    # not simulated): what a lift check of a candidate plan needs, at a tenth of the cost
+    skip_reach: bool = False
     hand_start: tuple | None = None          # None: the software lower limits (an open hand)
     table_clearance_m: float = 0.0           # the hand's joints and tips must stay above z = this
     lift_tolerance: float = 0.8              # the object must rise ≥ this fraction of the lift
@@ -352,18 +355,20 @@ def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
     if abs(scene.timestep * s.rate_hz - 1.0) > 1e-9:
         scene = SceneSettings(**{**scene.__dict__, "timestep": 1.0 / s.rate_hz})
     t0 = time.perf_counter()
-    sim = Simulation(plan["object"], motion.robot_base_world, motion.mount, motion.reach.q[0], motion.hand_start,
+    reach = motion.reach
+    q_start = reach.q[-1] if s.skip_reach else reach.q[0]
+    sim = Simulation(plan["object"], motion.robot_base_world, motion.mount, q_start, motion.hand_start,
                      scene, s.arm_control, s.hand)
     build_s = time.perf_counter() - t0
     t1, c1 = time.perf_counter(), time.process_time()
     n_settle = int(round(s.settle_s * s.rate_hz))
-    reach = motion.reach
     hold_arm = lambda q, n: (np.broadcast_to(q, (n, 7)), np.zeros((n, 7)), np.zeros((n, 7)))  # noqa: E731
     hold_hand = lambda q, n: (np.broadcast_to(q, (n, 15)), np.zeros((n, 15)))  # noqa: E731
-    sim.follow(*hold_arm(reach.q[0], n_settle), *hold_hand(motion.hand_start, n_settle), "settle")
+    sim.follow(*hold_arm(q_start, n_settle), *hold_hand(motion.hand_start, n_settle), "settle")
     object_start = sim.object_position()
-    n = len(reach.t)
-    sim.follow(reach.q, reach.dq, _accelerations(reach), *hold_hand(motion.hand_start, n), "reach")
+    if not s.skip_reach:
+        n = len(reach.t)
+        sim.follow(reach.q, reach.dq, _accelerations(reach), *hold_hand(motion.hand_start, n), "reach")
     stopped = sim.preshape(reach.q[-1], motion.preshape_q, motion.preshape_dq)
     window = max(int(round(s.error_window_s * s.rate_hz)), 1)
     lg = sim.log

@@ -9,10 +9,13 @@
   other jobs on a shared machine do not inflate;
 - ``lift_success_rate``: fraction of the plans whose object was lifted and held.
 
-Plans: synthesised by ``synergrasp synthesize`` (ball and cylinder, seeds 1–5, executed with the
-robot base the plan carries) when the planner is installed, otherwise the robot stage's hand-built
-plans; ``plans_source`` says which. The hand-built plans are always run too, under ``handbuilt``
-(the same figures), so the executor's own figures stay visible whatever the synthesised grasps do.
+Plans: synthesised by ``synergrasp synthesize --verify`` (ball and cylinder, seeds 1–5, executed with
+the robot base the plan carries; each plan's check in simulation under ``verification``) when the
+planner is installed, otherwise the robot stage's hand-built plans; ``plans_source`` says which.
+The same seeds without ``--verify`` (the planner's geometric choice alone) are run too, under
+``unverified`` (the same figures), and the hand-built plans under ``handbuilt``, so the executor's
+own figures stay visible whatever the synthesised grasps do. The verification executes from the
+reach's end; the figures here execute the whole plan, reach included.
 Each plan's row gives the friction use of the object's contacts at the end of closing
 (``friction_use_closed``: tangential over μ × normal force per touching geom; 1 is sliding). The
 simulated wrist errors at the end of the reach are reported too (``sim_wrist_position_error_m``,
@@ -31,8 +34,8 @@ from pathlib import Path
 import numpy as np
 
 
-def _synthesised_plans(quick: bool) -> tuple[list[tuple[str, dict]], str]:
-    """Plans from ``synergrasp synthesize`` for the ball and the cylinder, or [] with the reason."""
+def _synthesised_plans(quick: bool, verify: bool) -> tuple[list[tuple[str, dict]], str]:
+    """Plans from ``synergrasp synthesize [--verify]`` for the ball and the cylinder, or [] with the reason."""
     if importlib.util.find_spec("synergrasp.synthesis.planner") is None:
         return [], "synergrasp.synthesis.planner is not installed"
     from synergrasp.cli import main
@@ -45,7 +48,8 @@ def _synthesised_plans(quick: bool) -> tuple[list[tuple[str, dict]], str]:
             for seed in seeds:
                 path = Path(tmp) / f"{name}_{seed}.json"
                 with contextlib.redirect_stdout(io.StringIO()):   # its summary would spoil the bench's JSON
-                    code = main(["synthesize", "--object", name, "--seed", str(seed), "-o", str(path)])
+                    code = main(["synthesize", "--object", name, "--seed", str(seed), "-o", str(path)]
+                                + (["--verify"] if verify else []))
                 if code != 0:
                     return [], f"synergrasp synthesize --object {name} failed"
                 out.append((f"{name} seed {seed}", load_plan(path)))
@@ -106,7 +110,8 @@ def run(quick: bool = False) -> dict:
     handbuilt = [(label, {"format": FORMAT, **p}) for label, p in handbuilt_plans()]
     if quick:
         handbuilt = handbuilt[:1] + handbuilt[5:6]
-    synthesised, why = _synthesised_plans(quick)
+    synthesised, why = _synthesised_plans(quick, verify=True)
+    unverified, _ = _synthesised_plans(quick, verify=False)
 
     # CLIK timing: the 20 s reach at 1 kHz to the hand-built ball plan, whatever the execution setting
     ref = ExecuteSettings()
@@ -124,7 +129,7 @@ def run(quick: bool = False) -> dict:
     hand_figures = _evaluate(handbuilt, settings)
     if synthesised:
         main_figures = _evaluate(synthesised, settings)
-        source = "synthesised (synergrasp synthesize, the plans' own robot base)"
+        source = "synthesised (synergrasp synthesize --verify, the plans' own robot base)"
     else:
         main_figures = hand_figures
         source = f"hand-built (synergrasp.robot.plans; {why})"
@@ -136,5 +141,7 @@ def run(quick: bool = False) -> dict:
         "clik_plan_cpu_s": float(min(clik_cpu)),
         "reach_duration_s": settings.reach_duration_s,
         **{k: v for k, v in main_figures.items() if k not in keys},
+        "verification": [{"plan": label, **p["verification"]} for label, p in synthesised],
+        "unverified": _evaluate(unverified, settings) if unverified else {},
         "handbuilt": hand_figures if synthesised else {"plans": "the same as above"},
     }

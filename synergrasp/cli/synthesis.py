@@ -22,6 +22,12 @@ def _choice(sel: dict) -> str:
             f"{sel['chain_seed']} ({sel['chains']} annealed), {sel['closings']} closed; {held}")
 
 
+def _verification(v: dict) -> str:
+    verdict = "lifted" if v["passed"] else "NOT lifted"
+    return (f"{verdict} in {v['lifted_runs']} of {v['runs']} MuJoCo runs (wrist displaced ±{v['position_m'] * 1e3:.0f} mm, "
+            f"±{math.degrees(v['angle_rad']):.0f}°); {v['candidates_tried']} candidate(s) tried in {v['wall_s']:.1f} s")
+
+
 def _numbers(text: str | None, n: int, flag: str) -> list[float] | None:
     if text is None:
         return None
@@ -59,6 +65,9 @@ def synthesize(
     fixed_wrist: str | None = typer.Option(None, "--fixed-wrist", help="x,y,z,roll,pitch,yaw (m, rad): search only the amplitudes."),
     start_rpy: str | None = typer.Option(None, "--start-rpy", help="Start wrist roll,pitch,yaw (rad; default: the synergies' Table II values)."),
     chains: int = typer.Option(0, "--chains", min=0, help="Run this many chains batched with numpy (0: one compiled chain)."),
+    verify: bool = typer.Option(False, "--verify", help="Execute candidate plans in MuJoCo (reach's end onwards) and keep the "
+                                "first that lifts the object in every run, as planned and with the wrist displaced."),
+    verify_runs: int = typer.Option(4, "--verify-runs", min=1, help="Simulated runs per candidate with --verify."),
     rrd: Path | None = typer.Option(None, "--rrd", help="Write a rerun recording of the grasp and the Q trace."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object (the plan's summary)."),
 ) -> None:
@@ -72,9 +81,14 @@ def synthesize(
     settings = PlannerSettings(iterations=iterations, seed=seed, bounds=bounds, temperature=temperature, distance_m=distance_m,
                                fixed_wrist=_numbers(fixed_wrist, 6, "--fixed-wrist"), chains=chains,
                                wrist_rpy_start=_numbers(start_rpy, 3, "--start-rpy"))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        result = plan(scene, syn, settings)
+    if verify:
+        from synergrasp.robot.verify import VerifySettings, verified_plan
+
+        result = verified_plan(scene, syn, settings, VerifySettings(runs=verify_runs))
+    else:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            result = plan(scene, syn, settings)
     for note in result["warnings"]:
         err_console.print(f"warning: {note}", style="yellow")
     save_plan(out, result)
@@ -96,6 +110,7 @@ def synthesize(
         "grasp_held_as": result["settings"]["selection"]["kind"],
         "wrist_world": result["wrist_world"],
         "timings": result["timings"],
+        "verification": result.get("verification"),
     }
     if json_out:
         emit_json(summary)
@@ -113,6 +128,7 @@ def synthesize(
         "amplitudes": ", ".join(f"{a:.3f}" for a in result["amplitudes"]),
         "wrist xyz (m)": ", ".join(f"{v:.3f}" for v in w["xyz"]),
         "wrist rpy (deg)": ", ".join(f"{math.degrees(v):.1f}" for v in w["rpy"]),
+        **({"verified in simulation": _verification(result["verification"])} if "verification" in result else {}),
         "time (ms)": ", ".join(f"{k.removesuffix('_ms')} {v:.1f}" for k, v in result["timings"].items() if "cpu" not in k),
         "plan": str(out),
     }
