@@ -26,9 +26,14 @@ welded or written; a plan that verified can still fail on another simulator or o
 from __future__ import annotations
 
 import copy
+import multiprocessing
+import os
 import time
 import warnings
+from collections import deque
+from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
+from itertools import islice
 
 import numpy as np
 
@@ -49,6 +54,7 @@ class VerifySettings:
     # candidates executed per annealed chain at most: a chain's kept states lie in one basin, and
     # when its best do not lift the rest seldom do; the next chain is annealed instead
     per_chain: int = 3
+    workers: int = 0                  # processes executing candidates at once (0: the cores, at most 4)
     execute: ExecuteSettings = field(default_factory=ExecuteSettings)
 
 
@@ -80,38 +86,79 @@ def lift_runs(plan: dict, settings: VerifySettings, rng: np.random.Generator) ->
     return out
 
 
+def _to_try(scene: Scene, synergies: Synergies, planner: PlannerSettings, settings: VerifySettings) -> Iterator[dict]:
+    """The candidates to execute, in order: at most ``per_chain`` of each chain, ``max_candidates`` in all."""
+    per_chain: dict[int, int] = {}
+    for plan in islice((p for p in candidates(scene, synergies, planner)
+                        if not p["settings"]["selection"]["holds"]
+                        or per_chain.get(p["settings"]["selection"]["chain_seed"], 0) < settings.per_chain), settings.max_candidates):
+        chain = plan["settings"]["selection"]["chain_seed"]
+        per_chain[chain] = per_chain.get(chain, 0) + 1
+        yield plan
+
+
+def _job(plan: dict, settings: VerifySettings, seed: list[int]) -> list[bool]:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return lift_runs(plan, settings, np.random.default_rng(seed))
+
+
 def verified_plan(scene: Scene, synergies: Synergies, planner: PlannerSettings | None = None,
                   settings: VerifySettings | None = None) -> dict:
-    """The first candidate plan of ``scene`` that lifts its object in every run (module docstring)."""
+    """The first candidate plan of ``scene`` that lifts its object in every run (module docstring).
+
+    Candidates are executed ``workers`` at a time in forked processes, ahead of the one whose
+    result is awaited; each draws its displacements from its own generator (the planner's seed and
+    the candidate's place in the order), so the plan chosen does not depend on ``workers``.
+    """
     planner = planner or PlannerSettings()
     settings = settings or VerifySettings()
     if settings.runs < 1 or settings.max_candidates < 1 or settings.per_chain < 1:
         raise RobotError("verification needs at least one run and one candidate (per chain)")
-    rng = np.random.default_rng(planner.seed)
     # enough chains that every candidate could come from a chain of its own
     planner = replace(planner, restarts=max(planner.restarts, settings.max_candidates - 1))
+    workers = settings.workers if settings.workers > 0 else min(os.cpu_count() or 1, 4)
     t0 = time.perf_counter()
-    best, tried, per_chain, annealed = None, 0, {}, 0
+    results: list[tuple[dict, list[bool]]] = []
+
+    def passed(runs):
+        return len(runs) == settings.runs and all(runs)
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        for plan in candidates(scene, synergies, planner):
-            chain = plan["settings"]["selection"]["chain_seed"]
-            annealed = plan["settings"]["selection"]["chains"]
-            if per_chain.get(chain, 0) >= settings.per_chain and plan["settings"]["selection"]["holds"]:
-                continue
-            per_chain[chain] = per_chain.get(chain, 0) + 1
-            tried += 1
-            runs = lift_runs(plan, settings, rng)
-            if best is None or sum(runs) > sum(best[1]):
-                best = (plan, runs)
-            if len(runs) == settings.runs and all(runs) or tried >= settings.max_candidates:
-                break
-    plan, runs = best
-    passed = len(runs) == settings.runs and all(runs)
-    plan["verification"] = {"sim": "mujoco", "passed": passed, "lifted_runs": int(sum(runs)), "runs": settings.runs,
-                            "candidates_tried": tried, "chains_annealed": annealed, "position_m": settings.position_m,
-                            "angle_rad": float(settings.angle_rad), "wall_s": time.perf_counter() - t0}
-    if not passed:
-        plan["warnings"].append(f"verification: none of {tried} candidate plans lifted the object in all {settings.runs} "
-                                f"simulated runs; kept the one that lifted in {sum(runs)}")
+        todo = enumerate(_to_try(scene, synergies, planner, settings))
+        if workers == 1:
+            for i, plan in todo:
+                results.append((plan, _job(plan, settings, [planner.seed, i])))
+                if passed(results[-1][1]):
+                    break
+        else:
+            with multiprocessing.get_context("fork").Pool(workers) as pool:   # leaving it ends the jobs still running
+                pending: deque = deque()
+
+                def submit() -> None:
+                    for i, plan in islice(todo, 1):
+                        pending.append((plan, pool.apply_async(_job, (plan, settings, [planner.seed, i]))))
+
+                for _ in range(workers):
+                    submit()
+                while pending:
+                    plan, job = pending.popleft()
+                    results.append((plan, job.get()))
+                    if passed(results[-1][1]):
+                        break
+                    submit()
+    plan, runs = max(results, key=lambda r: sum(r[1]))      # the first of the most lifted (the passing one)
+    plan["verification"] = {
+        "sim": "mujoco", "passed": passed(runs), "lifted_runs": int(sum(runs)), "runs": settings.runs,
+        "candidates_tried": len(results), "chains_annealed": max(p["settings"]["selection"]["chains"] for p, _ in results),
+        "position_m": settings.position_m, "angle_rad": float(settings.angle_rad), "workers": workers,
+        "wall_s": time.perf_counter() - t0,
+        "tried": [{"chain_seed": p["settings"]["selection"]["chain_seed"], "rank": p["settings"]["selection"]["rank"],
+                   "kind": p["settings"]["selection"]["kind"], "quality": p["quality"], "lifted_runs": int(sum(r))}
+                  for p, r in results],
+    }
+    if not passed(runs):
+        plan["warnings"].append(f"verification: none of {len(results)} candidate plans lifted the object in all "
+                                f"{settings.runs} simulated runs; kept the one that lifted in {sum(runs)}")
     return plan

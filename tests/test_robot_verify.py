@@ -52,10 +52,13 @@ def test_lift_runs_execute_each_run_and_stop_at_the_first_failure(ball_plan):
 
 def test_verified_plan_keeps_the_first_candidate_that_lifts_in_every_run():
     syn, scene = load_synergies(), catalogue_scene("ball")
-    p = verified_plan(scene, syn, PlannerSettings(seed=4), VerifySettings(runs=2, execute=FAST))
+    p = verified_plan(scene, syn, PlannerSettings(seed=4), VerifySettings(runs=2, execute=FAST, workers=2))
     v = p["verification"]
-    assert v["passed"] and v["lifted_runs"] == 2 and v["runs"] == 2 and v["candidates_tried"] >= 1
+    assert v["passed"] and v["lifted_runs"] == 2 and v["runs"] == 2 and v["candidates_tried"] == len(v["tried"]) >= 1
+    assert [t["lifted_runs"] for t in v["tried"]][-1] == 2 and all(t["lifted_runs"] < 2 for t in v["tried"][:-1])
     assert p["settings"]["selection"]["holds"]
+    one = verified_plan(scene, syn, PlannerSettings(seed=4), VerifySettings(runs=2, execute=FAST, workers=1))
+    assert one["wrist_world"] == p["wrist_world"] and one["verification"]["tried"] == v["tried"]   # whatever the workers
     report = ex.execute({"format": FORMAT, **p}, FAST).report     # the whole execution, reach included
     assert report["lifted"]
 
@@ -63,7 +66,7 @@ def test_verified_plan_keeps_the_first_candidate_that_lifts_in_every_run():
 def test_verified_plan_that_never_lifts_says_so_and_keeps_a_candidate():
     syn, scene = load_synergies(), catalogue_scene("ball")
     p = verified_plan(scene, syn, PlannerSettings(seed=4, iterations=200),
-                      VerifySettings(runs=2, max_candidates=3, per_chain=1, execute=_limp()))
+                      VerifySettings(runs=2, max_candidates=3, per_chain=1, execute=_limp(), workers=2))
     v = p["verification"]
     assert not v["passed"] and v["lifted_runs"] == 0 and v["candidates_tried"] == 3 and v["chains_annealed"] == 3
     assert any("verification" in w for w in p["warnings"])
