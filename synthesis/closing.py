@@ -64,7 +64,8 @@ class _Clearances:
                          self.contacts, self.normals)
 
     def __call__(self, q: np.ndarray, finger: int = -1):
-        """Clearances at posture q; with ``finger`` ≥ 0 only that finger's links are exact (others +inf)."""
+        """Clearances at posture q; with ``finger`` ≥ 0 only that finger's links are exact (others +inf),
+        and the palm's is +inf on the compiled path."""
         h = self.hand
         if not self.compiled:
             pose = h.forward_placed(q, self.R, self.t)
@@ -87,7 +88,8 @@ def clearances_nb(q, R, t, base_R, base_p, lengths, radius, palm_contact, palm_c
                   target, obstacles, seg, contacts, normals, finger, out):
     """Rows of out (3, 15): each link against the target, the obstacles, everything else; returns the palm's.
 
-    With ``finger`` ≥ 0 only that finger's links are computed (the others read +inf).
+    With ``finger`` ≥ 0 only that finger's links are computed (the others read +inf), and not the
+    palm (+inf): a finger's step needs neither, and the palm's surface samples cost the most.
     """
     forward_nb(q, R, t, base_R, base_p, lengths, radius, palm_contact, seg, contacts, normals)
     for k in range(15):
@@ -97,6 +99,8 @@ def clearances_nb(q, R, t, base_R, base_p, lengths, radius, palm_contact, palm_c
         out[0, k] = link_solid_clearance_nb(seg, k, radius, target)
         out[1, k] = link_solid_clearance_nb(seg, k, radius, obstacles)
         out[2, k] = link_other_clearance_nb(seg, k, R, t, radius, palm_centre, palm_half)
+    if finger >= 0:
+        return np.inf
     return palm_clearances_nb(R, t, palm_centre, palm_half, palm_samples, target)[0]
 
 
