@@ -46,6 +46,8 @@ class DemoSettings:
     keep_sessions: bool = False      # keep every raw session
     generator: object | None = None  # GeneratorSettings; None: the generator's defaults
     execute: bool = True
+    # check candidate plans in MuJoCo before one is kept (robot/verify.py; with execute only)
+    verify: bool = True
     recording: bool = True
 
 
@@ -124,8 +126,17 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None,
         # Load the compiled annealing kernels before timing anything (they are cached after the first run).
         synthesize(catalogue_scene(s.synthesis_objects[0]), fit.synergies, PlannerSettings(iterations=5, seed=s.seed))
         for name in s.synthesis_objects:
-            step(f"synthesising a grasp of the {name}")
-            plan = synthesize(catalogue_scene(name), fit.synergies, PlannerSettings(iterations=s.iterations, seed=s.seed))
+            planner = PlannerSettings(iterations=s.iterations, seed=s.seed)
+            if s.execute and s.verify:
+                from synergrasp.robot.execute import ExecuteSettings
+                from synergrasp.robot.verify import VerifySettings, verified_plan
+
+                step(f"synthesising a grasp of the {name}, checking candidates in MuJoCo")
+                plan = verified_plan(catalogue_scene(name), fit.synergies, planner,
+                                     VerifySettings(execute=ExecuteSettings(reach_duration_s=s.reach_duration_s)))
+            else:
+                step(f"synthesising a grasp of the {name}")
+                plan = synthesize(catalogue_scene(name), fit.synergies, planner)
             save_plan(out / "plans" / f"{name}.json", plan)
             plans[name] = load_plan(out / "plans" / f"{name}.json")  # what the robot reads is the file
     lap("synthesis_s")
@@ -168,6 +179,7 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None,
                 "grasp_type": p.get("grasp_type"), "collision_free": p["collision_free"],
                 "planning_ms": round(p["timings"]["anneal_ms"] + p["timings"]["closing_ms"], 2),
                 "warnings": p.get("warnings", []),
+                "verification": p.get("verification"),
             }
             for name, p in plans.items()
         },
@@ -266,6 +278,6 @@ def quick_settings(seed: int = 0) -> DemoSettings:
     from synergrasp.datasets.generator import GeneratorSettings
 
     return DemoSettings(
-        subjects=1, objects=("ball", "cylinder"), seed=seed, iterations=300, reach_duration_s=2.0,
+        subjects=1, objects=("ball", "cylinder"), seed=seed, iterations=300, reach_duration_s=2.0, verify=False,
         generator=GeneratorSettings(calibration_s=1.0, reach_s=1.0, close_s=0.5, hold_s=1.0),
     )

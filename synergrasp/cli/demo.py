@@ -16,6 +16,8 @@ def demo(
     keep_sessions: bool = typer.Option(False, "--keep-sessions", help="Keep every raw session (large)."),
     quick: bool = typer.Option(False, "--quick", help="A reduced study (for tests and a first look)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the generated study and of the planner."),
+    verify: bool = typer.Option(True, "--verify/--no-verify", help="Check candidate plans in MuJoCo before keeping one "
+                                "(synthesize --verify; off in --quick)."),
     json_out: bool = typer.Option(False, "--json", help="Print the summary as one JSON object."),
 ) -> None:
     """Generate a study, ingest it, extract synergies, synthesise and execute grasps; summarise."""
@@ -25,6 +27,7 @@ def demo(
 
     settings = quick_settings(seed) if quick else DemoSettings(seed=seed)
     settings.keep_sessions = keep_sessions
+    settings.verify = verify and not quick
     if sys.stdout.isatty() and not json_out:
         with console.status("starting") as status:
             summary = run_demo(out, settings, step=lambda message: status.update(message))
@@ -60,6 +63,10 @@ def summary_table(summary: dict):
         table.add_row(f"synthesis: {name}", "Q / contacts / ε",
                       f"{p['quality']:.3f} / {p['contacts']} / {p['epsilon']:.3g}")
         table.add_row("", "planning time", fmt(p["planning_ms"], " ms", 1))
+        if p.get("verification"):
+            v = p["verification"]
+            table.add_row("", "checked in MuJoCo", f"{'lifted' if v['passed'] else 'NOT lifted'} in {v['lifted_runs']}/{v['runs']} "
+                          f"runs, {v['candidates_tried']} candidate(s), {v['wall_s']:.0f} s")
         for note in p["warnings"]:
             table.add_row("", "note", note)
     for name, e in summary["executions"].items():
