@@ -135,7 +135,7 @@ def holding(hand: HandModel, scene: Scene, synergies: Synergies, kept_x: np.ndar
     states = kept_x[:max(1, settings.max_closings)]
     closed_states = [None] * len(states)
 
-    def closed_state(i):
+    def closed_state(i):      # timed itself: called outside the tests' own clocks, so none nest
         if closed_states[i] is None:
             closed_states[i] = timed("closing", lambda: closed_at(states[i]))
         return closed_states[i]
@@ -146,12 +146,18 @@ def holding(hand: HandModel, scene: Scene, synergies: Synergies, kept_x: np.ndar
     palm = set()
     for i, x in enumerate(states):
         centre_in_hand = rpy_to_matrix(x[5:8]).T @ (centre - x[2:5])
-        if centre_in_hand[0] <= base_line and timed("closing", lambda: palm_grasp(closed_state(i).contacts, centre_in_hand,
-                                                                                    hand, settings)):
+        if centre_in_hand[0] > base_line:
+            continue
+        contacts = closed_state(i).contacts
+        if timed("closing", lambda: palm_grasp(contacts, centre_in_hand, hand, settings)):
             palm.add(i)
             yield selection(i, closed_states[i], eps_of(closed_states[i]), True, "palm")
-    opposed = (i for i in range(len(states)) if i not in palm and timed("closing", lambda: thumb_opposes(closed_state(i).contacts, settings)))
-    for i in islice(opposed, settings.max_epsilon):
+
+    def opposes(i):
+        contacts = closed_state(i).contacts
+        return timed("closing", lambda: thumb_opposes(contacts, settings))
+
+    for i in islice((i for i in range(len(states)) if i not in palm and opposes(i)), settings.max_epsilon):
         eps = eps_of(closed_states[i])
         if eps > 0:
             yield selection(i, closed_states[i], eps, True, "force closure")
