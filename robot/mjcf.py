@@ -172,6 +172,10 @@ def _stand_xml(centre: np.ndarray, bottom: float, sphere_radius: float | None) -
             f'class="static" rgba="0.5 0.5 0.5 1"/>{nubs}')
 
 
+#: The object kinds the simulation models (as MuJoCo primitives).
+SIMULATED_KINDS = ("sphere", "cylinder", "box")
+
+
 def _object_xml(obj: dict, s: SceneSettings) -> tuple[str, str]:
     """The free object body and, if it floats above the table, a stand under it (static)."""
     centre = np.asarray(obj["centre"], dtype=float)
@@ -186,7 +190,7 @@ def _object_xml(obj: dict, s: SceneSettings) -> tuple[str, str]:
         size = np.asarray(obj["size"], dtype=float)
         geom, bottom = f'type="box" size="{_fmt(size / 2)}"', centre[2] - size[2] / 2
     else:
-        raise RobotError(f"the simulation has no model of a {kind!r} object (sphere, cylinder and box only)")
+        raise RobotError(f"the simulation has no model of a {kind!r} object ({', '.join(SIMULATED_KINDS)} only)")
     if bottom < -1e-6:
         raise RobotError(f"the object reaches below the table (bottom z = {bottom:.4f} m)")
     body = (

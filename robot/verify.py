@@ -39,6 +39,7 @@ import numpy as np
 
 from synergrasp.errors import RobotError, SynergraspError
 from synergrasp.robot.execute import ExecuteSettings, execute
+from synergrasp.robot.mjcf import SIMULATED_KINDS
 from synergrasp.synthesis.objects import Scene
 from synergrasp.synthesis.plan import FORMAT
 from synergrasp.synthesis.planner import PlannerSettings, candidates, wrist_in_robot_base
@@ -115,6 +116,9 @@ def verified_plan(scene: Scene, synergies: Synergies, planner: PlannerSettings |
     settings = settings or VerifySettings()
     if settings.runs < 1 or settings.max_candidates < 1 or settings.per_chain < 1:
         raise RobotError("verification needs at least one run and one candidate (per chain)")
+    if scene.target.kind not in SIMULATED_KINDS:
+        raise RobotError(f"--verify: the simulation has no model of a {scene.target.kind} object "
+                         f"({', '.join(SIMULATED_KINDS)} only)")
     # enough chains that every candidate could come from a chain of its own
     planner = replace(planner, restarts=max(planner.restarts, settings.max_candidates - 1))
     workers = settings.workers if settings.workers > 0 else min(os.cpu_count() or 1, 4)

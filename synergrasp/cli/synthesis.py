@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 import warnings
 from pathlib import Path
 
@@ -84,7 +85,11 @@ def synthesize(
     if verify:
         from synergrasp.robot.verify import VerifySettings, verified_plan
 
-        result = verified_plan(scene, syn, settings, VerifySettings(runs=verify_runs))
+        if sys.stdout.isatty() and not json_out:
+            with console.status("checking candidate plans in MuJoCo (seconds to a minute)"):
+                result = verified_plan(scene, syn, settings, VerifySettings(runs=verify_runs))
+        else:
+            result = verified_plan(scene, syn, settings, VerifySettings(runs=verify_runs))
     else:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
