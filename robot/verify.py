@@ -5,8 +5,9 @@ grasp will hold. On the MuJoCo executor its palm grasps lift the ball every time
 cylinder's are marginal: the hand holds the tall cylinder near its top, the thumb over the lid,
 and whether it lifts flips with millimetres of wrist error (seed 1's choice lifted in 5 of 9
 executions with the wrist displaced by up to ±3 mm, ±3°; the robot stage's hand-built cylinder
-grasp in 9 of 9). A geometric test that separates the two was not found (selection.py says what
-was tried); the simulation separates them directly.
+grasp in 9 of 9). No geometric test tried separates the two (a palm that can balance the squeeze,
+the fingers pressing lighter or harder, the wrist capped at mid-height, the wide bounds, a deeper
+enclosure over the palm); the simulation separates them directly.
 
 Each candidate (:func:`synergrasp.synthesis.planner.candidates`, best choice first) is executed
 ``runs`` times, once as planned and then with the wrist displaced at random by up to
@@ -16,11 +17,15 @@ is the executor's own (robot/execute.py) from where the reach ends (``skip_reach
 at the reach's last configuration; preshape, approach, closing, envelop, lift and hold are
 simulated as ``synergrasp execute`` simulates them). The first candidate that lifts the object in
 every run is chosen; the runs stop at a candidate's first failure, and after ``per_chain``
-candidates of one annealed chain the next chain is annealed (up to one chain per candidate). When none of ``max_candidates``
-passes, the candidate that lifted in the most runs is kept, with a warning in the plan.
+candidates of one annealed chain the next chain is annealed (up to one chain per candidate). When
+none of ``max_candidates`` passes, the candidate that lifted in the most runs is kept, with a
+warning in the plan.
 
 The plan records the check under ``verification``. The physics does the judging: nothing is
-welded or written; a plan that verified can still fail on another simulator or on hardware.
+welded or written. The check filters marginal grasps; it does not make them robust: executed
+whole (reach included), verified plans lifted the ball 5 of 5 and the cylinder 18 of 19 (seeds
+1–20, the shipped synergies; one seed found no candidate that passed), the planner's choice alone
+the cylinder 8 of 20. A plan that verified can still fail on another simulator or on hardware.
 """
 
 from __future__ import annotations
@@ -122,6 +127,8 @@ def verified_plan(scene: Scene, synergies: Synergies, planner: PlannerSettings |
     # enough chains that every candidate could come from a chain of its own
     planner = replace(planner, restarts=max(planner.restarts, settings.max_candidates - 1))
     workers = settings.workers if settings.workers > 0 else min(os.cpu_count() or 1, 4)
+    if "fork" not in multiprocessing.get_all_start_methods():
+        workers = 1        # the workers inherit the compiled kernels by forking
     t0 = time.perf_counter()
     results: list[tuple[dict, list[bool]]] = []
 
