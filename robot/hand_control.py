@@ -30,6 +30,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from synergrasp.robot.hand import FINGERS, JOINT_NAMES, HandData, load_hand
 
@@ -128,27 +129,56 @@ class ClosingCommand:
         press on). Returns (q_ref, dq_ref) (15,) each."""
         s = self.settings
         force = self.joint_forces(np.asarray(force_proximal), np.asarray(force_distal))
-        first = self.flex & (force > 0) & ~np.isfinite(self.contact_posture)
-        self.contact_posture[first] = q[first]
-        self.pressing = self.flex & np.where(self.pressing, force >= s.release_fraction * self.grip_force_n,
-                                             force >= self.grip_force_n)
-        at_limit = self.q_ref >= self.hand.upper
-        stalled = self.q_ref - q >= self.max_lead
-        touching = force >= s.touch_force_n
-        done = (touching | at_limit | stalled | ~self.flex).reshape(len(FINGERS), 3)
-        self.all_touched |= bool(done.all(axis=1).all() or self.tau.max() > self.t_preshape + s.closing_duration_s / 2)
-        waiting = touching & ~self.all_touched
-        advancing = self.flex & ~self.pressing & ~at_limit & ~stalled & ~waiting
-        self.tau = np.where(advancing, self.tau + dt, self.tau)
-        self.q_ref = self._reference(self.tau)
-        speed = np.where(self.tau <= self.t_preshape, self.rate, s.closing_speed)
-        dq_ref = np.where(advancing & (self.q_ref < self.hand.upper), speed, 0.0)
-        return self.q_ref, dq_ref
+        dq_ref = np.empty(len(JOINT_NAMES))
+        self.all_touched = _update_nb(
+            float(dt), np.asarray(q, dtype=float), force, self.tau, self.pressing, self.contact_posture, self.q_ref, dq_ref,
+            self.flex, self.hand.lower, self.hand.upper, self.start, self.rate, self.preshape, self.t_preshape,
+            s.closing_speed, self.grip_force_n, s.release_fraction, s.touch_force_n, self.max_lead,
+            s.closing_duration_s, self.all_touched)
+        return self.q_ref.copy(), dq_ref
 
     @property
     def fingers_in_contact(self) -> list[str]:
         """Fingers with a flexion joint whose links touched the object."""
         return [f for k, f in enumerate(FINGERS) if np.isfinite(self.contact_posture[3 * k + 1: 3 * k + 3]).any()]
+
+
+@njit(cache=True)
+def _update_nb(dt, q, force, tau, pressing, contact_posture, q_ref, dq_ref, flex, lower, upper, start, rate, preshape,
+               t_preshape, closing_speed, grip, release_fraction, touch_force, max_lead, closing_duration, all_touched):
+    """One step of :meth:`ClosingCommand.update`, compiled (the control loop calls it every
+    millisecond): updates tau, pressing, contact_posture, q_ref and dq_ref (15,) in place and returns
+    all_touched. force (15,) N per joint (:meth:`ClosingCommand.joint_forces`)."""
+    n = q.shape[0]
+    done_all = True
+    for f in range(n // 3):
+        finger_done = True
+        for j in range(3 * f, 3 * f + 3):
+            if flex[j] and force[j] > 0 and not np.isfinite(contact_posture[j]):
+                contact_posture[j] = q[j]
+            threshold = release_fraction * grip if pressing[j] else grip
+            pressing[j] = flex[j] and force[j] >= threshold
+            finger_done = finger_done and (force[j] >= touch_force or q_ref[j] >= upper[j] or q_ref[j] - q[j] >= max_lead[j]
+                                           or not flex[j])
+        done_all = done_all and finger_done
+    all_touched = all_touched or done_all or tau.max() > t_preshape + closing_duration / 2
+    for j in range(n):
+        at_limit = q_ref[j] >= upper[j]
+        stalled = q_ref[j] - q[j] >= max_lead[j]
+        waiting = force[j] >= touch_force and not all_touched
+        advancing = flex[j] and not pressing[j] and not at_limit and not stalled and not waiting
+        if advancing:
+            tau[j] = tau[j] + dt
+        if flex[j]:
+            before = min(tau[j], t_preshape)
+            beyond = max(tau[j] - t_preshape, 0.0) * closing_speed
+            value = start[j] + rate[j] * before + beyond
+        else:
+            value = preshape[j]
+        q_ref[j] = min(max(value, lower[j]), upper[j])
+        speed = rate[j] if tau[j] <= t_preshape else closing_speed
+        dq_ref[j] = speed if advancing and q_ref[j] < upper[j] else 0.0
+    return all_touched
 
 
 def gains(settings: HandControlSettings | None = None) -> tuple[np.ndarray, np.ndarray]:
