@@ -74,22 +74,36 @@ def displaced(plan: dict, offset: np.ndarray, rotation: np.ndarray) -> dict:
     return out
 
 
-def lift_runs(plan: dict, settings: VerifySettings, rng: np.random.Generator) -> list[bool]:
+@dataclass
+class LiftCheck:
+    """The runs of one candidate: each run's outcome up to the first that did not lift."""
+
+    runs: list[bool]
+    refused: str = ""     # why the executor refused the plan as planned ("" if it did not)
+
+    @property
+    def lifted(self) -> int:
+        return int(sum(self.runs))
+
+
+def lift_runs(plan: dict, settings: VerifySettings, rng: np.random.Generator) -> LiftCheck:
     """Execute ``plan`` up to ``settings.runs`` times (as planned, then displaced); stop at the first
-    run that does not lift. A plan the executor refuses counts as not lifted."""
+    run that does not lift. A run the executor refuses counts as not lifted."""
     exe = replace(settings.execute, skip_reach=True)
-    out = []
+    check = LiftCheck([])
     for k in range(max(1, settings.runs)):
         run = plan if k == 0 else displaced(plan, rng.uniform(-settings.position_m, settings.position_m, 3),
                                             rng.uniform(-settings.angle_rad, settings.angle_rad, 3))
         try:
             lifted = bool(execute({"format": FORMAT, **run}, exe).report["lifted"])
-        except SynergraspError:
+        except SynergraspError as exc:
             lifted = False
-        out.append(lifted)
+            if k == 0:
+                check.refused = str(exc)
+        check.runs.append(lifted)
         if not lifted:
             break
-    return out
+    return check
 
 
 def _to_try(scene: Scene, synergies: Synergies, planner: PlannerSettings, settings: VerifySettings) -> Iterator[dict]:
@@ -103,7 +117,7 @@ def _to_try(scene: Scene, synergies: Synergies, planner: PlannerSettings, settin
         yield plan
 
 
-def _job(plan: dict, settings: VerifySettings, seed: list[int]) -> list[bool]:
+def _job(plan: dict, settings: VerifySettings, seed: list[int]) -> LiftCheck:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return lift_runs(plan, settings, np.random.default_rng(seed))
@@ -130,10 +144,10 @@ def verified_plan(scene: Scene, synergies: Synergies, planner: PlannerSettings |
     if "fork" not in multiprocessing.get_all_start_methods():
         workers = 1        # the workers inherit the compiled kernels by forking
     t0 = time.perf_counter()
-    results: list[tuple[dict, list[bool]]] = []
+    results: list[tuple[dict, LiftCheck]] = []
 
-    def passed(runs):
-        return len(runs) == settings.runs and all(runs)
+    def passed(check: LiftCheck) -> bool:
+        return check.lifted == settings.runs
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -159,17 +173,20 @@ def verified_plan(scene: Scene, synergies: Synergies, planner: PlannerSettings |
                     if passed(results[-1][1]):
                         break
                     submit()
-    plan, runs = max(results, key=lambda r: sum(r[1]))      # the first of the most lifted (the passing one)
+    if all(check.refused for _, check in results):
+        raise RobotError(f"--verify: the robot refused all {len(results)} candidate plans; the last: {results[-1][1].refused}")
+    plan, check = max(results, key=lambda r: r[1].lifted)      # the first of the most lifted (the passing one)
     plan["verification"] = {
-        "sim": "mujoco", "passed": passed(runs), "lifted_runs": int(sum(runs)), "runs": settings.runs,
+        "sim": "mujoco", "passed": passed(check), "lifted_runs": check.lifted, "runs": settings.runs,
         "candidates_tried": len(results), "chains_annealed": max(p["settings"]["selection"]["chains"] for p, _ in results),
         "position_m": settings.position_m, "angle_rad": float(settings.angle_rad), "workers": workers,
         "wall_s": time.perf_counter() - t0,
         "tried": [{"chain_seed": p["settings"]["selection"]["chain_seed"], "rank": p["settings"]["selection"]["rank"],
-                   "kind": p["settings"]["selection"]["kind"], "quality": p["quality"], "lifted_runs": int(sum(r))}
-                  for p, r in results],
+                   "kind": p["settings"]["selection"]["kind"], "quality": p["quality"], "lifted_runs": c.lifted,
+                   **({"refused": c.refused} if c.refused else {})}
+                  for p, c in results],
     }
-    if not passed(runs):
+    if not passed(check):
         plan["warnings"].append(f"verification: none of {len(results)} candidate plans lifted the object in all "
-                                f"{settings.runs} simulated runs; kept the one that lifted in {sum(runs)}")
+                                f"{settings.runs} simulated runs; kept the one that lifted in {check.lifted}")
     return plan

@@ -46,8 +46,9 @@ def test_displaced_moves_the_wrist_and_keeps_the_frames_consistent(ball_plan):
 
 def test_lift_runs_execute_each_run_and_stop_at_the_first_failure(ball_plan):
     rng = np.random.default_rng(0)
-    assert lift_runs(ball_plan, VerifySettings(runs=2, execute=FAST), rng) == [True, True]
-    assert lift_runs(ball_plan, VerifySettings(runs=3, execute=_limp()), rng) == [False]
+    assert lift_runs(ball_plan, VerifySettings(runs=2, execute=FAST), rng).runs == [True, True]
+    limp = lift_runs(ball_plan, VerifySettings(runs=3, execute=_limp()), rng)
+    assert limp.runs == [False] and limp.lifted == 0 and not limp.refused
 
 
 def test_verified_plan_keeps_the_first_candidate_that_lifts_in_every_run():
@@ -72,6 +73,15 @@ def test_verified_plan_that_never_lifts_says_so_and_keeps_a_candidate():
     assert any("verification" in w for w in p["warnings"])
     with pytest.raises(RobotError, match="at least one run"):
         verified_plan(scene, syn, PlannerSettings(seed=4), VerifySettings(runs=0))
+
+
+def test_verify_of_an_object_the_robot_cannot_reach_is_one_error_line(tmp_path, capsys):
+    from synergrasp.cli import main
+
+    out = tmp_path / "far.json"
+    code = main(["synthesize", "--object", "ball", "--at", "1.5,0,0.13", "-o", str(out), "--verify", "--iterations", "100"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and len(err) == 1 and "refused all" in err[0] and not out.exists()
 
 
 def test_verify_refuses_an_object_the_simulation_has_no_model_of(tmp_path, capsys):
