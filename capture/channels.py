@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from synergrasp.capture import foxglove, ros2msg
+from synergrasp.capture.encodings import COLOR_READ
 from synergrasp.capture.mcapscan import Channel
 from synergrasp.errors import SessionError
 
@@ -112,7 +113,9 @@ def choose(found: list[Found], role: str, override: str | None, near: str | None
         if base + "/camera_info" in by_topic:
             return by_topic[base + "/camera_info"]
     if role == "color":
-        fitting.sort(key=lambda f: f.kind != RAW)
+        # raw colour before compressed, and an encoding this reads before another raw stream (an
+        # infrared ``mono8`` one, say) that would only be refused
+        fitting.sort(key=lambda f: (f.kind != RAW, f.kind == RAW and (f.encoding or "").lower() not in COLOR_READ))
     if role == "depth":
         fitting.sort(key=lambda f: "aligned_depth_to_color" not in f.topic)
     return fitting[0] if fitting else None

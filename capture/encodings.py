@@ -1,7 +1,9 @@
 """Pixel encodings of session images and their conversion to and from the arrays frames carry.
 
 Frames carry colour as (H, W, 3) uint8 RGB and depth as (H, W) float32 metres with NaN where invalid.
-In files: colour ``rgb8`` / ``bgr8`` raw, or JPEG / PNG compressed; depth ``16UC1`` (millimetres,
+In files: colour ``rgb8`` / ``bgr8`` raw, or JPEG / PNG compressed (read also: ``rgba8`` / ``bgra8``
+and OpenCV's ``8UC3`` / ``8UC4`` (BGR, BGRA), as some drivers publish, and packed YUV 4:2:2,
+``yuv422`` / ``uyvy`` and ``yuv422_yuy2`` / ``yuyv``, as USB cameras do); depth ``16UC1`` (millimetres,
 0 = invalid; writing rounds to the nearest mm and stores depths outside 1 mm .. 65.535 m as invalid)
 or ``32FC1`` (metres; NaN, ±inf and 0 read as invalid).
 """
@@ -14,6 +16,11 @@ import numpy as np
 from synergrasp.errors import SessionError
 
 COLOR_RAW = ("rgb8", "bgr8")
+#: raw colour encodings read (lower case): bytes per pixel and the OpenCV conversion to RGB (None: none)
+COLOR_READ = {"rgb8": (3, None), "bgr8": (3, "COLOR_BGR2RGB"), "8uc3": (3, "COLOR_BGR2RGB"),
+              "rgba8": (4, "COLOR_RGBA2RGB"), "bgra8": (4, "COLOR_BGRA2RGB"), "8uc4": (4, "COLOR_BGRA2RGB"),
+              "yuv422": (2, "COLOR_YUV2RGB_UYVY"), "uyvy": (2, "COLOR_YUV2RGB_UYVY"),
+              "yuv422_yuy2": (2, "COLOR_YUV2RGB_YUY2"), "yuyv": (2, "COLOR_YUV2RGB_YUY2")}
 COLOR_COMPRESSED = ("jpeg", "png")
 DEPTH = ("16UC1", "32FC1")
 
@@ -29,14 +36,20 @@ def _rows(data, height: int, step: int, row_bytes: int, what: str) -> np.ndarray
 
 
 def color_from_raw(data, width: int, height: int, encoding: str, step: int) -> np.ndarray:
-    """(H, W, 3) uint8 RGB from raw ``rgb8`` / ``bgr8`` bytes (a view when already contiguous RGB)."""
+    """(H, W, 3) uint8 RGB from raw colour bytes of an encoding in :data:`COLOR_READ` (a view when
+    already contiguous RGB)."""
     enc = encoding.lower()
-    if enc not in COLOR_RAW:
-        raise SessionError(f"unknown colour encoding {encoding!r} (supported: rgb8, bgr8, jpeg, png)")
-    rgb = _rows(data, height, step, width * 3, "colour").reshape(height, width, 3)
-    if enc == "bgr8":
-        return _swap_red_blue(rgb)
-    return rgb if rgb.flags.c_contiguous else np.ascontiguousarray(rgb)
+    if enc not in COLOR_READ:
+        raise SessionError(f"unknown colour encoding {encoding!r} (supported: {', '.join(COLOR_READ)}, jpeg, png)")
+    if enc in ("yuv422", "uyvy", "yuv422_yuy2", "yuyv") and width % 2:
+        raise SessionError(f"a {encoding} image needs an even width, got {width}")
+    channels, conversion = COLOR_READ[enc]
+    pixels = _rows(data, height, step, width * channels, "colour").reshape(height, width, channels)
+    if conversion is None:
+        return pixels if pixels.flags.c_contiguous else np.ascontiguousarray(pixels)
+    import cv2
+
+    return cv2.cvtColor(np.ascontiguousarray(pixels), getattr(cv2, conversion))
 
 
 def _swap_red_blue(image: np.ndarray) -> np.ndarray:

@@ -54,7 +54,7 @@ def write_raw(path, messages):
 
 
 def image_msg(stamp, encoding="rgb8", width=W, height=H, fill=0):
-    bpp = {"rgb8": 3, "bgr8": 3, "16UC1": 2, "32FC1": 4, "yuv422": 2}[encoding]
+    bpp = {"rgb8": 3, "bgr8": 3, "16UC1": 2, "32FC1": 4, "yuv422": 2, "mono8": 1}[encoding]
     data = bytes([fill]) * (width * height * bpp)
     return ros2msg.encode_image(stamp, "cam", width, height, encoding, width * bpp, data)
 
@@ -193,10 +193,57 @@ def test_no_image_channels_lists_the_channels(tmp_path):
 
 
 def test_unknown_encoding(tmp_path):
-    path = tmp_path / "yuv.mcap"
-    write_raw(path, frame_messages(2, encoding="yuv422"))
-    with pytest.raises(SessionError, match="unknown colour encoding 'yuv422'"):
+    path = tmp_path / "grey.mcap"
+    write_raw(path, frame_messages(2, encoding="mono8"))
+    with pytest.raises(SessionError, match="unknown colour encoding 'mono8'"):
         open_session(path)
+
+
+def _colour_bytes(rgb: np.ndarray, encoding: str) -> bytes:
+    """rgb (H, W, 3) uint8 as the raw bytes of ``encoding`` (the alpha channel 255)."""
+    alpha = np.full(rgb.shape[:2] + (1,), 255, np.uint8)
+    return {"rgba8": np.concatenate([rgb, alpha], -1), "bgra8": np.concatenate([rgb[..., ::-1], alpha], -1),
+            "8UC3": rgb[..., ::-1], "8UC4": np.concatenate([rgb[..., ::-1], alpha], -1)}[encoding].tobytes()
+
+
+@pytest.mark.parametrize("encoding", ["rgba8", "bgra8", "8UC3", "8UC4"])
+def test_four_channel_and_opencv_colour_encodings_read_as_rgb(tmp_path, rng, encoding):
+    path = tmp_path / f"{encoding}.mcap"
+    colors = [rng.integers(0, 256, (H, W, 3), dtype=np.uint8) for _ in range(2)]
+    messages = []
+    for i, rgb in enumerate(colors):
+        data = _colour_bytes(rgb, encoding)
+        messages += [("/i", ros2msg.CAMERA_INFO, i * PERIOD, info_msg(i * PERIOD)),
+                     ("/c", ros2msg.IMAGE, i * PERIOD, ros2msg.encode_image(i * PERIOD, "cam", W, H, encoding, len(data) // H, data)),
+                     ("/d", ros2msg.IMAGE, i * PERIOD, image_msg(i * PERIOD, "16UC1", fill=1))]
+    write_raw(path, messages)
+    with open_session(path) as s:
+        assert [np.array_equal(f.color, c) for f, c in zip(s.frames(), colors)] == [True, True]
+
+
+@pytest.mark.parametrize("encoding, order", [("yuv422", "UYVY"), ("yuv422_yuy2", "YUYV")])
+def test_packed_yuv422_colour_reads_as_rgb(tmp_path, encoding, order):
+    # BT.601 limited range: pure blue is Y 41, U 240, V 110 (a marker's colour, near enough)
+    y, u, v = 41, 240, 110
+    pair = {"UYVY": [u, y, v, y], "YUYV": [y, u, y, v]}[order]
+    data = bytes(pair) * (W * H // 2)
+    path = tmp_path / "yuv.mcap"
+    write_raw(path, [("/i", ros2msg.CAMERA_INFO, 0, info_msg(0)),
+                     ("/c", ros2msg.IMAGE, 0, ros2msg.encode_image(0, "cam", W, H, encoding, 2 * W, data)),
+                     ("/d", ros2msg.IMAGE, 0, image_msg(0, "16UC1", fill=1))])
+    with open_session(path) as s:
+        rgb = next(s.frames()).color.astype(int)
+    assert rgb.shape == (H, W, 3) and np.ptp(rgb.reshape(-1, 3), axis=0).max() == 0
+    assert rgb[0, 0, 2] > 240 and rgb[0, 0, 0] < 15 and rgb[0, 0, 1] < 15
+
+
+def test_an_infrared_stream_does_not_shadow_the_colour_one(tmp_path):
+    path = tmp_path / "ir.mcap"
+    messages = [("/cam/infra1/image_rect_raw", ros2msg.IMAGE, i * PERIOD, image_msg(i * PERIOD, "mono8")) for i in range(2)]
+    messages += frame_messages(2, "/cam/rgb", "/cam/depth", "/cam/rgb_info")
+    write_raw(path, messages)
+    with open_session(path) as s:
+        assert roles(s)["color"] == "/cam/rgb" and len(list(s.frames())) == 2
 
 
 def test_colour_and_depth_of_different_sizes(tmp_path):
