@@ -46,13 +46,14 @@ ROLE_NAMES = {"color": "colour", "depth": "depth", "info": "camera-info"}
 
 @dataclass
 class Found:
-    """One channel as the reader sees it: kind, codec, first message's encoding, message count."""
+    """One channel as the reader sees it: kind, codec, first message's encoding and frame, message count."""
 
     channel: Channel
     kind: str | None
     codec: str | None
     encoding: str | None = None
     messages: int = 0
+    frame_id: str = ""
 
     @property
     def topic(self) -> str:
@@ -121,11 +122,10 @@ def choose(found: list[Found], role: str, override: str | None, near: str | None
     return fitting[0] if fitting else None
 
 
-def encoding_of(kind: str, codec: str, data) -> str:
-    """The encoding (raw) or format (compressed) of one image message."""
+def image_header(kind: str, codec: str, data) -> tuple[str, str]:
+    """(encoding (raw) or format (compressed), frame id) of one image message."""
     if kind == RAW:
         msg = ros2msg.decode_image(data) if codec == "ros2" else foxglove.decode_raw_image(data)
-        return msg.encoding
+        return msg.encoding, msg.frame_id
     msg = ros2msg.decode_compressed_image(data) if codec == "ros2" else foxglove.decode_compressed_image(data)
-    return msg.format or "compressed"
-
+    return msg.format or "compressed", msg.frame_id

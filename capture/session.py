@@ -86,7 +86,7 @@ class SessionReader:
             if f.kind is None:
                 return None
             if f.encoding is None and f.kind != ch.INFO:
-                f.encoding = ch.encoding_of(f.kind, f.codec, data)
+                f.encoding, f.frame_id = ch.image_header(f.kind, f.codec, data)
             return ros2msg.stamp_of(data) if f.codec == "ros2" else foxglove.stamp_of(data)
 
         scan = self._file.scan(stamp)
@@ -119,6 +119,12 @@ class SessionReader:
             for f in listed
         ]
         self._color, self._depth = color, depth
+        if color.frame_id and depth.frame_id and color.frame_id != depth.frame_id:
+            note = (f"depth {depth.topic} is in frame {depth.frame_id!r}, colour {color.topic} in {color.frame_id!r}: "
+                    f"if the depth is not registered to the colour image, 3-D positions are off by the two cameras' "
+                    f"offset (record depth aligned to colour, e.g. realsense-ros align_depth.enable)")
+            self.problems.append(note)
+            warnings.warn(f"{self.path.name}: {note}", stacklevel=4)
 
         self._pairs = self._pair(scan.messages.get(color.channel.id, []), scan.messages.get(depth.channel.id, []))
         self.frame_count = len(self._pairs)

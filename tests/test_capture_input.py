@@ -353,3 +353,17 @@ def test_images_without_header_stamps_pair_by_log_time(tmp_path):
     with open_session(path) as s:
         assert s.frame_count == 3 and "log time" in s.problems[0]
         assert [(f.stamp_ns, f.color[0, 0, 0]) for f in s.frames()] == [(i * PERIOD, i) for i in range(3)]
+
+
+def test_depth_in_another_frame_than_colour_is_reported(tmp_path):
+    path = tmp_path / "unregistered.mcap"
+    messages = []
+    for i in range(2):
+        depth = ros2msg.encode_image(i * PERIOD, "camera_depth_optical_frame", W, H, "16UC1", 2 * W, bytes(2 * W * H))
+        messages += [("/i", ros2msg.CAMERA_INFO, i * PERIOD, info_msg(i * PERIOD)),
+                     ("/c", ros2msg.IMAGE, i * PERIOD, image_msg(i * PERIOD)),      # frame "cam"
+                     ("/d", ros2msg.IMAGE, i * PERIOD, depth)]
+    write_raw(path, messages)
+    with pytest.warns(UserWarning, match="not registered to the colour image"):
+        with open_session(path) as s:
+            assert any("camera_depth_optical_frame" in p for p in s.problems) and s.frame_count == 2
