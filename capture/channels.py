@@ -18,7 +18,7 @@ from synergrasp.capture.encodings import COLOR_READ
 from synergrasp.capture.mcapscan import Channel
 from synergrasp.errors import SessionError
 
-RAW, COMPRESSED, INFO = "raw", "compressed", "info"
+RAW, COMPRESSED, INFO, TF = "raw", "compressed", "info", "tf"
 
 # (schema name, message encoding) -> (kind, codec)
 KINDS = {
@@ -31,6 +31,8 @@ KINDS = {
     (foxglove.RAW_IMAGE, "protobuf"): (RAW, "foxglove"),
     (foxglove.COMPRESSED_IMAGE, "protobuf"): (COMPRESSED, "foxglove"),
     (foxglove.CAMERA_CALIBRATION, "protobuf"): (INFO, "foxglove"),
+    ("tf2_msgs/msg/TFMessage", "cdr"): (TF, "ros2"),
+    ("tf2_msgs/TFMessage", "cdr"): (TF, "ros2"),
 }
 
 PREFERRED = {
@@ -67,6 +69,8 @@ class Found:
         """``color``, ``depth`` or ``info`` by schema and encoding; None for anything else."""
         if self.kind == INFO:
             return "info"
+        if self.kind == TF:
+            return "tf"
         enc = (self.encoding or "").lower()
         if self.kind == COMPRESSED:
             return "depth" if "compresseddepth" in enc else "color"

@@ -167,6 +167,14 @@ def decode_compressed_image(buf: memoryview) -> CompressedImage:
         return CompressedImage(stamp, frame_id, fmt, c.blob())
 
 
+def frame_of(buf) -> str:
+    """The header frame id of any message that starts with ``std_msgs/Header``."""
+    with _malformed("ROS 2"):
+        c = _Cursor(memoryview(buf))
+        c.stamp()
+        return c.string()
+
+
 def decode_camera_info(buf: memoryview) -> Intrinsics:
     with _malformed(CAMERA_INFO):
         c = _Cursor(buf)

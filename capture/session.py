@@ -7,6 +7,11 @@ pairs colour and depth by nearest header stamp within half the colour frame peri
 ``frames()`` then decodes the paired images: colour (H, W, 3) uint8 RGB, depth (H, W) float32 m with
 NaN where invalid, both writable arrays the caller owns.
 
+Depth in another frame than the colour (the depth camera's own image, not aligned to colour) is
+re-projected into the colour camera (:mod:`synergrasp.capture.registration`) when the session holds
+the depth image's camera info and the transform between the two frames (``/tf_static`` or ``/tf``);
+without them it is read as it is, with a warning and an entry in ``problems``.
+
 A truncated file (cut anywhere, also mid-chunk) gives the frames wholly before the cut, a warning and
 an entry in ``problems`` naming how many; with none it is a :class:`SessionError`, as is every other
 unreadable input (no image channels, unknown encodings, colour and depth of different sizes, no camera
@@ -24,7 +29,7 @@ from typing import Iterator
 import numpy as np
 
 from synergrasp.capture import channels as ch
-from synergrasp.capture import encodings, foxglove, ros2msg
+from synergrasp.capture import encodings, foxglove, registration, ros2msg
 from synergrasp.capture.camera import Intrinsics
 from synergrasp.capture.mcapscan import Channel, McapFile, MessageRef
 from synergrasp.capture.pairing import frame_period_ns, pair_nearest
@@ -85,6 +90,8 @@ class SessionReader:
             f.messages += 1
             if f.kind is None:
                 return None
+            if f.kind == ch.TF:
+                return 0           # a TFMessage has no header of its own
             if f.encoding is None and f.kind != ch.INFO:
                 f.encoding, f.frame_id = ch.image_header(f.kind, f.codec, data)
             return ros2msg.stamp_of(data) if f.codec == "ros2" else foxglove.stamp_of(data)
@@ -119,12 +126,6 @@ class SessionReader:
             for f in listed
         ]
         self._color, self._depth = color, depth
-        if color.frame_id and depth.frame_id and color.frame_id != depth.frame_id:
-            note = (f"depth {depth.topic} is in frame {depth.frame_id!r}, colour {color.topic} in {color.frame_id!r}: "
-                    f"if the depth is not registered to the colour image, 3-D positions are off by the two cameras' "
-                    f"offset (record depth aligned to colour, e.g. realsense-ros align_depth.enable)")
-            self.problems.append(note)
-            warnings.warn(f"{self.path.name}: {note}", stacklevel=4)
 
         self._pairs = self._pair(scan.messages.get(color.channel.id, []), scan.messages.get(depth.channel.id, []))
         self.frame_count = len(self._pairs)
@@ -144,12 +145,60 @@ class SessionReader:
         self.rate_hz = 1e9 / frame_period_ns(paired)
         self.duration_s = self.frame_count / self.rate_hz
 
+        self._registration = None
         first_color, first_depth = self._decode(*self._pairs[0])
         (h, w), (dh, dw) = first_color.shape[:2], first_depth.shape
-        if (h, w) != (dh, dw):
+        registration = None
+        if color.frame_id and depth.frame_id and color.frame_id != depth.frame_id:
+            registration = self._depth_to_color(scan, listed, color, depth, (dh, dw))
+        if registration is None and (h, w) != (dh, dw):
             raise SessionError(f"colour is {w}x{h} but depth is {dw}x{dh} ({color.topic}, {depth.topic})")
         self._size = (h, w)
         self.intrinsics = self._intrinsics(scan, info, intrinsics, listed, w, h)
+        if registration is not None:
+            self._registration = (*registration, self.intrinsics)
+
+    def _depth_to_color(self, scan, listed, color, depth, depth_size) -> tuple[Intrinsics, np.ndarray] | None:
+        """The depth camera's intrinsics and the transform of its frame into the colour camera's, for
+        a depth image in another frame than the colour (registration.py); None, with a warning, when
+        the session lacks either."""
+        why = ""
+        k_depth, info_topic = self._depth_info(scan, listed, depth)
+        if k_depth is None:
+            why = f"no camera info in frame {depth.frame_id!r}"
+        elif (k_depth.height, k_depth.width) != depth_size:
+            why = f"its camera info {info_topic} is for {k_depth.width}x{k_depth.height}"
+            k_depth = None
+        transforms = []
+        for f in listed:
+            if f.kind == ch.TF and f.channel.schema is not None:
+                for data in self._file.read(scan.messages.get(f.channel.id, [])):
+                    transforms += registration.decode_tf(data, f.channel.schema.name, f.channel.schema.data)
+        color_from_depth = registration.chain_transform(transforms, color.frame_id, depth.frame_id)
+        if color_from_depth is None:
+            why = why or f"no transform (/tf_static, /tf) between {depth.frame_id!r} and {color.frame_id!r}"
+        if why:
+            note = (f"depth {depth.topic} is in frame {depth.frame_id!r}, colour {color.topic} in {color.frame_id!r}, and "
+                    f"it cannot be registered to the colour image ({why}): read as if it were, 3-D positions are off "
+                    f"by the two cameras' offset (record depth aligned to colour, e.g. realsense-ros align_depth.enable)")
+            self.problems.append(note)
+            warnings.warn(f"{self.path.name}: {note}", stacklevel=5)
+            return None
+        offset = np.linalg.norm(color_from_depth[:3, 3]) * 1e3
+        self.problems.append(f"depth {depth.topic} (frame {depth.frame_id!r}) registered to the colour image with "
+                             f"{info_topic} and the transform to {color.frame_id!r} ({offset:.1f} mm apart)")
+        return k_depth, color_from_depth
+
+    def _depth_info(self, scan, listed, depth) -> tuple[Intrinsics | None, str]:
+        """The camera info of the depth image: the channel beside its topic, else one in its frame."""
+        infos = [f for f in listed if f.kind == ch.INFO and f.codec == "ros2" and scan.messages.get(f.channel.id)]
+        beside = depth.topic.rsplit("/", 1)[0] + "/camera_info"
+        infos.sort(key=lambda f: f.topic != beside)
+        for f in infos:
+            (data,) = self._file.read(scan.messages[f.channel.id][:1])
+            if f.topic == beside or ros2msg.frame_of(data) == depth.frame_id:
+                return ros2msg.decode_camera_info(data), f.topic
+        return None, ""
 
     def _pair(self, color_refs: list[MessageRef], depth_refs: list[MessageRef]) -> list[tuple[MessageRef, MessageRef]]:
         """Colour and depth messages paired by nearest stamp within half the colour frame period."""
@@ -206,7 +255,10 @@ class SessionReader:
         if not rgb.flags.writeable:
             rgb = rgb.copy()
         m = ros2msg.decode_image(d_data) if depth.codec == "ros2" else foxglove.decode_raw_image(d_data)
-        return rgb, encodings.depth_from_raw(m.data, m.width, m.height, m.encoding, m.step, m.is_bigendian)
+        depth_m = encodings.depth_from_raw(m.data, m.width, m.height, m.encoding, m.step, m.is_bigendian)
+        if self._registration is not None:
+            depth_m = registration.register_depth(depth_m, *self._registration)
+        return rgb, depth_m
 
     def frames(self, start: int = 0, stop: int | None = None) -> Iterator[Frame]:
         """The paired frames ``start`` .. ``stop - 1`` in time order."""

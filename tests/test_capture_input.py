@@ -364,6 +364,6 @@ def test_depth_in_another_frame_than_colour_is_reported(tmp_path):
                      ("/c", ros2msg.IMAGE, i * PERIOD, image_msg(i * PERIOD)),      # frame "cam"
                      ("/d", ros2msg.IMAGE, i * PERIOD, depth)]
     write_raw(path, messages)
-    with pytest.warns(UserWarning, match="not registered to the colour image"):
+    with pytest.warns(UserWarning, match="cannot be registered to the colour image .no camera info"):
         with open_session(path) as s:
             assert any("camera_depth_optical_frame" in p for p in s.problems) and s.frame_count == 2
