@@ -370,3 +370,14 @@ def test_a_synthesised_palm_grasp_of_the_ball_is_lifted():
     assert p["settings"]["selection"]["kind"] == "palm"
     report = ex.execute({"format": FORMAT, **p}, ex.ExecuteSettings(**FAST)).report
     assert report["lifted"] is True and report["object_rise_m"] > 0.08
+
+
+def test_skip_reach_starts_where_the_reach_ends_and_simulates_the_rest(ball_execution):
+    """ExecuteSettings.skip_reach (the lift check of robot/verify.py): reset at the reach's last
+    configuration, the same phases after it, the same pose reached."""
+    report = ex.execute(_plan("ball"), ex.ExecuteSettings(**FAST, skip_reach=True)).report
+    full = ball_execution.report
+    assert report["lifted"] and report["wrist_position_error_m"] < 1e-3
+    reach_s = FAST["reach_duration_s"]
+    assert report["timings"]["sim_time_s"] == pytest.approx(full["timings"]["sim_time_s"] - reach_s, abs=0.01)
+    np.testing.assert_allclose(list(report["arm_joints_reached"].values()), list(full["arm_joints_reached"].values()), atol=1e-3)
