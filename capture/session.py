@@ -36,6 +36,9 @@ from synergrasp.capture.pairing import frame_period_ns, pair_nearest
 from synergrasp.capture.writer import METADATA_NAME
 from synergrasp.errors import SessionError
 
+#: Messages of a dynamic transform channel (``/tf``) read for the depth camera's transform.
+TF_MESSAGES_READ = 100
+
 OPENCV_MODELS = ("plumb_bob", "rational_polynomial")  # distortion models Intrinsics applies as given
 
 
@@ -172,7 +175,10 @@ class SessionReader:
         transforms = []
         for f in listed:
             if f.kind == ch.TF and f.channel.schema is not None:
-                for data in self._file.read(scan.messages.get(f.channel.id, [])):
+                refs = scan.messages.get(f.channel.id, [])
+                # /tf may carry a robot's transforms at a high rate: a camera's rig is static, and
+                # its first messages hold it
+                for data in self._file.read(refs if "static" in f.topic else refs[:TF_MESSAGES_READ]):
                     transforms += registration.decode_tf(data, f.channel.schema.name, f.channel.schema.data)
         color_from_depth = registration.chain_transform(transforms, color.frame_id, depth.frame_id)
         if color_from_depth is None:
