@@ -66,7 +66,7 @@ class Found:
         return self.channel.schema.name if self.channel.schema else ""
 
     def role(self) -> str | None:
-        """``color``, ``depth`` or ``info`` by schema and encoding; None for anything else."""
+        """``color``, ``depth``, ``info`` or ``tf`` by schema and encoding; None for anything else."""
         if self.kind == INFO:
             return "info"
         if self.kind == TF:

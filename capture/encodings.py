@@ -41,9 +41,9 @@ def color_from_raw(data, width: int, height: int, encoding: str, step: int) -> n
     enc = encoding.lower()
     if enc not in COLOR_READ:
         raise SessionError(f"unknown colour encoding {encoding!r} (supported: {', '.join(COLOR_READ)}, jpeg, png)")
-    if enc in ("yuv422", "uyvy", "yuv422_yuy2", "yuyv") and width % 2:
-        raise SessionError(f"a {encoding} image needs an even width, got {width}")
     channels, conversion = COLOR_READ[enc]
+    if channels == 2 and width % 2:      # packed 4:2:2: two pixels share their chroma
+        raise SessionError(f"a {encoding} image needs an even width, got {width}")
     pixels = _rows(data, height, step, width * channels, "colour").reshape(height, width, channels)
     if conversion is None:
         return pixels if pixels.flags.c_contiguous else np.ascontiguousarray(pixels)

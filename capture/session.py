@@ -151,39 +151,30 @@ class SessionReader:
         self._registration = None
         first_color, first_depth = self._decode(*self._pairs[0])
         (h, w), (dh, dw) = first_color.shape[:2], first_depth.shape
-        registration = None
+        to_color = None
         if color.frame_id and depth.frame_id and color.frame_id != depth.frame_id:
-            registration = self._depth_to_color(scan, listed, color, depth, (dh, dw))
-        if registration is None and (h, w) != (dh, dw):
+            to_color = self._depth_to_color(scan, listed, color, depth, (dh, dw))
+        if to_color is None and (h, w) != (dh, dw):
             raise SessionError(f"colour is {w}x{h} but depth is {dw}x{dh} ({color.topic}, {depth.topic})")
         self._size = (h, w)
         self.intrinsics = self._intrinsics(scan, info, intrinsics, listed, w, h)
-        if registration is not None:
-            self._registration = (*registration, self.intrinsics)
+        if to_color is not None:
+            self._registration = (*to_color, self.intrinsics)
 
     def _depth_to_color(self, scan, listed, color, depth, depth_size) -> tuple[Intrinsics, np.ndarray] | None:
         """The depth camera's intrinsics and the transform of its frame into the colour camera's, for
         a depth image in another frame than the colour (registration.py); None, with a warning, when
         the session lacks either."""
-        why = ""
         k_depth, info_topic = self._depth_info(scan, listed, depth)
+        color_from_depth = None
         if k_depth is None:
             why = f"no camera info in frame {depth.frame_id!r}"
         elif (k_depth.height, k_depth.width) != depth_size:
             why = f"its camera info {info_topic} is for {k_depth.width}x{k_depth.height}"
-            k_depth = None
-        transforms = []
-        for f in listed:
-            if f.kind == ch.TF and f.channel.schema is not None:
-                refs = scan.messages.get(f.channel.id, [])
-                # /tf may carry a robot's transforms at a high rate: a camera's rig is static, and
-                # its first messages hold it
-                for data in self._file.read(refs if "static" in f.topic else refs[:TF_MESSAGES_READ]):
-                    transforms += registration.decode_tf(data, f.channel.schema.name, f.channel.schema.data)
-        color_from_depth = registration.chain_transform(transforms, color.frame_id, depth.frame_id)
+        else:
+            color_from_depth = registration.chain_transform(self._transforms(scan, listed), color.frame_id, depth.frame_id)
+            why = f"no transform (/tf_static, /tf) between {depth.frame_id!r} and {color.frame_id!r}"
         if color_from_depth is None:
-            why = why or f"no transform (/tf_static, /tf) between {depth.frame_id!r} and {color.frame_id!r}"
-        if why:
             note = (f"depth {depth.topic} is in frame {depth.frame_id!r}, colour {color.topic} in {color.frame_id!r}, and "
                     f"it cannot be registered to the colour image ({why}): read as if it were, 3-D positions are off "
                     f"by the two cameras' offset (record depth aligned to colour, e.g. realsense-ros align_depth.enable)")
@@ -194,6 +185,18 @@ class SessionReader:
         self.problems.append(f"depth {depth.topic} (frame {depth.frame_id!r}) registered to the colour image with "
                              f"{info_topic} and the transform to {color.frame_id!r} ({offset:.1f} mm apart)")
         return k_depth, color_from_depth
+
+    def _transforms(self, scan, listed) -> list[tuple[str, str, np.ndarray]]:
+        """Every (parent, child, T) of the session's transform channels."""
+        out = []
+        for f in listed:
+            if f.kind == ch.TF and f.channel.schema is not None:
+                refs = scan.messages.get(f.channel.id, [])
+                # /tf may carry a robot's transforms at a high rate: a camera's rig is static, and
+                # its first messages hold it
+                for data in self._file.read(refs if "static" in f.topic else refs[:TF_MESSAGES_READ]):
+                    out += registration.decode_tf(data, f.channel.schema.name, f.channel.schema.data)
+        return out
 
     def _depth_info(self, scan, listed, depth) -> tuple[Intrinsics | None, str]:
         """The camera info of the depth image: the channel beside its topic, else one in its frame."""

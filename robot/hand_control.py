@@ -107,13 +107,8 @@ class ClosingCommand:
         self.all_touched = False
         self.max_lead = _per_joint(s.max_lead)
         self.contact_posture = np.full(len(JOINT_NAMES), np.nan)
-        self.q_ref = self._reference(self.tau)
-
-    def _reference(self, tau: np.ndarray) -> np.ndarray:
-        before = np.minimum(tau, self.t_preshape)
-        beyond = np.maximum(tau - self.t_preshape, 0.0) * self.settings.closing_speed
-        q = np.where(self.flex, self.start + self.rate * before + beyond, self.preshape)
-        return np.clip(q, self.hand.lower, self.hand.upper)
+        # the reference at time 0 of the closing path (:func:`_update_nb` advances it)
+        self.q_ref = np.clip(np.where(self.flex, self.start, self.preshape), self.hand.lower, self.hand.upper)
 
     def joint_forces(self, force_proximal: np.ndarray, force_distal: np.ndarray) -> np.ndarray:
         """(15,) N: the contact force each joint's links feel (abd: none, mcp: the finger's, pip: its

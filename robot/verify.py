@@ -64,6 +64,14 @@ class VerifySettings:
     execute: ExecuteSettings = field(default_factory=ExecuteSettings)
 
 
+def describe(verification: dict) -> str:
+    """One line for a plan's ``verification`` record."""
+    v = verification
+    return (f"{'lifted' if v['passed'] else 'NOT lifted'} in {v['lifted_runs']} of {v['runs']} MuJoCo runs (wrist displaced "
+            f"±{v['position_m'] * 1e3:.0f} mm, ±{np.degrees(v['angle_rad']):.0f}°); {v['candidates_tried']} candidate(s) "
+            f"tried in {v['wall_s']:.1f} s")
+
+
 def displaced(plan: dict, offset: np.ndarray, rotation: np.ndarray) -> dict:
     """A copy of ``plan`` with its wrist moved by offset (3,) m and its roll, pitch, yaw by rotation (3,) rad."""
     out = copy.deepcopy(plan)

@@ -80,14 +80,19 @@ def thumb_opposes(contacts: list[dict], settings: SelectionSettings = SelectionS
     return bool((thumb @ others.T).min() < math.cos(settings.opposition_angle))
 
 
+def finger_base_line(hand: HandModel) -> float:
+    """The line of the long fingers' bases: their mean X in the hand frame (m; 0.109 for the DLR/HIT II)."""
+    return float(hand.base_p[1:, 0].mean())
+
+
 def palm_grasp(contacts: list[dict], centre_in_hand: np.ndarray, hand: HandModel,
                settings: SelectionSettings = SelectionSettings()) -> bool:
     """Whether a closed grasp wraps the object onto the palm (module docstring, test 1).
 
     ``contacts``: closing's [{link, ...}]; ``centre_in_hand`` (3,) m: the object's centre in the hand
-    frame. The line of the long fingers' bases is their mean X (0.109 m for the DLR/HIT II).
+    frame.
     """
-    if not centre_in_hand[0] <= float(hand.base_p[1:, 0].mean()):
+    if not centre_in_hand[0] <= finger_base_line(hand):
         return False
     long = [c["link"].split("_") for c in contacts if c["link"].split("_")[0] in FINGERS[1:]]
     if any(part == "proximal" for _, part in long):
@@ -142,7 +147,7 @@ def holding(hand: HandModel, scene: Scene, synergies: Synergies, kept_x: np.ndar
 
     # a state whose object centre lies beyond the finger bases is no palm grasp whatever its
     # contacts: it is closed only if the force-closure pass below needs it
-    base_line = float(hand.base_p[1:, 0].mean())
+    base_line = finger_base_line(hand)
     palm = set()
     for i, x in enumerate(states):
         centre_in_hand = rpy_to_matrix(x[5:8]).T @ (centre - x[2:5])
@@ -163,10 +168,3 @@ def holding(hand: HandModel, scene: Scene, synergies: Synergies, kept_x: np.ndar
             yield selection(i, closed_states[i], eps, True, "force closure")
     closed_state(0)
     yield selection(0, closed_states[0], eps_of(closed_states[0]), False, "none")
-
-
-def choose(hand: HandModel, scene: Scene, synergies: Synergies, kept_x: np.ndarray, closing: ClosingSettings,
-           epsilon: EpsilonSettings, settings: SelectionSettings = SelectionSettings()) -> Selection:
-    """The final choice over the kept states kept_x (K, 8) (best Q first): the first palm grasp, else
-    the first in force closure, else the best-Q state (``holds`` False)."""
-    return next(holding(hand, scene, synergies, kept_x, closing, epsilon, settings))

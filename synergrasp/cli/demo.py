@@ -64,9 +64,9 @@ def summary_table(summary: dict):
                       f"{p['quality']:.3f} / {p['contacts']} / {p['epsilon']:.3g}")
         table.add_row("", "planning time", fmt(p["planning_ms"], " ms", 1))
         if p.get("verification"):
-            v = p["verification"]
-            table.add_row("", "checked in MuJoCo", f"{'lifted' if v['passed'] else 'NOT lifted'} in {v['lifted_runs']}/{v['runs']} "
-                          f"runs, {v['candidates_tried']} candidate(s), {v['wall_s']:.0f} s")
+            from synergrasp.robot.verify import describe
+
+            table.add_row("", "checked in MuJoCo", describe(p["verification"]))
         for note in p["warnings"]:
             table.add_row("", "note", note)
     for name, e in summary["executions"].items():

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import sys
 import warnings
+from contextlib import nullcontext
 from pathlib import Path
 
 import typer
@@ -23,10 +24,10 @@ def _choice(sel: dict) -> str:
             f"{sel['chain_seed']} ({sel['chains']} annealed), {sel['closings']} closed; {held}")
 
 
-def _verification(v: dict) -> str:
-    verdict = "lifted" if v["passed"] else "NOT lifted"
-    return (f"{verdict} in {v['lifted_runs']} of {v['runs']} MuJoCo runs (wrist displaced ±{v['position_m'] * 1e3:.0f} mm, "
-            f"±{math.degrees(v['angle_rad']):.0f}°); {v['candidates_tried']} candidate(s) tried in {v['wall_s']:.1f} s")
+def _verified(verification: dict) -> str:
+    from synergrasp.robot.verify import describe
+
+    return describe(verification)
 
 
 def _numbers(text: str | None, n: int, flag: str) -> list[float] | None:
@@ -85,10 +86,8 @@ def synthesize(
     if verify:
         from synergrasp.robot.verify import VerifySettings, verified_plan
 
-        if sys.stdout.isatty() and not json_out:
-            with console.status("checking candidate plans in MuJoCo (seconds to a minute)"):
-                result = verified_plan(scene, syn, settings, VerifySettings(runs=verify_runs))
-        else:
+        shown = sys.stdout.isatty() and not json_out
+        with console.status("checking candidate plans in MuJoCo (seconds to a minute)") if shown else nullcontext():
             result = verified_plan(scene, syn, settings, VerifySettings(runs=verify_runs))
     else:
         with warnings.catch_warnings():
@@ -133,7 +132,7 @@ def synthesize(
         "amplitudes": ", ".join(f"{a:.3f}" for a in result["amplitudes"]),
         "wrist xyz (m)": ", ".join(f"{v:.3f}" for v in w["xyz"]),
         "wrist rpy (deg)": ", ".join(f"{math.degrees(v):.1f}" for v in w["rpy"]),
-        **({"verified in simulation": _verification(result["verification"])} if "verification" in result else {}),
+        **({"verified in simulation": _verified(result["verification"])} if "verification" in result else {}),
         "time (ms)": ", ".join(f"{k.removesuffix('_ms')} {v:.1f}" for k, v in result["timings"].items() if "cpu" not in k),
         "plan": str(out),
     }
