@@ -159,6 +159,16 @@ def _process(path, s: TrackerSettings, color_topic, depth_topic, info_topic, int
             yield from opening
             yield from it
 
+        def start_tracking(end: int) -> tuple[Calibration, HandTracker]:
+            """Calibrate the hand on the first ``end`` pending frames, then track all of them."""
+            calibration = _calibrate(path, [p[1] for p in pending[:end]], table_points, s, end)
+            tracker = HandTracker(calibration, intr, 1.0 / reader.rate_hz, n, s)
+            for uv, xyz, sigma in pending:
+                tracker.step(uv, xyz, sigma)
+            if keep_detections:
+                kept.extend(p[:2] for p in pending)
+            return calibration, tracker
+
         clock = time.perf_counter()
         for frame in frames():
             now = time.perf_counter()
@@ -173,11 +183,7 @@ def _process(path, s: TrackerSettings, color_topic, depth_topic, info_topic, int
                 timings["detect_s"] += clock - now
                 pending.append((det.uv, *_measurement(det, detector, s.partial_area_ratio)))
                 if watch.push(det.xyz):
-                    calibration = _calibrate(path, [p[1] for p in pending[: watch.end]], table_points, s, watch.end)
-                    tracker = HandTracker(calibration, intr, 1.0 / reader.rate_hz, n, s)
-                    for uv, xyz, sigma in pending:
-                        tracker.step(uv, xyz, sigma)
-                    kept.extend([p[:2] for p in pending] if keep_detections else [])
+                    calibration, tracker = start_tracking(watch.end)
                     pending = []
                     timings["track_s"] += time.perf_counter() - clock
             else:
@@ -198,11 +204,7 @@ def _process(path, s: TrackerSettings, color_topic, depth_topic, info_topic, int
         if tracker is None:  # the hand never moved: the whole session is its calibration
             if count < s.calibration.min_frames:
                 raise TrackingError(f"{Path(path).name}: {count} frames are too few to calibrate the hand")
-            calibration = _calibrate(path, [p[1] for p in pending], table_points, s, count)
-            tracker = HandTracker(calibration, intr, 1.0 / reader.rate_hz, n, s)
-            for uv, xyz, sigma in pending:
-                tracker.step(uv, xyz, sigma)
-            kept.extend([p[:2] for p in pending] if keep_detections else [])
+            calibration, tracker = start_tracking(count)
         metadata = dict(reader.metadata)
         problems = list(reader.problems) + list(calibration.problems)
     traj = trajectory_frame(tracker, index[:count], times[:count])
