@@ -15,6 +15,8 @@ A session's life in the ``sessions`` table, keyed by the sha256 of its file:
    claim, which the next run redoes; SQLite's journal makes a crash inside the commit roll back.
 
 Claims are taken lazily, one per free worker, so two ingests of the same batch share the work.
+Workers (and their forkserver) die with the ingest that started them, even under SIGKILL
+(:mod:`synergrasp.lifetime`).
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ import socket
 import time
 import uuid
 from collections import deque
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, ThreadPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,6 +48,7 @@ from synergrasp.database.schema import (
 )
 from synergrasp.database.store import GraspDatabase, StoreSettings, utc_now
 from synergrasp.errors import SynergraspError
+from synergrasp.lifetime import process_pool
 from synergrasp.estimation.handmodel import JOINT_NAMES
 
 #: A session processor: path → a ProcessedSession (metadata, frames, trajectory, grasp, task_frame).
@@ -302,11 +305,9 @@ def iter_ingest(
                 sid, outcome = ingester.claim(path, hashing)
                 yield outcome or ingester.commit(path, sid, *_run(processor, path))
             return
-        context = multiprocessing.get_context(settings.start_method)
-        if settings.start_method == "forkserver":
-            module = processor.module if isinstance(processor, NamedProcessor) else getattr(processor, "__module__", None)
-            context.set_forkserver_preload([m for m in (module,) if m and m != "__main__"])
-        pool = ProcessPoolExecutor(max_workers=settings.workers, mp_context=context)
+        module = processor.module if isinstance(processor, NamedProcessor) else getattr(processor, "__module__", None)
+        new_pool = lambda: process_pool(settings.workers, settings.start_method, [module])  # noqa: E731
+        pool = new_pool()
         inflight: dict = {}
         try:
             while pending or inflight:
@@ -331,7 +332,7 @@ def iter_ingest(
                     yield ingester.commit(path, sid, kind, payload)
                 if any(isinstance(f.exception(), BrokenProcessPool) for f in finished if f.done()):
                     pool.shutdown(wait=False, cancel_futures=True)
-                    pool = ProcessPoolExecutor(max_workers=settings.workers, mp_context=context)
+                    pool = new_pool()
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
 
