@@ -34,9 +34,9 @@ import numpy as np
 
 from synergrasp.datasets.grasptypes import GRASP_TYPES, grasp_target
 from synergrasp.datasets.handskin import PART_FOREARM, HandSkin, skin
-from synergrasp.datasets.render import (
-    FrameRenderer, SensorFields, SensorModel, Surface, apply_sensor, render_static,
-)
+from synergrasp.datasets.render import FrameRenderer
+from synergrasp.datasets.scene import Surface, render_static
+from synergrasp.datasets.sensor import SensorFields, SensorModel, apply_sensor
 from synergrasp.datasets.truth import truth_path, truth_table, write_truth
 from synergrasp.errors import SynergraspError
 from synergrasp.estimation.handmodel import FINGER_MARKERS, FINGERS, N_MARKERS, HandGeometry

@@ -38,6 +38,12 @@ STATE_NAMES: list[str] = WRIST_NAMES + JOINT_NAMES
 N_MARKERS = 21
 N_JOINTS = len(JOINT_NAMES)
 N_STATE = len(STATE_NAMES)
+#: Position of each named variable in the state (wrist pose, then the joints).
+STATE_INDEX: dict[str, int] = {name: i for i, name in enumerate(STATE_NAMES)}
+#: The state's parts: wrist position (m), wrist orientation (rad), the 17 joints (rad).
+POSITION_STATES = slice(STATE_INDEX["wrist_x"], STATE_INDEX["wrist_z"] + 1)
+ORIENTATION_STATES = slice(STATE_INDEX["wrist_roll"], STATE_INDEX["wrist_yaw"] + 1)
+JOINT_STATES = slice(STATE_INDEX[JOINT_NAMES[0]], N_STATE)
 LONG_FINGERS = ["index", "middle", "ring", "little"]
 FINGERS = ["thumb"] + LONG_FINGERS
 

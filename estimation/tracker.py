@@ -36,11 +36,22 @@ from synergrasp.errors import TrackingError
 from synergrasp.estimation.assignment import assign, gated_cost, mahalanobis_cost, unambiguous
 from synergrasp.estimation.calibration import Calibration, CalibrationSettings
 from synergrasp.estimation.grasp import GraspSettings
-from synergrasp.estimation.handmodel import JOINT_LIMITS, N_JOINTS, N_MARKERS, N_STATE, HandGeometry
+from synergrasp.estimation.handmodel import (
+    FINGER_MARKERS, JOINT_LIMITS, JOINT_STATES, LONG_FINGERS, N_JOINTS, N_MARKERS, N_STATE, ORIENTATION_STATES,
+    POSITION_STATES, STATE_INDEX, HandGeometry,
+)
 from synergrasp.estimation.ukf import BatchUKF, SigmaSettings, make_points
 from synergrasp.rotations import rotvec_to_matrix
 
 STATUS = ("calibrating", "tracking", "lost")
+#: (4, 4) markers of each long finger (index first): MCP, PIP, DIP, tip.
+LONG_MARKERS = np.array([FINGER_MARKERS[f] for f in LONG_FINGERS])
+#: (4,) state indices of each long finger's MCP flexion, MCP abduction and PIP flexion.
+MCP_FLEX = np.array([STATE_INDEX[f"{f}_mcp_flex"] for f in LONG_FINGERS])
+MCP_ABD = np.array([STATE_INDEX[f"{f}_mcp_abd"] for f in LONG_FINGERS])
+PIP_FLEX = np.array([STATE_INDEX[f"{f}_pip_flex"] for f in LONG_FINGERS])
+THUMB_MCP_MARKER = FINGER_MARKERS["thumb"][1]
+THUMB_MCP_ABD = STATE_INDEX["thumb_mcp_abd"]
 CALIBRATING, TRACKING, LOST = 0, 1, 2
 
 
@@ -236,8 +247,8 @@ def robust_fit(points: np.ndarray, guess: np.ndarray, reference: np.ndarray, geo
         sol = least_squares(resid, np.clip(x, lo + 1e-9, hi - 1e-9), jac=jac, bounds=(lo, hi),
                             loss="soft_l1", f_scale=0.005, max_nfev=30)
         x = sol.x
-        ref = ref @ rotvec_to_matrix(x[3:6])
-        x[3:6] = 0.0
+        ref = ref @ rotvec_to_matrix(x[ORIENTATION_STATES])
+        x[ORIENTATION_STATES] = 0.0
     pred = pose_markers(x, ref, geometry)
     rows, cols = assign(((points[:, None] - pred[None]) ** 2).sum(axis=2), 0.012**2)
     rms = float(np.sqrt(((points[rows] - pred[cols]) ** 2).sum(axis=1).mean())) if len(rows) else np.inf
@@ -267,9 +278,9 @@ class HandTracker:
         self.ukf.variance_cap = np.concatenate(cap) ** 2
         self.reference = calibration.rotation.copy()
         x0 = np.zeros(N_STATE)
-        x0[:3] = calibration.origin
+        x0[POSITION_STATES] = calibration.origin
         if initial_joints is not None:
-            x0[6:] = initial_joints
+            x0[JOINT_STATES] = initial_joints
         self._init_filter(x0)
         self.last_good = (x0.copy(), self.reference.copy())
         self.lost = False
@@ -451,13 +462,12 @@ class HandTracker:
         s = self.s
         hit = np.zeros(N_MARKERS, dtype=bool)
         hit[seen] = True
-        self._thumb_mcp_gone = 0 if 2 in whole else self._thumb_mcp_gone + 1
-        base = np.array([5, 9, 13, 17])
+        self._thumb_mcp_gone = 0 if THUMB_MCP_MARKER in whole else self._thumb_mcp_gone + 1
         # frames since each long finger's MCP, PIP, DIP and tip markers were last seen (4, 4)
-        gone = self._gone = np.where(hit[base[:, None] + np.arange(4)], 0, self._gone + 1)
+        gone = self._gone = np.where(hit[LONG_MARKERS], 0, self._gone + 1)
         mcp_seen, pip_seen = gone[:, 0] < 3, gone[:, 1] < 3
         distal_gone = gone[:, 2:].min(axis=1) >= s.prior_after_frames
-        view = self.ukf.x[:3] / max(np.linalg.norm(self.ukf.x[:3]), 1e-9)
+        view = self.ukf.x[POSITION_STATES] / max(np.linalg.norm(self.ukf.x[POSITION_STATES]), 1e-9)
         back_in_view = float(self.reference[:, 1] @ view) > s.curl_view_cos
         hidden = mcp_seen & distal_gone & (gone[:, 1] >= s.prior_after_frames)
         curled = hidden & back_in_view
@@ -476,16 +486,16 @@ class HandTracker:
         for f in np.flatnonzero(hidden & ~back_in_view):
             flex = self._out_of_sight_flexion(f, depth)
             if flex is not None:
-                pull({6 + 5 + 3 * f: 1.0}, flex[0], s.coupling_sigma)
-                pull({6 + 7 + 3 * f: 1.0}, flex[1], s.coupling_sigma)
+                pull({MCP_FLEX[f]: 1.0}, flex[0], s.coupling_sigma)
+                pull({PIP_FLEX[f]: 1.0}, flex[1], s.coupling_sigma)
         for f in np.flatnonzero(curled):
-            pull({6 + 5 + 3 * f: 1.0}, s.curl_prior[0], s.curl_sigma)
-            pull({6 + 7 + 3 * f: 1.0}, s.curl_prior[1], s.curl_sigma)
-            pull({6 + 6 + 3 * f: 1.0}, 0.0, s.curl_sigma)
+            pull({MCP_FLEX[f]: 1.0}, s.curl_prior[0], s.curl_sigma)
+            pull({PIP_FLEX[f]: 1.0}, s.curl_prior[1], s.curl_sigma)
+            pull({MCP_ABD[f]: 1.0}, 0.0, s.curl_sigma)
         if self._thumb_mcp_gone >= s.prior_after_frames:
-            pull({6 + 3: 1.0}, 0.0, s.thumb_abd_sigma)
+            pull({THUMB_MCP_ABD: 1.0}, 0.0, s.thumb_abd_sigma)
         for f in np.flatnonzero(coupled):
-            pull({6 + 7 + 3 * f: 1.0, 6 + 5 + 3 * f: -s.pip_mcp_ratio}, 0.0, s.coupling_sigma)
+            pull({PIP_FLEX[f]: 1.0, MCP_FLEX[f]: -s.pip_mcp_ratio}, 0.0, s.coupling_sigma)
         return np.array(rows).reshape(-1, N_STATE), np.array(b), np.array(sig)
 
     def _out_of_sight_flexion(self, f: int, depth: np.ndarray | None) -> tuple[float, float] | None:
@@ -501,11 +511,12 @@ class HandTracker:
         if depth is None:
             return None
         s = self.s
-        mcp, pip = 6 + 5 + 3 * f, 6 + 7 + 3 * f
+        mcp, pip = MCP_FLEX[f], PIP_FLEX[f]
         x = self.ukf.x[:N_STATE]
         if not self._seen_past(x[None], f, depth)[0]:  # the usual case: nothing to search
             return None
-        room = min(JOINT_LIMITS[mcp - 6, 1] - x[mcp], JOINT_LIMITS[pip - 6, 1] - x[pip])
+        limits = JOINT_LIMITS[:, 1]
+        room = min(limits[mcp - JOINT_STATES.start] - x[mcp], limits[pip - JOINT_STATES.start] - x[pip])
         steps = np.arange(s.flex_step, max(room, 0.0) + 1e-9, s.flex_step)
         if not len(steps):
             return None
@@ -521,7 +532,7 @@ class HandTracker:
         PIP, DIP and tip markers have, over their whole depth patch, a surface more than
         ``free_space_band_m`` behind them (the camera would see them there)."""
         s = self.s
-        markers = pose_markers(states, self.reference, self.geometry)[:, 6 + 4 * f : 9 + 4 * f]  # (K, 3, 3)
+        markers = pose_markers(states, self.reference, self.geometry)[:, LONG_MARKERS[f, 1:]]  # (K, 3, 3): PIP, DIP, tip
         uv = np.rint(self.intrinsics.project(markers.reshape(-1, 3))).astype(int).reshape(len(states), 3, 1, 2)
         h, w = depth.shape
         # the whole patch around the pixel, so that a prediction a few pixels off the finger's
@@ -564,9 +575,9 @@ class HandTracker:
 
     def _fold_orientation(self) -> None:
         x = self.ukf.x
-        x[6:N_STATE] = np.clip(x[6:N_STATE], JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1])
-        self.reference = self.reference @ rotvec_to_matrix(x[3:6])
-        x[3:6] = 0.0
+        x[JOINT_STATES] = np.clip(x[JOINT_STATES], JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1])
+        self.reference = self.reference @ rotvec_to_matrix(x[ORIENTATION_STATES])
+        x[ORIENTATION_STATES] = 0.0
 
     def _near(self, cloud: np.ndarray, markers: np.ndarray) -> int:
         """How many 3-D detections (N, 3) lie within the hand's reach around markers (21, 3)."""
@@ -602,9 +613,9 @@ class HandTracker:
         if diverged and not self.lost:
             self.lost = True
             self.status[max(0, k - self._starved + 1) : k] = LOST
-        self.position[k] = x[:3]
+        self.position[k] = x[POSITION_STATES]
         self.rotation[k] = self.reference
-        self.joints[k] = x[6:N_STATE]
+        self.joints[k] = x[JOINT_STATES]
         self.detected[k] = assigned
         self.residual[k] = residual
         self.nis[k] = nis
@@ -628,7 +639,7 @@ class HandTracker:
         near = cloud[np.linalg.norm(cloud - centre, axis=1) < 0.25]
         if len(near):
             shifted = good_x.copy()
-            shifted[:3] += np.median(near, axis=0) - centre
+            shifted[POSITION_STATES] += np.median(near, axis=0) - centre
             guesses.append((shifted, good_ref))
         for gx, gref in guesses:
             x, ref, count, rms = robust_fit(cloud, gx, gref, self.geometry)
@@ -645,7 +656,7 @@ class HandTracker:
             self.last_good = (x.copy(), ref.copy())
             # the row of this frame reports the re-acquired estimate
             k = self.count
-            self.position[k], self.rotation[k], self.joints[k] = x[:3], ref, x[6:]
+            self.position[k], self.rotation[k], self.joints[k] = x[POSITION_STATES], ref, x[JOINT_STATES]
             self.detected[k] = count
             self.residual[k] = rms
             return

@@ -10,7 +10,8 @@ import pytest
 from synergrasp.capture.session import open_session
 from synergrasp.datasets.generator import GeneratorSettings, SessionSpec, generate_session, study_specs
 from synergrasp.datasets.handskin import skin
-from synergrasp.datasets.render import SensorModel, hand_box
+from synergrasp.datasets.render import hand_box
+from synergrasp.datasets.sensor import SensorModel
 from synergrasp.datasets.truth import read_truth
 from synergrasp.errors import SynergraspError
 from synergrasp.estimation.handmodel import FINGER_MARKERS, HandGeometry, markers_in_camera

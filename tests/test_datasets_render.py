@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from synergrasp.datasets.render import FrameRenderer, SensorFields, SensorModel, Surface, apply_sensor, render_static
+from synergrasp.datasets.render import FrameRenderer
+from synergrasp.datasets.scene import Surface, render_static
+from synergrasp.datasets.sensor import SensorFields, SensorModel, apply_sensor
 
 W, H, F = 160, 120, 140.0
 CX, CY = (W - 1) / 2, (H - 1) / 2
