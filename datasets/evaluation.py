@@ -85,3 +85,61 @@ def pooled_figures(rows: list[dict]) -> dict:
         "diverged_sessions": int(sum(1 for r in rows if r["lost"] or r["wrist_rmse_mm"] > 10)),
         "sessions": len(rows),
     }
+
+
+def hold_flexion_errors(trajectory: pd.DataFrame, truth: Truth, dip_ratio: np.ndarray) -> dict:
+    """Each long finger's total-flexion (MCP + PIP + DIP) error in the hold, and whether the camera
+    saw it there.
+
+    trajectory: the tracker's table; truth: the session's; dip_ratio (4,): the tracker's (calibrated)
+    DIP/PIP coupling (the truth's own is in its metadata). Hold: from the end of the closing to the
+    end of the session, tracking frames only. A finger is hidden through the hold when none of its
+    PIP, DIP and tip markers is visible in any hold frame. Returns per finger (LONG_FINGERS order):
+    ``error_deg`` (mean |estimated − true| over the hold, None without tracking frames there),
+    ``true_deg`` (mean true total flexion) and ``seen``.
+    """
+    from synergrasp.estimation.handmodel import FINGER_MARKERS, LONG_FINGERS
+
+    table = truth.table.set_index("frame")
+    traj = trajectory.set_index("frame")
+    frames = traj.index.intersection(table.index)
+    hold = table.loc[frames, "t"].to_numpy() >= float(truth.meta["phases"]["close_end_s"])
+    ok = hold & (traj.loc[frames, "status"].to_numpy() == "tracking")
+    true_ratio = np.asarray(truth.meta.get("dip_ratio", [2.0 / 3.0] * 4), float)
+    out = {}
+    for f, finger in enumerate(LONG_FINGERS):
+        mcp, pip = f"{finger}_mcp_flex", f"{finger}_pip_flex"
+        t = table.loc[frames, mcp].to_numpy() + table.loc[frames, pip].to_numpy() * (1.0 + true_ratio[f])
+        e = traj.loc[frames, mcp].to_numpy() + traj.loc[frames, pip].to_numpy() * (1.0 + float(dip_ratio[f]))
+        vis = table.loc[frames, [f"marker_{m:02d}_visible" for m in FINGER_MARKERS[finger][1:]]].to_numpy(bool)
+        out[finger] = {
+            "error_deg": float(np.degrees(np.abs(e[ok] - t[ok]).mean())) if ok.any() else None,
+            "true_deg": float(np.degrees(t[hold].mean())) if hold.any() else None,
+            "seen": bool(vis[hold].any()),
+        }
+    return out
+
+
+def detection_recall(detections: list[tuple[np.ndarray, np.ndarray]], truth: Truth, intrinsics,
+                     match_px: float) -> tuple[int, int]:
+    """(matched, visible): the truth's visible markers matched one-to-one by a detection within
+    ``match_px`` of their projection, over the frames of ``detections`` (per frame (uv (N, 2), xyz))."""
+    xyz, visible = truth.markers()
+    hit = total = 0
+    for i, (uv, _) in enumerate(detections[: len(xyz)]):
+        vis = np.flatnonzero(visible[i])
+        total += len(vis)
+        hit += len(match_within(np.asarray(uv, float).reshape(-1, 2), intrinsics.project(xyz[i, vis]), match_px)[0])
+    return hit, total
+
+
+def match_within(a: np.ndarray, b: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """One-to-one pairs (index in a (N, 2), index in b (M, 2)) closer than ``radius`` (Hungarian)."""
+    from scipy.optimize import linear_sum_assignment
+
+    if len(a) == 0 or len(b) == 0:
+        return np.zeros(0, int), np.zeros(0, int)
+    d = np.linalg.norm(a[:, None] - b[None], axis=2)
+    rows, cols = linear_sum_assignment(np.where(d <= radius, d, 1e6))
+    ok = d[rows, cols] <= radius
+    return rows[ok], cols[ok]

@@ -38,8 +38,9 @@ from synergrasp.datasets.render import FrameRenderer
 from synergrasp.datasets.scene import Surface, render_static
 from synergrasp.datasets.sensor import SensorFields, SensorModel, apply_sensor
 from synergrasp.datasets.truth import truth_path, truth_table, write_truth
+from synergrasp.datasets.variation import CameraPose, Rig
 from synergrasp.errors import SynergraspError
-from synergrasp.estimation.handmodel import FINGER_MARKERS, FINGERS, N_MARKERS, HandGeometry
+from synergrasp.estimation.handmodel import FINGER_MARKERS, FINGERS, JOINT_NAMES, N_MARKERS, HandGeometry
 from synergrasp.rotations import matrix_to_rpy, pose_matrix
 from synergrasp.synthesis.objects import CATALOGUE, Box, Cylinder, Sphere, catalogue_scene
 
@@ -63,7 +64,9 @@ class SessionSpec:
     hand_scale: None draws it from the subject (0.85–1.15, the same for every session of that
     subject). marker_dropout: each marker is left out of the colour image with this probability
     per frame (visible = False). hidden_finger: this finger's markers are left out for
-    ``GeneratorSettings.hidden_finger_s`` during the reach.
+    ``GeneratorSettings.hidden_finger_s`` during the reach. rig: a hand, camera, calibration
+    posture and table of :mod:`synergrasp.datasets.variation` in place of the defaults (its hand's
+    scale replaces ``hand_scale``).
     """
 
     subject: int
@@ -75,6 +78,7 @@ class SessionSpec:
     distractors: bool = True
     marker_dropout: float = 0.0
     hidden_finger: str | None = None
+    rig: Rig | None = None
 
     @property
     def name(self) -> str:
@@ -159,11 +163,14 @@ def min_jerk(x: np.ndarray) -> np.ndarray:
     return x**3 * (10.0 - 15.0 * x + 6.0 * x * x)
 
 
-def camera_pose(settings: GeneratorSettings, rng: np.random.Generator) -> np.ndarray:
-    """(4, 4) camera → task transform of a camera looking at the work area from above its −Y side."""
+def camera_pose(settings: GeneratorSettings, rng: np.random.Generator, given: CameraPose | None = None) -> np.ndarray:
+    """(4, 4) camera → task transform of a camera looking at the work area from above its −Y side
+    (distance, elevation and azimuth from ``given`` when it is given; the same draws either way)."""
     look = np.asarray(settings.look_at) + rng.uniform(-1, 1, 3) * settings.look_at_jitter_m
     dist = rng.uniform(*settings.camera_distance_m)
     el, az = np.radians(rng.uniform(*settings.camera_elevation_deg)), np.radians(rng.uniform(*settings.camera_azimuth_deg))
+    if given is not None:
+        dist, el, az = given.distance_m, np.radians(90.0 - given.tilt_deg), np.radians(given.azimuth_deg)
     pos = look + dist * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     z = (look - pos) / dist
     x = np.cross(z, [0.0, 0.0, 1.0])
@@ -187,9 +194,15 @@ def _surface(solid, albedo, texture="speckle") -> Surface:
     raise SynergraspError(f"the renderer cannot draw a {solid.kind}")
 
 
-def _room() -> list[Surface]:
+def _room(edges: tuple[float, float] | None = None) -> list[Surface]:
+    """Table (top at z = 0; by default 1.3 × 1.1 m around the work area, else with its camera-side
+    edge at y = ``edges[0]`` and its edge behind the forearm at x = ``edges[1]``), floor and walls."""
+    centre, size = (0.15, 0.0, -0.015), (1.3, 1.1, 0.03)
+    if edges is not None:
+        (front, left), (x1, y1) = edges, (0.80, 0.55)
+        centre, size = (0.5 * (left + x1), 0.5 * (front + y1), -0.015), (x1 - left, y1 - front, 0.03)
     return [
-        Surface("box", ((0.15, 0.0, -0.015), (1.3, 1.1, 0.03)), (0.62, 0.45, 0.30), "wood"),
+        Surface("box", (centre, size), (0.62, 0.45, 0.30), "wood"),
         Surface("plane", ((0.0, 0.0, 1.0), -0.74), (0.55, 0.55, 0.52), "tiles"),
         Surface("plane", ((0.0, -1.0, 0.0), -1.4), (0.80, 0.78, 0.70), "wall"),
         Surface("plane", ((-1.0, 0.0, 0.0), -1.6), (0.74, 0.76, 0.72), "wall"),
@@ -234,6 +247,7 @@ class Motion:
     reach_s: float
     close_s: float
     lift_m: float
+    rest: np.ndarray = field(default_factory=lambda: np.zeros(len(JOINT_NAMES)))  # (17,) calibration posture
 
     @property
     def phases(self) -> dict:
@@ -253,20 +267,23 @@ class Motion:
         poses[:, :3, :3] = slerp(s).as_matrix()
         poses[:, :3, 3] = pos
         # preshaping starts a little after the wrist and is done before it arrives
-        pre = min_jerk((tau - 0.1) / 0.8)[:, None] * self.preshape
+        pre = self.rest + min_jerk((tau - 0.1) / 0.8)[:, None] * (self.preshape - self.rest)
         close = min_jerk((t - self.t_reach - self.reach_s) / self.close_s)[:, None]
         return poses, pre + close * (self.posture - self.preshape)
 
 
 def _motion(spec: SessionSpec, settings: GeneratorSettings, geometry: HandGeometry, skin_dims: HandSkin,
             object_centre: np.ndarray, rng: np.random.Generator):
-    """The session's motion (the reach lasts ±8 % of its nominal time) and its grasp target."""
+    """The session's motion (the reach lasts ±8 % of its nominal time, from the rig's calibration
+    posture when it has one) and its grasp target."""
     grasp = grasp_target(spec.grasp_type, spec.object, geometry, skin_dims, rng)
     goal = grasp.wrist_object.copy()
     goal[:3, 3] += object_centre
     start = pose_matrix([0.0, 0.0, skin_dims.palm_thickness], [-np.pi / 2, 0.0, 0.0])
     motion = Motion(start, goal, grasp.preshape, grasp.posture, settings.calibration_s,
                     settings.reach_s * rng.uniform(0.92, 1.08), settings.close_s, settings.reach_lift_m)
+    if spec.rig is not None:
+        motion = replace(motion, rest=np.asarray(spec.rig.calibration_joints, float))
     return motion, grasp
 
 
@@ -349,16 +366,26 @@ def generate_session(spec: SessionSpec, out_dir, settings: GeneratorSettings | N
     scale, skin_albedo = subject_traits(spec.subject)
     if spec.hand_scale is not None:
         scale = float(spec.hand_scale)
+    rig = spec.rig
     geometry = HandGeometry.reference().scaled(scale)
     skin_dims = settings.skin.scaled(scale)
+    sensor = settings.sensor
+    room = _room()
+    if rig is not None:
+        scale = rig.hand.scale
+        geometry = rig.hand.geometry()
+        skin_dims = replace(settings.skin.scaled(scale), marker_radius=0.5 * rig.hand.marker_diameter_m,
+                            marker_height=rig.hand.marker_height_m)
+        sensor = replace(sensor, min_depth_m=rig.min_depth_m)
+        room = _room((rig.table_front_m, rig.table_left_m))
     k = settings.intrinsics()
 
-    task_from_camera = camera_pose(settings, rng)
+    task_from_camera = camera_pose(settings, rng, None if rig is None else rig.camera)
     camera_from_task = np.linalg.inv(task_from_camera)
     object_xy = np.asarray(settings.object_at) + rng.uniform(-1, 1, 2) * settings.object_jitter_m
     base = catalogue_scene(spec.object)
     scene = base.moved_to([object_xy[0], object_xy[1], base.target.centre[2]])
-    surfaces = _room() + [_surface(scene.target, OBJECT_COLOURS.get(spec.object, (0.6, 0.6, 0.6)))]
+    surfaces = room + [_surface(scene.target, OBJECT_COLOURS.get(spec.object, (0.6, 0.6, 0.6)))]
     surfaces += [_surface(s, STAND_COLOUR) for s in scene.obstacles]
     if spec.distractors:
         surfaces.append(_distractor(rng, settings, object_xy))
@@ -375,7 +402,7 @@ def generate_session(spec: SessionSpec, out_dir, settings: GeneratorSettings | N
     states = np.concatenate([poses_cam[:, :3, 3], matrix_to_rpy(poses_cam[:, :3, :3]), joints], axis=1)
     drawn, hidden = _drawn_markers(spec, settings, t, phases, rng)
     gain = _gain(t, settings, rng)
-    fields = SensorFields.draw(settings.sensor, k.width, k.height, rng)
+    fields = SensorFields.draw(sensor, k.width, k.height, rng)
 
     prims = skin(joints, geometry, skin_dims).transformed(poses_cam)
     uv = k.project(prims.markers)
@@ -384,7 +411,7 @@ def generate_session(spec: SessionSpec, out_dir, settings: GeneratorSettings | N
     palm_rgb = np.repeat((255.0 * skin_albedo)[None], prims.triangles.shape[1], axis=0)
     renderer = FrameRenderer(static_color, static_depth, (k.fx, k.fy, k.cx, k.cy), camera_from_task[:3, :3] @ light_task,
                              settings.ambient, skin_rgb, palm_rgb, 255.0 * np.asarray(settings.marker_rgb),
-                             settings.skin.marker_radius, table_xy, task_from_camera)
+                             skin_dims.marker_radius, table_xy, task_from_camera)
     # Motion blur where the hand moves more than half a pixel during the exposure.
     moving = np.zeros(n, bool)
     if settings.exposure_s > 0:
@@ -407,7 +434,7 @@ def generate_session(spec: SessionSpec, out_dir, settings: GeneratorSettings | N
         for i in range(n):
             earlier = prims_b[i] if moving[i] else None
             color, depth, visible[i] = renderer.render(prims[i], uv[i], drawn[i], earlier)
-            out_color, out_depth = apply_sensor(color, depth, settings.sensor, fields, gain[i], k.fx, rng,
+            out_color, out_depth = apply_sensor(color, depth, sensor, fields, gain[i], k.fx, rng,
                                                 *pool[i % len(pool)])
             write(settings.start_stamp_ns + int(round(i * period_ns)), out_color, out_depth)
 
@@ -421,7 +448,10 @@ def generate_session(spec: SessionSpec, out_dir, settings: GeneratorSettings | N
         "intrinsics": {"width": k.width, "height": k.height, "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy},
         "phases": phases, "marker_dropout": spec.marker_dropout, "hidden_finger": hidden,
         "distractors": spec.distractors,
+        "dip_ratio": np.asarray(geometry.dip_ratio, float).tolist(),
     }
+    if rig is not None:
+        meta["rig"] = rig.to_dict()
     truth = truth_path(mcap)
     write_truth(truth, truth_table(t, states[:, :6], joints, prims.markers, visible), meta)
     return GeneratedSession(spec.name, mcap, truth, n)

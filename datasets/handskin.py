@@ -39,6 +39,10 @@ class HandSkin:
     palm_thickness: dorsal marker plane to the palmar surface.
     marker_radius: the paper disc (12 mm diameter; not scaled: markers are the same for everyone).
     lift: the paper's height above the skin, so the disc is the front surface where it lies.
+    marker_height: how far (m) each marker sits above its joint's rotation centre, along its dorsal
+        normal (a real marker is raised off the bone axis, so a knuckle's marker slides over the
+        joint as it flexes); None: the markers are the rotation centres (the tracker's own model).
+        Not scaled: it is what the lab's markers and the subject's skin make it.
     """
 
     finger_radius: tuple[float, float, float, float, float] = (0.0095, 0.0085, 0.0088, 0.0082, 0.0073)
@@ -47,6 +51,7 @@ class HandSkin:
     forearm_length: float = 0.24
     marker_radius: float = 0.006
     lift: float = 0.001
+    marker_height: float | None = None
 
     def scaled(self, factor: float) -> "HandSkin":
         return replace(
@@ -142,6 +147,30 @@ def marker_normals(bone_n: np.ndarray) -> np.ndarray:
     return out / np.linalg.norm(out, axis=-1, keepdims=True)
 
 
+def _bones(q: np.ndarray, geometry: HandGeometry, skin_dims: HandSkin
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """For joints (..., 17): the model's markers (..., 21, 3), the bone capsules' axis end points
+    (..., 15, 3) twice (FINGER_BONES order), the markers as drawn (..., 21, 3) and their normals.
+
+    Without ``marker_height`` the joint centres are the model's markers and the capsules lie one
+    radius (plus the paper's lift) palmar of them. With it the rotation centres lie that far palmar
+    of the flat hand's markers, each marker is raised off its centre along its own dorsal normal,
+    and the capsules lie under the markers as before.
+    """
+    m = markers_in_hand(q, geometry)
+    bn = bone_normals(q, m, geometry)
+    normals = marker_normals(bn)
+    h = skin_dims.marker_height
+    centres, drawn, raise_by = m, m, 0.0
+    if h is not None:
+        centres = m + np.array([0.0, h, 0.0])
+        drawn = centres + h * normals
+        raise_by = h
+    a, b = np.array(FINGER_BONES).T
+    off = (raise_by - bone_radii(skin_dims)[:, None] - skin_dims.lift) * bn
+    return m, centres[..., a, :] + off, centres[..., b, :] + off, drawn, normals
+
+
 def skin(joints: np.ndarray, geometry: HandGeometry, skin_dims: HandSkin) -> SkinPrimitives:
     """The skin of postures, in the hand frame.
 
@@ -150,13 +179,10 @@ def skin(joints: np.ndarray, geometry: HandGeometry, skin_dims: HandSkin) -> Ski
     """
     q = np.asarray(joints, dtype=float)
     batch = q.shape[:-1]
-    m = markers_in_hand(q, geometry)
-    bn = bone_normals(q, m, geometry)
+    m, pa, pb, drawn, normals = _bones(q, geometry, skin_dims)
     eps, t = skin_dims.lift, skin_dims.palm_thickness
-    a, b = np.array(FINGER_BONES).T
     r_f = bone_radii(skin_dims)
-    off = -(r_f[:, None] + eps) * bn
-    fingers = np.stack([m[..., a, :] + off, m[..., b, :] + off], axis=-2)
+    fingers = np.stack([pa, pb], axis=-2)
     outline = np.array(PALM_OUTLINE)
     mid = np.array([0.0, t / 2, 0.0])
     palm = np.stack([m[..., outline, :] + mid, m[..., np.roll(outline, -1), :] + mid], axis=-2)
@@ -179,8 +205,8 @@ def skin(joints: np.ndarray, geometry: HandGeometry, skin_dims: HandSkin) -> Ski
         radii=radii,
         parts=parts,
         triangles=np.concatenate(tris, axis=-3),
-        markers=m,
-        normals=marker_normals(bn),
+        markers=drawn,
+        normals=normals,
     )
 
 
@@ -189,13 +215,7 @@ def finger_axes(joints: np.ndarray, geometry: HandGeometry, skin_dims: HandSkin,
 
     joints: (..., 17) rad. Returns (..., 15, samples, 3) m in the hand frame (FINGER_BONES order).
     """
-    q = np.asarray(joints, dtype=float)
-    m = markers_in_hand(q, geometry)
-    bn = bone_normals(q, m, geometry)
-    radius = np.repeat(np.asarray(skin_dims.finger_radius), 3)
-    a, b = np.array(FINGER_BONES).T
-    off = -(radius[:, None] + skin_dims.lift) * bn
-    pa, pb = m[..., a, :] + off, m[..., b, :] + off
+    _, pa, pb, _, _ = _bones(np.asarray(joints, dtype=float), geometry, skin_dims)
     s = np.linspace(0.0, 1.0, samples)[:, None]
     return pa[..., None, :] * (1 - s) + pb[..., None, :] * s
 

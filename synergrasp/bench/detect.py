@@ -42,14 +42,9 @@ def _truth_arrays(path: Path) -> tuple[np.ndarray, np.ndarray]:
 
 def _match(det_uv: np.ndarray, true_uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """One-to-one pairs (det index, truth index) closer than MATCH_PX."""
-    from scipy.optimize import linear_sum_assignment
+    from synergrasp.datasets.evaluation import match_within
 
-    if len(det_uv) == 0 or len(true_uv) == 0:
-        return np.zeros(0, int), np.zeros(0, int)
-    d = np.linalg.norm(det_uv[:, None] - true_uv[None], axis=2)
-    rows, cols = linear_sum_assignment(np.where(d <= MATCH_PX, d, 1e6))
-    ok = d[rows, cols] <= MATCH_PX
-    return rows[ok], cols[ok]
+    return match_within(det_uv, true_uv, MATCH_PX)
 
 
 def _roi(dets, width: int, height: int):

@@ -35,6 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
+from synergrasp.errors import SynergraspError
+
 GRASPS = [("power", "cylinder"), ("tridigital", "ball"), ("lateral", "box")]
 SCALES = [0.85, 1.0, 1.15]
 
@@ -98,8 +100,15 @@ def _run_case(specs, out_dir: Path, settings, process: str = "constant_velocity"
     return _aggregate(rows, seconds), table
 
 
-def run(quick: bool = False) -> dict:
-    """Figures of DESIGN.md's track keys (see the module docstring for what each includes)."""
+def run(quick: bool = False, study: str | None = None) -> dict:
+    """Figures of DESIGN.md's track keys (see the module docstring for what each includes);
+    ``study="broad"``: those of :mod:`synergrasp.bench.track_broad` instead."""
+    if study == "broad":
+        from synergrasp.bench import track_broad
+
+        return track_broad.run(quick)
+    if study is not None:
+        raise SynergraspError(f"unknown study {study!r}; the track benchmark has: broad")
     from synergrasp.datasets.generator import GeneratorSettings, SessionSpec, with_robustness
 
     settings = GeneratorSettings()

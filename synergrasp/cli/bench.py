@@ -19,12 +19,16 @@ def bench(
     stage: str = typer.Argument(..., help="One of: " + ", ".join(STAGES)),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object of figures."),
     quick: bool = typer.Option(False, "--quick", help="A reduced run (smaller data, fewer repeats)."),
+    study: str = typer.Option(None, "--study", help="track only: 'broad', on held-out hands, markers and cameras."),
 ) -> None:
     """Measure a stage on generated data and report its figures (see DESIGN.md for the keys)."""
     if stage not in STAGES:
         raise SynergraspError(f"unknown bench stage {stage!r}; choose one of {', '.join(STAGES)}")
+    if study is not None and stage != "track":
+        raise SynergraspError(f"--study is a track benchmark option, not one of bench {stage}")
     module = importlib.import_module(f"synergrasp.bench.{stage}")
-    figures = {"stage": stage, **module.run(quick=quick), "cores": os.cpu_count()}
+    extra = {} if study is None else {"study": study}
+    figures = {"stage": stage, **module.run(quick=quick, **extra), "cores": os.cpu_count()}
     if json_out:
         emit_json(figures)
     else:
