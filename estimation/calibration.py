@@ -15,6 +15,12 @@ From unlabelled 3-D detections of the first frames, with no ground truth:
 5. the task frame (:func:`task_frame`): origin under the calibration wrist on the table, X forward
    along the hand, Z up; the table is a RANSAC plane of the depth image (:func:`fit_table_plane`),
    or the palm plane lowered by the hand's thickness when no depth supports it.
+
+What the calibration could not see it assumes, and says so: each assumption is a
+:class:`~synergrasp.estimation.subject.Fallback` naming the joints it makes uncertain and by how
+much (a marker taken from the template is off by about ``template_sigma_m``, hands differing per
+finger by some 10 %). With a subject's geometry from an earlier session (``geometry=``) only the
+wrist's start pose and the task frame come from this one.
 """
 
 from __future__ import annotations
@@ -26,8 +32,9 @@ import numpy as np
 from synergrasp.errors import TrackingError
 from synergrasp.estimation.assignment import assign
 from synergrasp.estimation.handmodel import (
-    FINGER_MARKERS, LONG_FINGERS, N_MARKERS, PALM_MARKERS, HandGeometry, markers_in_hand,
+    FINGER_MARKERS, FINGERS, LONG_FINGERS, N_MARKERS, PALM_MARKERS, HandGeometry, markers_in_hand,
 )
+from synergrasp.estimation.subject import Fallback
 
 
 @dataclass(frozen=True)
@@ -46,6 +53,8 @@ class CalibrationSettings:
     table_max_tilt_deg: float = 25.0  # table normal vs palm normal
     ransac_iterations: int = 200
     seed: int = 0
+    template_sigma_m: float = 0.005  # a marker taken from the template is off by about this
+    table_fallback_m: float = 0.01   # height error of a table taken from the palm plane
 
 
 @dataclass
@@ -55,7 +64,8 @@ class Calibration:
     geometry: the hand model fitted to this subject. rotation (3, 3), origin (3,): the hand frame
     in the camera frame during calibration (Kabsch fit of the model's palm markers). markers: (21, 3) mean marker positions (camera, m).
     frame_end: first frame after the calibration window. task_frame: (4, 4) T_task_camera.
-    table: (4,) plane n·p + d = 0 in the camera frame, n pointing up. problems: what was assumed.
+    table: (4,) plane n·p + d = 0 in the camera frame, n pointing up. fallbacks: what was assumed
+    and its consequence; problems: the same as one line each.
     """
 
     geometry: HandGeometry
@@ -65,7 +75,11 @@ class Calibration:
     frame_end: int
     task_frame: np.ndarray
     table: np.ndarray
-    problems: list[str] = field(default_factory=list)
+    fallbacks: list[Fallback] = field(default_factory=list)
+
+    @property
+    def problems(self) -> list[str]:
+        return [f.describe() for f in self.fallbacks]
 
 
 class MotionWatch:
@@ -334,27 +348,59 @@ def task_frame(rotation: np.ndarray, origin: np.ndarray, table: np.ndarray) -> n
     return out
 
 
+#: Joints that turn each segment of each finger (base to tip), for the consequences of a fallback.
+_SEGMENT_JOINTS: dict[str, list[list[str]]] = {
+    "thumb": [["thumb_cmc_flex", "thumb_cmc_abd"], ["thumb_mcp_flex", "thumb_mcp_abd"], ["thumb_ip_flex"]],
+    **{f: [[f"{f}_mcp_flex", f"{f}_mcp_abd"], [f"{f}_pip_flex"], [f"{f}_pip_flex"]] for f in LONG_FINGERS},
+}
+_MARKER_PARTS: dict[str, list[str]] = {"thumb": ["CMC", "MCP", "IP", "tip"], **{f: ["MCP", "PIP", "DIP", "tip"] for f in LONG_FINGERS}}
+
+
+def unseen_marker_fallback(marker: int, geometry: HandGeometry, sigma_m: float) -> Fallback:
+    """The consequence of taking ``marker`` from the template: the joints turning the segments it
+    ends or starts are uncertain by about atan(σ / the shorter of those segments)."""
+    if marker == 0:
+        return Fallback("marker 0 (wrist) unseen at calibration: taken from the template; the wrist "
+                        f"position is uncertain by about {1000 * sigma_m:.0f} mm")
+    finger = next(f for f in FINGERS if marker in FINGER_MARKERS[f])
+    k = FINGER_MARKERS[finger].index(marker)
+    lengths = geometry.thumb_lengths if finger == "thumb" else geometry.lengths[LONG_FINGERS.index(finger)]
+    segments = [s for s in (k - 1, k) if 0 <= s < 3]
+    joints = tuple(dict.fromkeys(j for s in segments for j in _SEGMENT_JOINTS[finger][s]))
+    shortest = min(float(lengths[s]) for s in segments)
+    return Fallback(f"marker {marker} ({finger} {_MARKER_PARTS[finger][k]}) unseen at calibration: taken from the template",
+                    joints, float(np.degrees(np.arctan2(sigma_m, shortest))))
+
+
 def calibrate(clouds: list[np.ndarray], depth_points: np.ndarray | None = None,
-              settings: CalibrationSettings | None = None, frame_end: int | None = None) -> Calibration:
+              settings: CalibrationSettings | None = None, frame_end: int | None = None,
+              geometry: HandGeometry | None = None) -> Calibration:
     """Calibrate a subject from the calibration window's detections.
 
     clouds: per frame (N_i, 3) 3-D detections (camera, m) of the window. depth_points: optional
-    (M, 3) back-projected depth pixels of one window frame (for the table plane).
+    (M, 3) back-projected depth pixels of one window frame (for the table plane). geometry: the
+    subject's hand from an earlier calibration (then only the wrist pose and the task frame are
+    fitted here).
     """
     s = settings or CalibrationSettings()
     if len(clouds) < 1:
         raise TrackingError("no frames to calibrate from")
     points, per_cluster = consensus_points(clouds, s)
     labels, fitted = label_markers(points, s)
-    problems: list[str] = []
+    fallbacks: list[Fallback] = []
     per_frame = np.full((len(clouds), N_MARKERS, 3), np.nan)
     seen = labels >= 0
     per_frame[:, seen] = per_cluster[:, labels[seen]]
-    if not seen.all():
-        missing = np.flatnonzero(~seen)
-        problems.append(f"markers {missing.tolist()} unseen at calibration: taken from the template")
-        per_frame[:, missing] = fitted[missing]
-    geometry, rot, origin, mean = fit_geometry(per_frame)
+    missing = np.flatnonzero(~seen)
+    per_frame[:, missing] = fitted[missing]
+    if geometry is None:
+        geometry, rot, origin, mean = fit_geometry(per_frame)
+        fallbacks += [unseen_marker_fallback(int(m), geometry, s.template_sigma_m) for m in missing]
+    else:
+        mean = np.nanmean(per_frame, axis=0)
+        if missing.size and np.isin(missing, PALM_MARKERS).any():
+            palm = missing[np.isin(missing, PALM_MARKERS)].tolist()
+            fallbacks.append(Fallback(f"palm markers {palm} unseen at calibration: the start pose uses the template's"))
     # the wrist pose the tracker starts from: the model's palm markers fitted (Kabsch) to the palm
     # markers averaged over the window (the hand is still while calibrating)
     rot, origin = kabsch(markers_in_hand(np.zeros(17), geometry)[PALM_MARKERS], mean[PALM_MARKERS])
@@ -363,9 +409,12 @@ def calibrate(clouds: list[np.ndarray], depth_points: np.ndarray | None = None,
         up = -rot[:, 1]
         low = mean[PALM_MARKERS].mean(axis=0) - s.hand_thickness_m * up
         table = np.concatenate([up, [-up @ low]])
-        problems.append("table plane not found in depth: palm plane lowered by the hand thickness")
+        fallbacks.append(Fallback(
+            "table plane not found in depth: palm plane lowered by the hand thickness; the task frame's "
+            f"height is uncertain by about {1000 * s.table_fallback_m:.0f} mm and its tilt by the palm's "
+            "(wrist and grasp poses in the task frame)"))
     return Calibration(
         geometry=geometry, rotation=rot, origin=origin, markers=mean,
         frame_end=len(clouds) if frame_end is None else frame_end,
-        task_frame=task_frame(rot, origin, table), table=table, problems=problems,
+        task_frame=task_frame(rot, origin, table), table=table, fallbacks=fallbacks,
     )

@@ -12,7 +12,7 @@ paired frame with the columns of DESIGN.md.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -22,10 +22,11 @@ from synergrasp.errors import TrackingError
 from synergrasp.estimation.calibration import Calibration, MotionWatch, calibrate
 from synergrasp.estimation.grasp import GraspInstant, extract_grasp
 from synergrasp.estimation.handmodel import JOINT_NAMES, WRIST_NAMES
+from synergrasp.estimation.subject import SubjectCalibration
 from synergrasp.estimation.tracker import STATUS, TRACKING, HandTracker, TrackerSettings, pixel_box
 from synergrasp.rotations import matrix_to_rpy
 
-__all__ = ["GraspInstant", "ProcessedSession", "TRAJECTORY_COLUMNS", "process_session", "trajectory_frame"]
+__all__ = ["CalibratedProcessor", "GraspInstant", "ProcessedSession", "TRAJECTORY_COLUMNS", "process_session", "trajectory_frame"]
 
 TRAJECTORY_COLUMNS: list[str] = ["frame", "t"] + WRIST_NAMES + JOINT_NAMES + ["markers_detected", "residual_m", "status"]
 
@@ -46,6 +47,8 @@ class ProcessedSession:
     detections: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
     timings: dict = field(default_factory=dict)
     problems: list[str] = field(default_factory=list)
+
+    subject: SubjectCalibration | None = None  # what ``track --save-calibration`` writes
 
 
 def trajectory_frame(tracker: HandTracker, frames: np.ndarray, t: np.ndarray) -> pd.DataFrame:
@@ -97,18 +100,28 @@ def _measurement(det, detector, ratio: float) -> tuple[np.ndarray, np.ndarray]:
     return out, sigma
 
 
-def _calibrate(path, clouds: list[np.ndarray], table_points, settings: TrackerSettings, end: int) -> Calibration:
-    """:func:`calibrate`, with the session named in its errors."""
+def _calibrate(path, clouds: list[np.ndarray], table_points, settings: TrackerSettings, end: int,
+               subject: SubjectCalibration | None) -> Calibration:
+    """:func:`calibrate` (with the subject's geometry when given), with the session named in its errors."""
     try:
-        return calibrate(clouds, table_points, settings.calibration, frame_end=end)
+        calibration = calibrate(clouds, table_points, settings.calibration, frame_end=end,
+                                geometry=None if subject is None else subject.geometry)
+        if subject is not None:  # what the subject's own calibration assumed still holds
+            calibration.fallbacks[:0] = [replace(f, what=f"{f.what} (in {subject.source or 'the reused calibration'})")
+                                         for f in subject.fallbacks]
+        return calibration
     except TrackingError as exc:
         raise TrackingError(f"{Path(path).name}: {exc}") from None
 
 
 def process_session(path, settings: TrackerSettings | None = None, *, color_topic: str | None = None,
                     depth_topic: str | None = None, info_topic: str | None = None, intrinsics=None,
-                    learn_frames: int = 5, keep_detections: bool = False) -> ProcessedSession:
+                    learn_frames: int = 5, keep_detections: bool = False,
+                    calibration: SubjectCalibration | None = None) -> ProcessedSession:
     """Decode, detect, track and extract the grasp of one session file (see the module docstring).
+    ``calibration``: the subject's hand from an earlier session, instead of fitting it to this one's
+    opening posture. The trajectory's ``attrs["synergrasp.calibration"]`` (kept in its Parquet) is
+    the subject calibration used, fallbacks and their consequences included.
 
     Raises SessionError for an unreadable file, TrackingError when no hand can be calibrated.
     """
@@ -119,11 +132,12 @@ def process_session(path, settings: TrackerSettings | None = None, *, color_topi
     # badly so when other processes share the cores (measured: a 46 × 46 Cholesky 12 µs with one
     # thread, 55 µs with two on a loaded two-core machine).
     with threadpool_limits(limits=1, user_api="blas"):
-        return _process(path, s, color_topic, depth_topic, info_topic, intrinsics, learn_frames, keep_detections)
+        return _process(path, s, color_topic, depth_topic, info_topic, intrinsics, learn_frames, keep_detections,
+                        calibration)
 
 
 def _process(path, s: TrackerSettings, color_topic, depth_topic, info_topic, intrinsics, learn_frames: int,
-             keep_detections: bool) -> ProcessedSession:
+             keep_detections: bool, subject: SubjectCalibration | None) -> ProcessedSession:
     from synergrasp.capture.markers import MarkerDetector
     from synergrasp.capture.session import open_session
 
@@ -161,7 +175,7 @@ def _process(path, s: TrackerSettings, color_topic, depth_topic, info_topic, int
 
         def start_tracking(end: int) -> tuple[Calibration, HandTracker]:
             """Calibrate the hand on the first ``end`` pending frames, then track all of them."""
-            calibration = _calibrate(path, [p[1] for p in pending[:end]], table_points, s, end)
+            calibration = _calibrate(path, [p[1] for p in pending[:end]], table_points, s, end, subject)
             tracker = HandTracker(calibration, intr, 1.0 / reader.rate_hz, n, s)
             for uv, xyz, sigma in pending:
                 tracker.step(uv, xyz, sigma)
@@ -208,6 +222,8 @@ def _process(path, s: TrackerSettings, color_topic, depth_topic, info_topic, int
         metadata = dict(reader.metadata)
         problems = list(reader.problems) + list(calibration.problems)
     traj = trajectory_frame(tracker, index[:count], times[:count])
+    used = SubjectCalibration(calibration.geometry, tuple(calibration.fallbacks), Path(path).name)
+    traj.attrs["synergrasp.calibration"] = used.to_dict()
     usable = tracker.status[:count] == TRACKING
     grasp = extract_grasp(times[:count], tracker.joints[:count], tracker.position[:count], tracker.rotation[:count],
                           usable, calibration.task_frame, s.grasp, frames=index[:count])
@@ -215,4 +231,14 @@ def _process(path, s: TrackerSettings, color_topic, depth_topic, info_topic, int
         problems.append("no stable final hold: no grasp extracted")
     return ProcessedSession(metadata=metadata, frames=count, trajectory=traj, grasp=grasp,
                             task_frame=calibration.task_frame, calibration=calibration, detections=kept,
-                            timings=timings, problems=problems)
+                            timings=timings, problems=problems, subject=used)
+
+
+@dataclass(frozen=True)
+class CalibratedProcessor:
+    """:func:`process_session` with one subject's calibration, as an ingest processor (picklable)."""
+
+    calibration: SubjectCalibration
+
+    def __call__(self, path) -> ProcessedSession:
+        return process_session(path, calibration=self.calibration)

@@ -1,7 +1,7 @@
 """Rerun logging of a tracked session: colour and depth with the camera, detections, the skeleton.
 
 Entities sit under ``prefix``: ``camera`` (pinhole, RDF), ``camera/color`` (JPEG), ``camera/depth``
-(m), ``camera/detections`` and ``camera/skeleton`` (2-D), ``detections``, ``hand/skeleton``,
+(16-bit mm, every ``DEPTH_EVERY`` frames: a 4 s session stays near 12 MB instead of 150), ``camera/detections`` and ``camera/skeleton`` (2-D), ``detections``, ``hand/skeleton``,
 ``hand/markers`` (3-D, camera frame) and ``hand/status``; timelines ``frame`` and ``time``. The
 skeleton is coloured by the tracker's status (blue calibrating, green tracking, red lost).
 """
@@ -11,8 +11,11 @@ from __future__ import annotations
 import numpy as np
 
 from synergrasp.estimation.handmodel import JOINT_NAMES, SKELETON_EDGES, WRIST_NAMES, markers_in_camera
+from synergrasp.viz import depth_image
 
 STATUS_COLOURS = {"calibrating": [80, 160, 255], "tracking": [40, 220, 90], "lost": [255, 60, 60]}
+#: Depth is logged every this many frames (6 Hz at 30 fps); colour, detections and skeleton every frame.
+DEPTH_EVERY = 5
 
 
 def log_tracked_session(rec, reader, result, prefix: str = "", max_frames: int | None = None) -> None:
@@ -38,7 +41,8 @@ def log_tracked_session(rec, reader, result, prefix: str = "", max_frames: int |
         m = markers[row]
         uv = k.project(m)
         rec.log(path("camera/color"), rr.Image(frame.color).compress(jpeg_quality=85))
-        rec.log(path("camera/depth"), rr.DepthImage(np.nan_to_num(frame.depth, nan=0.0), meter=1.0))
+        if row % DEPTH_EVERY == 0:
+            rec.log(path("camera/depth"), depth_image(frame.depth))
         rec.log(path("camera/detections"), rr.Points2D(uv_det, radii=2.0, colors=[255, 220, 0]))
         rec.log(path("camera/skeleton"), rr.LineStrips2D(uv[edges], radii=1.0, colors=colour))
         ok = np.isfinite(xyz_det).all(axis=1)

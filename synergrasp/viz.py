@@ -46,3 +46,13 @@ def entity_paths(path: str | os.PathLike) -> set[str]:
     except (ValueError, OSError, RuntimeError) as exc:
         raise FormatError(f"{path}: not a rerun recording ({exc})") from None
     return {c.entity_path for c in chunks if not c.entity_path.startswith("/__")}
+
+
+def depth_image(depth):
+    """A rerun depth image of a depth frame (H, W) m, NaN invalid, as 16-bit millimetres (half the
+    bytes of float32, and it compresses: what keeps a recording small enough to open)."""
+    import numpy as np
+    import rerun as rr
+
+    mm = np.nan_to_num(np.asarray(depth, dtype=float) * 1000.0, nan=0.0).clip(0, 65535).astype(np.uint16)
+    return rr.DepthImage(mm, meter=1000.0)

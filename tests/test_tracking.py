@@ -127,7 +127,9 @@ def test_track_cli_writes_the_design_columns(tmp_path):
     ok = traj["status"] == "tracking"
     err = traj.loc[ok, ["wrist_x", "wrist_y", "wrist_z"]].to_numpy() - truth.loc[ok, ["wrist_x", "wrist_y", "wrist_z"]].to_numpy()
     assert np.sqrt((err**2).sum(axis=1).mean()) < 0.01
-    assert {"/camera/color", "/camera/detections", "/hand/skeleton"} <= entity_paths(rrd)
+    assert {"/camera/color", "/camera/depth", "/camera/detections", "/hand/skeleton"} <= entity_paths(rrd)
+    # JPEG colour and 16-bit depth at 6 Hz: about 3 MB a second of 640×480 at 30 fps (was 35)
+    assert rrd.stat().st_size < 15e6 * len(truth) / 120
 
 
 def test_track_cli_bad_input_is_one_line(tmp_path, capsys):

@@ -21,6 +21,7 @@ def ingest_command(
     sessions: list[Path] = typer.Argument(..., help="Session MCAP files."),
     db: Path = DB_OPTION,
     workers: int = typer.Option(1, "--workers", "-j", min=1, help="Worker processes."),
+    calibration: Path = typer.Option(None, "--calibration", help="One subject's calibration (JSON) for every session."),
     json_out: bool = JSON_OPTION,
 ) -> None:
     """Process sessions (decode, detect, track, extract the grasp) into the database, in parallel."""
@@ -28,9 +29,15 @@ def ingest_command(
 
     from synergrasp.database.ingest import IngestReport, IngestSettings, iter_ingest
 
+    processor = None
+    if calibration is not None:
+        from synergrasp.estimation.pipeline import CalibratedProcessor
+        from synergrasp.estimation.subject import SubjectCalibration
+
+        processor = CalibratedProcessor(SubjectCalibration.load(calibration))
     start = time.perf_counter()
     outcomes = []
-    stream = iter_ingest(sessions, db, settings=IngestSettings(workers=workers))
+    stream = iter_ingest(sessions, db, processor, settings=IngestSettings(workers=workers))
     if sys.stdout.isatty() and not json_out:
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 

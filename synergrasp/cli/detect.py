@@ -96,14 +96,14 @@ def _log_camera(rec, intrinsics) -> None:
 
 def _log_frame(rec, frame, dets) -> None:
     """Colour (JPEG), depth (mm), detections in the image and in 3-D for one frame."""
-    import numpy as np
     import rerun as rr
+
+    from synergrasp.viz import depth_image
 
     rec.set_time("frame", sequence=int(frame.index))
     rec.set_time("time", duration=float(frame.t))
     rec.log("camera/color", rr.Image(frame.color).compress(jpeg_quality=85))
-    depth_mm = np.nan_to_num(frame.depth * 1000.0, nan=0.0).clip(0, 65535).astype(np.uint16)
-    rec.log("camera/depth", rr.DepthImage(depth_mm, meter=1000.0))
+    rec.log("camera/depth", depth_image(frame.depth))
     rec.log("camera/detections", rr.Points2D(dets.uv, radii=2.0, colors=[255, 220, 0]))
     ok = dets.has_depth
     rec.log("detections", rr.Points3D(dets.xyz[ok], radii=0.004, colors=[255, 220, 0]))

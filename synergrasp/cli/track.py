@@ -1,4 +1,5 @@
-"""``synergrasp track SESSION -o trajectory.parquet [--rrd FILE]``: the hand's wrist pose and 17 joints per frame."""
+"""``synergrasp track SESSION -o trajectory.parquet [--rrd FILE] [--calibration FILE] [--save-calibration FILE]``:
+the hand's wrist pose and 17 joints per frame."""
 
 from __future__ import annotations
 
@@ -17,6 +18,8 @@ def track(
     output: Path = typer.Option(..., "-o", "--output", help="Trajectory Parquet to write (one row per frame)."),
     rrd: Path = typer.Option(None, "--rrd", help="Also write a rerun recording: colour, detections, tracked skeleton."),
     process: str = typer.Option("constant_velocity", "--process", help="Process model: constant_velocity or random_walk."),
+    calibration: Path = typer.Option(None, "--calibration", help="Reuse this subject's calibration (synergrasp.calibration/1 JSON)."),
+    save_calibration: Path = typer.Option(None, "--save-calibration", help="Write the subject's calibration (JSON) for later sessions."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
     color_topic: str = COLOR_TOPIC,
     depth_topic: str = DEPTH_TOPIC,
@@ -33,6 +36,7 @@ def track(
     from synergrasp.errors import TrackingError
     from synergrasp.estimation.handmodel import JOINT_NAMES
     from synergrasp.estimation.pipeline import process_session
+    from synergrasp.estimation.subject import SubjectCalibration
     from synergrasp.estimation.tracker import TrackerSettings
 
     if process not in ("constant_velocity", "random_walk"):
@@ -40,12 +44,15 @@ def track(
     if not session.is_file():
         raise TrackingError(f"{session}: no such session file")
     given = Intrinsics.from_string(intrinsics) if intrinsics else None
+    subject = SubjectCalibration.load(calibration) if calibration is not None else None
     t0 = time.perf_counter()
     result = process_session(session, TrackerSettings(process=process), color_topic=color_topic,
                              depth_topic=depth_topic, info_topic=info_topic, intrinsics=given,
-                             keep_detections=rrd is not None)
+                             keep_detections=rrd is not None, calibration=subject)
     elapsed = time.perf_counter() - t0
     write_parquet(output, result.trajectory)
+    if save_calibration is not None:
+        result.subject.save(save_calibration)
     if rrd is not None:
         _write_recording(rrd, session, result, color_topic, depth_topic, info_topic, given)
 
@@ -70,6 +77,8 @@ def track(
         "task_frame": result.task_frame.tolist(),
         "problems": result.problems,
         "rrd": str(rrd) if rrd is not None else None,
+        "calibration": str(calibration) if calibration is not None else None,
+        "saved_calibration": str(save_calibration) if save_calibration is not None else None,
     }
     if json_out:
         emit_json(summary)
@@ -82,7 +91,7 @@ def track(
         "grasp": "none found" if grasp is None else (
             f"frames {grasp.frame_start}–{grasp.frame_end}, stability {np.degrees(grasp.stability):.1f} deg/s, "
             f"wrist in task frame {np.round(1000 * grasp.wrist_task[:3]).astype(int).tolist()} mm"),
-        "written": str(output) + (f", {rrd}" if rrd is not None else ""),
+        "written": ", ".join(str(f) for f in (output, rrd, save_calibration) if f is not None),
     }
     for problem in result.problems:
         rows.setdefault("problems", problem)
