@@ -65,12 +65,13 @@ from synergrasp.robot.clik import ClikSettings, JointPath, plan_joint_path
 from synergrasp.robot.hand import JOINT_NAMES as HAND_JOINTS, default_mount, load_hand, posture_vector
 from synergrasp.robot.hand_control import ClosingCommand, HandControlSettings, grip_force, opened_preshape
 from synergrasp.robot.mjcf import SceneSettings
+from synergrasp.robot.report import ExecutionReport
 from synergrasp.robot.simulation import ArmControlSettings, Simulation
 from synergrasp.robot.trajectory import cubic_joint_path, minimum_jerk_pose_path
 from synergrasp.rotations import matrix_to_rpy, pose_matrix
+from synergrasp.synthesis.plan import GraspPlan
 from synergrasp.synthesis.planner import ROBOT_BASE_XYZ
 
-FORMAT = "synergrasp.execution/1"
 #: Home: upper arm 30° forward, elbow 90°, hand level with fingers forward and the palm facing +Y,
 #: turned 20° to the arm's right so the reach comes from the object's −Y side (deg in the comment:
 #: A1 −20, A2 −30, E1 0, A3 90, A4 0, A5 30, A6 90).
@@ -136,13 +137,6 @@ class MotionPlan:
     clik_s: float
 
 
-@dataclass
-class Execution:
-    report: dict
-    motion: MotionPlan
-    log: dict | None               # the simulation's per-step arrays (None for the kinematic mode)
-
-
 def _pose_dict(t: np.ndarray) -> dict:
     return {"xyz": t[:3, 3].tolist(), "rpy": matrix_to_rpy(t[:3, :3]).tolist()}
 
@@ -159,23 +153,21 @@ def _matrix(value, what: str) -> np.ndarray:
     return m
 
 
-def plan_frames(plan: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def plan_frames(plan: GraspPlan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(robot base in the world, mount, planned hand pose in the base frame), each (4, 4), checked.
 
     The plan's ``wrist_robot_base`` must agree with ``wrist_world`` and the base pose (1 mm, 0.1°).
     """
-    settings = plan.get("settings") or {}
-    if not isinstance(settings, dict):
-        raise FormatError("plan: settings must be an object")
+    settings = plan.settings
     base = settings.get("robot_base_world", DEFAULT_ROBOT_BASE)
     try:
         base_world = pose_matrix(base["xyz"], base["rpy"])
     except (KeyError, TypeError, ValueError):
         raise FormatError("plan: settings.robot_base_world must be {xyz, rpy}") from None
     mount = _matrix(settings["mount"], "settings.mount") if "mount" in settings else default_mount()
-    wb = plan["wrist_robot_base"]
+    wb = plan.wrist_robot_base
     wrist_base = pose_matrix(wb["xyz"], wb["rpy"])
-    ww = plan["wrist_world"]
+    ww = plan.wrist_world
     wrist_world = pose_matrix(ww["xyz"], ww["rpy"])
     implied = base_world @ wrist_base
     dp = np.linalg.norm(implied[:3, 3] - wrist_world[:3, 3])
@@ -228,23 +220,20 @@ class _KinematicScene:
         return min(mj.mj_geomDistance(m, d, g, t, limit, None) for g in self.hand_geoms for t in self.targets)
 
 
-def plan_motion(plan: dict, settings: ExecuteSettings | None = None) -> MotionPlan:
-    """Validate the plan and plan every arm and hand path; raise before any motion if it cannot be done."""
-    from synergrasp.synthesis.plan import validate_plan
-
+def plan_motion(plan: GraspPlan, settings: ExecuteSettings | None = None) -> MotionPlan:
+    """Plan every arm and hand path of the plan; raise before any motion if it cannot be done."""
     s = settings or ExecuteSettings()
-    validate_plan(plan)
     arm = load_arm()
     hand = load_hand()
     base_world, mount, wrist = plan_frames(plan)
-    preshape = np.clip(posture_vector(plan["preshape"], "plan: preshape"), hand.lower, hand.upper)
+    preshape = np.clip(posture_vector(plan.preshape, "plan: preshape"), hand.lower, hand.upper)
     hand_start = np.asarray(s.hand_start if s.hand_start is not None else hand.open_posture(), dtype=float)
     q_home = np.asarray(s.home, dtype=float)
     home_pose = forward_kinematics(q_home, arm) @ mount
     t0 = time.perf_counter()
     grasp_path = minimum_jerk_pose_path(home_pose, wrist, s.reach_duration_s, s.rate_hz)
     q_grasp = plan_joint_path(q_home, grasp_path, mount, s.clik, arm, "reach").q[-1]
-    kin = _KinematicScene(plan["object"], base_world, mount, s.scene)
+    kin = _KinematicScene(plan.object, base_world, mount, s.scene)
     kin.pose(q_grasp, preshape)
     if kin.lowest_point() < s.table_clearance_m:
         raise RobotError(f"plan: the hand reaches below the table at the preshape (lowest point z = {kin.lowest_point():.3f} m)")
@@ -303,7 +292,7 @@ def _wrist_errors(reached: np.ndarray, planned: np.ndarray) -> tuple[float, floa
     return dp, da
 
 
-def execute(plan: dict, settings: ExecuteSettings | None = None, sim: str = "mujoco") -> Execution:
+def execute(plan: GraspPlan, settings: ExecuteSettings | None = None, sim: str = "mujoco") -> ExecutionReport:
     """Plan, then run the plan in MuJoCo (``sim="mujoco"``) or replay it kinematically (``"kinematic"``)."""
     if sim not in ("mujoco", "kinematic"):
         raise RobotError(f"unknown simulation {sim!r}; choose mujoco or kinematic")
@@ -314,22 +303,24 @@ def execute(plan: dict, settings: ExecuteSettings | None = None, sim: str = "muj
     return _simulate(plan, motion, s)
 
 
-def _report(motion: MotionPlan, q_arm_final, wrist_reached, preshape_err, torques, lifted, timings, extra) -> dict:
+def _report(motion: MotionPlan, q_arm_final, wrist_reached, preshape_err, torques, lifted, timings, log,
+            **fields) -> ExecutionReport:
     dp, da = _wrist_errors(wrist_reached, motion.wrist_planned)
-    return {
-        "format": FORMAT,
-        "arm_joints": {n: float(v) for n, v in zip(ARM_JOINTS, q_arm_final)},
-        "mount": motion.mount.tolist(),
-        "wrist_reached": _pose_dict(wrist_reached),
-        "wrist_planned": _pose_dict(motion.wrist_planned),
-        "wrist_position_error_m": dp,
-        "wrist_orientation_error_rad": da,
-        "preshape_joint_error_rad": preshape_err,
-        "torques_nm": torques,
-        "lifted": bool(lifted),
-        "timings": timings,
-        **extra,
-    }
+    return ExecutionReport(
+        arm_joints={n: float(v) for n, v in zip(ARM_JOINTS, q_arm_final)},
+        mount=motion.mount.tolist(),
+        wrist_reached=_pose_dict(wrist_reached),
+        wrist_planned=_pose_dict(motion.wrist_planned),
+        wrist_position_error_m=dp,
+        wrist_orientation_error_rad=da,
+        preshape_joint_error_rad=preshape_err,
+        torques_nm=torques,
+        lifted=bool(lifted),
+        timings=timings,
+        motion=motion,
+        log=log,
+        **fields,
+    )
 
 
 def _approach_fields(motion: MotionPlan) -> dict:
@@ -337,7 +328,7 @@ def _approach_fields(motion: MotionPlan) -> dict:
             "preshape_opening": motion.opening, "approach_clearance_m": motion.approach_clearance_m}
 
 
-def _kinematic(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
+def _kinematic(plan: GraspPlan, motion: MotionPlan, s: ExecuteSettings) -> ExecutionReport:
     """No physics: the joint paths as planned; the reached pose is the forward kinematics of the reach."""
     reached = forward_kinematics(motion.approach.q[-1]) @ motion.mount
     zero = {n: {"mean": 0.0, "sd": 0.0} for n in HAND_JOINTS}
@@ -346,18 +337,17 @@ def _kinematic(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
              "clik_final_position_error_m": motion.approach.final_position_error,
              "clik_final_orientation_error_rad": motion.approach.final_orientation_error,
              **_approach_fields(motion)}
-    report = _report(motion, motion.lift.q[-1], reached, zero, {}, False, timings, extra)
-    return Execution(report, motion, None)
+    return _report(motion, motion.lift.q[-1], reached, zero, {}, False, timings, None, **extra)
 
 
-def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
+def _simulate(plan: GraspPlan, motion: MotionPlan, s: ExecuteSettings) -> ExecutionReport:
     scene = s.scene
     if abs(scene.timestep * s.rate_hz - 1.0) > 1e-9:
         scene = SceneSettings(**{**scene.__dict__, "timestep": 1.0 / s.rate_hz})
     t0 = time.perf_counter()
     reach = motion.reach
     q_start = reach.q[-1] if s.skip_reach else reach.q[0]
-    sim = Simulation(plan["object"], motion.robot_base_world, motion.mount, q_start, motion.hand_start,
+    sim = Simulation(plan.object, motion.robot_base_world, motion.mount, q_start, motion.hand_start,
                      scene, s.arm_control, s.hand)
     build_s = time.perf_counter() - t0
     t1, c1 = time.perf_counter(), time.process_time()
@@ -445,6 +435,5 @@ def _simulate(plan: dict, motion: MotionPlan, s: ExecuteSettings) -> Execution:
         "clik_final_orientation_error_rad": approach.final_orientation_error,
         **_approach_fields(motion),
     }
-    report = _report(motion, sim.arm_joints(), wrist_reached, _mean_sd(pre, HAND_JOINTS),
-                     _mean_sd(torques, HAND_JOINTS), lifted, timings, extra)
-    return Execution(report, motion, lg.arrays())
+    return _report(motion, sim.arm_joints(), wrist_reached, _mean_sd(pre, HAND_JOINTS),
+                   _mean_sd(torques, HAND_JOINTS), lifted, timings, lg.arrays(), **extra)

@@ -13,6 +13,7 @@ import numpy as np
 
 from synergrasp.robot.hand import JOINT_NAMES, default_mount
 from synergrasp.rotations import matrix_to_rpy, pose_matrix, rpy_to_matrix
+from synergrasp.synthesis.plan import GraspPlan
 
 #: The robot base this stage recommends (see the README): 0.25 m further back than the contract's
 #: default, which leaves the LWR's elbow at its 120° limit for grasps of the catalogue objects.
@@ -35,8 +36,8 @@ PRESHAPE = {"abd": 0.0, "mcp": 0.25, "pip": 0.2}
 THUMB_PRESHAPE = {"thumb_abd": 0.0, "thumb_mcp": 0.2, "thumb_pip": 0.2}
 
 
-def handbuilt_plan(name: str, robot_base: dict | None = None, in_hand=None, wrist_rpy=None, centre=None) -> dict:
-    """A plan dict (without ``format``) for the catalogue object ``name`` ('ball' or 'cylinder').
+def handbuilt_plan(name: str, robot_base: dict | None = None, in_hand=None, wrist_rpy=None, centre=None) -> GraspPlan:
+    """A plan for the catalogue object ``name`` ('ball' or 'cylinder').
 
     in_hand: (3,) m object centre in the hand frame; wrist_rpy: (3,) rad hand orientation in the world;
     centre: (3,) m the object's centre in the world; robot_base: {xyz, rpy} of the arm in the world.
@@ -54,26 +55,26 @@ def handbuilt_plan(name: str, robot_base: dict | None = None, in_hand=None, wris
     base_world = pose_matrix(base["xyz"], base["rpy"])
     wrist_base = np.linalg.inv(base_world) @ wrist_world
     preshape = {n: (THUMB_PRESHAPE[n] if n in THUMB_PRESHAPE else PRESHAPE[n.split("_")[1]]) for n in JOINT_NAMES}
-    return {
-        "object": obj,
-        "amplitudes": [],
-        "wrist_world": {"xyz": wrist_xyz.tolist(), "rpy": rpy.tolist()},
-        "wrist_robot_base": {"xyz": wrist_base[:3, 3].tolist(), "rpy": matrix_to_rpy(wrist_base[:3, :3]).tolist()},
-        "preshape": preshape,
-        "closed": dict(preshape),
-        "quality": None,
-        "alpha": 0.05,
-        "trace": [],
-        "collision_free": True,
-        "preshape_contacts": [],
-        "closed_contacts": [],
-        "epsilon": None,
-        "settings": {"robot_base_world": base, "mount": default_mount().tolist(), "source": "hand-built (robot stage)"},
-        "seed": 0,
-    }
+    return GraspPlan(
+        object=obj,
+        amplitudes=[],
+        wrist_world={"xyz": wrist_xyz.tolist(), "rpy": rpy.tolist()},
+        wrist_robot_base={"xyz": wrist_base[:3, 3].tolist(), "rpy": matrix_to_rpy(wrist_base[:3, :3]).tolist()},
+        preshape=preshape,
+        closed=dict(preshape),
+        quality=None,
+        alpha=0.05,
+        trace=[],
+        collision_free=True,
+        preshape_contacts=[],
+        closed_contacts=[],
+        epsilon=None,
+        settings={"robot_base_world": base, "mount": default_mount().tolist(), "source": "hand-built (robot stage)"},
+        seed=0,
+    )
 
 
-def handbuilt_plans() -> list[tuple[str, dict]]:
+def handbuilt_plans() -> list[tuple[str, GraspPlan]]:
     """A few realistic plans per object: the default placement, the hand turned ±10° about the
     vertical, and the object moved 5 cm on the table. Returns (label, plan) pairs."""
     out = []

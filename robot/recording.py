@@ -11,9 +11,14 @@ height, the hand's joint torques). Timeline ``time`` (s from the execution's sta
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from synergrasp.robot.arm import link_transforms
+
+if TYPE_CHECKING:
+    from synergrasp.synthesis.plan import GraspPlan
 
 
 def _object_archetype(rr, obj: dict, centre):
@@ -28,7 +33,7 @@ def _object_archetype(rr, obj: dict, centre):
     return rr.Boxes3D(centers=[centre], half_sizes=[size / 2], colors=[colour], fill_mode="solid")
 
 
-def log_execution(rec, execution, plan: dict, prefix: str = "robot", rate_hz: float = 30.0) -> None:
+def log_execution(rec, execution, plan: GraspPlan, prefix: str = "robot", rate_hz: float = 30.0) -> None:
     """Log the robot's motion (and the object's) into the recording stream ``rec`` at ``rate_hz``,
     every entity under ``prefix``."""
     import rerun as rr
@@ -49,7 +54,7 @@ def log_execution(rec, execution, plan: dict, prefix: str = "robot", rate_hz: fl
     hand_world = base @ frames[:, 7] @ m.mount                          # (K, 4, 4)
     pose = forward_hand_frame(load_hand(), q[:, 7:])
     joints = np.einsum("kij,kfpj->kfpi", hand_world[:, :3, :3], pose.joints) + hand_world[:, None, None, :3, 3]
-    obj = plan["object"]
+    obj = plan.object
     log = execution.log
     object_pos = log["object_pos"][idx] if log is not None else np.repeat([obj["centre"]], len(idx), 0)
     centre = np.asarray(obj["centre"], dtype=float)
@@ -72,7 +77,7 @@ def log_execution(rec, execution, plan: dict, prefix: str = "robot", rate_hz: fl
             rec.log(f"{p}/plots/hand_torque_nm", rr.Scalars(samples["effort"][i, 7:]))
 
 
-def record_execution(path, execution, plan: dict, prefix: str = "robot", rate_hz: float = 30.0) -> None:
+def record_execution(path, execution, plan: GraspPlan, prefix: str = "robot", rate_hz: float = 30.0) -> None:
     """Write one execution to the rerun ``.rrd`` file ``path`` (see :func:`log_execution`)."""
     from synergrasp.viz import recording
 

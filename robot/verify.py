@@ -30,7 +30,6 @@ the cylinder 8 of 20. A plan that verified can still fail on another simulator o
 
 from __future__ import annotations
 
-import copy
 import multiprocessing
 import os
 import time
@@ -46,7 +45,7 @@ from synergrasp.errors import RobotError, SynergraspError
 from synergrasp.robot.execute import ExecuteSettings, execute
 from synergrasp.robot.mjcf import SIMULATED_KINDS
 from synergrasp.synthesis.objects import Scene
-from synergrasp.synthesis.plan import FORMAT
+from synergrasp.synthesis.plan import GraspPlan, Verification
 from synergrasp.synthesis.planner import PlannerSettings, candidates, wrist_in_robot_base
 from synergrasp.synergies import Synergies
 
@@ -64,22 +63,20 @@ class VerifySettings:
     execute: ExecuteSettings = field(default_factory=ExecuteSettings)
 
 
-def describe(verification: dict) -> str:
+def describe(verification: Verification) -> str:
     """One line for a plan's ``verification`` record."""
     v = verification
-    return (f"{'lifted' if v['passed'] else 'NOT lifted'} in {v['lifted_runs']} of {v['runs']} MuJoCo runs (wrist displaced "
-            f"±{v['position_m'] * 1e3:.0f} mm, ±{np.degrees(v['angle_rad']):.0f}°); {v['candidates_tried']} candidate(s) "
-            f"tried in {v['wall_s']:.1f} s")
+    return (f"{'lifted' if v.passed else 'NOT lifted'} in {v.lifted_runs} of {v.runs} MuJoCo runs (wrist displaced "
+            f"±{v.position_m * 1e3:.0f} mm, ±{np.degrees(v.angle_rad):.0f}°); {v.candidates_tried} candidate(s) "
+            f"tried in {v.wall_s:.1f} s")
 
 
-def displaced(plan: dict, offset: np.ndarray, rotation: np.ndarray) -> dict:
-    """A copy of ``plan`` with its wrist moved by offset (3,) m and its roll, pitch, yaw by rotation (3,) rad."""
-    out = copy.deepcopy(plan)
-    xyz = np.asarray(plan["wrist_world"]["xyz"], dtype=float) + offset
-    rpy = np.asarray(plan["wrist_world"]["rpy"], dtype=float) + rotation
-    out["wrist_world"] = {"xyz": xyz.tolist(), "rpy": rpy.tolist()}
-    out["wrist_robot_base"] = wrist_in_robot_base(xyz, rpy, plan["settings"]["robot_base_world"])
-    return out
+def displaced(plan: GraspPlan, offset: np.ndarray, rotation: np.ndarray) -> GraspPlan:
+    """``plan`` with its wrist moved by offset (3,) m and its roll, pitch, yaw by rotation (3,) rad."""
+    xyz = np.asarray(plan.wrist_world["xyz"], dtype=float) + offset
+    rpy = np.asarray(plan.wrist_world["rpy"], dtype=float) + rotation
+    return replace(plan, wrist_world={"xyz": xyz.tolist(), "rpy": rpy.tolist()},
+                   wrist_robot_base=wrist_in_robot_base(xyz, rpy, plan.settings["robot_base_world"]))
 
 
 @dataclass
@@ -94,7 +91,7 @@ class LiftCheck:
         return int(sum(self.runs))
 
 
-def lift_runs(plan: dict, settings: VerifySettings, rng: np.random.Generator) -> LiftCheck:
+def lift_runs(plan: GraspPlan, settings: VerifySettings, rng: np.random.Generator) -> LiftCheck:
     """Execute ``plan`` up to ``settings.runs`` times (as planned, then displaced); stop at the first
     run that does not lift. A run the executor refuses counts as not lifted."""
     exe = replace(settings.execute, skip_reach=True)
@@ -103,7 +100,7 @@ def lift_runs(plan: dict, settings: VerifySettings, rng: np.random.Generator) ->
         run = plan if k == 0 else displaced(plan, rng.uniform(-settings.position_m, settings.position_m, 3),
                                             rng.uniform(-settings.angle_rad, settings.angle_rad, 3))
         try:
-            lifted = bool(execute({"format": FORMAT, **run}, exe).report["lifted"])
+            lifted = execute(run, exe).lifted
         except SynergraspError as exc:
             lifted = False
             if k == 0:
@@ -114,25 +111,25 @@ def lift_runs(plan: dict, settings: VerifySettings, rng: np.random.Generator) ->
     return check
 
 
-def _to_try(scene: Scene, synergies: Synergies, planner: PlannerSettings, settings: VerifySettings) -> Iterator[dict]:
+def _to_try(scene: Scene, synergies: Synergies, planner: PlannerSettings, settings: VerifySettings) -> Iterator[GraspPlan]:
     """The candidates to execute, in order: at most ``per_chain`` of each chain, ``max_candidates`` in all."""
     per_chain: dict[int, int] = {}
     for plan in islice((p for p in candidates(scene, synergies, planner)
-                        if not p["settings"]["selection"]["holds"]
-                        or per_chain.get(p["settings"]["selection"]["chain_seed"], 0) < settings.per_chain), settings.max_candidates):
-        chain = plan["settings"]["selection"]["chain_seed"]
+                        if not p.selection["holds"]
+                        or per_chain.get(p.selection["chain_seed"], 0) < settings.per_chain), settings.max_candidates):
+        chain = plan.selection["chain_seed"]
         per_chain[chain] = per_chain.get(chain, 0) + 1
         yield plan
 
 
-def _job(plan: dict, settings: VerifySettings, seed: list[int]) -> LiftCheck:
+def _job(plan: GraspPlan, settings: VerifySettings, seed: list[int]) -> LiftCheck:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return lift_runs(plan, settings, np.random.default_rng(seed))
 
 
 def verified_plan(scene: Scene, synergies: Synergies, planner: PlannerSettings | None = None,
-                  settings: VerifySettings | None = None) -> dict:
+                  settings: VerifySettings | None = None) -> GraspPlan:
     """The first candidate plan of ``scene`` that lifts its object in every run (module docstring).
 
     Candidates are executed ``workers`` at a time in forked processes, ahead of the one whose
@@ -152,7 +149,7 @@ def verified_plan(scene: Scene, synergies: Synergies, planner: PlannerSettings |
     if "fork" not in multiprocessing.get_all_start_methods():
         workers = 1        # the workers inherit the compiled kernels by forking
     t0 = time.perf_counter()
-    results: list[tuple[dict, LiftCheck]] = []
+    results: list[tuple[GraspPlan, LiftCheck]] = []
 
     def passed(check: LiftCheck) -> bool:
         return check.lifted == settings.runs
@@ -184,17 +181,18 @@ def verified_plan(scene: Scene, synergies: Synergies, planner: PlannerSettings |
     if all(check.refused for _, check in results):
         raise RobotError(f"--verify: the robot refused all {len(results)} candidate plans; the last: {results[-1][1].refused}")
     plan, check = max(results, key=lambda r: r[1].lifted)      # the first of the most lifted (the passing one)
-    plan["verification"] = {
-        "sim": "mujoco", "passed": passed(check), "lifted_runs": check.lifted, "runs": settings.runs,
-        "candidates_tried": len(results), "chains_annealed": max(p["settings"]["selection"]["chains"] for p, _ in results),
-        "position_m": settings.position_m, "angle_rad": float(settings.angle_rad), "workers": workers,
-        "wall_s": time.perf_counter() - t0,
-        "tried": [{"chain_seed": p["settings"]["selection"]["chain_seed"], "rank": p["settings"]["selection"]["rank"],
-                   "kind": p["settings"]["selection"]["kind"], "quality": p["quality"], "lifted_runs": c.lifted,
-                   **({"refused": c.refused} if c.refused else {})}
-                  for p, c in results],
-    }
+    verification = Verification(
+        sim="mujoco", passed=passed(check), lifted_runs=check.lifted, runs=settings.runs,
+        candidates_tried=len(results), chains_annealed=max(p.selection["chains"] for p, _ in results),
+        position_m=settings.position_m, angle_rad=float(settings.angle_rad), workers=workers,
+        wall_s=time.perf_counter() - t0,
+        tried=tuple({"chain_seed": p.selection["chain_seed"], "rank": p.selection["rank"],
+                     "kind": p.selection["kind"], "quality": p.quality, "lifted_runs": c.lifted,
+                     **({"refused": c.refused} if c.refused else {})}
+                    for p, c in results),
+    )
+    notes = plan.warnings
     if not passed(check):
-        plan["warnings"].append(f"verification: none of {len(results)} candidate plans lifted the object in all "
-                                f"{settings.runs} simulated runs; kept the one that lifted in {check.lifted}")
-    return plan
+        notes += (f"verification: none of {len(results)} candidate plans lifted the object in all "
+                  f"{settings.runs} simulated runs; kept the one that lifted in {check.lifted}",)
+    return replace(plan, verification=verification, warnings=notes)

@@ -147,7 +147,7 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None,
         for name, plan in plans.items():
             step(f"executing the {name} plan in MuJoCo")
             execution = execute(plan, ExecuteSettings(reach_duration_s=s.reach_duration_s), sim="mujoco")
-            write_json(out / "reports" / f"{name}.json", execution.report)
+            write_json(out / "reports" / f"{name}.json", execution.to_dict())
             executions[name] = execution
         lap("execute_s")
 
@@ -175,20 +175,20 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None,
         },
         "plans": {
             name: {
-                "quality": p["quality"], "contacts": len(p["closed_contacts"]), "epsilon": p["epsilon"],
-                "grasp_type": p.get("grasp_type"), "collision_free": p["collision_free"],
-                "planning_ms": round(p["timings"]["anneal_ms"] + p["timings"]["closing_ms"], 2),
-                "warnings": p.get("warnings", []),
-                "verification": p.get("verification"),
+                "quality": p.quality, "contacts": len(p.closed_contacts), "epsilon": p.epsilon,
+                "grasp_type": p.grasp_type, "collision_free": p.collision_free,
+                "planning_ms": round(p.timings["anneal_ms"] + p.timings["closing_ms"], 2),
+                "warnings": list(p.warnings or ()),
+                "verification": p.verification.to_dict() if p.verification else None,
             }
             for name, p in plans.items()
         },
         "executions": {
             name: {
-                "lifted": e.report["lifted"],
-                "wrist_position_error_mm": 1000 * e.report["wrist_position_error_m"],
-                "wrist_orientation_error_deg": float(np.degrees(e.report["wrist_orientation_error_rad"])),
-                "realtime_factor": e.report["timings"].get("realtime_factor"),
+                "lifted": e.lifted,
+                "wrist_position_error_mm": 1000 * e.wrist_position_error_m,
+                "wrist_orientation_error_deg": float(np.degrees(e.wrist_orientation_error_rad)),
+                "realtime_factor": e.timings.get("realtime_factor"),
             }
             for name, e in executions.items()
         },
@@ -217,7 +217,7 @@ def _plots(folder: Path, plans: dict, executions: dict, tracking_rows: list[dict
 
     fig, ax = plt.subplots(figsize=(6, 4))
     for name, p in plans.items():
-        ax.plot(np.arange(1, len(p["trace"]) + 1), p["trace"], label=name)
+        ax.plot(np.arange(1, len(p.trace) + 1), p.trace, label=name)
     ax.set_xlabel("iteration")
     ax.set_ylabel("best Q so far")
     ax.set_yscale("log")
@@ -229,7 +229,7 @@ def _plots(folder: Path, plans: dict, executions: dict, tracking_rows: list[dict
         fig, ax = plt.subplots(figsize=(9, 4))
         width = 0.8 / len(executions)
         for k, (name, e) in enumerate(executions.items()):
-            errs = e.report["preshape_joint_error_rad"]
+            errs = e.preshape_joint_error_rad
             joints = list(errs)
             mean = np.degrees([errs[j]["mean"] for j in joints])
             sd = np.degrees([errs[j]["sd"] for j in joints])

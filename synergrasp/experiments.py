@@ -90,8 +90,8 @@ def _stats(values) -> dict:
 
 def closing_distance(plan: dict) -> float:
     """‖closed − preshape‖ over the hand's joints (rad): how far the fingers travel to close."""
-    pre = np.array([plan["preshape"][k] for k in plan["preshape"]])
-    post = np.array([plan["closed"][k] for k in plan["preshape"]])
+    pre = np.array([plan.preshape[k] for k in plan.preshape])
+    post = np.array([plan.closed[k] for k in plan.preshape])
     return float(np.linalg.norm(post - pre))
 
 
@@ -106,22 +106,22 @@ def trace_iterations(trace, tolerance: float) -> tuple[int, int]:
 
 def summarise(plan: dict, tolerance: float = 0.01) -> dict:
     """The figures of one plan that the cases compare (angles in degrees, as a person reads them)."""
-    first_min, first_near = trace_iterations(plan["trace"], tolerance)
-    t = plan["timings"]
+    first_min, first_near = trace_iterations(plan.trace, tolerance)
+    t = plan.timings
     return {
-        "seed": plan["seed"],
-        "quality": float(plan["quality"]),
-        "grasp_type": plan["grasp_type"],
-        "contacts": len(plan["closed_contacts"]),
-        "epsilon": float(plan["epsilon"]),
-        "collision_free": bool(plan["collision_free"]),
-        "wrist_xyz": [float(v) for v in plan["wrist_world"]["xyz"]],
-        "wrist_rpy_deg": [math.degrees(v) for v in plan["wrist_world"]["rpy"]],
+        "seed": plan.seed,
+        "quality": float(plan.quality),
+        "grasp_type": plan.grasp_type,
+        "contacts": len(plan.closed_contacts),
+        "epsilon": float(plan.epsilon),
+        "collision_free": bool(plan.collision_free),
+        "wrist_xyz": [float(v) for v in plan.wrist_world["xyz"]],
+        "wrist_rpy_deg": [math.degrees(v) for v in plan.wrist_world["rpy"]],
         "closing_distance_rad": closing_distance(plan),
-        "iterations": len(plan["trace"]),
+        "iterations": len(plan.trace),
         "min_iteration": first_min,
         "near_iteration": first_near,
-        "warnings": list(plan.get("warnings", [])),
+        "warnings": list(plan.warnings or ()),
         "plan_ms": t["anneal_ms"] + t["closing_ms"],
         "plan_cpu_ms": t["anneal_cpu_ms"] + t["closing_cpu_ms"],
     }
@@ -284,7 +284,7 @@ def case5_iterations(s: ExperimentSettings, runner: Runner) -> dict:
             group["near_fraction"] = _stats([r["near_iteration"] / n for r in runs])
             per[str(n)] = group
             if n == max(s.iteration_grid):
-                traces = [np.asarray(p["trace"]) for p in plans]
+                traces = [np.asarray(p.trace) for p in plans]
         out["objects"][name] = {"iterations": per, "longest_trace": _median_trace(traces)}
     return out
 
@@ -338,7 +338,6 @@ def robot_validation(s: ExperimentSettings, runner: Runner) -> dict:
     """
     from synergrasp.robot.execute import ExecuteSettings, execute
     from synergrasp.synthesis.objects import catalogue_scene
-    from synergrasp.synthesis.plan import FORMAT as PLAN_FORMAT
 
     ex = ExecuteSettings(reach_duration_s=s.reach_duration_s)
     out = {"reach_duration_s": s.reach_duration_s, "objects": {}}
@@ -349,18 +348,18 @@ def robot_validation(s: ExperimentSettings, runner: Runner) -> dict:
             row = {"trial": k, "seed": s.seed + k, "centre": centre.tolist(), "quality": None, "grasp_type": None}
             try:
                 plan = runner.plan(catalogue_scene(name, at=centre), iterations=s.iterations, seed=s.seed + k)
-                row |= {"quality": float(plan["quality"]), "grasp_type": plan["grasp_type"]}
-                report = execute({"format": PLAN_FORMAT, **plan}, ex, sim="mujoco").report
+                row |= {"quality": float(plan.quality), "grasp_type": plan.grasp_type}
+                report = execute(plan, ex, sim="mujoco")
             except SynergraspError as exc:   # the planner or the robot refused (unreachable, a limit, ...)
                 trials.append(row | {"refused": str(exc)})
                 continue
             trials.append(row | {
-                "wrist_position_error_m": float(report["wrist_position_error_m"]),
-                "wrist_orientation_error_rad": float(report["wrist_orientation_error_rad"]),
-                "preshape_error_rad": {j: float(v["mean"]) for j, v in report["preshape_joint_error_rad"].items()},
-                "torque_nm": {j: float(v["mean"]) for j, v in report["torques_nm"].items()},
-                "lifted": bool(report["lifted"]),
-                "simulate_s": float(report["timings"].get("simulate_s", float("nan"))),
+                "wrist_position_error_m": float(report.wrist_position_error_m),
+                "wrist_orientation_error_rad": float(report.wrist_orientation_error_rad),
+                "preshape_error_rad": {j: float(v["mean"]) for j, v in report.preshape_joint_error_rad.items()},
+                "torque_nm": {j: float(v["mean"]) for j, v in report.torques_nm.items()},
+                "lifted": bool(report.lifted),
+                "simulate_s": float(report.timings.get("simulate_s", float("nan"))),
             })
         done = [t for t in trials if "refused" not in t]
         out["objects"][name] = {

@@ -1,11 +1,15 @@
-"""The grasp plan file (``"format": "synergrasp.plan/1"``): what synthesis hands the robot.
+"""The grasp plan (``"format": "synergrasp.plan/1"``): what synthesis hands the robot.
 
-A plan is kept as a plain dict with the fields of DESIGN.md; :func:`validate_plan` checks the
-ones a consumer relies on, so a foreign or truncated file is one clear error.
+:class:`GraspPlan` is the plan as a frozen record; :meth:`GraspPlan.to_dict` gives the file's
+fields in the file's order and :meth:`GraspPlan.from_dict` checks the ones a consumer relies on,
+so a foreign or truncated file is one clear error. :class:`Verification` is the plan's record of
+its check in simulation (written by the robot stage, ``robot/verify.py``); it lives beside the plan
+because it is part of the plan's file and synthesis does not import the robot stage.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -37,8 +41,8 @@ def _pose(value, what: str) -> dict:
     return {"xyz": _finite_vector(value["xyz"], 3, f"{what}.xyz"), "rpy": _finite_vector(value["rpy"], 3, f"{what}.rpy")}
 
 
-def validate_plan(plan: dict) -> dict:
-    """Check a plan dict against the format; returns it unchanged or raises :class:`FormatError`."""
+def _validate(plan: dict) -> None:
+    """Check a plan dict against the format; raises :class:`FormatError`."""
     if not isinstance(plan, dict) or plan.get("format") != FORMAT:
         raise FormatError(f"not a grasp plan (expected \"format\": \"{FORMAT}\")")
     missing = [k for k in REQUIRED if k not in plan]
@@ -58,14 +62,120 @@ def validate_plan(plan: dict) -> dict:
         if not isinstance(joints, dict) or not joints:
             raise FormatError(f"plan: {key} must map joint names to radians")
         _finite_vector(list(joints.values()), len(joints), key)
-    return plan
+    if not isinstance(plan["settings"], dict):
+        raise FormatError("plan: settings must be an object")
+    if plan.get("verification") is not None and not isinstance(plan["verification"], dict):
+        raise FormatError("plan: verification must be an object")
 
 
-def save_plan(path: str | Path, plan: dict) -> None:
-    """Validate and write a plan atomically."""
-    write_json(path, validate_plan({"format": FORMAT, **plan}))
+@dataclass(frozen=True)
+class Verification:
+    """A plan's check in simulation (robot/verify.py): the runs of the chosen candidate and of
+    every candidate tried (``tried``: chain_seed, rank, kind, quality, lifted_runs[, refused])."""
+
+    sim: str
+    passed: bool
+    lifted_runs: int
+    runs: int
+    candidates_tried: int
+    chains_annealed: int
+    position_m: float
+    angle_rad: float
+    workers: int
+    wall_s: float
+    tried: tuple[dict, ...] = ()
+
+    def to_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)} | {"tried": [dict(t) for t in self.tried]}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "Verification":
+        if not isinstance(data, dict):
+            raise FormatError("plan: verification must be an object")
+        try:
+            return cls(**{f.name: data[f.name] for f in fields(cls) if f.name != "tried"},
+                       tried=tuple(dict(t) for t in data.get("tried", ())))
+        except KeyError as exc:
+            raise FormatError(f"plan: verification lacks {exc.args[0]!r}") from None
+        except (TypeError, ValueError) as exc:
+            raise FormatError(f"plan: verification has a malformed field: {exc}") from None
 
 
-def load_plan(path: str | Path) -> dict:
-    """Read and validate a plan file."""
-    return validate_plan(read_json(path))
+#: Fields written only when set (a hand-built plan has none of them).
+_OPTIONAL = ("obstacles", "contacts", "grasp_type", "warnings", "timings", "verification")
+
+
+@dataclass(frozen=True, kw_only=True)
+class GraspPlan:
+    """A grasp plan: the object, the eigengrasp amplitudes, the wrist pose (world and robot base,
+    m / rad roll-pitch-yaw), the preshape and closed postures (joint name → rad), Q, the annealing's
+    trace, the contacts and ε. ``settings`` is the planner's settings record as written (with the
+    bounds used and the final choice under ``selection``); ``extra`` keeps fields of a file this
+    version does not know, so a round trip loses nothing."""
+
+    object: dict
+    obstacles: list | None = None     # the stand and other solids of the scene (collisions)
+    amplitudes: list
+    wrist_world: dict
+    wrist_robot_base: dict
+    preshape: dict
+    closed: dict
+    quality: float | None
+    alpha: float
+    trace: list
+    collision_free: bool
+    preshape_contacts: list
+    closed_contacts: list
+    contacts: int | None = None
+    epsilon: float | None
+    grasp_type: str | None = None
+    settings: dict
+    seed: int
+    warnings: tuple[str, ...] | None = None
+    timings: dict | None = None
+    verification: Verification | None = None
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.warnings is not None and not isinstance(self.warnings, tuple):
+            object.__setattr__(self, "warnings", tuple(self.warnings))
+        _validate(self.to_dict())
+
+    @property
+    def selection(self) -> dict:
+        """The planner's final choice (synthesis/selection.py; empty for a hand-built plan):
+        rank, holds, kind, best_q, kept, closings, epsilon_evaluations, chains, chain_seed."""
+        return self.settings.get("selection", {})
+
+    def to_dict(self) -> dict:
+        out = {"format": FORMAT}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name == "extra" or (f.name in _OPTIONAL and value is None):
+                continue
+            if f.name == "warnings":
+                value = list(value)
+            elif f.name == "verification":
+                value = value.to_dict()
+            out[f.name] = value
+        return out | self.extra
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "GraspPlan":
+        _validate(data)
+        names = {f.name for f in fields(cls)} - {"extra"}
+        kwargs = {k: v for k, v in data.items() if k in names}
+        if kwargs.get("verification") is not None:
+            kwargs["verification"] = Verification.from_dict(kwargs["verification"])
+        return cls(**kwargs, extra={k: v for k, v in data.items() if k not in names and k != "format"})
+
+
+
+def save_plan(path: str | Path, plan: GraspPlan) -> None:
+    """Write a plan atomically."""
+    write_json(path, plan.to_dict())
+
+
+def load_plan(path: str | Path) -> GraspPlan:
+    """Read and check a plan file."""
+    return GraspPlan.from_dict(read_json(path))

@@ -31,6 +31,7 @@ from synergrasp.synthesis.collisions import CollisionSettings, check
 from synergrasp.synthesis.epsilon import EpsilonSettings, grasp_type
 from synergrasp.synthesis.hand import CONTACT_NAMES, JOINT_NAMES, P_TO_HAND, HandModel, check_synergies, load_hand
 from synergrasp.synthesis.objects import Scene
+from synergrasp.synthesis.plan import GraspPlan
 from synergrasp.synthesis.quality import quality
 from synergrasp.synthesis.selection import SelectionSettings, holding
 
@@ -137,8 +138,8 @@ def wrist_in_robot_base(xyz, rpy, robot_base_world: dict) -> dict:
 
 
 def candidates(scene: Scene, synergies: Synergies, settings: PlannerSettings | None = None,
-               hand: HandModel | None = None) -> Iterator[dict]:
-    """Plan dicts of DESIGN.md (not yet written) for every state whose grasp holds, best choice first.
+               hand: HandModel | None = None) -> Iterator[GraspPlan]:
+    """Grasp plans (not yet written) for every state whose grasp holds, best choice first.
 
     Chain after chain (the first, then up to ``restarts`` more, each annealed only when the states of
     those before are used up), each chain's holding states in the order of the final choice
@@ -172,23 +173,23 @@ def candidates(scene: Scene, synergies: Synergies, settings: PlannerSettings | N
             for key in ("closing_ms", "epsilon_ms", "closing_cpu_ms", "epsilon_cpu_ms", "closings", "epsilon_evaluations"):
                 spent[key] = before[key] + getattr(sel, key)
             if sel.holds:
-                yield _plan_dict(problem, settings, hand, synergies, scene, result, sel, seed, k + 1, spent, notes)
+                yield _grasp_plan(problem, settings, hand, synergies, scene, result, sel, seed, k + 1, spent, notes)
             else:
                 fallbacks.append((result, sel, seed))
     result, sel, seed = min(fallbacks, key=lambda f: f[0].q)
     notes = notes + [f"none of the best distinct states of {len(fallbacks)} chains closed to a grasp that holds (a palm "
                      f"grasp, or ≥ 3 contacts with the thumb opposing and ε > 0): kept the best Q (ε = {sel.epsilon:.3g})"]
     warnings.warn(notes[-1], stacklevel=2)
-    yield _plan_dict(problem, settings, hand, synergies, scene, result, sel, seed, len(fallbacks), spent, notes)
+    yield _grasp_plan(problem, settings, hand, synergies, scene, result, sel, seed, len(fallbacks), spent, notes)
 
 
-def plan(scene: Scene, synergies: Synergies, settings: PlannerSettings | None = None, hand: HandModel | None = None) -> dict:
-    """Synthesise a grasp of ``scene``'s object: the plan dict of DESIGN.md (not yet written)."""
+def plan(scene: Scene, synergies: Synergies, settings: PlannerSettings | None = None, hand: HandModel | None = None) -> GraspPlan:
+    """Synthesise a grasp of ``scene``'s object: the plan (not yet written)."""
     return next(candidates(scene, synergies, settings, hand))
 
 
-def _plan_dict(problem: Problem, settings: PlannerSettings, hand: HandModel, synergies: Synergies, scene: Scene,
-               result, sel, chain_seed: int, chains: int, spent: dict, notes: list[str]) -> dict:
+def _grasp_plan(problem: Problem, settings: PlannerSettings, hand: HandModel, synergies: Synergies, scene: Scene,
+                result, sel, chain_seed: int, chains: int, spent: dict, notes: list[str]) -> GraspPlan:
     x, closed, eps = result.kept_x[sel.index], sel.closed, sel.epsilon
     q = hand.posture(synergies, x[:2] @ np.eye(2, synergies.n_components))
     R = rpy_to_matrix(x[5:8])
@@ -197,26 +198,26 @@ def _plan_dict(problem: Problem, settings: PlannerSettings, hand: HandModel, syn
     post = hand.forward_placed(closed.q, R, t)
     collision_free = not bool(check(hand, pre, scene, CollisionSettings(settings.tolerance)).collides[0])
     q_check = float(quality(scene.target, pre.contacts[0], pre.normals[0], settings.alpha))
-    return {
-        "object": scene.target.to_dict() | {"name": scene.name},
-        "obstacles": [solid.to_dict() for solid in scene.obstacles],  # the stand: part of the scene for collisions
-        "amplitudes": x[:2].tolist(),
-        "wrist_world": {"xyz": t.tolist(), "rpy": x[5:8].tolist()},
-        "wrist_robot_base": wrist_in_robot_base(t, x[5:8], settings.robot_base_world),
-        "preshape": _joints(q),
-        "closed": _joints(closed.q),
-        "quality": q_check,
-        "alpha": settings.alpha,
-        "trace": result.trace.tolist(),
-        "collision_free": collision_free,
-        "preshape_contacts": [
+    return GraspPlan(
+        object=scene.target.to_dict() | {"name": scene.name},
+        obstacles=[solid.to_dict() for solid in scene.obstacles],  # the stand: part of the scene for collisions
+        amplitudes=x[:2].tolist(),
+        wrist_world={"xyz": t.tolist(), "rpy": x[5:8].tolist()},
+        wrist_robot_base=wrist_in_robot_base(t, x[5:8], settings.robot_base_world),
+        preshape=_joints(q),
+        closed=_joints(closed.q),
+        quality=q_check,
+        alpha=settings.alpha,
+        trace=result.trace.tolist(),
+        collision_free=collision_free,
+        preshape_contacts=[
             {"name": n, "point": p.tolist(), "normal": v.tolist()} for n, p, v in zip(CONTACT_NAMES, pre.contacts[0], pre.normals[0])
         ],
-        "closed_contacts": closed.contacts,
-        "contacts": len(closed.contacts),
-        "epsilon": eps,
-        "grasp_type": grasp_type(closed.contacts, post),
-        "settings": {
+        closed_contacts=closed.contacts,
+        contacts=len(closed.contacts),
+        epsilon=eps,
+        grasp_type=grasp_type(closed.contacts, post),
+        settings={
             **{k: v for k, v in asdict(settings).items() if k not in ("fixed_wrist", "wrist_rpy_start")},
             "fixed_wrist": None if settings.fixed_wrist is None else list(map(float, settings.fixed_wrist)),
             "wrist_rpy_start": problem.x0[5:8].tolist(),
@@ -232,10 +233,10 @@ def _plan_dict(problem: Problem, settings: PlannerSettings, hand: HandModel, syn
                           "chains": chains, "chain_seed": chain_seed},
             "synergies_source": synergies.source,
         },
-        "seed": settings.seed,
-        "warnings": list(notes),
+        seed=settings.seed,
+        warnings=tuple(notes),
         # wall clock, and this thread's CPU time (what one core spends, whatever else runs)
         # closing covers every state closed while choosing (and the cheap filter), epsilon every ε computed
-        "timings": {k: spent[k] for k in ("anneal_ms", "closing_ms", "epsilon_ms", "anneal_cpu_ms", "closing_cpu_ms",
-                                          "epsilon_cpu_ms")},
-    }
+        timings={k: spent[k] for k in ("anneal_ms", "closing_ms", "epsilon_ms", "anneal_cpu_ms", "closing_cpu_ms",
+                                       "epsilon_cpu_ms")},
+    )

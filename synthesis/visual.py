@@ -17,11 +17,16 @@ beside the final grasp.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from pathlib import Path
 
 import numpy as np
 
 from synergrasp.synthesis.hand import JOINT_NAMES, load_hand
+
+if TYPE_CHECKING:
+    from synergrasp.synthesis.plan import GraspPlan
 
 PRESHAPE_COLOUR = [120, 160, 255]
 CLOSED_COLOUR = [255, 150, 60]
@@ -76,31 +81,31 @@ def _log_hand(rec, entity, hand, q: np.ndarray, xyz: np.ndarray, rpy: np.ndarray
                                          quaternions=[Rotation.from_matrix(R).as_quat()], colors=[colour]))
 
 
-def log_plan(rec, plan: dict, prefix: str = "synthesis") -> None:
-    """Log a plan (the dict of DESIGN.md's plan file) into the open ``rerun.RecordingStream`` ``rec``."""
+def log_plan(rec, plan: GraspPlan, prefix: str = "synthesis") -> None:
+    """Log a plan into the open ``rerun.RecordingStream`` ``rec``."""
     import rerun as rr
 
     path = _path(prefix)
     hand = load_hand()
-    trace = list(plan.get("trace", []))
+    trace = list(plan.trace)
     for k, q in enumerate(trace):
         rec.set_time("iteration", sequence=k)
         rec.log(path("quality/best_q"), rr.Scalars(float(q)))
     rec.set_time("iteration", sequence=max(len(trace) - 1, 0))
-    _log_solid(rec, path("world/object"), plan["object"])
-    for k, solid in enumerate(plan.get("obstacles", [])):
+    _log_solid(rec, path("world/object"), plan.object)
+    for k, solid in enumerate(plan.obstacles or []):
         _log_solid(rec, path(f"world/obstacles/{k}"), solid)
-    xyz = np.asarray(plan["wrist_world"]["xyz"], dtype=float)
-    rpy = np.asarray(plan["wrist_world"]["rpy"], dtype=float)
+    xyz = np.asarray(plan.wrist_world["xyz"], dtype=float)
+    rpy = np.asarray(plan.wrist_world["rpy"], dtype=float)
     for stage, colour in (("preshape", PRESHAPE_COLOUR), ("closed", CLOSED_COLOUR)):
-        q = np.array([plan[stage][n] for n in JOINT_NAMES], dtype=float)
+        q = np.array([getattr(plan, stage)[n] for n in JOINT_NAMES], dtype=float)
         _log_hand(rec, path(f"hand/{stage}"), hand, q, xyz, rpy, colour)
-    pre = plan["preshape_contacts"]
+    pre = plan.preshape_contacts
     pts = np.array([c["point"] for c in pre], dtype=float).reshape(-1, 3)
     nrm = np.array([c["normal"] for c in pre], dtype=float).reshape(-1, 3)
     rec.log(path("contacts/preshape"), rr.Points3D(pts, radii=0.003, labels=[c["name"] for c in pre], colors=[PRESHAPE_COLOUR]))
     rec.log(path("contacts/preshape_normals"), rr.Arrows3D(origins=pts, vectors=NORMAL_LENGTH * nrm, colors=[PRESHAPE_COLOUR]))
-    closed = plan.get("closed_contacts", [])
+    closed = plan.closed_contacts
     cp = np.array([c["point"] for c in closed], dtype=float).reshape(-1, 3)
     cn = np.array([c["normal"] for c in closed], dtype=float).reshape(-1, 3)
     rec.log(path("contacts/closed"), rr.Points3D(cp, radii=0.004, labels=[c["link"] for c in closed], colors=[CONTACT_COLOUR]))

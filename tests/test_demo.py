@@ -23,7 +23,7 @@ def test_quick_demo_end_to_end(tmp_path, capsys):
     assert (out / "synergies.scree.png").stat().st_size > 0
     for name in ("ball", "cylinder"):
         plan = load_plan(out / "plans" / f"{name}.json")
-        assert plan["collision_free"]
+        assert plan.collision_free
         report = json.loads((out / "reports" / f"{name}.json").read_text())
         assert report["format"] == "synergrasp.execution/1"
         assert report["wrist_position_error_m"] < 1e-3

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -13,13 +14,13 @@ from synergrasp.robot.hand import FINGERS, JOINT_NAMES, default_mount, load_hand
 from synergrasp.robot.plans import handbuilt_plan
 from synergrasp.robot.simulation import Simulation
 from synergrasp.rotations import pose_matrix
-from synergrasp.synthesis.plan import FORMAT, load_plan, save_plan
+from synergrasp.synthesis.plan import load_plan, save_plan
 
 FAST = dict(reach_duration_s=2.0)
 
 
-def _plan(name="ball", **kw) -> dict:
-    return {"format": FORMAT, **handbuilt_plan(name, **kw)}
+def _plan(name="ball", **kw):
+    return handbuilt_plan(name, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -73,37 +74,37 @@ def test_coupled_distal_joints_move_with_their_pip():
 
 
 def test_reach_preshape_close_lift_holds_the_ball(ball_execution):
-    report = ball_execution.report
-    assert report["format"] == "synergrasp.execution/1"
-    assert report["wrist_position_error_m"] < 1e-3
-    assert report["wrist_orientation_error_rad"] < np.radians(0.5)
-    assert report["lifted"] is True
-    assert report["object_rise_m"] > 0.08
-    assert report["closed_links"]
-    assert set(report["preshape_joint_error_rad"]) == set(JOINT_NAMES)
-    assert all(abs(v["mean"]) < 0.02 for v in report["preshape_joint_error_rad"].values())
-    assert set(report["torques_nm"]) == set(JOINT_NAMES)
+    report = ball_execution
+    assert report.to_dict()["format"] == "synergrasp.execution/1"
+    assert report.wrist_position_error_m < 1e-3
+    assert report.wrist_orientation_error_rad < np.radians(0.5)
+    assert report.lifted is True
+    assert report.object_rise_m > 0.08
+    assert report.closed_links
+    assert set(report.preshape_joint_error_rad) == set(JOINT_NAMES)
+    assert all(abs(v["mean"]) < 0.02 for v in report.preshape_joint_error_rad.values())
+    assert set(report.torques_nm) == set(JOINT_NAMES)
     hand = load_hand()
     for k, name in enumerate(JOINT_NAMES):
-        assert abs(report["torques_nm"][name]["mean"]) <= hand.effort[k] + 1e-9
-    assert set(report["arm_joints"]) == {f"a{i}" for i in range(1, 8)}
-    np.testing.assert_allclose(report["mount"], default_mount())
-    json.dumps(report, allow_nan=False)
+        assert abs(report.torques_nm[name]["mean"]) <= hand.effort[k] + 1e-9
+    assert set(report.arm_joints) == {f"a{i}" for i in range(1, 8)}
+    np.testing.assert_allclose(report.mount, default_mount())
+    json.dumps(report.to_dict(), allow_nan=False)
 
 
 def test_the_held_object_hangs_on_the_hand_and_the_squeeze_is_balanced(ball_execution):
-    report = ball_execution.report
-    weight = report["object_mass_kg"] * 9.81
+    report = ball_execution
+    weight = report.object_mass_kg * 9.81
     # held at rest: the hand's contacts carry exactly the weight, upwards (sign and frame of the forces)
-    np.testing.assert_allclose(report["hold_hand_force_n"], [0.0, 0.0, weight], atol=0.1 * weight)
+    np.testing.assert_allclose(report.hold_hand_force_n, [0.0, 0.0, weight], atol=0.1 * weight)
     # the hand-built ball grasp opposes its fingers with the palm: the closed squeeze barely loads the stand
-    assert np.linalg.norm(report["closing_hand_force_n"]) < weight
-    assert report["closing_hand_force_to_weight"] == pytest.approx(np.linalg.norm(report["closing_hand_force_n"]) / weight)
+    assert np.linalg.norm(report.closing_hand_force_n) < weight
+    assert report.closing_hand_force_to_weight == pytest.approx(np.linalg.norm(report.closing_hand_force_n) / weight)
     # the palm already touches, so the wrist does not advance after closing
-    assert report["envelop_palm_contact"] is True and report["envelop_travel_m"] == 0.0
+    assert report.envelop_palm_contact is True and report.envelop_travel_m == 0.0
     # the contact loads: the support carried the object at the end of closing, the hand alone in the
     # hold, every contact inside its friction cone (μ = 1), and the hand's contact forces hold the weight
-    closed, held = report["contact_loads_closed"], report["contact_loads_hold"]
+    closed, held = report.contact_loads_closed, report.contact_loads_hold
     assert any(name == "table" or name.startswith("stand") for name in closed)
     assert held and not any(name == "table" or name.startswith("stand") for name in held)
     assert all(0.0 <= v["friction_use"] <= 1.0 + 1e-6 and v["normal_n"] > 0 for v in [*closed.values(), *held.values()])
@@ -138,16 +139,16 @@ def test_without_fingers_the_ball_is_not_lifted():
     settings.hand.kp = (6.0, 0.0, 0.0)          # a limp hand cannot hold anything
     settings.hand.kd = (0.25, 0.0, 0.0)
     result = ex.execute(plan, settings)
-    assert result.report["lifted"] is False
+    assert result.lifted is False
     assert hand.effort.shape == (15,)
 
 
 def test_kinematic_mode_reports_without_physics():
     result = ex.execute(_plan("cylinder"), ex.ExecuteSettings(**FAST), sim="kinematic")
-    report = result.report
-    assert report["physics"] is False and report["lifted"] is False
-    assert report["wrist_position_error_m"] < 1e-5
-    assert report["wrist_orientation_error_rad"] < np.radians(0.01)
+    report = result
+    assert report.physics is False and report.lifted is False
+    assert report.wrist_position_error_m < 1e-5
+    assert report.wrist_orientation_error_rad < np.radians(0.01)
 
 
 def test_bad_plans_give_clear_errors(tmp_path):
@@ -156,11 +157,11 @@ def test_bad_plans_give_clear_errors(tmp_path):
     with pytest.raises(FormatError, match="not a grasp plan"):
         ex.execute(load_plan(path))
     plan = _plan("ball")
-    del plan["preshape"]["thumb_mcp"]
+    plan = replace(plan, preshape={k: v for k, v in plan.preshape.items() if k != "thumb_mcp"})
     with pytest.raises(RobotError, match="thumb_mcp"):
         ex.plan_motion(plan)
     below = _plan("ball", centre=[0.0, 0.0, 0.03], in_hand=[0.105, 0.042, 0.05])
-    below["object"]["centre"] = [0.0, 0.0, 0.13]
+    below = replace(below, object={**below.object, "centre": [0.0, 0.0, 0.13]})
     with pytest.raises(RobotError, match="below the table"):
         ex.plan_motion(below)
     low = _plan("ball", centre=[0.0, 0.0, 0.035])
@@ -170,11 +171,12 @@ def test_bad_plans_give_clear_errors(tmp_path):
     with pytest.raises(RobotError, match="unreachable"):
         ex.plan_motion(far)
     skew = _plan("ball")
-    skew["wrist_robot_base"]["xyz"][0] += 0.05
+    xyz = skew.wrist_robot_base["xyz"]
+    skew = replace(skew, wrist_robot_base={**skew.wrist_robot_base, "xyz": [xyz[0] + 0.05, *xyz[1:]]})
     with pytest.raises(RobotError, match="disagrees"):
         ex.plan_motion(skew)
     bad_mount = _plan("ball")
-    bad_mount["settings"]["mount"] = [[1, 0], [0, 1]]
+    bad_mount = replace(bad_mount, settings={**bad_mount.settings, "mount": [[1, 0], [0, 1]]})
     with pytest.raises(FormatError, match="mount"):
         ex.plan_motion(bad_mount)
 
@@ -367,17 +369,17 @@ def test_a_synthesised_palm_grasp_of_the_ball_is_lifted():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         p = plan(catalogue_scene("ball"), load_synergies(), PlannerSettings(seed=4))
-    assert p["settings"]["selection"]["kind"] == "palm"
-    report = ex.execute({"format": FORMAT, **p}, ex.ExecuteSettings(**FAST)).report
-    assert report["lifted"] is True and report["object_rise_m"] > 0.08
+    assert p.selection["kind"] == "palm"
+    report = ex.execute(p, ex.ExecuteSettings(**FAST))
+    assert report.lifted is True and report.object_rise_m > 0.08
 
 
 def test_skip_reach_starts_where_the_reach_ends_and_simulates_the_rest(ball_execution):
     """ExecuteSettings.skip_reach (the lift check of robot/verify.py): reset at the reach's last
     configuration, the same phases after it, the same pose reached."""
-    report = ex.execute(_plan("ball"), ex.ExecuteSettings(**FAST, skip_reach=True)).report
-    full = ball_execution.report
-    assert report["lifted"] and report["wrist_position_error_m"] < 1e-3
+    report = ex.execute(_plan("ball"), ex.ExecuteSettings(**FAST, skip_reach=True))
+    full = ball_execution
+    assert report.lifted and report.wrist_position_error_m < 1e-3
     reach_s = FAST["reach_duration_s"]
-    assert report["timings"]["sim_time_s"] == pytest.approx(full["timings"]["sim_time_s"] - reach_s, abs=0.01)
-    np.testing.assert_allclose(list(report["arm_joints_reached"].values()), list(full["arm_joints_reached"].values()), atol=1e-3)
+    assert report.timings["sim_time_s"] == pytest.approx(full.timings["sim_time_s"] - reach_s, abs=0.01)
+    np.testing.assert_allclose(list(report.arm_joints_reached.values()), list(full.arm_joints_reached.values()), atol=1e-3)

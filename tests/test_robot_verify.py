@@ -12,7 +12,6 @@ from synergrasp.robot import execute as ex
 from synergrasp.robot.verify import VerifySettings, displaced, lift_runs, verified_plan
 from synergrasp.rotations import pose_matrix
 from synergrasp.synthesis.objects import catalogue_scene
-from synergrasp.synthesis.plan import FORMAT
 from synergrasp.synthesis.planner import PlannerSettings, load_synergies, plan
 
 FAST = ex.ExecuteSettings(reach_duration_s=2.0)
@@ -27,7 +26,7 @@ def _limp() -> ex.ExecuteSettings:
 
 
 @pytest.fixture(scope="module")
-def ball_plan() -> dict:
+def ball_plan():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return plan(catalogue_scene("ball"), load_synergies(), PlannerSettings(seed=4))
@@ -36,12 +35,12 @@ def ball_plan() -> dict:
 def test_displaced_moves_the_wrist_and_keeps_the_frames_consistent(ball_plan):
     offset, rotation = np.array([0.002, -0.001, 0.003]), np.radians([1.0, -2.0, 3.0])
     moved = displaced(ball_plan, offset, rotation)
-    np.testing.assert_allclose(np.subtract(moved["wrist_world"]["xyz"], ball_plan["wrist_world"]["xyz"]), offset, atol=1e-15)
-    np.testing.assert_allclose(np.subtract(moved["wrist_world"]["rpy"], ball_plan["wrist_world"]["rpy"]), rotation, atol=1e-15)
-    base_world, _, wrist_base = ex.plan_frames({"format": FORMAT, **moved})   # the executor's own consistency check
-    ww = moved["wrist_world"]
+    np.testing.assert_allclose(np.subtract(moved.wrist_world["xyz"], ball_plan.wrist_world["xyz"]), offset, atol=1e-15)
+    np.testing.assert_allclose(np.subtract(moved.wrist_world["rpy"], ball_plan.wrist_world["rpy"]), rotation, atol=1e-15)
+    base_world, _, wrist_base = ex.plan_frames(moved)   # the executor's own consistency check
+    ww = moved.wrist_world
     np.testing.assert_allclose(base_world @ wrist_base, pose_matrix(ww["xyz"], ww["rpy"]), atol=1e-12)
-    assert ball_plan["wrist_world"]["xyz"] != moved["wrist_world"]["xyz"]        # the original is left as it was
+    assert ball_plan.wrist_world["xyz"] != moved.wrist_world["xyz"]        # the original is left as it was
 
 
 def test_lift_runs_execute_each_run_and_stop_at_the_first_failure(ball_plan):
@@ -54,23 +53,23 @@ def test_lift_runs_execute_each_run_and_stop_at_the_first_failure(ball_plan):
 def test_verified_plan_keeps_the_first_candidate_that_lifts_in_every_run():
     syn, scene = load_synergies(), catalogue_scene("ball")
     p = verified_plan(scene, syn, PlannerSettings(seed=4), VerifySettings(runs=2, execute=FAST, workers=2))
-    v = p["verification"]
-    assert v["passed"] and v["lifted_runs"] == 2 and v["runs"] == 2 and v["candidates_tried"] == len(v["tried"]) >= 1
-    assert [t["lifted_runs"] for t in v["tried"]][-1] == 2 and all(t["lifted_runs"] < 2 for t in v["tried"][:-1])
-    assert p["settings"]["selection"]["holds"]
+    v = p.verification
+    assert v.passed and v.lifted_runs == 2 and v.runs == 2 and v.candidates_tried == len(v.tried) >= 1
+    assert [t["lifted_runs"] for t in v.tried][-1] == 2 and all(t["lifted_runs"] < 2 for t in v.tried[:-1])
+    assert p.selection["holds"]
     one = verified_plan(scene, syn, PlannerSettings(seed=4), VerifySettings(runs=2, execute=FAST, workers=1))
-    assert one["wrist_world"] == p["wrist_world"] and one["verification"]["tried"] == v["tried"]   # whatever the workers
-    report = ex.execute({"format": FORMAT, **p}, FAST).report     # the whole execution, reach included
-    assert report["lifted"]
+    assert one.wrist_world == p.wrist_world and one.verification.tried == v.tried   # whatever the workers
+    report = ex.execute(p, FAST)     # the whole execution, reach included
+    assert report.lifted
 
 
 def test_verified_plan_that_never_lifts_says_so_and_keeps_a_candidate():
     syn, scene = load_synergies(), catalogue_scene("ball")
     p = verified_plan(scene, syn, PlannerSettings(seed=4, iterations=200),
                       VerifySettings(runs=2, max_candidates=3, per_chain=1, execute=_limp(), workers=2))
-    v = p["verification"]
-    assert not v["passed"] and v["lifted_runs"] == 0 and v["candidates_tried"] == 3 and v["chains_annealed"] == 3
-    assert any("verification" in w for w in p["warnings"])
+    v = p.verification
+    assert not v.passed and v.lifted_runs == 0 and v.candidates_tried == 3 and v.chains_annealed == 3
+    assert any("verification" in w for w in p.warnings)
     with pytest.raises(RobotError, match="at least one run"):
         verified_plan(scene, syn, PlannerSettings(seed=4), VerifySettings(runs=0))
 
@@ -105,5 +104,5 @@ def test_cli_synthesize_verify_writes_the_check_into_the_plan(tmp_path, capsys):
     out = tmp_path / "ball.json"
     assert main(["synthesize", "--object", "ball", "--seed", "4", "-o", str(out), "--verify", "--verify-runs", "1", "--json"]) == 0
     summary = __import__("json").loads(capsys.readouterr().out)
-    v = load_plan(out)["verification"]
-    assert v == summary["verification"] and v["passed"] and v["runs"] == 1 and v["lifted_runs"] == 1
+    v = load_plan(out).verification
+    assert v.to_dict() == summary["verification"] and v.passed and v.runs == 1 and v.lifted_runs == 1

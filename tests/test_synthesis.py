@@ -21,7 +21,7 @@ from synergrasp.synthesis.collisions import segment_clearance
 from synergrasp.synthesis.epsilon import epsilon_quality
 from synergrasp.synthesis.hand import DATA as HAND_DATA, JOINT_NAMES, load_hand
 from synergrasp.synthesis.objects import Cylinder, Scene, Sphere, catalogue_scene, load_mesh
-from synergrasp.synthesis.plan import load_plan, validate_plan
+from synergrasp.synthesis.plan import GraspPlan, load_plan
 from synergrasp.synthesis.planner import PlannerSettings, build_problem, candidates, load_synergies, plan
 from synergrasp.synthesis.selection import palm_grasp, thumb_opposes
 from synergrasp.rotations import rpy_to_matrix
@@ -75,9 +75,9 @@ def test_case_one_distance_sets_the_wrist_x_band():
     with pytest.raises(SynthesisError, match="distance"):
         table_one(ball, 0.2244, 0.10, [[-2, 2], [-1, 1]], "paper", distance=-0.01)
     p = _plan("ball", distance_m=0.05, iterations=200)
-    lo, hi = p["settings"]["bounds_used"]["x"]
-    assert lo <= p["wrist_world"]["xyz"][0] <= hi and hi - lo == pytest.approx(0.02)
-    assert p["settings"]["distance_m"] == 0.05
+    lo, hi = p.settings["bounds_used"]["x"]
+    assert lo <= p.wrist_world["xyz"][0] <= hi and hi - lo == pytest.approx(0.02)
+    assert p.settings["distance_m"] == 0.05
 
 
 def test_schedule_constants():
@@ -131,7 +131,7 @@ def test_default_bounds_admit_a_collision_free_grasp_with_three_contacts(name):
     found = []
     for seed in range(4):
         p = _plan(name, seed=seed)
-        found.append(p["collision_free"] and p["contacts"] >= 3)
+        found.append(p.collision_free and p.contacts >= 3)
         if found[-1]:
             break
     assert any(found)
@@ -143,17 +143,17 @@ def test_case_one_distance_lets_the_thumb_oppose(name):
     ok = 0
     for seed in range(3):
         p = _plan(name, seed=seed, distance_m=0.04)
-        thumb = any(c["link"].startswith("thumb") for c in p["closed_contacts"])
-        ok += bool(p["collision_free"] and p["contacts"] >= 3 and p["epsilon"] > 0 and thumb)
+        thumb = any(c["link"].startswith("thumb") for c in p.closed_contacts)
+        ok += bool(p.collision_free and p.contacts >= 3 and p.epsilon > 0 and thumb)
     assert ok >= 2
 
 
 def test_closing_stops_at_the_surface():
     scene = catalogue_scene("cylinder")
     p = _plan("cylinder", seed=1)
-    q = np.array([p["preshape"][n] for n in JOINT_NAMES])
-    R = rpy_to_matrix(p["wrist_world"]["rpy"])
-    t = np.array(p["wrist_world"]["xyz"])
+    q = np.array([p.preshape[n] for n in JOINT_NAMES])
+    R = rpy_to_matrix(p.wrist_world["rpy"])
+    t = np.array(p.wrist_world["xyz"])
     closed = close_hand(HAND, scene, q, R, t)
     seg = HAND.forward_placed(closed.q, R, t).segments[0]
     exact = segment_clearance(scene.target, seg[:, 0], seg[:, 1]) - HAND.radius
@@ -173,8 +173,8 @@ def test_every_finger_closes_until_it_is_stopped(name, seed):
     or at its limits; a finger whose proximal link alone stopped has wrapped its distal links on."""
     scene = catalogue_scene(name)
     p = _plan(name, seed=seed, iterations=300)
-    R, t = rpy_to_matrix(p["wrist_world"]["rpy"]), np.array(p["wrist_world"]["xyz"])
-    q = np.array([p["closed"][n] for n in JOINT_NAMES])
+    R, t = rpy_to_matrix(p.wrist_world["rpy"]), np.array(p.wrist_world["xyz"])
+    q = np.array([p.closed[n] for n in JOINT_NAMES])
     rep = check(HAND, HAND.forward_placed(q, R, t), scene)
     stopped = (rep.link_solid[0] <= 0.0011) | (rep.link_other[0] <= -0.001 + 0.0011)
     for f in range(5):
@@ -209,27 +209,27 @@ def test_epsilon():
 def test_fixed_and_free_wrist_modes():
     wrist = (-0.12, -0.075, 0.12, 0.0, 0.0, 0.0)
     fixed = _plan("ball", fixed_wrist=wrist, iterations=300)
-    np.testing.assert_allclose(fixed["wrist_world"]["xyz"] + fixed["wrist_world"]["rpy"], wrist)
-    assert fixed["settings"]["dimension"] == 2
-    assert fixed["collision_free"] and fixed["quality"] < fixed["trace"][0] + 1e-12
+    np.testing.assert_allclose(fixed.wrist_world["xyz"] + fixed.wrist_world["rpy"], wrist)
+    assert fixed.settings["dimension"] == 2
+    assert fixed.collision_free and fixed.quality < fixed.trace[0] + 1e-12
     free = _plan("ball", iterations=300)
-    b = free["settings"]["bounds_used"]
-    for i, v in enumerate(free["wrist_world"]["xyz"]):
+    b = free.settings["bounds_used"]
+    for i, v in enumerate(free.wrist_world["xyz"]):
         lo, hi = b[("x", "y", "z")[i]]
         assert lo <= v <= hi
-    assert free["settings"]["dimension"] == 8
-    validate_plan({"format": "synergrasp.plan/1", **free})
+    assert free.settings["dimension"] == 8
+    assert GraspPlan.from_dict(free.to_dict()) == free
 
 
 def test_plan_contents():
     p = _plan("cylinder", iterations=300)
-    assert len(p["preshape_contacts"]) == 11 and len(p["trace"]) == 300
-    assert set(p["preshape"]) == set(JOINT_NAMES)
-    assert p["grasp_type"] in ("power", "tridigital", "lateral", "other", "none")
+    assert len(p.preshape_contacts) == 11 and len(p.trace) == 300
+    assert set(p.preshape) == set(JOINT_NAMES)
+    assert p.grasp_type in ("power", "tridigital", "lateral", "other", "none")
     # the robot base frame is the world shifted by the default base position
-    xyz = np.array(p["wrist_world"]["xyz"]) - np.array(p["settings"]["robot_base_world"]["xyz"])
-    np.testing.assert_allclose(p["wrist_robot_base"]["xyz"], xyz, atol=1e-12)
-    assert np.array(p["settings"]["mount"]).shape == (4, 4)
+    xyz = np.array(p.wrist_world["xyz"]) - np.array(p.settings["robot_base_world"]["xyz"])
+    np.testing.assert_allclose(p.wrist_robot_base["xyz"], xyz, atol=1e-12)
+    assert np.array(p.settings["mount"]).shape == (4, 4)
 
 
 def test_start_orientation_outside_the_bounds_is_clipped_with_a_warning():
@@ -293,7 +293,7 @@ def test_mesh_object_sdf_and_planning(tmp_path):
     assert main(["synthesize", "--object", str(path), "--at", "0,0,0.12", "--iterations", "15", "-o", str(out),
                  "--synergies", str(TEMPLATES)]) == 0
     p = load_plan(out)
-    assert p["object"]["kind"] == "mesh" and len(p["trace"]) == 15
+    assert p.object["kind"] == "mesh" and len(p.trace) == 15
 
 
 def test_cli_writes_a_valid_plan_and_a_recording(tmp_path, capsys):
@@ -304,7 +304,7 @@ def test_cli_writes_a_valid_plan_and_a_recording(tmp_path, capsys):
                  "--rrd", str(rrd), "--json", *syn]) == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     p = load_plan(out)
-    assert summary["quality"] == pytest.approx(p["quality"]) and p["seed"] == 2
+    assert summary["quality"] == pytest.approx(p.quality) and p.seed == 2
     from synergrasp.viz import entity_paths
 
     paths = entity_paths(rrd)
@@ -316,16 +316,16 @@ def test_cli_writes_a_valid_plan_and_a_recording(tmp_path, capsys):
     assert main(["synthesize", "--object", "ball", "-o", str(out), "--iterations", "50", "--distance", "0.05",
                  "--rrd", str(ball_rrd), *syn]) == 0
     assert "/synthesis/world/obstacles/0" in entity_paths(ball_rrd)  # the stand
-    assert load_plan(out)["settings"]["distance_m"] == 0.05
+    assert load_plan(out).settings["distance_m"] == 0.05
     assert main(["synthesize", "--object", "ball", "-o", str(out), "--iterations", "100", "--bounds", "wide",
                  "--temperature", "vector", "--fixed-wrist=-0.12,-0.075,0.12,0,0,0", *syn]) == 0
-    assert load_plan(out)["settings"]["fixed_wrist"] == [-0.12, -0.075, 0.12, 0, 0, 0]
+    assert load_plan(out).settings["fixed_wrist"] == [-0.12, -0.075, 0.12, 0, 0, 0]
     assert main(["synthesize", "--object", "ball", "-o", str(out), "--iterations", "50", "--start-rpy", "0.1,0,0.2",
                  "--chains", "3", *syn]) == 0
-    assert load_plan(out)["settings"]["wrist_rpy_start"] == [0.1, 0.0, 0.2]
+    assert load_plan(out).settings["wrist_rpy_start"] == [0.1, 0.0, 0.2]
     assert main(["synthesize", "--object", "ball", "-o", str(out), "--start-rpy", "0.1,0"]) == 1
     with pytest.raises(FormatError):
-        validate_plan({"format": "synergrasp.plan/1"})
+        GraspPlan.from_dict({"format": "synergrasp.plan/1"})
 
 
 def test_shipped_default_synergies_plan_a_collision_free_grasp():
@@ -335,8 +335,8 @@ def test_shipped_default_synergies_plan_a_collision_free_grasp():
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             p = plan(catalogue_scene(name), syn, PlannerSettings(seed=0))
-        assert p["collision_free"] and len(p["closed_contacts"]) >= 1, name
-        assert p["settings"]["synergies_source"]["kind"] == "pca"
+        assert p.collision_free and len(p.closed_contacts) >= 1, name
+        assert p.settings["synergies_source"]["kind"] == "pca"
 
 
 def test_postures_stay_within_the_software_limits():
@@ -351,7 +351,7 @@ def test_postures_stay_within_the_software_limits():
     assert np.all(very_open >= HAND.lower - 1e-12) and np.any(np.isclose(very_open, math.radians(5.0)))
     p = _plan("ball", seed=1, iterations=300)
     for key in ("preshape", "closed"):
-        q = np.array([p[key][n] for n in JOINT_NAMES])
+        q = np.array([getattr(p, key)[n] for n in JOINT_NAMES])
         assert np.all(q >= HAND.lower - 1e-12) and np.all(q <= HAND.upper + 1e-12), key
 
 
@@ -377,18 +377,18 @@ def test_the_final_choice_prefers_a_grasp_that_holds():
     held = 0
     for seed in range(3):
         p = _plan("ball", seed=seed, iterations=400)
-        sel = p["settings"]["selection"]
+        sel = p.selection
         assert sel["closings"] <= sel["chains"] * PlannerSettings().max_closings and sel["rank"] < PlannerSettings().max_closings
-        assert p["quality"] >= sel["best_q"] - 1e-12  # the choice may trade Q for a grasp that holds
+        assert p.quality >= sel["best_q"] - 1e-12  # the choice may trade Q for a grasp that holds
         if sel["holds"]:
             held += 1
-            R, t = rpy_to_matrix(p["wrist_world"]["rpy"]), np.array(p["wrist_world"]["xyz"])
-            centre = R.T @ (np.array(p["object"]["centre"]) - t)
+            R, t = rpy_to_matrix(p.wrist_world["rpy"]), np.array(p.wrist_world["xyz"])
+            centre = R.T @ (np.array(p.object["centre"]) - t)
             if sel["kind"] == "palm":
-                assert palm_grasp(p["closed_contacts"], centre, HAND)
+                assert palm_grasp(p.closed_contacts, centre, HAND)
             else:
-                assert sel["kind"] == "force closure" and p["epsilon"] > 0 and thumb_opposes(p["closed_contacts"])
-            assert not any("hold" in w for w in p["warnings"])
+                assert sel["kind"] == "force closure" and p.epsilon > 0 and thumb_opposes(p.closed_contacts)
+            assert not any("hold" in w for w in p.warnings)
     assert held >= 2
 
 
@@ -397,15 +397,15 @@ def test_no_grasp_that_holds_anneals_further_chains_then_keeps_the_best_q():
     settings = dict(seed=0, iterations=200, distance_m=0.05, opposition_angle=math.pi, restarts=2)
     with pytest.warns(UserWarning, match="holds"):
         p = plan(catalogue_scene("ball"), SYN, PlannerSettings(**settings))
-    sel = p["settings"]["selection"]
+    sel = p.selection
     assert sel["chains"] == 3 and not sel["holds"] and sel["kind"] == "none" and sel["rank"] == 0
     assert sel["chain_seed"] in (0, 7919, 2 * 7919)
-    assert p["quality"] == pytest.approx(sel["best_q"]) and any("holds" in w for w in p["warnings"])
+    assert p.quality == pytest.approx(sel["best_q"]) and any("holds" in w for w in p.warnings)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        firsts = [plan(catalogue_scene("ball"), SYN, PlannerSettings(**{**settings, "seed": s, "restarts": 0}))["quality"]
+        firsts = [plan(catalogue_scene("ball"), SYN, PlannerSettings(**{**settings, "seed": s, "restarts": 0})).quality
                   for s in (0, 7919, 2 * 7919)]
-    assert p["quality"] == pytest.approx(min(firsts))   # the best Q over the three chains
+    assert p.quality == pytest.approx(min(firsts))   # the best Q over the three chains
 
 
 def test_candidates_start_with_the_plan_then_every_holding_state_then_the_best_q():
@@ -414,10 +414,10 @@ def test_candidates_start_with_the_plan_then_every_holding_state_then_the_best_q
         warnings.simplefilter("ignore")
         first = plan(catalogue_scene("ball"), SYN, settings)
         every = list(candidates(catalogue_scene("ball"), SYN, settings))
-    assert every[0]["wrist_world"] == first["wrist_world"] and every[0]["closed"] == first["closed"]
-    sels = [p["settings"]["selection"] for p in every]
+    assert every[0].wrist_world == first.wrist_world and every[0].closed == first.closed
+    sels = [p.selection for p in every]
     assert all(s["holds"] for s in sels[:-1]) and not sels[-1]["holds"] and sels[-1]["kind"] == "none"
-    assert any("holds" in w for w in every[-1]["warnings"]) and not any("holds" in w for w in every[0]["warnings"])
+    assert any("holds" in w for w in every[-1].warnings) and not any("holds" in w for w in every[0].warnings)
     chains = [s["chain_seed"] for s in sels[:-1]]
     assert chains == sorted(chains, key=[1, 1 + 7919].index)          # chain after chain
     for seed in (1, 1 + 7919):                                        # palm grasps first, each in Q order

@@ -64,23 +64,23 @@ def _evaluate(plans: list[tuple[str, dict]], settings) -> dict:
     rows, rtf, rtf_cpu, pos_err, ori_err, sim_pos, sim_ori = [], [], [], [], [], [], []
     for label, plan in plans:
         try:
-            report = execute(plan, settings).report
+            report = execute(plan, settings)
         except SynergraspError as exc:
             rows.append({"plan": label, "refused": str(exc), "lifted": False})
             continue
-        rtf.append(report["timings"]["realtime_factor"])
-        rtf_cpu.append(report["timings"]["realtime_factor_cpu"])
-        pos_err.append(report["clik_final_position_error_m"])
-        ori_err.append(report["clik_final_orientation_error_rad"])
-        sim_pos.append(report["wrist_position_error_m"])
-        sim_ori.append(report["wrist_orientation_error_rad"])
-        rows.append({"plan": label, "lifted": report["lifted"], "rise_m": report["object_rise_m"],
-                     "slip_m": report["object_slip_m"],
-                     "hold_drift_m": report["object_hold_drift_m"], "fingers_in_contact": report["fingers_in_contact"],
-                     "friction_use_closed": {k: v["friction_use"] for k, v in report["contact_loads_closed"].items()},
-                     "sim_wrist_error_mm": report["wrist_position_error_m"] * 1e3,
-                     "sim_wrist_error_deg": float(np.degrees(report["wrist_orientation_error_rad"])),
-                     "realtime_factor": report["timings"]["realtime_factor"]})
+        rtf.append(report.timings["realtime_factor"])
+        rtf_cpu.append(report.timings["realtime_factor_cpu"])
+        pos_err.append(report.clik_final_position_error_m)
+        ori_err.append(report.clik_final_orientation_error_rad)
+        sim_pos.append(report.wrist_position_error_m)
+        sim_ori.append(report.wrist_orientation_error_rad)
+        rows.append({"plan": label, "lifted": report.lifted, "rise_m": report.object_rise_m,
+                     "slip_m": report.object_slip_m,
+                     "hold_drift_m": report.object_hold_drift_m, "fingers_in_contact": report.fingers_in_contact,
+                     "friction_use_closed": {k: v["friction_use"] for k, v in report.contact_loads_closed.items()},
+                     "sim_wrist_error_mm": report.wrist_position_error_m * 1e3,
+                     "sim_wrist_error_deg": float(np.degrees(report.wrist_orientation_error_rad)),
+                     "realtime_factor": report.timings["realtime_factor"]})
 
     def worst(values):
         return float(max(values)) if values else float("nan")
@@ -104,10 +104,9 @@ def run(quick: bool = False) -> dict:
     from synergrasp.robot.execute import ExecuteSettings, plan_frames
     from synergrasp.robot.plans import handbuilt_plans
     from synergrasp.robot.trajectory import minimum_jerk_pose_path
-    from synergrasp.synthesis.plan import FORMAT
 
     settings = ExecuteSettings(reach_duration_s=5.0 if quick else 20.0)
-    handbuilt = [(label, {"format": FORMAT, **p}) for label, p in handbuilt_plans()]
+    handbuilt = handbuilt_plans()
     if quick:
         handbuilt = handbuilt[:1] + handbuilt[5:6]
     synthesised, why = _synthesised_plans(quick, verify=True)
@@ -141,7 +140,7 @@ def run(quick: bool = False) -> dict:
         "clik_plan_cpu_s": float(min(clik_cpu)),
         "reach_duration_s": settings.reach_duration_s,
         **{k: v for k, v in main_figures.items() if k not in keys},
-        "verification": [{"plan": label, **p["verification"]} for label, p in synthesised],
+        "verification": [{"plan": label, **p.verification.to_dict()} for label, p in synthesised],
         "unverified": _evaluate(unverified, settings) if unverified else {},
         "handbuilt": hand_figures if synthesised else {"plans": "the same as above"},
     }

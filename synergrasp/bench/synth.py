@@ -55,12 +55,12 @@ def _cpu_ms(fn):
     return out, 1e3 * (time.thread_time() - c)
 
 
-def _success(p: dict) -> bool:
-    return bool(p["collision_free"] and p["settings"]["selection"]["holds"])
+def _success(p) -> bool:
+    return bool(p.collision_free and p.selection["holds"])
 
 
-def _force_closure(p: dict) -> bool:
-    return bool(p["collision_free"] and p["contacts"] >= 3 and p["epsilon"] > 0)
+def _force_closure(p) -> bool:
+    return bool(p.collision_free and p.contacts >= 3 and p.epsilon > 0)
 
 
 def run(quick: bool = False) -> dict:
@@ -81,27 +81,27 @@ def run(quick: bool = False) -> dict:
         obj = {"q": [], "ok": [], "fc": [], "palm": [], "ok_best_q": []}
         for seed in seeds:
             p, _ = _cpu_ms(lambda: plan(scene, syn, PlannerSettings(seed=seed)))
-            t = p["timings"]
+            t = p.timings
             rows["ms"].append(t["anneal_cpu_ms"] + t["closing_cpu_ms"])
-            rows["ms_chain"].append(rows["ms"][-1] / p["settings"]["selection"]["chains"])
+            rows["ms_chain"].append(rows["ms"][-1] / p.selection["chains"])
             rows["wall_ms"].append(t["anneal_ms"] + t["closing_ms"])
             rows["eps_ms"].append(t["epsilon_cpu_ms"])
-            rows["q"].append(p["quality"])
-            rows["draws"].append(p["settings"]["collision_draws"])
+            rows["q"].append(p.quality)
+            rows["draws"].append(p.settings["collision_draws"])
             rows["ok"].append(_success(p))
             rows["fc"].append(_force_closure(p))
-            sel = p["settings"]["selection"]
+            sel = p.selection
             rows["rank"].append(sel["rank"])
             rows["holds"].append(sel["holds"])
             rows["closings"].append(sel["closings"])
             rows["chains"].append(sel["chains"])
-            obj["q"].append(p["quality"])
+            obj["q"].append(p.quality)
             obj["ok"].append(_success(p))
             obj["fc"].append(_force_closure(p))
             obj["palm"].append(sel["kind"] == "palm")
             only = plan(scene, syn, PlannerSettings(seed=seed, max_closings=1, restarts=0))
             rows["ok_best_q"].append(_success(only))
-            rows["q_best_q"].append(only["quality"])
+            rows["q_best_q"].append(only.quality)
             obj["ok_best_q"].append(_success(only))
         per_object[name] = {"median_q": float(np.median(obj["q"])), "success_rate": float(np.mean(obj["ok"])),
                             "force_closure_rate": float(np.mean(obj["fc"])), "palm_grasp_rate": float(np.mean(obj["palm"])),
@@ -135,8 +135,8 @@ def run(quick: bool = False) -> dict:
         scene = catalogue_scene(name)
         for seed in seeds:
             p = plan(scene, syn, PlannerSettings(seed=seed, distance_m=0.04))
-            case_one["ms"].append(p["timings"]["anneal_cpu_ms"] + p["timings"]["closing_cpu_ms"])
-            case_one["q"].append(p["quality"])
+            case_one["ms"].append(p.timings["anneal_cpu_ms"] + p.timings["closing_cpu_ms"])
+            case_one["q"].append(p.quality)
             case_one["ok"].append(_success(p))
             case_one["fc"].append(_force_closure(p))
     ours_peer = float(np.median(ours_q_peer))

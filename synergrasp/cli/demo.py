@@ -65,8 +65,9 @@ def summary_table(summary: dict):
         table.add_row("", "planning time", fmt(p["planning_ms"], " ms", 1))
         if p.get("verification"):
             from synergrasp.robot.verify import describe
+            from synergrasp.synthesis.plan import Verification
 
-            table.add_row("", "checked in MuJoCo", describe(p["verification"]))
+            table.add_row("", "checked in MuJoCo", describe(Verification.from_dict(p["verification"])))
         for note in p["warnings"]:
             table.add_row("", "note", note)
     for name, e in summary["executions"].items():

@@ -34,9 +34,9 @@ def execute_command(
         raise RobotError("--reach-s and --rate must be positive")
     plan = load_plan(plan_path)
     result = execute(plan, ExecuteSettings(reach_duration_s=reach_s, rate_hz=rate_hz), sim=sim)
-    report = result.report
+    report = result
     if report_path:
-        write_json(report_path, report)
+        write_json(report_path, report.to_dict())
     if mcap_path or csv_path:
         from synergrasp.robot.export import write_csv, write_mcap
 
@@ -49,20 +49,20 @@ def execute_command(
 
         record_execution(rrd_path, result, plan)
     if json_out:
-        emit_json(report)
+        emit_json(report.to_dict())
         return
-    t = report["timings"]
-    pre = np.array([v["mean"] for v in report["preshape_joint_error_rad"].values()])
+    t = report.timings
+    pre = np.array([v["mean"] for v in report.preshape_joint_error_rad.values()])
     rows = {
-        "simulation": report["sim"],
-        "wrist error": f"{report['wrist_position_error_m'] * 1e3:.3f} mm, "
-                       f"{np.degrees(report['wrist_orientation_error_rad']):.3f}°",
+        "simulation": report.sim,
+        "wrist error": f"{report.wrist_position_error_m * 1e3:.3f} mm, "
+                       f"{np.degrees(report.wrist_orientation_error_rad):.3f}°",
         "preshape error (mean |·|)": f"{np.degrees(np.abs(pre).mean()):.2f}°",
-        "lifted": report["lifted"],
+        "lifted": report.lifted,
         "CLIK planning": f"{t['clik_s']:.2f} s",
     }
-    if report["physics"]:
-        rows["contacts after closing"] = ", ".join(report["closed_links"]) or "none"
-        rows["object rise"] = f"{report['object_rise_m'] * 1e3:.1f} mm"
+    if report.physics:
+        rows["contacts after closing"] = ", ".join(report.closed_links) or "none"
+        rows["object rise"] = f"{report.object_rise_m * 1e3:.1f} mm"
         rows["real-time factor"] = f"{t['realtime_factor']:.1f}×"
     console.print(key_value_table(f"execute {plan_path.name}", rows))

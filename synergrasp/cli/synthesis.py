@@ -24,7 +24,7 @@ def _choice(sel: dict) -> str:
             f"{sel['chain_seed']} ({sel['chains']} annealed), {sel['closings']} closed; {held}")
 
 
-def _verified(verification: dict) -> str:
+def _verified(verification) -> str:
     from synergrasp.robot.verify import describe
 
     return describe(verification)
@@ -93,7 +93,7 @@ def synthesize(
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             result = plan(scene, syn, settings)
-    for note in result["warnings"]:
+    for note in result.warnings:
         err_console.print(f"warning: {note}", style="yellow")
     save_plan(out, result)
     if rrd is not None:
@@ -104,36 +104,36 @@ def synthesize(
             log_plan(rec, result)
     summary = {
         "plan": str(out),
-        "object": result["object"]["name"],
-        "quality": result["quality"],
-        "collision_free": result["collision_free"],
-        "contacts": result["contacts"],
-        "epsilon": result["epsilon"],
-        "grasp_type": result["grasp_type"],
-        "holds": result["settings"]["selection"]["holds"],
-        "grasp_held_as": result["settings"]["selection"]["kind"],
-        "wrist_world": result["wrist_world"],
-        "timings": result["timings"],
-        "verification": result.get("verification"),
+        "object": result.object["name"],
+        "quality": result.quality,
+        "collision_free": result.collision_free,
+        "contacts": result.contacts,
+        "epsilon": result.epsilon,
+        "grasp_type": result.grasp_type,
+        "holds": result.selection["holds"],
+        "grasp_held_as": result.selection["kind"],
+        "wrist_world": result.wrist_world,
+        "timings": result.timings,
+        "verification": result.verification.to_dict() if result.verification else None,
     }
     if json_out:
         emit_json(summary)
         return
-    w = result["wrist_world"]
+    w = result.wrist_world
     rows = {
-        "object": f"{summary['object']} ({result['object']['kind']}) at {[round(v, 3) for v in result['object']['centre']]} m",
-        "Q (eq. 2)": f"{result['quality']:.3f}  (α = {result['alpha']} m, {iterations} iterations)",
-        "final choice": _choice(result["settings"]["selection"]),
+        "object": f"{summary['object']} ({result.object['kind']}) at {[round(v, 3) for v in result.object['centre']]} m",
+        "Q (eq. 2)": f"{result.quality:.3f}  (α = {result.alpha} m, {iterations} iterations)",
+        "final choice": _choice(result.selection),
         "bounds": bounds + ("" if distance_m is None else f", hand–object distance {distance_m * 100:.1f} cm (Case 1)"),
-        "collision-free": result["collision_free"],
-        "closed contacts": f"{result['contacts']}: {', '.join(c['link'] for c in result['closed_contacts']) or '-'}",
-        "epsilon": f"{result['epsilon']:.4f}",
-        "grasp type": result["grasp_type"],
-        "amplitudes": ", ".join(f"{a:.3f}" for a in result["amplitudes"]),
+        "collision-free": result.collision_free,
+        "closed contacts": f"{result.contacts}: {', '.join(c['link'] for c in result.closed_contacts) or '-'}",
+        "epsilon": f"{result.epsilon:.4f}",
+        "grasp type": result.grasp_type,
+        "amplitudes": ", ".join(f"{a:.3f}" for a in result.amplitudes),
         "wrist xyz (m)": ", ".join(f"{v:.3f}" for v in w["xyz"]),
         "wrist rpy (deg)": ", ".join(f"{math.degrees(v):.1f}" for v in w["rpy"]),
-        **({"verified in simulation": _verified(result["verification"])} if "verification" in result else {}),
-        "time (ms)": ", ".join(f"{k.removesuffix('_ms')} {v:.1f}" for k, v in result["timings"].items() if "cpu" not in k),
+        **({"verified in simulation": _verified(result.verification)} if result.verification else {}),
+        "time (ms)": ", ".join(f"{k.removesuffix('_ms')} {v:.1f}" for k, v in result.timings.items() if "cpu" not in k),
         "plan": str(out),
     }
     console.print(key_value_table("synthesize", rows))

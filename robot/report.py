@@ -1,0 +1,93 @@
+"""The execution report (``"format": "synergrasp.execution/1"``): what the robot stage hands back.
+
+:class:`ExecutionReport` is the report as a frozen record; :meth:`ExecutionReport.to_dict` gives
+the file's fields in the file's order (the fields of the physics only when they were simulated).
+The joint paths planned and the simulation's per-step arrays ride along in ``motion`` and ``log``
+for the exporters; they are not part of the file.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+from typing import TYPE_CHECKING, Any
+
+from synergrasp.errors import FormatError
+
+if TYPE_CHECKING:
+    from synergrasp.robot.execute import MotionPlan
+
+FORMAT = "synergrasp.execution/1"
+#: Fields of the file written only when set (the kinematic mode has none of them).
+_SIMULATED = (
+    "arm_joints_reached", "closed_posture", "preshape_stopped_fingers", "closed_links", "fingers_in_contact",
+    "object_mass_kg", "envelop_travel_m", "envelop_palm_contact", "closing_hand_force_n",
+    "closing_hand_force_to_weight", "hold_hand_force_n", "contact_loads_closed", "contact_loads_hold", "grip_force_n",
+    "object_rise_m", "object_slip_m", "object_hold_drift_m", "object_moved_before_lift_m",
+)
+_NOT_IN_FILE = ("motion", "log", "extra")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ExecutionReport:
+    """What the robot did with a plan (robot/execute.py's docstring describes each field): arm joints
+    at the end (rad), the wrist reached vs planned in the robot base frame (m, rad), the preshape's
+    joint errors and the closing's torques per hand joint (mean, sd; rad, N·m), whether it lifted."""
+
+    arm_joints: dict
+    mount: list                      # (4, 4) hand on flange, row-major
+    wrist_reached: dict
+    wrist_planned: dict
+    wrist_position_error_m: float
+    wrist_orientation_error_rad: float
+    preshape_joint_error_rad: dict
+    torques_nm: dict
+    lifted: bool
+    timings: dict
+    sim: str                         # mujoco | kinematic
+    physics: bool
+    arm_joints_reached: dict | None = None
+    closed_posture: dict | None = None
+    preshape_stopped_fingers: Any = None
+    closed_links: list | None = None
+    fingers_in_contact: Any = None
+    object_mass_kg: float | None = None
+    envelop_travel_m: float | None = None
+    envelop_palm_contact: bool | None = None
+    closing_hand_force_n: list | None = None
+    closing_hand_force_to_weight: float | None = None
+    hold_hand_force_n: list | None = None
+    contact_loads_closed: list | None = None
+    contact_loads_hold: list | None = None
+    grip_force_n: float | None = None
+    object_rise_m: float | None = None
+    object_slip_m: float | None = None
+    object_hold_drift_m: float | None = None
+    object_moved_before_lift_m: float | None = None
+    clik_final_position_error_m: float
+    clik_final_orientation_error_rad: float
+    preshape_commanded: dict
+    preshape_opening: float
+    approach_clearance_m: float
+    extra: dict = field(default_factory=dict)          # fields of a file this version does not know
+    motion: MotionPlan | None = field(default=None, repr=False, compare=False)
+    log: dict | None = field(default=None, repr=False, compare=False)   # the simulation's per-step arrays
+
+    def to_dict(self) -> dict:
+        out = {"format": FORMAT}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in _NOT_IN_FILE or (f.name in _SIMULATED and value is None):
+                continue
+            out[f.name] = value
+        return out | self.extra
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "ExecutionReport":
+        if not isinstance(data, dict) or data.get("format") != FORMAT:
+            raise FormatError(f"not an execution report (expected \"format\": \"{FORMAT}\")")
+        names = {f.name for f in fields(cls)} - set(_NOT_IN_FILE)
+        try:
+            return cls(**{k: v for k, v in data.items() if k in names},
+                       extra={k: v for k, v in data.items() if k not in names and k != "format"})
+        except TypeError as exc:
+            raise FormatError(f"execution report: {exc}") from None
