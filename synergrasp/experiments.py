@@ -88,10 +88,10 @@ def _stats(values) -> dict:
             "mean": float(v.mean()), "sd": float(v.std())}
 
 
-def closing_distance(plan: dict) -> float:
-    """‖closed − preshape‖ over the hand's joints (rad): how far the fingers travel to close."""
-    pre = np.array([plan.preshape[k] for k in plan.preshape])
-    post = np.array([plan.closed[k] for k in plan.preshape])
+def closing_distance(preshape: dict, closed: dict) -> float:
+    """‖closed − preshape‖ over the hand's joints (name → rad): how far the fingers travel to close."""
+    pre = np.array([preshape[k] for k in preshape])
+    post = np.array([closed[k] for k in preshape])
     return float(np.linalg.norm(post - pre))
 
 
@@ -117,7 +117,7 @@ def summarise(plan: dict, tolerance: float = 0.01) -> dict:
         "collision_free": bool(plan.collision_free),
         "wrist_xyz": [float(v) for v in plan.wrist_world["xyz"]],
         "wrist_rpy_deg": [math.degrees(v) for v in plan.wrist_world["rpy"]],
-        "closing_distance_rad": closing_distance(plan),
+        "closing_distance_rad": closing_distance(plan.preshape, plan.closed),
         "iterations": len(plan.trace),
         "min_iteration": first_min,
         "near_iteration": first_near,

@@ -97,8 +97,7 @@ def test_trace_iterations_known_answer():
 
 
 def test_closing_distance_and_typical_pose():
-    plan = {"preshape": {"a": 0.0, "b": 1.0}, "closed": {"b": 1.0, "a": 0.3}}
-    assert closing_distance(plan) == pytest.approx(0.3)
+    assert closing_distance({"a": 0.0, "b": 1.0}, {"b": 1.0, "a": 0.3}) == pytest.approx(0.3)
     runs = [{"wrist_xyz": [0.0, 0.0, 0.0], "wrist_rpy_deg": [0.0, 0.0, 0.0]},
             {"wrist_xyz": [0.1, 0.0, 0.0], "wrist_rpy_deg": [0.0, 0.0, 10.0]},
             {"wrist_xyz": [0.05, 0.0, 0.0], "wrist_rpy_deg": [0.0, 0.0, 5.0]}]
