@@ -36,8 +36,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from synergrasp.database.mapping import CYBERGLOVE_23, human_to_robot, layout_to_human
+from synergrasp.database.anatomy import checked, describe
+from synergrasp.database.mapping import CYBERGLOVE_23, layout_to_human
 from synergrasp.database.matfile import load_mat, only_variable
+from synergrasp.database.retarget import map_human
 from synergrasp.database.schema import ROBOT_COLUMNS, WRIST_TASK_COLUMNS
 from synergrasp.database.store import GraspDatabase, utc_now
 from synergrasp.errors import FormatError
@@ -136,6 +138,8 @@ def read_west_hogan(x_path: str | Path, t_path: str | Path | None = None, settin
         t = np.asarray(ts[s, o], dtype=float).reshape(-1)
         if x.ndim != 2 or x.shape[1] != 23 or len(t) != len(x):
             raise FormatError(f"{x_path}: cell ({s + 1}, {o + 1}) is {x.shape} with {len(t)} time stamps, expected n × 23")
+        if not np.all(np.isfinite(x)):
+            raise FormatError(f"{x_path}: cell ({s + 1}, {o + 1}) holds non-finite angles (NaN or inf)")
         x = x * WEST_HOGAN_SIGNS
         obj = WEST_HOGAN_OBJECTS[o] if o < len(WEST_HOGAN_OBJECTS) else f"object_{o + 1}"
         for rep, (a, b) in enumerate(split_repetitions(t, settings.gap_s), start=1):
@@ -174,6 +178,10 @@ def read_glove_csv(path: str | Path, settings: GloveSettings | None = None) -> l
         t = table["t"].to_numpy(dtype=float) if "t" in table.columns else None
     except ValueError as exc:
         raise FormatError(f"{path}: a joint, wrist or t value is not a number ({exc})") from None
+    bad = ~np.all(np.isfinite(values), axis=1)
+    if bad.any():
+        raise FormatError(f"{path}: {int(bad.sum())} rows hold a missing or non-finite joint angle (first: data row "
+                          f"{int(np.flatnonzero(bad)[0]) + 1}); nothing imported")
     if "grasp_type" not in table.columns:
         table["grasp_type"] = None
     key_columns = ["subject", "object", "grasp_type", "trial"]
@@ -203,9 +211,16 @@ def read_glove_csv(path: str | Path, settings: GloveSettings | None = None) -> l
 
 
 def import_glove(
-    db: GraspDatabase, path: str | Path, fmt: str, times: str | Path | None = None, settings: GloveSettings | None = None
+    db: GraspDatabase, path: str | Path, fmt: str, times: str | Path | None = None, settings: GloveSettings | None = None,
+    mapping: str = "kinematic", clip: bool = False,
 ) -> dict:
-    """Import a glove file's grasps in one transaction; re-importing the same file is skipped."""
+    """Import a glove file's grasps in one transaction; re-importing the same file is skipped.
+
+    Angles outside the anatomical limits are counted per joint (the result's ``out_of_limits`` and
+    ``warning``, and the import record) and, with ``clip``, clipped before they are stored and
+    mapped; the robot columns come from ``mapping`` (retarget.py: kinematic, with the default hand,
+    or joint by joint).
+    """
     path = Path(path)
     if fmt == "west-hogan":
         grasps = read_west_hogan(path, times, settings)
@@ -216,25 +231,30 @@ def import_glove(
     else:
         raise FormatError(f"unknown glove format {fmt!r}; use {' or '.join(FORMATS)}")
     digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    human, counts = checked(np.array([g.human for g in grasps]), clip)
+    warning = describe(counts, len(grasps), clip) if counts else None
     with db.transaction() as cur:
         existing = db.find_import(cur, "glove", fmt, digest)
         if existing is not None:
-            return {"import_id": existing, "grasps": 0, "skipped": True}
+            return {"import_id": existing, "grasps": 0, "skipped": True, "out_of_limits": counts, "warning": warning}
+        robot = map_human(human, mapping)
         import_id = db.add_import(cur, "glove", fmt, str(path), digest,
-                                  {"files": [str(f) for f in files if f], "grasps": len(grasps)})
+                                  {"files": [str(f) for f in files if f], "grasps": len(grasps), "mapping": mapping,
+                                   "out_of_limits": counts, "clipped": bool(clip)})
         now = utc_now()
-        for g in grasps:
+        for g, h, r in zip(grasps, human, robot):
             row = {
                 "source": fmt, "import_id": import_id,
                 "subject_id": db.ensure(cur, "subjects", g.subject),
                 "object_id": db.ensure(cur, "objects", g.object, kind=None, description={"source": fmt}),
                 "grasp_type_id": db.ensure(cur, "grasp_types", g.grasp_type),
                 "trial": g.trial, "frame_start": g.sample_start, "frame_end": g.sample_end,
-                **{n: (None if np.isnan(v) else float(v)) for n, v in zip(JOINT_NAMES, g.human)},
-                **dict(zip(ROBOT_COLUMNS, human_to_robot(g.human).tolist())),
+                **{n: (None if np.isnan(v) else float(v)) for n, v in zip(JOINT_NAMES, h)},
+                **dict(zip(ROBOT_COLUMNS, r.tolist())),
                 "stability": g.stability, "created_at": now,
             }
             if g.wrist_rpy is not None:
                 row.update(zip(WRIST_TASK_COLUMNS[3:], map(float, g.wrist_rpy)))
             db.insert(cur, "grasps", row)
-    return {"import_id": import_id, "grasps": len(grasps), "skipped": False}
+    return {"import_id": import_id, "grasps": len(grasps), "skipped": False, "mapping": mapping, "out_of_limits": counts,
+            "warning": warning}

@@ -39,7 +39,7 @@ from typing import Any, Callable, Iterable, Iterator
 import numpy as np
 import pandas as pd
 
-from synergrasp.database.mapping import human_to_robot
+from synergrasp.database.retarget import map_human
 from synergrasp.database.schema import (
     ROBOT_COLUMNS,
     TRAJECTORY_COLUMNS,
@@ -61,6 +61,7 @@ class IngestSettings:
     server imports the processor's module once and forks ready workers) or spawn."""
 
     workers: int = 1
+    mapping: str = "kinematic"                    # human → robot (retarget.py): kinematic or joint
     start_method: str = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
     store: StoreSettings = field(default_factory=StoreSettings)
 
@@ -156,8 +157,9 @@ def _run(processor: Processor, path: str) -> tuple[str, Any]:
 
 
 class _Ingester:
-    def __init__(self, db: GraspDatabase):
+    def __init__(self, db: GraspDatabase, mapping: str = "kinematic"):
         self.db = db
+        self.mapping = mapping
         self.owner = f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:12]}"
 
     def claim(self, path: str, hashing: Future) -> tuple[int | None, SessionOutcome | None]:
@@ -236,9 +238,15 @@ class _Ingester:
         cur.execute("DELETE FROM grasps WHERE session_id = ?", (sid,))
         frames = self._write_trajectory(cur, sid, result.trajectory)
         grasps = 0
+        calibration = getattr(result, "calibration", None)
+        geometry = getattr(calibration, "geometry", None)
+        # how the robot columns were made, and the subject's hand (synergies re-map other grasps with it)
+        metadata["mapping"] = self.mapping
+        if geometry is not None:
+            metadata["hand_length"] = geometry.hand_length
         if result.grasp is not None:
             self.db.insert(cur, "grasps", grasp_row(
-                result.grasp, source="session", session_id=sid, subject_id=subject_id, object_id=object_id,
+                result.grasp, self.mapping, geometry, source="session", session_id=sid, subject_id=subject_id, object_id=object_id,
                 grasp_type_id=grasp_type_id, trial=trial,
             ))
             grasps = 1
@@ -269,13 +277,14 @@ class _Ingester:
         return len(rows)
 
 
-def grasp_row(grasp: Any, **columns) -> dict:
-    """A grasps-table row from a GraspInstant-like object (joints (17,), wrist_camera/wrist_task (6,))."""
+def grasp_row(grasp: Any, mapping: str = "kinematic", geometry: Any = None, **columns) -> dict:
+    """A grasps-table row from a GraspInstant-like object (joints (17,), wrist_camera/wrist_task (6,)); its robot
+    columns by ``mapping`` (retarget.py) with the subject's calibrated hand ``geometry`` (None: the default hand)."""
     joints = np.asarray(grasp.joints, dtype=float).reshape(17)
     row = dict(columns)
     row.update(frame_start=int(grasp.frame_start), frame_end=int(grasp.frame_end))
     row.update(zip(JOINT_NAMES, joints.tolist()))
-    row.update(zip(ROBOT_COLUMNS, human_to_robot(joints).tolist()))
+    row.update(zip(ROBOT_COLUMNS, map_human(joints, mapping, geometry).tolist()))
     for names, values in ((WRIST_CAMERA_COLUMNS, grasp.wrist_camera), (WRIST_TASK_COLUMNS, grasp.wrist_task)):
         if values is not None:
             row.update(zip(names, np.asarray(values, dtype=float).reshape(6).tolist()))
@@ -298,7 +307,7 @@ def iter_ingest(
         cleanup.callback(hasher.shutdown, wait=True, cancel_futures=True)
         # Hash ahead in a thread (hashlib releases the GIL) so claiming never waits on reading a file.
         pending = deque((p, hasher.submit(file_sha256, p)) for p in paths)
-        ingester = _Ingester(db)
+        ingester = _Ingester(db, settings.mapping)
         if settings.workers <= 1:
             while pending:
                 path, hashing = pending.popleft()

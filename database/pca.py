@@ -8,13 +8,24 @@ the rotation mean of the grasps' task-frame wrist orientations (the seed's Table
 
 In human space, joints a source does not measure (NULL, e.g. a glove's thumb MCP abduction) are
 held at the calibration posture (0), so they carry no variance.
+
+Robot space (``mapping``): each grasp's robot columns are used as stored when they were made by
+the mapping asked for (the session's metadata or the import's record says which; older rows are
+``joint``); otherwise they are re-mapped from the human columns (retarget.py; a session's subject by
+its recorded hand length, glove data by the default hand).
+
+Validation: k components need at least k + 1 grasps whose postures span k directions (a 2-grasp
+selection gives one synergy, not two); a selection that does not is an error naming what it has.
+Fewer than ``min_grasps_for_limits`` grasps is a warning (the limits fall back to the seed's ±2).
+A robot set also gets its ``self_collision_fraction`` (synthesis/freeregion.py), with a warning
+naming the parts when it exceeds a half.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +54,7 @@ class SynergySettings:
 
     n_components: int = 2
     space: str = "robot"
+    mapping: str = "kinematic"
     default_limit: float = 2.0
     min_grasps_for_limits: int = 10
     limit_margin: float = 0.1
@@ -53,6 +65,10 @@ class SynergyFit:
     synergies: Synergies
     explained_variance_ratio_all: np.ndarray  # (min(N, J),) for the scree plot
     amplitudes: np.ndarray  # (N, K) rad, the grasps' own amplitudes
+    warnings: list[str] = field(default_factory=list)
+
+#: Components whose variance is below this share of the total are no direction of the data (rank deficiency).
+RANK_TOLERANCE = 1e-9
 
 
 def fit_synergies(
@@ -72,13 +88,22 @@ def fit_synergies(
     k = settings.n_components
     if n < 2:
         raise DatabaseError(f"need at least 2 grasps for synergies, the selection has {n}")
-    if not 1 <= k <= min(n, j):
-        raise DatabaseError(f"cannot extract {k} synergies from {n} grasps of {j} joints (at most {min(n, j)})")
+    if not 1 <= k <= min(n - 1, j):
+        raise DatabaseError(f"cannot extract {k} synergies from {n} grasps of {j} joints: {n} grasps span at most "
+                            f"{min(n - 1, j)} directions (need ≥ {k + 1} grasps, or ask for fewer with -n)")
     if not np.all(np.isfinite(x)):
         raise DatabaseError("the selected postures contain non-finite values")
     if np.allclose(x.var(axis=0).sum(), 0.0):
         raise DatabaseError(f"the {n} selected grasps are identical: no variance to extract synergies from")
     pca = PCA().fit(x)
+    rank = int(np.sum(pca.explained_variance_ratio_ > RANK_TOLERANCE))
+    if rank < k:
+        raise DatabaseError(f"the {n} selected grasps span only {rank} direction(s) of joint space: {k} synergies would "
+                            f"be arbitrary (rank-deficient; ask for -n {rank} or select more varied grasps)")
+    notes = []
+    if n < settings.min_grasps_for_limits:
+        notes.append(f"only {n} grasps for {k} synergies: amplitude limits are the default ±{settings.default_limit:g} rad, "
+                     f"not the grasps' spread (≥ {settings.min_grasps_for_limits} grasps give that)")
     components = pca.components_[:k].copy()
     signs = np.where(components.sum(axis=1) < 0.0, -1.0, 1.0)
     components *= signs[:, None]
@@ -102,7 +127,22 @@ def fit_synergies(
         wrist_rpy_start=rpy,
         source=dict(source or {}),
     )
-    return SynergyFit(synergies, pca.explained_variance_ratio_.copy(), amplitudes)
+    if hand == ROBOT_HAND:
+        synergies, more = with_self_collision(synergies)
+        notes += more
+    return SynergyFit(synergies, pca.explained_variance_ratio_.copy(), amplitudes, notes)
+
+
+def with_self_collision(synergies: Synergies) -> tuple[Synergies, list[str]]:
+    """(the set with its self-collision fraction (synthesis/freeregion.py), the warning when that exceeds a half)."""
+    from synergrasp.synthesis.freeregion import WARN_FRACTION, map_free_region
+
+    region = map_free_region(synergies)
+    synergies = replace(synergies, self_collision_fraction=region.fraction)
+    if region.fraction <= WARN_FRACTION:
+        return synergies, []
+    return synergies, [f"the hand collides with itself in {100 * region.fraction:.0f} % of the set's amplitude box "
+            f"({region.describe()} of it); synthesis starts only from the rest"]
 
 
 def select_postures(grasps: pd.DataFrame, space: str) -> tuple[np.ndarray, np.ndarray]:
@@ -116,6 +156,39 @@ def select_postures(grasps: pd.DataFrame, space: str) -> tuple[np.ndarray, np.nd
     return postures, rpy[np.all(np.isfinite(rpy), axis=1)]
 
 
+def grasp_mappings(db: GraspDatabase, grasps: pd.DataFrame) -> tuple[list[str], list[float | None]]:
+    """(how each grasp's robot columns were mapped, its subject's hand length or None) from its session or import."""
+    sessions = dict(db.conn.execute("SELECT id, metadata FROM sessions").fetchall())
+    imports = dict(db.conn.execute("SELECT id, details FROM imports").fetchall())
+    mappings, lengths = [], []
+    for sid, iid in zip(grasps["session_id"], grasps["import_id"]):
+        record = {}
+        if pd.notna(sid):
+            record = json.loads(sessions.get(int(sid), "{}"))
+        elif pd.notna(iid):
+            record = json.loads(imports.get(int(iid), "{}"))
+        mappings.append(str(record.get("mapping", "joint")))
+        length = record.get("hand_length")
+        lengths.append(float(length) if length is not None else None)
+    return mappings, lengths
+
+
+def _remap(db: GraspDatabase, grasps: pd.DataFrame, postures: np.ndarray, mapping: str) -> tuple[np.ndarray, int]:
+    """Robot postures (N, 15) by ``mapping``: the stored ones where they were made so, the rest re-mapped."""
+    from synergrasp.database.retarget import DEFAULT_HAND_LENGTH, default_geometry, map_human
+
+    if mapping not in ("kinematic", "joint"):
+        raise DatabaseError(f"unknown mapping {mapping!r}; use kinematic or joint")
+    mappings, lengths = grasp_mappings(db, grasps)
+    human = grasps[JOINT_NAMES].to_numpy(dtype=float)
+    out = postures.copy()
+    redo = np.array([m != mapping for m in mappings])
+    for length in {lengths[i] for i in np.flatnonzero(redo)}:
+        rows = np.flatnonzero(redo & np.array([x == length for x in lengths]))
+        out[rows] = map_human(human[rows], mapping, default_geometry(length or DEFAULT_HAND_LENGTH))
+    return out, int(redo.sum())
+
+
 def extract_synergies(
     db: GraspDatabase, where: dict[str, list[str]] | None = None, settings: SynergySettings | None = None
 ) -> tuple[SynergyFit, pd.DataFrame]:
@@ -126,12 +199,16 @@ def extract_synergies(
         described = ", ".join(f"{k}={'|'.join(v)}" for k, v in (where or {}).items()) or "no filter"
         raise DatabaseError(f"no grasps match the selection ({described}) in {db.path}")
     postures, rpy = select_postures(grasps, settings.space)
+    remapped = 0
+    if settings.space == "robot":
+        postures, remapped = _remap(db, grasps, postures, settings.mapping)
     hand, names, _ = SPACES[settings.space]
     source = {
         "kind": "pca",
         "database": str(db.path),
         "where": where or {},
         "space": settings.space,
+        **({"mapping": settings.mapping, "remapped_grasps": remapped} if settings.space == "robot" else {}),
         "grasps": int(len(grasps)),
         "grasps_by_source": {str(k): int(v) for k, v in grasps["source"].value_counts().items()},
         "wrist_orientations": int(len(rpy)),

@@ -21,6 +21,7 @@ the same vectors.
 from __future__ import annotations
 
 import hashlib
+from dataclasses import replace
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -37,7 +38,7 @@ from synergrasp.database.mapping import (
 )
 from synergrasp.database.matfile import load_mat
 from synergrasp.database.store import GraspDatabase
-from synergrasp.errors import FormatError
+from synergrasp.errors import DatabaseError, FormatError
 from synergrasp.estimation.handmodel import JOINT_NAMES
 from synergrasp.synergies import HUMAN_HAND, ROBOT_HAND, Synergies
 
@@ -76,21 +77,19 @@ def read_syngrasp(paths: list[str | Path]) -> Synergies:
     s, qm = found["S"], found["qm"].reshape(-1)
     if s.ndim != 2 or s.shape[0] != 20 or qm.shape != (20,):
         raise FormatError(f"SynGrasp S must be 20 × k and qm 1 × 20 (got {s.shape} and {found['qm'].shape})")
-    eig, norms = _unit_rows(s.T, shown)
-    weights = norms**2
+    if not (np.all(np.isfinite(s)) and np.all(np.isfinite(qm))):
+        raise FormatError(f"SynGrasp S or qm holds non-finite numbers (NaN or inf) in {shown}")
+    eig, _ = _unit_rows(s.T, shown)
     return Synergies(
         hand="syngrasp_paradigmatic_20",
         joint_names=SYNGRASP_20,
         mean=qm,
         eigengrasps=eig,
-        explained_variance_ratio=weights / weights.sum(),
+        explained_variance_ratio=None,
+        explained_variance_note="SynGrasp's S_matrix.mat and qm.mat carry no variances (the columns' squared norms are not variance)",
         amplitude_limits=np.tile([-SEED_LIMIT, SEED_LIMIT], (len(eig), 1)),
         wrist_rpy_start=np.zeros(3),
-        source={
-            "kind": "syngrasp",
-            "files": [str(p) for p in paths],
-            "explained_variance_ratio": "squared column norms of S, normalised (the files carry no variances)",
-        },
+        source={"kind": "syngrasp", "files": [str(p) for p in paths]},
     )
 
 
@@ -130,6 +129,8 @@ def read_graspit_xml(path: str | Path) -> Synergies:
     if not egs:
         raise FormatError(f"{path}: no <EG> eigengrasps")
     vectors = np.array([_dimvals(eg.find("DimVals"), dims, path) for eg in egs])
+    if not np.all(np.isfinite(vectors)):
+        raise FormatError(f"{path}: an eigengrasp holds non-finite numbers (NaN or inf)")
     eig, _ = _unit_rows(vectors, path)
     values, limits = [], []
     for eg in egs:
@@ -142,12 +143,19 @@ def read_graspit_xml(path: str | Path) -> Synergies:
             raise FormatError(f"{path}: a malformed <EigenValue> or <Limits>") from None
     origin = root.find("ORIGIN")
     mean = _dimvals(origin.find("DimVals") if origin is not None else None, dims, path)
+    if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(values)) and np.all(np.isfinite(limits))):
+        raise FormatError(f"{path}: the origin, an EigenValue or a limit is not a finite number")
+    values = np.array(values)
+    note = None
+    if np.all(values == 0):
+        values, note = None, f"{path.name}: every <EigenValue> is 0 (the file gives no variance)"
     return Synergies(
         hand=hand,
         joint_names=HANDS[hand][0],
         mean=mean,
         eigengrasps=eig,
-        explained_variance_ratio=np.array(values),
+        explained_variance_ratio=values,
+        explained_variance_note=note,
         amplitude_limits=np.array(limits),
         wrist_rpy_start=np.zeros(3),
         source={"kind": "graspit", "file": str(path)},
@@ -159,7 +167,12 @@ def graspit_xml_text(synergies: Synergies) -> str:
     dims = len(synergies.joint_names)
     root = ET.Element("EigenGrasps", dimensions=str(dims))
     root.append(ET.Comment(f" synergrasp {synergies.hand}: d0..d{dims - 1} = {' '.join(synergies.joint_names)} (rad) "))
-    for vector, ratio, (lo, hi) in zip(synergies.eigengrasps, synergies.explained_variance_ratio, synergies.amplitude_limits):
+    ratios = synergies.explained_variance_ratio
+    if ratios is None:
+        # GraspIt! needs a number: 0, as CGDB's files have where no variance is known
+        ratios = np.zeros(synergies.n_components)
+        root.append(ET.Comment(f" no variance known: {synergies.explained_variance_note or 'none given'} "))
+    for vector, ratio, (lo, hi) in zip(synergies.eigengrasps, ratios, synergies.amplitude_limits):
         eg = ET.SubElement(root, "EG")
         ET.SubElement(eg, "EigenValue", value=repr(float(ratio)))
         ET.SubElement(eg, "Limits", min=repr(float(lo)), max=repr(float(hi)))
@@ -178,34 +191,83 @@ def write_graspit_xml(path: str | Path, synergies: Synergies) -> None:
         tmp.write_text(graspit_xml_text(synergies))
 
 
-def to_robot(synergies: Synergies) -> Synergies:
-    """The set mapped onto the DLR/HIT Hand II (mean clamped into its limits, directions renormalised)."""
-    if synergies.hand == ROBOT_HAND:
-        return synergies
+#: Postures sampled over a published set's amplitude box for its kinematic mapping, and their random seed.
+SAMPLES = 400
+SAMPLE_SEED = 0
+
+
+def human_postures(synergies: Synergies, n: int = SAMPLES, seed: int = SAMPLE_SEED) -> np.ndarray:
+    """(n, 17) human postures (rad; unmeasured joints NaN) of a set: mean + Σ aᵢ eᵢ, a uniform in its amplitude box."""
     layout = HANDS[synergies.hand][1]
-    if layout is None:
-        human_mean, human_dirs = synergies.mean, synergies.eigengrasps
-    else:
-        human_mean = layout_to_human(synergies.mean, layout)
-        human_dirs = layout_direction_to_human(synergies.eigengrasps, layout)
-    robot_dirs = human_direction_to_robot(human_dirs)
-    norms = np.linalg.norm(robot_dirs, axis=1)
-    if np.any(norms < 1e-9):
-        raise FormatError(f"an eigengrasp of {synergies.hand} does not move any DLR/HIT Hand II joint")
-    return Synergies(
-        hand=ROBOT_HAND,
-        joint_names=ROBOT_JOINT_NAMES,
-        mean=human_to_robot(human_mean),
-        eigengrasps=robot_dirs / norms[:, None],
-        explained_variance_ratio=synergies.explained_variance_ratio,
-        amplitude_limits=synergies.amplitude_limits * norms[:, None],
-        wrist_rpy_start=synergies.wrist_rpy_start,
-        source={**synergies.source, "mapped_from": synergies.hand},
-    )
+    lo, hi = synergies.amplitude_limits[:, 0], synergies.amplitude_limits[:, 1]
+    a = np.random.default_rng(seed).uniform(lo, hi, (n, synergies.n_components))
+    postures = synergies.posture(a)
+    return postures if layout is None else layout_to_human(postures, layout)
 
 
-def import_synergies(db: GraspDatabase, paths: list[str | Path], fmt: str) -> list[dict]:
-    """Import published sets; returns one record per stored set ({id, hand, name, skipped})."""
+def to_robot(synergies: Synergies, mapping: str = "kinematic", clip: bool = False) -> tuple[Synergies, dict]:
+    """(the set on the DLR/HIT Hand II, what was found on the way: ``out_of_limits``, ``warnings``).
+
+    ``kinematic``: a published set has no postures, so :data:`SAMPLES` are drawn over its own
+    amplitude box, checked against the anatomical limits (clipped with ``clip``), retargeted
+    (retarget.py, the default hand) and the robot set is fitted to them (pca.py) with as many
+    components as the source; their variance is the sampling's, so ``explained_variance_ratio`` is
+    null. ``joint``: the old path, the mean mapped joint by joint and clamped, each eigengrasp mapped
+    by the linear part and renormalised, its limits scaled by the same factor.
+    """
+    from synergrasp.database.anatomy import checked, describe
+    from synergrasp.database.pca import SynergySettings, fit_synergies, with_self_collision
+    from synergrasp.database.retarget import map_human
+
+    if synergies.hand == ROBOT_HAND:
+        robot, notes = with_self_collision(synergies)
+        return robot, {"out_of_limits": {}, "warnings": notes}
+    if mapping not in ("kinematic", "joint"):
+        raise FormatError(f"unknown mapping {mapping!r}; use kinematic or joint")
+    layout = HANDS[synergies.hand][1]
+    source = {**synergies.source, "mapped_from": synergies.hand, "mapping": mapping}
+    if mapping == "joint":
+        if layout is None:
+            human_mean, human_dirs = synergies.mean, synergies.eigengrasps
+        else:
+            human_mean = layout_to_human(synergies.mean, layout)
+            human_dirs = layout_direction_to_human(synergies.eigengrasps, layout)
+        robot_dirs = human_direction_to_robot(human_dirs)
+        norms = np.linalg.norm(robot_dirs, axis=1)
+        if np.any(norms < 1e-9):
+            raise FormatError(f"an eigengrasp of {synergies.hand} does not move any DLR/HIT Hand II joint")
+        robot = Synergies(
+            hand=ROBOT_HAND, joint_names=ROBOT_JOINT_NAMES, mean=human_to_robot(human_mean),
+            eigengrasps=robot_dirs / norms[:, None], explained_variance_ratio=synergies.explained_variance_ratio,
+            explained_variance_note=synergies.explained_variance_note,
+            amplitude_limits=synergies.amplitude_limits * norms[:, None], wrist_rpy_start=synergies.wrist_rpy_start,
+            source=source,
+        )
+        robot, notes = with_self_collision(robot)
+        return robot, {"out_of_limits": {}, "warnings": notes}
+    human, counts = checked(human_postures(synergies), clip)
+    notes = [describe(counts, SAMPLES, clip)] if counts else []
+    robot = map_human(human, "kinematic")
+    k = min(synergies.n_components, len(ROBOT_JOINT_NAMES))
+    source |= {"postures": SAMPLES, "posture_seed": SAMPLE_SEED, "clipped": bool(clip)}
+    try:
+        fit = fit_synergies(robot, ROBOT_JOINT_NAMES, ROBOT_HAND, None, SynergySettings(n_components=k), source)
+    except DatabaseError as exc:
+        raise FormatError(f"{synergies.hand}: its retargeted postures give no robot set ({exc})") from None
+    fitted = replace(fit.synergies, explained_variance_ratio=None, wrist_rpy_start=synergies.wrist_rpy_start,
+                     explained_variance_note=(f"fitted to {SAMPLES} postures sampled uniformly over the published set's "
+                                              "amplitude box: their variance is the sampling's, not the source's"))
+    return fitted, {"out_of_limits": counts, "warnings": notes + fit.warnings}
+
+
+def import_synergies(db: GraspDatabase, paths: list[str | Path], fmt: str, mapping: str = "kinematic", clip: bool = False,
+                     out: str | Path | None = None) -> list[dict]:
+    """Import published sets; one record per source ({name, import_id, synergy_sets, skipped, warnings, out_of_limits}).
+
+    Each set is stored in its own layout and on the DLR/HIT Hand II (:func:`to_robot` by ``mapping``);
+    ``out`` also writes the robot set as a synergies JSON (several sets: ``out``'s stem + ``.<name>``).
+    Everything is read, checked and mapped before anything is stored or written.
+    """
     if fmt == "syngrasp":
         groups = [[Path(p) for p in paths]]
         sets = [read_syngrasp(groups[0])]
@@ -214,22 +276,32 @@ def import_synergies(db: GraspDatabase, paths: list[str | Path], fmt: str) -> li
         sets = [read_graspit_xml(p) for p in paths]
     else:
         raise FormatError(f"unknown synergy format {fmt!r}; use syngrasp or graspit")
+    mapped = [to_robot(native, mapping, clip) for native in sets]
     records = []
     with db.transaction() as cur:
-        for files, native in zip(groups, sets):
+        for files, native, (robot, found) in zip(groups, sets, mapped):
             digest = hashlib.sha256(b"".join(f.read_bytes() for f in sorted(files))).hexdigest()
             name = "+".join(f.stem for f in files)
+            record = {"name": name, "warnings": found["warnings"], "out_of_limits": found["out_of_limits"],
+                      "robot": robot}
             existing = db.find_import(cur, "synergies", fmt, digest)
             if existing is not None:
                 ids = [r[0] for r in cur.execute("SELECT id FROM synergy_sets WHERE import_id = ?", (existing,))]
-                records.append({"name": name, "import_id": existing, "synergy_sets": ids, "skipped": True})
+                records.append(record | {"import_id": existing, "synergy_sets": ids, "skipped": True})
                 continue
             import_id = db.add_import(cur, "synergies", fmt, ", ".join(map(str, files)), digest,
-                                      {"hand": native.hand, "n_components": native.n_components})
+                                      {"hand": native.hand, "n_components": native.n_components, "mapping": mapping,
+                                       "out_of_limits": found["out_of_limits"], "clipped": bool(clip)})
             ids = []
-            for synergies in (native, to_robot(native)) if native.hand != ROBOT_HAND else (native,):
-                data = synergies.to_dict()
-                ids.append(db.add_synergy_set(cur, f"{name} ({synergies.hand})", data,
+            for synergies in (native, robot) if native.hand != ROBOT_HAND else (robot,):
+                ids.append(db.add_synergy_set(cur, f"{name} ({synergies.hand})", synergies.to_dict(),
                                               {"kind": "import", "format": fmt, "files": list(map(str, files))}, import_id))
-            records.append({"name": name, "import_id": import_id, "synergy_sets": ids, "skipped": False})
+            records.append(record | {"import_id": import_id, "synergy_sets": ids, "skipped": False})
+    if out is not None:
+        out = Path(out)
+        for r in records:
+            r["out"] = str(out if len(records) == 1 else out.with_name(f"{out.stem}.{r['name']}{out.suffix}"))
+            r["robot"].save(r["out"])
+    for r in records:
+        r["robot"] = r["robot"].to_dict()
     return records

@@ -3,6 +3,11 @@
 Eigengrasps are unit vectors in the hand's joint space (variance order); amplitudes are in
 radians along them; ``wrist_rpy_start`` is the mean wrist orientation of the source grasps in
 their task frames (the seed's Table II).
+
+``explained_variance_ratio`` is null where the source gives no variance (a published set's
+columns, an all-zero EigenValue list), with ``explained_variance_note`` saying why;
+``self_collision_fraction`` is the share of the first two amplitudes' box where the hand collides
+with itself (synthesis/freeregion.py), null when not computed. Readers accept files without them.
 """
 
 from __future__ import annotations
@@ -28,15 +33,20 @@ class Synergies:
     joint_names: list[str]
     mean: np.ndarray
     eigengrasps: np.ndarray
-    explained_variance_ratio: np.ndarray
+    explained_variance_ratio: np.ndarray | None
     amplitude_limits: np.ndarray
     wrist_rpy_start: np.ndarray
     source: dict = field(default_factory=dict)
+    explained_variance_note: str | None = None
+    self_collision_fraction: float | None = None
 
     def __post_init__(self) -> None:
         self.mean = np.asarray(self.mean, dtype=float)
         self.eigengrasps = np.atleast_2d(np.asarray(self.eigengrasps, dtype=float))
-        self.explained_variance_ratio = np.asarray(self.explained_variance_ratio, dtype=float)
+        if self.explained_variance_ratio is not None:
+            self.explained_variance_ratio = np.asarray(self.explained_variance_ratio, dtype=float)
+        if self.self_collision_fraction is not None:
+            self.self_collision_fraction = float(self.self_collision_fraction)
         self.amplitude_limits = np.atleast_2d(np.asarray(self.amplitude_limits, dtype=float))
         self.wrist_rpy_start = np.asarray(self.wrist_rpy_start, dtype=float)
         self.validate()
@@ -51,14 +61,18 @@ class Synergies:
         checks = [
             (self.mean.shape == (j,), f"mean has shape {self.mean.shape}, expected ({j},)"),
             (self.eigengrasps.shape == (k, j), f"eigengrasps have shape {self.eigengrasps.shape}, expected (K, {j})"),
-            (self.explained_variance_ratio.shape == (k,), "explained_variance_ratio must have one value per eigengrasp"),
+            (self.explained_variance_ratio is None or self.explained_variance_ratio.shape == (k,),
+             "explained_variance_ratio must have one value per eigengrasp (or be null)"),
+            (self.self_collision_fraction is None or 0.0 <= self.self_collision_fraction <= 1.0,
+             "self_collision_fraction must lie in [0, 1]"),
             (self.amplitude_limits.shape == (k, 2), "amplitude_limits must be [[lo, hi], ...] per eigengrasp"),
             (self.wrist_rpy_start.shape == (3,), "wrist_rpy_start must be [roll, pitch, yaw]"),
         ]
         for ok, message in checks:
             if not ok:
                 raise FormatError(f"synergies: {message}")
-        arrays = [self.mean, self.eigengrasps, self.explained_variance_ratio, self.amplitude_limits, self.wrist_rpy_start]
+        arrays = [self.mean, self.eigengrasps, self.amplitude_limits, self.wrist_rpy_start]
+        arrays += [] if self.explained_variance_ratio is None else [self.explained_variance_ratio]
         if not all(np.all(np.isfinite(a)) for a in arrays):
             raise FormatError("synergies: non-finite numbers")
         norms = np.linalg.norm(self.eigengrasps, axis=1)
@@ -72,13 +86,17 @@ class Synergies:
         return self.mean + np.asarray(amplitudes, dtype=float) @ self.eigengrasps
 
     def to_dict(self) -> dict:
+        extra = {} if self.explained_variance_note is None else {"explained_variance_note": self.explained_variance_note}
+        if self.self_collision_fraction is not None:
+            extra["self_collision_fraction"] = self.self_collision_fraction
         return {
             "format": FORMAT,
             "hand": self.hand,
             "joint_names": list(self.joint_names),
             "mean": self.mean.tolist(),
             "eigengrasps": self.eigengrasps.tolist(),
-            "explained_variance_ratio": self.explained_variance_ratio.tolist(),
+            "explained_variance_ratio": None if self.explained_variance_ratio is None else self.explained_variance_ratio.tolist(),
+            **extra,
             "amplitude_limits": self.amplitude_limits.tolist(),
             "wrist_rpy_start": self.wrist_rpy_start.tolist(),
             "source": self.source,
@@ -98,6 +116,8 @@ class Synergies:
                 amplitude_limits=data["amplitude_limits"],
                 wrist_rpy_start=data["wrist_rpy_start"],
                 source=data.get("source", {}),
+                explained_variance_note=data.get("explained_variance_note"),
+                self_collision_fraction=data.get("self_collision_fraction"),
             )
         except KeyError as exc:
             raise FormatError(f"synergies file lacks the field {exc.args[0]!r}") from None

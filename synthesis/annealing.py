@@ -330,7 +330,30 @@ def collision_free_start(problem: Problem, settings: AnnealSettings, rng: np.ran
             ok = np.flatnonzero(np.isfinite(Q))
             if ok.size:
                 return X[ok[0]], float(Q[ok[0]])
-    raise SynthesisError(f"no collision-free start found in {settings.start_tries} draws inside the bounds")
+    return free_region_start(problem, settings, rng)
+
+
+def free_region_start(problem: Problem, settings: AnnealSettings, rng: np.random.Generator) -> tuple[np.ndarray, float]:
+    """The first collision-free draw with the amplitudes from the set's self-collision-free region
+    (freeregion.py, mapped once per set) and the other free variables uniform; when there is none,
+    a SynthesisError whose one line says what collides with what, where, and what to change."""
+    from synergrasp.synthesis.freeregion import describe_failure, free_region
+
+    lo, hi = problem.bounds.lower, problem.bounds.upper
+    region = free_region(problem.synergies, problem.hand, problem.collision.tolerance)
+    x = np.clip(problem.x0, lo, hi)
+    batch = 200
+    drawn = []
+    if problem.free[:2].any() and not region.empty_within(lo[:2], hi[:2]):
+        for _ in range(0, settings.start_tries, batch):
+            X = np.where(problem.free, rng.uniform(lo, hi, (batch, 8)), x)
+            X[:, :2] = np.where(problem.free[:2], region.sample(rng, batch, lo[:2], hi[:2]), X[:, :2])
+            Q = problem.costs(X)
+            ok = np.flatnonzero(np.isfinite(Q))
+            if ok.size:
+                return X[ok[0]], float(Q[ok[0]])
+            drawn.append(X)
+    raise SynthesisError(describe_failure(problem, region, np.concatenate(drawn) if drawn else x[None], settings.start_tries))
 
 
 def _temperatures(problem: Problem, settings: AnnealSettings, x0: np.ndarray, q0: float) -> tuple[float, np.ndarray]:

@@ -201,9 +201,12 @@ def test_syngrasp_and_graspit_fixture_imports(tmp_path, capsys):
     native = read_syngrasp([DATA / "S_matrix.mat", DATA / "qm.mat"])
     s = load_mat(DATA / "S_matrix.mat")["S"]
     np.testing.assert_allclose(native.eigengrasps, (s / np.linalg.norm(s, axis=0)).T)
-    robot = to_robot(native)
-    assert robot.hand == "dlr_hit_hand_ii" and robot.eigengrasps.shape == (3, 15)
-    assert np.all(robot.mean >= ROBOT_LIMITS[:, 0]) and np.all(robot.mean <= ROBOT_LIMITS[:, 1])
+    for mapping in ("kinematic", "joint"):
+        robot, found = to_robot(native, mapping)
+        assert robot.hand == "dlr_hit_hand_ii" and robot.eigengrasps.shape == (3, 15)
+        assert np.all(robot.mean >= ROBOT_LIMITS[:, 0] - 1e-9) and np.all(robot.mean <= ROBOT_LIMITS[:, 1] + 1e-9)
+        assert 0.0 <= robot.self_collision_fraction <= 1.0 and robot.source["mapping"] == mapping
+    assert native.explained_variance_ratio is None and "no variances" in native.explained_variance_note
     graspit = read_graspit_xml(DATA / "graspit_eigen.xml")
     assert graspit.hand == "graspit_human_20" and graspit.n_components == 2
     np.testing.assert_allclose(np.linalg.norm(graspit.eigengrasps, axis=1), 1.0)

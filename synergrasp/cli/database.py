@@ -8,11 +8,27 @@ from pathlib import Path
 import typer
 
 from synergrasp.cli.app import app, db_app
-from synergrasp.cli.common import console, emit_json, key_value_table
+from synergrasp.cli.common import console, emit_json, err_console, key_value_table
 from synergrasp.errors import SynergraspError
 
 DB_OPTION = typer.Option(..., "--db", help="The grasp database (SQLite file).")
 JSON_OPTION = typer.Option(False, "--json", help="Print one JSON object.")
+MAPPING_OPTION = typer.Option("kinematic", "--mapping", help="Human → robot: kinematic (fingertip retargeting, "
+                              "synergrasp.database.retarget) or joint (joint by joint, the old rule).")
+CLIP_OPTION = typer.Option(False, "--clip", help="Clip angles outside the human hand's anatomical limits (counted either way).")
+
+
+def _check_mapping(mapping: str) -> None:
+    if mapping not in ("kinematic", "joint"):
+        raise SynergraspError(f"unknown --mapping {mapping!r}; use kinematic or joint")
+
+
+def _warn(notes) -> None:
+    for note in notes:
+        if note:
+            err_console.print(f"warning: {note}", style="yellow", soft_wrap=True)
+
+
 WHERE_HELP = "Filter grasps: key=value[|value...],... with keys subject, object, grasp_type, source, session, import."
 
 
@@ -22,6 +38,7 @@ def ingest_command(
     db: Path = DB_OPTION,
     workers: int = typer.Option(1, "--workers", "-j", min=1, help="Worker processes."),
     calibration: Path = typer.Option(None, "--calibration", help="One subject's calibration (JSON) for every session."),
+    mapping: str = MAPPING_OPTION,
     json_out: bool = JSON_OPTION,
 ) -> None:
     """Process sessions (decode, detect, track, extract the grasp) into the database, in parallel."""
@@ -29,6 +46,7 @@ def ingest_command(
 
     from synergrasp.database.ingest import IngestReport, IngestSettings, iter_ingest
 
+    _check_mapping(mapping)
     processor = None
     if calibration is not None:
         from synergrasp.estimation.pipeline import CalibratedProcessor
@@ -37,7 +55,7 @@ def ingest_command(
         processor = CalibratedProcessor(SubjectCalibration.load(calibration))
     start = time.perf_counter()
     outcomes = []
-    stream = iter_ingest(sessions, db, processor, settings=IngestSettings(workers=workers))
+    stream = iter_ingest(sessions, db, processor, settings=IngestSettings(workers=workers, mapping=mapping))
     if sys.stdout.isatty() and not json_out:
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -145,14 +163,18 @@ def import_glove_command(
     fmt: str = typer.Option(..., "--format", help="west-hogan or csv (layout: see synergrasp.database.glove)."),
     db: Path = DB_OPTION,
     times: Path = typer.Option(None, "--times", help="West–Hogan time stamps (default: the t_… file beside FILE)."),
+    mapping: str = MAPPING_OPTION,
+    clip: bool = CLIP_OPTION,
     json_out: bool = JSON_OPTION,
 ) -> None:
     """Import glove recordings of real grasps (one grasp posture per repetition)."""
     from synergrasp.database.glove import import_glove
     from synergrasp.database.store import GraspDatabase
 
+    _check_mapping(mapping)
     with GraspDatabase(db) as store:
-        result = import_glove(store, file, fmt, times)
+        result = import_glove(store, file, fmt, times, mapping=mapping, clip=clip)
+    _warn([result["warning"]])
     if json_out:
         emit_json(result)
     elif result["skipped"]:
@@ -166,20 +188,28 @@ def import_synergies_command(
     files: list[Path] = typer.Argument(..., help="SynGrasp S_matrix.mat + qm.mat, or GraspIt! eigengrasp XML files."),
     fmt: str = typer.Option(..., "--format", help="syngrasp or graspit."),
     db: Path = DB_OPTION,
+    out: Path = typer.Option(None, "--out", "-o", help="Also write the robot-space set as a synergies JSON "
+                             "(for synthesize --synergies; several sets: FILE's stem + .NAME)."),
+    mapping: str = MAPPING_OPTION,
+    clip: bool = CLIP_OPTION,
     json_out: bool = JSON_OPTION,
 ) -> None:
     """Import published synergy sets (kept in their own layout and mapped onto the DLR/HIT Hand II)."""
     from synergrasp.database.published import import_synergies
     from synergrasp.database.store import GraspDatabase
 
+    _check_mapping(mapping)
     with GraspDatabase(db) as store:
-        records = import_synergies(store, files, fmt)
+        records = import_synergies(store, files, fmt, mapping=mapping, clip=clip, out=out)
+    for r in records:
+        _warn(f"{r['name']}: {note}" for note in r["warnings"])
     if json_out:
-        emit_json({"imports": records})
+        emit_json({"imports": [{k: v for k, v in r.items() if k != "robot"} for r in records]})
         return
     for r in records:
         state = "already imported" if r["skipped"] else "imported"
-        console.print(f"{r['name']}: {state}, synergy sets {', '.join(map(str, r['synergy_sets']))}")
+        written = f", robot set written to {r['out']}" if r.get("out") else ""
+        console.print(f"{r['name']}: {state}, synergy sets {', '.join(map(str, r['synergy_sets']))}{written}")
 
 
 @app.command("synergies")
@@ -190,6 +220,7 @@ def synergies_command(
     space: str = typer.Option("robot", "--space", help="robot (15 DLR/HIT Hand II joints) or human (17)."),
     n_components: int = typer.Option(2, "-n", "--components", min=1, help="Eigengrasps to keep."),
     graspit_xml: Path = typer.Option(None, "--graspit-xml", help="Also write the set as GraspIt! eigengrasp XML."),
+    mapping: str = MAPPING_OPTION,
     json_out: bool = JSON_OPTION,
 ) -> None:
     """Postural synergies (PCA) of the selected grasps, stored in the database and written to a file."""
@@ -198,15 +229,21 @@ def synergies_command(
 
     if space not in ("robot", "human"):
         raise SynergraspError(f"unknown --space {space!r}; use robot or human")
+    _check_mapping(mapping)
     with GraspDatabase(db, create=False) as store:
-        fit, grasps = extract_synergies(store, parse_where(where), SynergySettings(n_components=n_components, space=space))
+        fit, grasps = extract_synergies(store, parse_where(where),
+                                        SynergySettings(n_components=n_components, space=space, mapping=mapping))
         set_id = store_synergies(store, fit, grasps["id"].tolist(), out, graspit_xml)
+    _warn(fit.warnings)
     s = fit.synergies
     summary = {
         "synergy_set": set_id,
         "hand": s.hand,
         "grasps": int(len(grasps)),
         "explained_variance_ratio": s.explained_variance_ratio.tolist(),
+        "self_collision_fraction": s.self_collision_fraction,
+        "mapping": s.source.get("mapping"),
+        "warnings": fit.warnings,
         "amplitude_limits": s.amplitude_limits.tolist(),
         "wrist_rpy_start": s.wrist_rpy_start.tolist(),
         "out": str(out),
@@ -222,6 +259,8 @@ def synergies_command(
         "synergy set": set_id, "hand": s.hand, "grasps": len(grasps),
         "explained variance": ", ".join(f"{v:.3f}" for v in s.explained_variance_ratio),
         "cumulative": f"{s.explained_variance_ratio.sum():.3f}",
+        "mapping": s.source.get("mapping", "-"),
+        "self-collision (share of the amplitude box)": "-" if s.self_collision_fraction is None else f"{s.self_collision_fraction:.2f}",
         "amplitude limits (rad)": ", ".join(f"[{lo:.2f}, {hi:.2f}]" for lo, hi in s.amplitude_limits),
         "wrist rpy start (deg)": ", ".join(f"{v:.1f}" for v in np.degrees(s.wrist_rpy_start)),
         "written": ", ".join(str(p) for p in (out, scree_path(out), graspit_xml) if p),

@@ -1,0 +1,169 @@
+"""Where in the amplitude plane the hand is free of itself: a grid map, once per synergy set.
+
+The planner searches the first two eigengrasp amplitudes (a₁, a₂) inside the set's amplitude limits.
+A set made elsewhere may put much of that box where the fingers pass through each other or the
+palm (the hand alone, far from anything). This module maps the box on a ``resolution`` ×
+``resolution`` grid of postures (eq. 4, clamped into the joint limits; further eigengrasps at 0),
+checks every grid posture for finger–finger and finger–palm interpenetration beyond the collision
+tolerance (collisions.py's geometry, the hand frame), and keeps:
+
+- ``free`` (n, n): which grid points are free (a₁ along the first axis);
+- ``fraction``: the share of the box that self-collides (the synergies file's
+  ``self_collision_fraction``);
+- ``culprits``: for each colliding pair of parts ("thumb–index", "middle–palm"), the share of the
+  box where it collides, worst first (what a warning or an error names).
+
+Starts are drawn from the free grid points (uniform within a cell around each), so a set whose box
+is mostly self-colliding still gives the annealing a start; colliding neighbours are redrawn as
+before (self-collision is part of every collision test), so the chain stays in the free region.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from synergrasp.synergies import Synergies
+from synergrasp.synthesis.collisions import LINK_PAIRS, PALM_LINKS, _box_segment_clearance, segment_distance
+from synergrasp.synthesis.hand import FINGERS, HandModel, forward_hand_frame, load_hand
+
+RESOLUTION = 41
+#: Above this share of the amplitude box self-colliding, a set is reported with a warning naming the parts.
+WARN_FRACTION = 0.5
+
+
+@dataclass(frozen=True)
+class FreeRegion:
+    """The self-collision map of an amplitude box: grid a1 (n,), a2 (n,) rad; free (n, n)."""
+
+    a1: np.ndarray
+    a2: np.ndarray
+    free: np.ndarray
+    culprits: tuple[tuple[str, float], ...]
+
+    @property
+    def fraction(self) -> float:
+        """Share of the box (grid points) where the hand collides with itself."""
+        return float(1.0 - self.free.mean())
+
+    @property
+    def empty(self) -> bool:
+        return not bool(self.free.any())
+
+    def sample(self, rng: np.random.Generator, n: int, lower: np.ndarray | None = None,
+               upper: np.ndarray | None = None) -> np.ndarray:
+        """n amplitude pairs (n, 2): uniform in a cell about random free grid points, clipped to [lower, upper]."""
+        ok = np.argwhere(self.free)
+        if lower is not None:
+            pts = np.stack([self.a1[ok[:, 0]], self.a2[ok[:, 1]]], axis=1)
+            ok = ok[np.all((pts >= np.asarray(lower) - self.cell / 2) & (pts <= np.asarray(upper) + self.cell / 2), axis=1)]
+        if len(ok) == 0:
+            raise ValueError("no free grid point inside the bounds")
+        pick = ok[rng.integers(len(ok), size=n)]
+        a = np.stack([self.a1[pick[:, 0]], self.a2[pick[:, 1]]], axis=1) + rng.uniform(-0.5, 0.5, (n, 2)) * self.cell
+        lo = np.array([self.a1[0], self.a2[0]]) if lower is None else np.asarray(lower)
+        hi = np.array([self.a1[-1], self.a2[-1]]) if upper is None else np.asarray(upper)
+        return np.clip(a, lo, hi)
+
+    def empty_within(self, lower, upper) -> bool:
+        """No free grid point within half a cell of the box [lower, upper] (2,) rad."""
+        pts = np.argwhere(self.free)
+        a = np.stack([self.a1[pts[:, 0]], self.a2[pts[:, 1]]], axis=1)
+        inside = np.all((a >= np.asarray(lower) - self.cell / 2) & (a <= np.asarray(upper) + self.cell / 2), axis=1)
+        return not bool(inside.any())
+
+    @property
+    def cell(self) -> np.ndarray:
+        """Grid spacing (2,) rad."""
+        return np.array([np.ptp(self.a1), np.ptp(self.a2)]) / max(len(self.a1) - 1, 1)
+
+    def describe(self, top: int = 3) -> str:
+        """'thumb–index 62 %, index–palm 40 %' of the box (the worst ``top``)."""
+        return ", ".join(f"{name} {100 * share:.0f} %" for name, share in self.culprits[:top]) or "none"
+
+
+def _part_names() -> list[str]:
+    """Names of the self-collision tests: every finger pair, then every finger against the palm."""
+    pairs = [f"{FINGERS[i // 3]}–{FINGERS[j // 3]}" for i, j in LINK_PAIRS]
+    return pairs + [f"{FINGERS[k // 3]}–palm" for k in PALM_LINKS]
+
+
+def self_clearances(hand: HandModel, q: np.ndarray) -> np.ndarray:
+    """Clearances (N, 90 + 11) m of postures q (N, 15): link pairs of different fingers, then palm links (hand frame)."""
+    seg = forward_hand_frame(hand, np.atleast_2d(np.asarray(q, dtype=float))).segments
+    a, b = seg[:, :, 0], seg[:, :, 1]
+    i, j = LINK_PAIRS[:, 0], LINK_PAIRS[:, 1]
+    pair = segment_distance(a[:, i], b[:, i], a[:, j], b[:, j]) - 2 * hand.radius
+    palm = _box_segment_clearance(a[:, PALM_LINKS], b[:, PALM_LINKS], hand.palm_centre, hand.palm_half) - hand.radius
+    return np.concatenate([pair, palm], axis=1)
+
+
+def map_free_region(synergies: Synergies, hand: HandModel | None = None, limits: np.ndarray | None = None,
+                    resolution: int = RESOLUTION, tolerance: float = 0.001) -> FreeRegion:
+    """The self-collision map of the first two eigengrasps over ``limits`` (2, 2) rad (default: the set's)."""
+    hand = hand or load_hand()
+    box = np.asarray(synergies.amplitude_limits[:2] if limits is None else limits, dtype=float)
+    a1 = np.linspace(box[0, 0], box[0, 1], resolution)
+    a2 = np.linspace(box[1, 0], box[1, 1], resolution)
+    grid = np.stack(np.meshgrid(a1, a2, indexing="ij"), axis=-1).reshape(-1, 2)
+    amplitudes = np.zeros((len(grid), synergies.n_components))
+    amplitudes[:, :2] = grid
+    clear = self_clearances(hand, hand.posture(synergies, amplitudes))
+    hit = clear < -tolerance
+    names = _part_names()
+    share: dict[str, float] = {}
+    for name in dict.fromkeys(names):
+        columns = [k for k, n in enumerate(names) if n == name]
+        s = float(hit[:, columns].any(axis=1).mean())
+        if s > 0:
+            share[name] = s
+    culprits = tuple(sorted(share.items(), key=lambda kv: -kv[1]))
+    return FreeRegion(a1, a2, ~hit.any(axis=1).reshape(resolution, resolution), culprits)
+
+
+_CACHE: dict[tuple, FreeRegion] = {}
+
+
+def free_region(synergies: Synergies, hand: HandModel | None = None, tolerance: float = 0.001) -> FreeRegion:
+    """:func:`map_free_region` of a set, computed once per set (keyed by its numbers) and tolerance."""
+    key = (synergies.mean.tobytes(), synergies.eigengrasps[:2].tobytes(), synergies.amplitude_limits[:2].tobytes(),
+           float(tolerance))
+    if key not in _CACHE:
+        _CACHE[key] = map_free_region(synergies, hand, tolerance=tolerance)
+    return _CACHE[key]
+
+
+def _interval(lo: float, hi: float) -> str:
+    return f"[{lo:.2f}, {hi:.2f}]"
+
+
+def describe_failure(problem, region: FreeRegion, X: np.ndarray, tries: int) -> str:
+    """The one line of a failed start: what the drawn candidates X (N, 8) collide with, and what to change."""
+    from synergrasp.synthesis.collisions import check
+
+    lo, hi = problem.bounds.lower, problem.bounds.upper
+    box = f"a1 ∈ {_interval(lo[0], hi[0])}, a2 ∈ {_interval(lo[1], hi[1])} rad"
+    if region.empty_within(lo[:2], hi[:2]):
+        return (f"no collision-free start: the hand collides with itself at every amplitude pair inside {box} "
+                f"({region.describe()} of the set's box), far from any object; map the set kinematically "
+                "(--mapping kinematic) or narrow its amplitude_limits to where the hand is free")
+    hand, scene, tol = problem.hand, problem.scene, problem.collision.tolerance
+    q = hand.clamp(problem.mean + X[:, :2] @ problem.eig)
+    pose = hand.forward(q, X[:, 2:5], X[:, 5:8])
+    report = check(hand, pose, scene, problem.collision)
+    seg = pose.segments
+    table = (seg[..., 2].min(axis=(-1, -2)) - hand.radius < -tol) | (report.palm_table < -tol)
+    solid_links = report.link_solid < -tol
+    solid = solid_links.any(axis=1) | (report.palm_solid < -tol)
+    itself = report.collides & ~solid & ~table
+    parts = [FINGERS[k] for k in range(5)] + ["palm"]
+    hits = np.concatenate([solid_links.reshape(-1, 5, 3).any(axis=2), (report.palm_solid < -tol)[:, None]], axis=1)
+    worst = [parts[k] for k in np.argsort(-hits.sum(axis=0))[:2] if hits[:, k].any()]
+    name = getattr(scene, "name", None) or scene.target.kind
+    return (f"no collision-free start in {tries} draws inside the bounds: the hand is free of itself in "
+            f"{100 * (1 - region.fraction):.0f} % of the set's amplitude box ({box}), but there every draw meets the "
+            f"{name} or its stand ({100 * solid.mean():.0f} %{', mostly the ' + ' and '.join(worst) if worst else ''}), "
+            f"the table ({100 * table.mean():.0f} %) or itself ({100 * itself.mean():.0f} %), with the wrist at "
+            f"x ∈ {_interval(lo[2], hi[2])}, y ∈ {_interval(lo[3], hi[3])}, z ∈ {_interval(lo[4], hi[4])} m; "
+            "widen the wrist's bounds (--bounds wide, --distance none), move the object (--at) or use a set that opens the hand more")
