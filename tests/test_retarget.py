@@ -70,7 +70,7 @@ def test_retargeting_is_continuous_along_a_smooth_trajectory():
     names = {n: i for i, n in enumerate(JOINT_NAMES)}
     for f in ("index", "middle", "ring", "little"):
         closed[names[f"{f}_mcp_flex"]], closed[names[f"{f}_pip_flex"]] = 1.2, 1.3
-    closed[names["thumb_cmc_flex"]], closed[names["thumb_ip_flex"]] = 0.8, 0.6
+    closed[names["thumb_cmc_flex"]], closed[names["thumb_ip_flex"]] = 0.6, 0.4
     s = np.linspace(0, 1, 60)[:, None]
     q = retarget(s * closed, chain=True)
     steps = np.abs(np.diff(q, axis=0)).max(axis=1)
@@ -153,34 +153,43 @@ def test_synergies_file_round_trip_with_null_variance(tmp_path):
     assert Synergies.load(tmp_path / "old.json").self_collision_fraction is None
 
 
-def test_bad_inputs_give_one_line_and_write_nothing(tmp_path):
+def _fails(args, capsys) -> str:
+    from synergrasp.cli import main
+
+    assert main(args) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "Traceback" not in err and err.count("\n") == 1
+    return err
+
+
+def test_bad_inputs_give_one_line_and_write_nothing(tmp_path, capsys):
     from scipy.io import savemat
-    from typer.testing import CliRunner
 
-    from synergrasp.cli import app
+    from synergrasp.database.store import GraspDatabase
 
-    runner = CliRunner()
     db = tmp_path / "db.sqlite"
     savemat(tmp_path / "S.mat", {"S": np.ones((12, 3))})
     savemat(tmp_path / "qm.mat", {"qm": np.ones((1, 12))})
     out = tmp_path / "robot.json"
-    result = runner.invoke(app, ["db", "import-synergies", str(tmp_path / "S.mat"), str(tmp_path / "qm.mat"),
-                                 "--format", "syngrasp", "--db", str(db), "-o", str(out)])
-    assert result.exit_code != 0 and "20 × k" in result.output and not out.exists()
+    err = _fails(["db", "import-synergies", str(tmp_path / "S.mat"), str(tmp_path / "qm.mat"), "--format", "syngrasp",
+                  "--db", str(db), "-o", str(out)], capsys)
+    assert "20 × k" in err and not out.exists()
+    savemat(tmp_path / "S.mat", {"S": np.full((20, 2), np.nan)})
+    savemat(tmp_path / "qm.mat", {"qm": np.zeros((1, 20))})
+    assert "non-finite" in _fails(["db", "import-synergies", str(tmp_path / "S.mat"), str(tmp_path / "qm.mat"),
+                                   "--format", "syngrasp", "--db", str(db), "-o", str(out)], capsys)
+    assert not out.exists()
     # a synergies file for another hand
     human = Synergies("human_17", JOINT_NAMES, np.zeros(17), np.eye(17)[:2], [0.5, 0.2], [[-1, 1]] * 2, np.zeros(3))
     human.save(tmp_path / "human.json")
-    result = runner.invoke(app, ["synthesize", "--object", "ball", "--synergies", str(tmp_path / "human.json"),
-                                 "-o", str(tmp_path / "plan.json")])
-    assert result.exit_code != 0 and "human_17" in result.output and not (tmp_path / "plan.json").exists()
+    err = _fails(["synthesize", "--object", "ball", "--synergies", str(tmp_path / "human.json"), "-o",
+                  str(tmp_path / "plan.json")], capsys)
+    assert "human_17" in err and not (tmp_path / "plan.json").exists()
     # NaN angles in a glove CSV
     header = ["subject", "object", "trial"] + JOINT_NAMES
     rows = [["s1", "ball", "1"] + ["0.1"] * 17, ["s1", "ball", "2"] + ["nan"] + ["0.1"] * 16]
     (tmp_path / "g.csv").write_text("\n".join(",".join(r) for r in [header] + rows) + "\n")
-    result = runner.invoke(app, ["db", "import-glove", str(tmp_path / "g.csv"), "--format", "csv", "--db", str(db)])
-    assert result.exit_code != 0 and "non-finite" in result.output and "Traceback" not in result.output
-    from synergrasp.database.store import GraspDatabase
-
+    assert "non-finite" in _fails(["db", "import-glove", str(tmp_path / "g.csv"), "--format", "csv", "--db", str(db)], capsys)
     with GraspDatabase(db) as store:
         assert store.counts()["grasps"] == 0 and store.counts()["synergy_sets"] == 0
 

@@ -1,0 +1,146 @@
+"""``synergrasp bench retarget``: the kinematic retargeting (database/retarget.py) on human postures with known targets.
+
+Postures: the West–Hogan CyberGlove grasps (140 real grasps, when ../shared/reference is present,
+mapped onto the 17-joint model and read by the default hand) and the generated study's grasp
+postures (the generator's ground truth: every grasp type × the catalogue's ball, cylinder and box ×
+subjects of their own hand size × trials, with the subject's hand).
+
+- ``median_ms_per_posture``: wall time of the retargeting per posture (batches of each source,
+  the median over repeats), after JIT compilation;
+- ``fingertip_error_m``: per source, the median distance of the robot fingertips from their targets
+  (the human fingertips from their finger bases, mapped onto the robot's fingers: retarget.py);
+- ``pinch_kept``: of the human pinches (thumb and index tips ≤ 3 cm apart), the share whose robot
+  thumb and index distal links come within 1 cm (surface to surface), over both sources;
+- ``thumb_share_robot`` / ``thumb_share_human``: per source, the thumb joints' share of the first two
+  eigengrasps' squared norm, of the PCA of the retargeted postures and of the human ones;
+- ``self_colliding`` (per source): the share of robot postures whose fingers or palm interpenetrate by
+  more than 1 mm; ``without_self_collision_penalty``: the error and that share with the penalty off
+  (what keeping the hand free of itself costs in fingertip error);
+- ``joint_mapping``: the same figures for the old joint-by-joint mapping, for comparison;
+- ``peer``: dex-retargeting is not run (it needs a URDF of the hand, pinocchio and nlopt); its
+  published 13–23 ms per frame is given beside our figure.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+REFERENCE = Path(__file__).resolve().parents[2].parent / "shared" / "reference"
+PEER_MS_PER_FRAME = (13.0, 23.0)
+
+
+def west_hogan_postures() -> np.ndarray | None:
+    """(140, 17) rad, unmeasured joints 0, or None without the reference data."""
+    from synergrasp.database.glove import read_west_hogan
+
+    path = REFERENCE / "handdata" / "west_hogan_cyberglove" / "X_R2G_SUBJECTbyOBJECT_raw.mat"
+    if not path.is_file():
+        return None
+    return np.nan_to_num(np.array([g.human for g in read_west_hogan(path)]))
+
+
+def study_postures(subjects: int, trials: int) -> tuple[np.ndarray, list]:
+    """The generated study's grasp postures (N, 17) rad and each one's hand geometry."""
+    from synergrasp.datasets.generator import subject_traits
+    from synergrasp.datasets.grasptypes import STYLES, grasp_target
+    from synergrasp.estimation.handmodel import HandGeometry
+
+    postures, hands = [], []
+    for subject in range(1, subjects + 1):
+        geometry = HandGeometry.reference().scaled(subject_traits(subject)[0])
+        for grasp in STYLES:
+            for obj in ("ball", "cylinder", "box"):
+                for trial in range(trials):
+                    rng = np.random.default_rng([subject, trial, len(postures)])
+                    postures.append(grasp_target(grasp, obj, geometry, rng=rng).posture)
+                    hands.append(geometry)
+    return np.array(postures), hands
+
+
+def _pca_thumb_share(x: np.ndarray, names: list[str]) -> float:
+    from sklearn.decomposition import PCA
+
+    from synergrasp.database.retarget import thumb_share
+
+    return thumb_share(PCA(n_components=2).fit(x).components_, names)
+
+
+def _distal_gap(q: np.ndarray) -> np.ndarray:
+    from synergrasp.synthesis.collisions import segment_distance
+    from synergrasp.synthesis.hand import forward_hand_frame, load_hand
+
+    hand = load_hand()
+    seg = forward_hand_frame(hand, q).segments
+    return segment_distance(seg[:, 2, 0], seg[:, 2, 1], seg[:, 5, 0], seg[:, 5, 1]) - 2 * hand.radius
+
+
+def _source_figures(human: np.ndarray, hands: list, mapping: str, repeats: int, settings=None) -> dict:
+    from synergrasp.database.retarget import human_targets, map_human, robot_tips, thumb_finger_distances
+    from synergrasp.synthesis.freeregion import self_clearances
+    from synergrasp.synthesis.hand import load_hand
+    from synergrasp.estimation.handmodel import JOINT_NAMES
+    from synergrasp.synthesis.hand import JOINT_NAMES as ROBOT_NAMES
+
+    groups: dict[int, list[int]] = {}
+    for i, g in enumerate(hands):
+        groups.setdefault(id(g), []).append(i)
+    robot = np.empty((len(human), 15))
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for rows in groups.values():
+            robot[rows] = map_human(human[rows], mapping, hands[rows[0]], settings)
+        times.append(1e3 * (time.perf_counter() - start) / len(human))
+    errors = np.concatenate([
+        np.linalg.norm(robot_tips(robot[rows]) - human_targets(human[rows], hands[rows[0]]), axis=-1).ravel()
+        for rows in groups.values()])
+    pinch = np.concatenate([thumb_finger_distances(human[rows], hands[rows[0]])[:, 0] <= 0.03 for rows in groups.values()])
+    order = np.concatenate(list(groups.values()))
+    gap = _distal_gap(robot[order])
+    return {
+        "ms_per_posture": float(np.median(times)), "fingertip_error_m": float(np.median(errors)),
+        "fingertip_error_p90_m": float(np.percentile(errors, 90)), "pinches": int(pinch.sum()),
+        "pinches_kept": int((gap[pinch] <= 0.01).sum()),
+        "thumb_share_robot": _pca_thumb_share(robot, ROBOT_NAMES), "thumb_share_human": _pca_thumb_share(human, JOINT_NAMES),
+        "self_colliding": float((self_clearances(load_hand(), robot).min(axis=1) < -0.001).mean()),
+        "postures": int(len(human)),
+    }
+
+
+def run(quick: bool = False) -> dict:
+    from synergrasp.database.retarget import RetargetSettings, default_geometry, retarget
+
+    retarget(np.zeros((1, 17)))  # JIT compilation, timed apart
+    sources = {}
+    wh = west_hogan_postures()
+    if wh is not None:
+        sources["west_hogan"] = (wh, [default_geometry()] * len(wh))
+    sources["generated_study"] = study_postures(2 if quick else 4, 1 if quick else 2)
+    repeats = 1 if quick else 3
+    figures = {m: {name: _source_figures(h, g, m, repeats) for name, (h, g) in sources.items()} for m in ("kinematic", "joint")}
+    # what the self-collision penalty costs: the same solve with it (almost) off
+    loose = RetargetSettings(collision_weight=1e-9)
+    free = {name: _source_figures(h, g, "kinematic", 1, loose) for name, (h, g) in sources.items()}
+    ours = figures["kinematic"]
+    pinches = sum(s["pinches"] for s in ours.values())
+    kept = sum(s["pinches_kept"] for s in ours.values())
+    total = sum(s["postures"] for s in ours.values())
+    ms = sum(s["ms_per_posture"] * s["postures"] for s in ours.values()) / total
+    return {
+        "median_ms_per_posture": ms,
+        "fingertip_error_m": {k: s["fingertip_error_m"] for k, s in ours.items()},
+        "pinch_kept": kept / pinches if pinches else None,
+        "pinches": pinches,
+        "thumb_share_robot": {k: s["thumb_share_robot"] for k, s in ours.items()},
+        "thumb_share_human": {k: s["thumb_share_human"] for k, s in ours.items()},
+        "per_source": ours,
+        "joint_mapping": figures["joint"],
+        "without_self_collision_penalty": {k: {"fingertip_error_m": v["fingertip_error_m"], "self_colliding": v["self_colliding"]}
+                                           for k, v in free.items()},
+        "peer": {"name": "dex-retargeting", "run": False, "published_ms_per_frame": list(PEER_MS_PER_FRAME),
+                 "speedup_vs_published": [p / ms for p in PEER_MS_PER_FRAME] if ms else None,
+                 "why_not_run": "needs a URDF of the DLR/HIT Hand II, pinocchio and nlopt; not installed here"},
+    }
