@@ -217,7 +217,7 @@ def case2_bounds(s: ExperimentSettings, runner: Runner) -> dict:
     out = {"objects": {}}
     for name in s.objects:
         per = {}
-        for mode in ("paper", "wide"):
+        for mode in ("reconstructed", "wide"):
             group = _group(runner.runs(name, s.run_seeds(), s.early_tolerance, iterations=s.iterations, bounds=mode))
             b = build_problem(catalogue_scene(name), runner.synergies, PlannerSettings(bounds=mode))[0].bounds
             group["angle_bounds_deg"] = np.degrees(np.stack([b.lower[5:8], b.upper[5:8]], axis=1)).tolist()

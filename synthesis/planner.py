@@ -52,7 +52,7 @@ RESTART_SEED_STEP = 7919
 class PlannerSettings:
     iterations: int = 1000
     seed: int = 0
-    bounds: str = "paper"                         # paper | wide
+    bounds: str = "reconstructed"                 # reconstructed | paper (Table I literally) | wide (bounds.py)
     # Case 1 hand–object distance along X (bounds.py); None: Table I's whole x interval. None by
     # measurement on the robot (the shipped synergies, the MuJoCo executor, seeds 1–10 of the ball and
     # the cylinder): 4 cm holds the objects at the fingertips, 16 cm along the fingers, where nothing

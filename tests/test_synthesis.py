@@ -39,12 +39,12 @@ def _plan(name, **kw):
         return plan(catalogue_scene(name), SYN, PlannerSettings(**kw))
 
 
-def test_table_one_as_stated():
+def test_table_one_as_reconstructed():
     ball = catalogue_scene("ball").target
-    b = table_one(ball, 0.2244, 0.10, [[-2, 2], [-1, 1]], "paper")
+    b = table_one(ball, 0.2244, 0.10, [[-2, 2], [-1, 1]], "reconstructed")
     np.testing.assert_allclose(b.lower, [-2, -1, -0.2244, -0.13, 0.05, -math.pi / 4, -math.pi / 4, -math.pi / 4])
     np.testing.assert_allclose(b.upper, [2, 1, 0.0, -0.03, 0.16, math.pi / 4, math.pi / 4, math.pi / 4])
-    # Case 2 (issue #8): the positions as in paper, roll −70°…65°, pitch −15°…30°, yaw −90°…90°
+    # Case 2 (issue #8): the positions as in reconstructed, roll −70°…65°, pitch −15°…30°, yaw −90°…90°
     wide = table_one(ball, 0.2244, 0.10, [[-2, 2], [-1, 1]], "wide")
     np.testing.assert_allclose(wide.lower[:5], b.lower[:5])
     np.testing.assert_allclose(wide.upper[:5], b.upper[:5])
@@ -52,20 +52,29 @@ def test_table_one_as_stated():
     np.testing.assert_allclose(np.degrees(wide.upper[5:]), [65, 30, 90])
     # "not above the object": the object's top, z_c + r for the ball, the lid for the standing cylinder
     cylinder = catalogue_scene("cylinder").target
-    assert table_one(cylinder, 0.2244, 0.10, [[-2, 2], [-1, 1]], "paper").upper[4] == pytest.approx(0.22)
+    assert table_one(cylinder, 0.2244, 0.10, [[-2, 2], [-1, 1]], "reconstructed").upper[4] == pytest.approx(0.22)
     with pytest.raises(SynthesisError, match="empty for z"):
-        table_one(catalogue_scene("cube").target, 0.2244, 0.1002, [[-2, 2], [-2, 2]], "paper")
+        table_one(catalogue_scene("cube").target, 0.2244, 0.1002, [[-2, 2], [-2, 2]], "reconstructed")
     with pytest.raises(SynthesisError, match="unknown bounds"):
         table_one(ball, 0.2244, 0.1, [[-2, 2], [-2, 2]], "narrow")
 
 
+def test_table_one_literally():
+    ball = catalogue_scene("ball").target  # r = 0.03 m, centre (0, 0, 0.13)
+    b = table_one(ball, 0.2244, 0.10, [[-2, 2], [-1, 1]], "paper")
+    np.testing.assert_allclose(b.lower[2:5], [-0.03 - 0.2244, -0.045, 0.05])
+    np.testing.assert_allclose(b.upper[2:5], [0.03, -0.015, 0.16])
+    np.testing.assert_allclose(np.degrees(b.lower[5:]), [-15, -15, -90])
+    np.testing.assert_allclose(np.degrees(b.upper[5:]), [30, 30, 0])
+
+
 def test_case_one_distance_sets_the_wrist_x_band():
     ball = catalogue_scene("ball").target
-    paper = table_one(ball, 0.2244, 0.10, [[-2, 2], [-1, 1]], "paper")
-    assert table_one(ball, 0.2244, 0.10, [[-2, 2], [-1, 1]], "paper", distance=None).to_dict() == paper.to_dict()
+    paper = table_one(ball, 0.2244, 0.10, [[-2, 2], [-1, 1]], "reconstructed")
+    assert table_one(ball, 0.2244, 0.10, [[-2, 2], [-1, 1]], "reconstructed", distance=None).to_dict() == paper.to_dict()
     bands = []
     for d in (0.03, 0.05, 0.08):
-        b = table_one(ball, 0.2244, 0.10, [[-2, 2], [-1, 1]], "paper", distance=d, l_palm=HAND.l_palm)
+        b = table_one(ball, 0.2244, 0.10, [[-2, 2], [-1, 1]], "reconstructed", distance=d, l_palm=HAND.l_palm)
         mid = 0.5 * (b.lower[2] + b.upper[2])
         # at the band's middle and zero orientation the palm's front face is d short of the ball's near surface
         assert (ball.centre[0] - 0.03) - (mid + HAND.l_palm) == pytest.approx(d)
@@ -73,7 +82,7 @@ def test_case_one_distance_sets_the_wrist_x_band():
         bands.append((b.lower[2], b.upper[2]))
     assert bands[0][0] >= bands[1][1] - 1e-12 and bands[1][0] > bands[2][1]  # farther is further back, no overlap
     with pytest.raises(SynthesisError, match="distance"):
-        table_one(ball, 0.2244, 0.10, [[-2, 2], [-1, 1]], "paper", distance=-0.01)
+        table_one(ball, 0.2244, 0.10, [[-2, 2], [-1, 1]], "reconstructed", distance=-0.01)
     p = _plan("ball", distance_m=0.05, iterations=200)
     lo, hi = p.settings["bounds_used"]["x"]
     assert lo <= p.wrist_world["xyz"][0] <= hi and hi - lo == pytest.approx(0.02)

@@ -63,7 +63,7 @@ def test_compiled_kernels_agree_with_numpy(rng):
     for name in ("ball", "cylinder", "box"):
         scene = catalogue_scene(name)
         packed = pack_solids(scene.solids())
-        bounds = table_one(scene.target, HAND.l_hand, HAND.h_hand, syn.amplitude_limits, "paper")
+        bounds = table_one(scene.target, HAND.l_hand, HAND.h_hand, syn.amplitude_limits, "reconstructed")
         X = rng.uniform(bounds.lower, bounds.upper, (150, 8))
         problem = Problem(HAND, syn, scene, bounds, np.ones(8, bool), X[0])
         Q, hit = problem.evaluate(X)

@@ -59,7 +59,8 @@ def synthesize(
     at: str | None = typer.Option(None, "--at", help="Object centre x,y,z in the world (m)."),
     iterations: int = typer.Option(1000, "--iterations", min=1, help="Annealing iterations (candidates evaluated)."),
     seed: int = typer.Option(0, "--seed"),
-    bounds: str = typer.Option("paper", "--bounds", help="paper (Table I) or wide (Case 2 orientations)."),
+    bounds: str = typer.Option("reconstructed", "--bounds", help="reconstructed (the reading the figures were measured on), "
+                              "paper (Table I literally) or wide (Case 2 orientations); see synthesis/bounds.py."),
     distance: str | None = typer.Option(None, "--distance", help="Case 1: hand–object distance along the reaching direction (m): "
                                         "the palm's leading edge this far short of the object's near surface "
                                         "(default, or 'none': Table I's whole x interval)."),
