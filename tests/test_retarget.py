@@ -234,4 +234,4 @@ def test_a_set_from_each_source_gives_plans_for_ball_and_cylinder(tmp_path, refe
         assert syn.self_collision_fraction is not None
         for obj in ("ball", "cylinder"):
             p = plan(catalogue_scene(obj), syn, PlannerSettings(iterations=300, restarts=1, seed=1))
-            assert p["collision_free"], (name, obj)
+            assert p.collision_free, (name, obj)
