@@ -17,7 +17,10 @@ What the camera cannot see is not invented: a joint whose markers are hidden kee
 capped so the sigma points stay inside the joint's range). Two weak, documented priors apply only
 after a finger has stayed partly unseen for ``prior_after_frames`` frames (see :meth:`HandTracker._priors`):
 PIP follows MCP when only the PIP marker is seen, and a finger seen only at its MCP is taken as
-curled under the palm.
+curled under the palm. With ``synergy_prior`` (off by default: measured worse on the tuning
+seeds), a finger whose PIP, DIP and tip stay unseen and that no other prior places
+follows the synergy prior (:mod:`synergrasp.estimation.synergy_prior`): its joints given the seen
+ones, as a conditional Gaussian of grasp postures, applied only while they stay unseen.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ from synergrasp.errors import TrackingError
 from synergrasp.estimation.assignment import assign, gated_cost, mahalanobis_cost, unambiguous
 from synergrasp.estimation.calibration import Calibration, CalibrationSettings
 from synergrasp.estimation.grasp import GraspSettings
+from synergrasp.estimation.synergy_prior import SynergyPrior, generic_prior
 from synergrasp.estimation.handmodel import (
     FINGER_MARKERS, JOINT_LIMITS, JOINT_STATES, LONG_FINGERS, N_JOINTS, N_MARKERS, N_STATE, ORIENTATION_STATES,
     POSITION_STATES, STATE_INDEX, HandGeometry,
@@ -98,6 +102,10 @@ class TrackerSettings:
     coupling_sigma: float = 0.15  # rad
     thumb_abd_sigma: float = 0.15  # rad, thumb MCP abduction drawn to 0 while its marker is unseen
     prior_after_frames: int = 5   # frames a finger must stay partly unseen before its prior applies
+    # unseen fingers nothing else places follow the synergy prior: off, as on the tuning seeds'
+    # broad study it made joints worse (8.65° vs 8.21°) and one wrist diverge
+    synergy_prior: bool = False
+    synergy_scale: float = 1.0    # its conditional standard deviations are scaled by this
     outlier_m: float = 0.010      # posterior residual that marks an assigned pair as wrong
     max_sigma_pos: float = 0.05   # prediction never spreads wider than this (m) ...
     max_sigma_rot: float = 0.3    # ... (rad) ...
@@ -260,12 +268,14 @@ class HandTracker:
     once per frame (or :meth:`step`); results accumulate in preallocated arrays."""
 
     def __init__(self, calibration: Calibration, intrinsics: Intrinsics, dt: float, capacity: int,
-                 settings: TrackerSettings | None = None, initial_joints: np.ndarray | None = None):
+                 settings: TrackerSettings | None = None, initial_joints: np.ndarray | None = None,
+                 prior: SynergyPrior | None = None):
         self.s = s = settings or TrackerSettings()
         if s.process not in ("constant_velocity", "random_walk"):
             raise TrackingError(f"unknown process model {s.process!r}; choose constant_velocity or random_walk")
         self.cv = s.process == "constant_velocity"
         self.geometry = calibration.geometry
+        self.prior = prior or generic_prior()
         self.intrinsics = intrinsics
         self.dt = dt
         self.calibration_end = calibration.frame_end
@@ -483,11 +493,20 @@ class HandTracker:
             b.append(target)
             sig.append(sigma)
 
+        # fingers the depth image can place (where the camera would see them, they are not) or
+        # the curl places are left to those priors
+        placed = curled | (hidden & ~back_in_view & (depth is not None))
         for f in np.flatnonzero(hidden & ~back_in_view):
             flex = self._out_of_sight_flexion(f, depth)
             if flex is not None:
                 pull({MCP_FLEX[f]: 1.0}, flex[0], s.coupling_sigma)
                 pull({PIP_FLEX[f]: 1.0}, flex[1], s.coupling_sigma)
+        unseen = (gone[:, 1:] >= s.prior_after_frames).all(axis=1) & ~placed
+        if s.synergy_prior and unseen.any():
+            a, target = self._synergy_rows(np.flatnonzero(unseen))
+            rows.extend(a)
+            b.extend(target)
+            sig.extend(np.ones(len(target)))
         for f in np.flatnonzero(curled):
             pull({MCP_FLEX[f]: 1.0}, s.curl_prior[0], s.curl_sigma)
             pull({PIP_FLEX[f]: 1.0}, s.curl_prior[1], s.curl_sigma)
@@ -497,6 +516,18 @@ class HandTracker:
         for f in np.flatnonzero(coupled):
             pull({PIP_FLEX[f]: 1.0, MCP_FLEX[f]: -s.pip_mcp_ratio}, 0.0, s.coupling_sigma)
         return np.array(rows).reshape(-1, N_STATE), np.array(b), np.array(sig)
+
+    def _synergy_rows(self, fingers: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Whitened pseudo-measurements (A (k, 23), b (k,), unit σ) of the synergy prior for long
+        fingers ``fingers`` (0 = index): their MCP flexion, abduction and PIP flexion given the
+        filter's other joints, x_h ~ N(μ, C) written as L⁻¹ x_h ≈ L⁻¹ μ with C = L Lᵀ."""
+        hidden = np.sort(np.concatenate([[MCP_FLEX[f], MCP_ABD[f], PIP_FLEX[f]] for f in fingers])) - JOINT_STATES.start
+        q = self.ukf.x[JOINT_STATES]
+        mean, cov = self.prior.conditional(hidden, np.delete(q, hidden))
+        inv = np.linalg.inv(np.linalg.cholesky(cov * self.s.synergy_scale**2))
+        a = np.zeros((len(hidden), N_STATE))
+        a[:, hidden + JOINT_STATES.start] = inv
+        return a, inv @ mean
 
     def _out_of_sight_flexion(self, f: int, depth: np.ndarray | None) -> tuple[float, float] | None:
         """(MCP, PIP) flexion (rad) at which long finger f (0 = index), whose PIP, DIP and tip
