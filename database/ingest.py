@@ -14,9 +14,10 @@ A session's life in the ``sessions`` table, keyed by the sha256 of its file:
    ``failed`` status with its error. A crash before the commit leaves only the ``processing``
    claim, which the next run redoes; SQLite's journal makes a crash inside the commit roll back.
 
-Claims are taken lazily, one per free worker, so two ingests of the same batch share the work.
-Workers (and their forkserver) die with the ingest that started them, even under SIGKILL
-(:mod:`synergrasp.lifetime`).
+Claims are taken lazily, as the executor has room (two per worker, :mod:`synergrasp.executors`), so
+two ingests of the same batch share the work. A session whose worker dies is run again (twice at
+most) before it is recorded as failed. Workers (and their forkserver) die with the ingest that
+started them, even under SIGKILL (:mod:`synergrasp.lifetime`).
 """
 
 from __future__ import annotations
@@ -29,9 +30,7 @@ import os
 import socket
 import time
 import uuid
-from collections import deque
-from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator
@@ -48,8 +47,9 @@ from synergrasp.database.schema import (
 )
 from synergrasp.database.store import GraspDatabase, StoreSettings, utc_now
 from synergrasp.errors import SynergraspError
-from synergrasp.lifetime import process_pool
 from synergrasp.estimation.handmodel import JOINT_NAMES
+from synergrasp.executors import ExecutorSettings, Task, drive, executor
+from synergrasp.raycluster import RaySettings
 
 #: A session processor: path → a ProcessedSession (metadata, frames, trajectory, grasp, task_frame).
 Processor = Callable[[Path], Any]
@@ -57,11 +57,15 @@ Processor = Callable[[Path], Any]
 
 @dataclass(frozen=True)
 class IngestSettings:
-    """workers: processes computing sessions (1 = in this process); start_method: forkserver (the
-    server imports the processor's module once and forks ready workers) or spawn."""
+    """workers: processes computing sessions (1 = in this process); ray: compute on a Ray cluster
+    instead (synergrasp.raycluster); max_retries: re-runs of a session whose worker died;
+    start_method: forkserver (the server imports the processor's module once and forks ready
+    workers) or spawn."""
 
     workers: int = 1
     mapping: str = "kinematic"                    # human → robot (retarget.py): kinematic or joint
+    ray: RaySettings | None = None
+    max_retries: int = 2
     start_method: str = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
     store: StoreSettings = field(default_factory=StoreSettings)
 
@@ -144,16 +148,6 @@ def _owner_alive(owner: str | None) -> bool:
     except (PermissionError, ValueError):
         return True
     return True
-
-
-def _run(processor: Processor, path: str) -> tuple[str, Any]:
-    """Worker side: process one session; every failure comes back as a message, never raised."""
-    try:
-        return "ok", processor(Path(path))
-    except SynergraspError as exc:
-        return "error", str(exc)
-    except Exception as exc:  # a bug in a stage must not stop the batch; the message is recorded
-        return "error", f"{type(exc).__name__}: {exc}"
 
 
 class _Ingester:
@@ -302,48 +296,23 @@ def iter_ingest(
     settings = settings or IngestSettings()
     processor = processor or NamedProcessor(DEFAULT_PROCESSOR)
     paths = [str(p) for p in paths]
+    module = processor.module if isinstance(processor, NamedProcessor) else getattr(processor, "__module__", None)
+    compute = ExecutorSettings(workers=settings.workers, ray=settings.ray, max_retries=settings.max_retries,
+                               start_method=settings.start_method, preload=(module,) if module else ())
     hasher = ThreadPoolExecutor(1)
-    with GraspDatabase(db_path, settings=settings.store) as db, contextlib.ExitStack() as cleanup:
+    # the executor first: a cluster that cannot be reached is an error before the database is touched
+    with executor(compute) as pool, GraspDatabase(db_path, settings=settings.store) as db, contextlib.ExitStack() as cleanup:
         cleanup.callback(hasher.shutdown, wait=True, cancel_futures=True)
         # Hash ahead in a thread (hashlib releases the GIL) so claiming never waits on reading a file.
-        pending = deque((p, hasher.submit(file_sha256, p)) for p in paths)
+        pending = [(p, hasher.submit(file_sha256, p)) for p in paths]
         ingester = _Ingester(db, settings.mapping)
-        if settings.workers <= 1:
-            while pending:
-                path, hashing = pending.popleft()
-                sid, outcome = ingester.claim(path, hashing)
-                yield outcome or ingester.commit(path, sid, *_run(processor, path))
-            return
-        module = processor.module if isinstance(processor, NamedProcessor) else getattr(processor, "__module__", None)
-        new_pool = lambda: process_pool(settings.workers, settings.start_method, [module])  # noqa: E731
-        pool = new_pool()
-        inflight: dict = {}
-        try:
-            while pending or inflight:
-                while pending and len(inflight) < settings.workers:
-                    path, hashing = pending.popleft()
-                    sid, outcome = ingester.claim(path, hashing)
-                    if outcome is not None:
-                        yield outcome
-                        continue
-                    inflight[pool.submit(_run, processor, path)] = (path, sid)
-                if not inflight:
-                    continue
-                finished, _ = wait(inflight, return_when=FIRST_COMPLETED)
-                for future in finished:
-                    path, sid = inflight.pop(future)
-                    try:
-                        kind, payload = future.result()
-                    except BrokenProcessPool:
-                        kind, payload = "error", "the worker process died while processing this session"
-                    except Exception as exc:  # e.g. a result that cannot be sent back
-                        kind, payload = "error", f"{type(exc).__name__}: {exc}"
-                    yield ingester.commit(path, sid, kind, payload)
-                if any(isinstance(f.exception(), BrokenProcessPool) for f in finished if f.done()):
-                    pool.shutdown(wait=False, cancel_futures=True)
-                    pool = new_pool()
-        finally:
-            pool.shutdown(wait=True, cancel_futures=True)
+
+        def start(item):
+            path, hashing = item
+            sid, outcome = ingester.claim(path, hashing)
+            return outcome or Task((path, sid), processor, (path,))
+
+        yield from drive(pool, pending, start, lambda token, kind, payload: ingester.commit(*token, kind, payload))
 
 
 def ingest(

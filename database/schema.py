@@ -11,7 +11,7 @@ from __future__ import annotations
 from synergrasp.database.mapping import ROBOT_JOINT_NAMES
 from synergrasp.estimation.handmodel import JOINT_NAMES, WRIST_NAMES
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 #: "SYNG" as a 32-bit integer.
 APPLICATION_ID = 0x53594E47
 
@@ -21,6 +21,7 @@ ROBOT_COLUMNS: list[str] = [f"robot_{n}" for n in ROBOT_JOINT_NAMES]
 WRIST_CAMERA_COLUMNS: list[str] = [f"wrist_camera_{n}" for n in POSE_NAMES]
 WRIST_TASK_COLUMNS: list[str] = [f"wrist_task_{n}" for n in POSE_NAMES]
 SESSION_STATUSES = ("processing", "done", "failed")
+PLAN_STATUSES = SESSION_STATUSES
 
 
 def _reals(names: list[str], not_null: bool = False) -> str:
@@ -121,5 +122,53 @@ CREATE TABLE synergy_sets (
 );
 """
 
+# Version 2: the grasp set of ``synergrasp generate``, one row per (object, synergy set, seed,
+# settings). object_key is the catalogue name or "sha256:<mesh content hash>"; synergy_key the
+# sha256 of the set's canonical JSON (the same set from a file or from synergy_sets is one key);
+# settings_hash covers every planner and executor setting but the seed. The claim columns follow
+# the sessions table's life (claimed → done | failed). JSON columns: plan (synergrasp.plan/1),
+# execution (synergrasp.execution/1), disturbance, timings, settings, provenance.
+_V2 = f"""
+CREATE TABLE plans (
+    id INTEGER PRIMARY KEY,
+    object_key TEXT NOT NULL,
+    object TEXT NOT NULL,
+    object_kind TEXT NOT NULL,
+    object_path TEXT,
+    object_sha256 TEXT,
+    synergy_key TEXT NOT NULL,
+    synergy_source TEXT NOT NULL,
+    synergy_set_id INTEGER REFERENCES synergy_sets(id) ON DELETE SET NULL,
+    seed INTEGER NOT NULL,
+    settings_hash TEXT NOT NULL,
+    settings TEXT NOT NULL DEFAULT '{{}}',
+    status TEXT NOT NULL CHECK (status IN {PLAN_STATUSES!r}),
+    error TEXT,
+    claimed_by TEXT,
+    attempts INTEGER NOT NULL DEFAULT 0,
+    plan TEXT,
+    execution TEXT,
+    quality REAL,
+    epsilon REAL,
+    collision_free INTEGER,
+    contacts INTEGER,
+    grasp_type TEXT,
+    holds INTEGER,
+    executed INTEGER,
+    lifted INTEGER,
+    held INTEGER,
+    disturbance TEXT,
+    plan_s REAL,
+    execute_s REAL,
+    timings TEXT NOT NULL DEFAULT '{{}}',
+    provenance TEXT NOT NULL DEFAULT '{{}}',
+    created_at TEXT NOT NULL,
+    started_at TEXT,
+    finished_at TEXT,
+    UNIQUE (object_key, synergy_key, seed, settings_hash)
+);
+CREATE INDEX plans_status ON plans(status)
+"""
+
 #: MIGRATIONS[v] takes a database at version v to v + 1 (run inside one transaction).
-MIGRATIONS: dict[int, str] = {0: _V1}
+MIGRATIONS: dict[int, str] = {0: _V1, 1: _V2}

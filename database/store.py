@@ -195,6 +195,8 @@ class GraspDatabase:
             "objects": one("SELECT count(*) FROM objects"),
             "grasp_types": one("SELECT count(*) FROM grasp_types"),
             "imports": one("SELECT count(*) FROM imports"),
+            "plans": one("SELECT count(*) FROM plans"),
+            "plans_by_status": {s: int(n) for s, n in self.conn.execute("SELECT status, count(*) FROM plans GROUP BY status")},
             "schema_version": self.schema_version,
         }
 

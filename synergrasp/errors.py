@@ -31,3 +31,7 @@ class SynthesisError(SynergraspError):
 
 class RobotError(SynergraspError):
     """A plan cannot be executed (unreachable pose, joint limit, singularity, bad plan)."""
+
+
+class ClusterError(SynergraspError):
+    """A compute cluster (Ray) cannot be started or reached, or a task cannot be run on it."""

@@ -391,6 +391,16 @@ def catalogue_scene(name: str, at=None) -> Scene:
     return scene if at is None else scene.moved_to(at)
 
 
+MESH_SUFFIXES = (".stl", ".obj", ".ply", ".off")
+
+
+def load_scene(name: str, at=None) -> Scene:
+    """A catalogue object by name, or a mesh file (metres) by its path."""
+    if Path(name).suffix.lower() in MESH_SUFFIXES:
+        return mesh_scene(name, at)
+    return catalogue_scene(name, at)
+
+
 # --- Compiled signed distance for the analytic solids (the annealing kernels' inner loop) ---------
 #: Row layout of a packed solid: kind, centre (3), three shape numbers, bounding radius about the centre.
 SPHERE, CYLINDER, BOX = 0, 1, 2

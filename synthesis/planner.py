@@ -86,7 +86,11 @@ class PlannerSettings:
 
 def load_synergies(path: str | Path | None = None) -> Synergies:
     """The synergies file at ``path``, or the package's default set; checked against this hand."""
-    syn = Synergies.load(path or DEFAULT_SYNERGIES)
+    return usable_synergies(Synergies.load(path or DEFAULT_SYNERGIES))
+
+
+def usable_synergies(syn: Synergies) -> Synergies:
+    """``syn`` when synthesis can use it (this hand's joints, at least two eigengrasps)."""
     check_synergies(syn)
     if syn.n_components < 2:
         raise SynthesisError("synthesis needs at least two eigengrasps")

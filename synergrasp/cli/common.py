@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
-from typing import Iterable, Iterator, TypeVar
+from typing import Callable, Iterable, Iterator, TypeVar
 
 from rich.console import Console
 from rich.table import Table
@@ -31,6 +32,28 @@ def progress(items: Iterable[T], total: int | None = None, description: str = ""
     from rich.progress import track
 
     yield from track(items, total=total, description=description, console=console, transient=True)
+
+
+@contextlib.contextmanager
+def progress_bar(label: str, total: int, shown: bool = True) -> Iterator[Callable[[str], None]]:
+    """A progress bar with throughput and ETA on a terminal (silent otherwise, or when not
+    ``shown``); yields ``advance(description)``, called once per finished item."""
+    if not (shown and sys.stdout.isatty()):
+        yield lambda description="": None
+        return
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn, TimeElapsedColumn,
+                               TimeRemainingColumn)
+    from rich.text import Text
+
+    class Throughput(ProgressColumn):
+        def render(self, task) -> Text:
+            return Text("" if not task.speed else f"{60.0 * task.speed:.1f}/min", style="cyan")
+
+    columns = (TextColumn(label), BarColumn(), MofNCompleteColumn(), Throughput(), TimeElapsedColumn(),
+               TextColumn("ETA"), TimeRemainingColumn(), TextColumn("{task.description}"))
+    with Progress(*columns, console=console, transient=True) as bar:
+        task = bar.add_task("", total=total)
+        yield lambda description="": bar.update(task, advance=1, description=description)
 
 
 def key_value_table(title: str, rows: dict) -> Table:

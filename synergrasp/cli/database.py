@@ -2,17 +2,18 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import typer
 
 from synergrasp.cli.app import app, db_app
-from synergrasp.cli.common import console, emit_json, err_console, key_value_table
+from synergrasp.cli.common import console, emit_json, err_console, key_value_table, progress_bar
 from synergrasp.errors import SynergraspError
 
 DB_OPTION = typer.Option(..., "--db", help="The grasp database (SQLite file).")
 JSON_OPTION = typer.Option(False, "--json", help="Print one JSON object.")
+RAY_HELP = ("Run on Ray: local (an embedded Ray on this machine), auto (the cluster of `ray start`) "
+            "or HOST:PORT (a cluster's head).")
 MAPPING_OPTION = typer.Option("kinematic", "--mapping", help="Human → robot: kinematic (fingertip retargeting, "
                               "synergrasp.database.retarget) or joint (joint by joint, the old rule).")
 CLIP_OPTION = typer.Option(False, "--clip", help="Clip angles outside the human hand's anatomical limits (counted either way).")
@@ -36,15 +37,18 @@ WHERE_HELP = "Filter grasps: key=value[|value...],... with keys subject, object,
 def ingest_command(
     sessions: list[Path] = typer.Argument(..., help="Session MCAP files."),
     db: Path = DB_OPTION,
-    workers: int = typer.Option(1, "--workers", "-j", min=1, help="Worker processes."),
+    workers: int = typer.Option(1, "--workers", "-j", min=1, help="Worker processes (with --ray local: its CPUs)."),
     calibration: Path = typer.Option(None, "--calibration", help="One subject's calibration (JSON) for every session."),
     mapping: str = MAPPING_OPTION,
+    ray: str | None = typer.Option(None, "--ray", help=RAY_HELP),
+    connect_timeout: float = typer.Option(10.0, "--connect-timeout", help="Seconds to reach a Ray cluster."),
     json_out: bool = JSON_OPTION,
 ) -> None:
     """Process sessions (decode, detect, track, extract the grasp) into the database, in parallel."""
     import time
 
     from synergrasp.database.ingest import IngestReport, IngestSettings, iter_ingest
+    from synergrasp.raycluster import RaySettings
 
     _check_mapping(mapping)
     processor = None
@@ -55,18 +59,13 @@ def ingest_command(
         processor = CalibratedProcessor(SubjectCalibration.load(calibration))
     start = time.perf_counter()
     outcomes = []
-    stream = iter_ingest(sessions, db, processor, settings=IngestSettings(workers=workers, mapping=mapping))
-    if sys.stdout.isatty() and not json_out:
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-        columns = (TextColumn("ingest"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(), TextColumn("{task.description}"))
-        with Progress(*columns, console=console, transient=True) as bar:
-            task = bar.add_task("", total=len(sessions))
-            for outcome in stream:
-                outcomes.append(outcome)
-                bar.update(task, advance=1, description=f"{Path(outcome.path).name}: {outcome.status}")
-    else:
-        outcomes = list(stream)
+    ray_settings = None if ray is None else RaySettings(ray, num_cpus=workers if workers > 1 else None,
+                                                        connect_timeout_s=connect_timeout)
+    stream = iter_ingest(sessions, db, processor, settings=IngestSettings(workers=workers, mapping=mapping, ray=ray_settings))
+    with progress_bar("ingest", len(sessions), shown=not json_out) as advance:
+        for outcome in stream:
+            outcomes.append(outcome)
+            advance(f"{Path(outcome.path).name}: {outcome.status}")
     summary = IngestReport(outcomes, time.perf_counter() - start).summary()
     if json_out:
         emit_json(summary)
@@ -140,17 +139,24 @@ def list_command(
 @db_app.command("export")
 def export_command(
     db: Path = DB_OPTION,
-    out: Path = typer.Option(..., "--out", "-o", help="Folder for grasps/trajectories .parquet and .csv."),
+    out: Path = typer.Option(..., "--out", "-o", help="Folder for grasps/trajectories .parquet and .csv; with --plans, "
+                             "the plans file (.parquet, or .csv)."),
     where: str = typer.Option("", "--where", help=WHERE_HELP),
     synergy_set: list[int] = typer.Option([], "--synergy-set", help="Also write this set's JSON and GraspIt XML."),
+    plans: bool = typer.Option(False, "--plans", help="Export the plans table (synergrasp generate) as one flat table."),
     json_out: bool = JSON_OPTION,
 ) -> None:
-    """Export grasps and trajectories to Parquet and CSV (each file written whole or not at all)."""
-    from synergrasp.database.export import export_database
+    """Export grasps and trajectories to Parquet and CSV, or the plans (each file written whole or not at all)."""
+    from synergrasp.database.export import export_database, export_plans
     from synergrasp.database.store import GraspDatabase, parse_where
 
     with GraspDatabase(db, create=False) as store:
-        written = export_database(store, out, parse_where(where), synergy_set)
+        if plans:
+            if where or synergy_set:
+                raise SynergraspError("--plans exports the plans table alone (no --where or --synergy-set)")
+            written = {"plans": export_plans(store, out)}
+        else:
+            written = export_database(store, out, parse_where(where), synergy_set)
     if json_out:
         emit_json({"files": {k: str(v) for k, v in written.items()}})
     else:

@@ -14,9 +14,6 @@ from synergrasp.cli.app import app
 from synergrasp.cli.common import console, emit_json, err_console, key_value_table
 from synergrasp.errors import SynthesisError
 
-MESH_SUFFIXES = (".stl", ".obj", ".ply", ".off")
-
-
 def _choice(sel: dict) -> str:
     held = {"palm": "holds: a palm grasp (object over the palm, fingers wrapping it)",
             "force closure": "holds: ≥ 3 contacts, thumb opposing, ε > 0"}.get(sel["kind"], "none held: best Q kept")
@@ -40,15 +37,6 @@ def _numbers(text: str | None, n: int, flag: str) -> list[float] | None:
     if len(values) != n or not all(math.isfinite(v) for v in values):
         raise SynthesisError(f"{flag} needs {n} comma-separated finite numbers, got {text!r}")
     return values
-
-
-def load_scene(name: str, at: list[float] | None):
-    """A catalogue object by name, or a mesh file (metres)."""
-    from synergrasp.synthesis.objects import catalogue_scene, mesh_scene
-
-    if Path(name).suffix.lower() in MESH_SUFFIXES:
-        return mesh_scene(name, at)
-    return catalogue_scene(name, at)
 
 
 @app.command("synthesize")
@@ -75,6 +63,7 @@ def synthesize(
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object (the plan's summary)."),
 ) -> None:
     """Synthesise a grasp: annealing over two eigengrasp amplitudes and the wrist pose, then close the fingers."""
+    from synergrasp.synthesis.objects import load_scene
     from synergrasp.synthesis.plan import save_plan
     from synergrasp.synthesis.planner import PlannerSettings, load_synergies, plan
 

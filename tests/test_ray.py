@@ -1,0 +1,117 @@
+"""Ingest and generate on an embedded Ray (num_cpus=2): the same rows as the local path, retried
+tasks, and no Ray process left behind by a driver killed with SIGKILL. Loopback only."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from synergrasp.database.ingest import IngestSettings, ingest
+from synergrasp.executors import ExecutorSettings
+from synergrasp.generate import GenerateSettings, generate, resolve_objects, resolve_synergies
+from synergrasp.raycluster import RaySettings
+from synergrasp.reaper import _descendants, _processes
+
+pytest.importorskip("ray")
+
+TESTS = Path(__file__).resolve().parent
+RAY = RaySettings("local", num_cpus=2)
+
+
+def _sessions(folder: Path) -> list[Path]:
+    from synergrasp.datasets.generator import GeneratorSettings, SessionSpec, generate_session
+
+    small = GeneratorSettings(width=320, height=240, calibration_s=1.0, reach_s=0.7, close_s=0.3, hold_s=0.6)
+    return [generate_session(SessionSpec(subject=1, object=o, grasp_type="power", trial=i, seed=10 + i), folder, small).mcap
+            for i, o in enumerate(["ball", "cylinder", "ball"])]
+
+
+def _table(db: Path, query: str) -> pd.DataFrame:
+    with sqlite3.connect(db) as conn:
+        return pd.read_sql_query(query, conn)
+
+
+def _plans(db: Path) -> list[tuple]:
+    out = []
+    for r in _table(db, "SELECT object, seed, status, quality, plan FROM plans ORDER BY object, seed").itertuples():
+        plan = json.loads(r.plan)
+        plan.pop("timings")  # wall clock
+        out.append((r.object, r.seed, r.status, r.quality, json.dumps(plan, sort_keys=True)))
+    return out
+
+
+@pytest.mark.slow
+def test_ray_ingests_and_generates_the_same_rows_as_the_local_path(tmp_path, monkeypatch):
+    # the Ray workers import the test's task (dying_task) from here
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")]))
+    monkeypatch.setenv("SYNERGRASP_TEST_FLAGS", str(tmp_path))
+    sys.path.insert(0, str(TESTS))
+    from test_generate import FAST, dying_task
+
+    paths = _sessions(tmp_path)
+    local, ray = tmp_path / "local.sqlite", tmp_path / "ray.sqlite"
+    assert ingest(paths, local).count("done") == 3
+    assert ingest(paths, ray, settings=IngestSettings(ray=RAY)).count("done") == 3
+    sessions = "SELECT content_hash, status, error, metadata, frames, task_frame FROM sessions ORDER BY content_hash"
+    pd.testing.assert_frame_equal(_table(local, sessions), _table(ray, sessions))
+    grasps = "SELECT g.* FROM grasps g JOIN sessions s ON s.id = g.session_id ORDER BY s.content_hash"
+    pd.testing.assert_frame_equal(_table(local, grasps).drop(columns=["id", "session_id", "created_at"]),
+                                  _table(ray, grasps).drop(columns=["id", "session_id", "created_at"]))
+    frames = "SELECT s.content_hash, t.* FROM trajectories t JOIN sessions s ON s.id = t.session_id ORDER BY s.content_hash, frame"
+    pd.testing.assert_frame_equal(_table(local, frames).drop(columns=["session_id"]),
+                                  _table(ray, frames).drop(columns=["session_id"]))
+
+    objects, sets = resolve_objects(["ball", "cylinder"]), resolve_synergies(None, local)
+    assert generate(objects, sets, local, GenerateSettings(seeds=3, **FAST)).count("done") == 6
+    # on Ray, the worker running seed 1 of each object dies once: Ray runs the task again
+    report = generate(objects, sets, ray, GenerateSettings(seeds=3, compute=ExecutorSettings(ray=RAY), **FAST),
+                      task=dying_task)
+    assert report.count("done") == 6 and len(report.outcomes) == 6 and report.start_s > 0
+    assert (tmp_path / "died-ball-1").exists() and (tmp_path / "died-cylinder-1").exists()
+    assert _plans(local) == _plans(ray)  # bit for bit, but the wall-clock timings
+    provenance = json.loads(_table(ray, "SELECT provenance FROM plans LIMIT 1")["provenance"][0])
+    assert provenance["executor"] == "ray"
+
+
+def _alive(seen: dict[int, str]) -> list[int]:
+    table = _processes()
+    return [pid for pid, start in seen.items() if table.get(pid, (0, None))[1] == start]
+
+
+@pytest.mark.slow
+def test_a_killed_driver_leaves_no_ray_process(tmp_path):
+    db = tmp_path / "g.sqlite"
+    command = [sys.executable, "-m", "synergrasp", "generate", "--objects", "ball,cylinder", "--seeds", "40", "--db",
+               str(db), "--no-execute", "--iterations", "200", "--ray", "local", "--workers", "2"]
+    proc = subprocess.Popen(command, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 180
+    done = 0
+    while time.monotonic() < deadline and proc.poll() is None and done < 2:
+        time.sleep(0.2)
+        if db.exists():
+            try:
+                done = int(_table(db, "SELECT count(*) AS n FROM plans WHERE status = 'done'")["n"][0])
+            except (pd.errors.DatabaseError, sqlite3.OperationalError):
+                done = 0
+    assert proc.poll() is None, "generate ended before it could be killed"
+    seen = _descendants(proc.pid, _processes())
+    names = {Path(f"/proc/{pid}/comm").read_text().strip() for pid in seen if Path(f"/proc/{pid}/comm").exists()}
+    assert any("raylet" in n or "gcs" in n for n in names), names  # Ray runs under the driver
+    os.kill(proc.pid, signal.SIGKILL)  # the driver alone: its finally never runs
+    proc.wait()
+    deadline = time.monotonic() + 30
+    while _alive(seen) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    left = _alive(seen)
+    for pid in left:  # do not leave them to the next test
+        os.kill(pid, signal.SIGKILL)
+    assert not left, f"left behind: {left}"
