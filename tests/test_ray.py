@@ -63,9 +63,10 @@ def test_ray_ingests_and_generates_the_same_rows_as_the_local_path(tmp_path, mon
     assert ingest(paths, ray, settings=IngestSettings(ray=RAY)).count("done") == 3
     sessions = "SELECT content_hash, status, error, metadata, frames, task_frame FROM sessions ORDER BY content_hash"
     pd.testing.assert_frame_equal(_table(local, sessions), _table(ray, sessions))
-    grasps = "SELECT g.* FROM grasps g JOIN sessions s ON s.id = g.session_id ORDER BY s.content_hash"
-    pd.testing.assert_frame_equal(_table(local, grasps).drop(columns=["id", "session_id", "created_at"]),
-                                  _table(ray, grasps).drop(columns=["id", "session_id", "created_at"]))
+    grasps = ("SELECT g.*, o.name AS object, sub.name AS subject FROM grasps g JOIN sessions s ON s.id = g.session_id "
+              "JOIN objects o ON o.id = g.object_id JOIN subjects sub ON sub.id = g.subject_id ORDER BY s.content_hash")
+    ids = ["id", "session_id", "subject_id", "object_id", "grasp_type_id", "created_at"]  # in the order of commits
+    pd.testing.assert_frame_equal(_table(local, grasps).drop(columns=ids), _table(ray, grasps).drop(columns=ids))
     frames = "SELECT s.content_hash, t.* FROM trajectories t JOIN sessions s ON s.id = t.session_id ORDER BY s.content_hash, frame"
     pd.testing.assert_frame_equal(_table(local, frames).drop(columns=["session_id"]),
                                   _table(ray, frames).drop(columns=["session_id"]))
