@@ -86,6 +86,7 @@ class SessionOutcome:
 class IngestReport:
     outcomes: list[SessionOutcome]
     elapsed_s: float
+    start_s: float = 0.0   # of that, starting or joining the executor (a Ray cluster)
 
     def count(self, status: str) -> int:
         return sum(o.status == status for o in self.outcomes)
@@ -291,8 +292,11 @@ def iter_ingest(
     db_path: str | Path,
     processor: Processor | None = None,
     settings: IngestSettings | None = None,
+    on_start: Callable[[Any], None] | None = None,
 ) -> Iterator[SessionOutcome]:
-    """Ingest sessions, yielding each one's outcome as it is committed (or skipped)."""
+    """Ingest sessions, yielding each one's outcome as it is committed (or skipped).
+
+    on_start(executor): called once the executor runs (a Ray cluster started or joined)."""
     settings = settings or IngestSettings()
     processor = processor or NamedProcessor(DEFAULT_PROCESSOR)
     paths = [str(p) for p in paths]
@@ -306,6 +310,8 @@ def iter_ingest(
         # Hash ahead in a thread (hashlib releases the GIL) so claiming never waits on reading a file.
         pending = [(p, hasher.submit(file_sha256, p)) for p in paths]
         ingester = _Ingester(db, settings.mapping)
+        if on_start:
+            on_start(pool)
 
         def start(item):
             path, hashing = item
@@ -325,8 +331,9 @@ def ingest(
     """Ingest sessions into the database at ``db_path`` (created when missing); see the module doc."""
     start = time.perf_counter()
     outcomes = []
-    for outcome in iter_ingest(paths, db_path, processor, settings):
+    started: dict = {}
+    for outcome in iter_ingest(paths, db_path, processor, settings, on_start=lambda pool: started.update(s=pool.start_s)):
         outcomes.append(outcome)
         if on_outcome:
             on_outcome(outcome)
-    return IngestReport(outcomes, time.perf_counter() - start)
+    return IngestReport(outcomes, time.perf_counter() - start, started.get("s", 0.0))
