@@ -13,13 +13,16 @@ commit each result in its own transaction) is the same whatever computes:
   killed it cannot be told); Ray retries the task itself (``max_retries`` of ``ray.remote``).
 
 ``slots`` is how many tasks the driver keeps in flight: twice the workers, so a worker finds its
-next task waiting while the driver commits the last result.
+next task waiting while the driver commits the last result. Opening an executor starts its workers
+and imports the modules its tasks need in each (``preload``), so that the time to start (a Ray
+cluster, fresh worker processes) is ``start_s``, apart from the tasks' time.
 """
 
 from __future__ import annotations
 
 import contextlib
 import multiprocessing
+import time
 from collections import deque
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -46,6 +49,14 @@ class ExecutorSettings:
     preload: tuple[str, ...] = field(default=())
 
 
+def import_modules(modules: tuple[str, ...]) -> None:
+    """Worker side: import ``modules`` (a worker's warm-up, so its first task does not pay for it)."""
+    import importlib
+
+    for module in modules:
+        importlib.import_module(module)
+
+
 def run_task(fn: Callable, *args) -> tuple[str, Any]:
     """Worker side: ``fn(*args)``; every failure comes back as a one-line message, never raised."""
     try:
@@ -69,6 +80,10 @@ class Executor:
     def share(self, value: Any) -> Any:
         """A handle to pass ``value`` to many tasks (sent to the workers once where that matters)."""
         return value
+
+    def warm(self, modules: tuple[str, ...]) -> None:
+        """Start the workers and import ``modules`` in each (this process has them already)."""
+        import_modules(modules)
 
     def submit(self, token: Any, fn: Callable, *args) -> None:
         self._queue.append((token, fn, args))
@@ -96,6 +111,9 @@ class LocalPool(Executor):
         self._pool = self._new_pool()
         self._inflight: dict = {}  # future → (token, fn, args, tries)
         self._done: deque = deque()
+
+    def warm(self, modules):
+        wait([self._pool.submit(import_modules, modules) for _ in range(self.settings.workers)])
 
     def _new_pool(self) -> ProcessPoolExecutor:
         # workers (and their forkserver) die with this process, even under SIGKILL
@@ -150,12 +168,11 @@ class RayPool(Executor):
 
     name = "ray"
 
-    def __init__(self, settings: ExecutorSettings, cpus: int, start_s: float):
+    def __init__(self, settings: ExecutorSettings, cpus: int):
         import ray
 
         super().__init__()
         self.slots = 2 * cpus
-        self.start_s = start_s
         self.settings = settings
         self._remote = ray.remote(num_cpus=1, max_retries=settings.max_retries, retry_exceptions=False)(run_task)
         self._refs: dict = {}
@@ -164,6 +181,13 @@ class RayPool(Executor):
         import ray
 
         return ray.put(value)
+
+    def warm(self, modules):
+        import ray
+
+        # one import task per CPU: each holds its CPU for the seconds the imports take, so every
+        # worker is started and warm
+        ray.get([ray.remote(num_cpus=1)(import_modules).remote(modules) for _ in range(self.slots // 2)])
 
     def submit(self, token, fn, *args) -> None:
         self._refs[self._remote.remote(fn, *args)] = token
@@ -225,19 +249,18 @@ def drive(pool: Executor, items: Iterable, start: Callable[[Any], Any], finish: 
 
 @contextlib.contextmanager
 def executor(settings: ExecutorSettings) -> Iterator[Executor]:
-    """The executor ``settings`` ask for, open for the block (a Ray cluster started or joined)."""
-    if settings.ray is not None:
-        from synergrasp.raycluster import connect
+    """The executor ``settings`` ask for, open for the block: a Ray cluster started or joined, the
+    workers started and their ``preload`` modules imported; ``start_s`` is the time all that took."""
+    t0 = time.perf_counter()
+    with contextlib.ExitStack() as stack:
+        if settings.ray is not None:
+            from synergrasp.raycluster import connect
 
-        with connect(settings.ray) as cluster:
-            pool = RayPool(settings, cluster.cpus, cluster.start_s)
-            try:
-                yield pool
-            finally:
-                pool.close()
-        return
-    pool = Executor() if settings.workers <= 1 else LocalPool(settings)
-    try:
+            cluster = stack.enter_context(connect(settings.ray))
+            pool = RayPool(settings, cluster.cpus)
+        else:
+            pool = Executor() if settings.workers <= 1 else LocalPool(settings)
+        stack.callback(pool.close)
+        pool.warm(tuple(m for m in settings.preload if m and m != "__main__"))
+        pool.start_s = time.perf_counter() - t0
         yield pool
-    finally:
-        pool.close()

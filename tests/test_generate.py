@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import signal
@@ -48,17 +49,19 @@ def comparable(table: pd.DataFrame) -> list[tuple]:
     return sorted(out)
 
 
-def flaky_task(obj, synergies, seed, iterations, execute):
+# The flag folder is bound with functools.partial: workers forked by a forkserver that an earlier
+# test started do not see this test's environment.
+def flaky_task(flags, obj, synergies, seed, iterations, execute):
     """plan_task that fails with a recorded reason while the flag file of its seed exists."""
-    flag = Path(os.environ["SYNERGRASP_TEST_FLAGS"]) / f"fail-{obj.name}-{seed}"
+    flag = Path(flags) / f"fail-{obj.name}-{seed}"
     if flag.exists():
         raise SynthesisError(f"flag {flag.name} is set")
     return plan_task(obj, synergies, seed, iterations, execute)
 
 
-def dying_task(obj, synergies, seed, iterations, execute):
+def dying_task(flags, obj, synergies, seed, iterations, execute):
     """plan_task whose worker process dies (os._exit) the first time it runs seed 1."""
-    mark = Path(os.environ["SYNERGRASP_TEST_FLAGS"]) / f"died-{obj.name}-{seed}"
+    mark = Path(flags) / f"died-{obj.name}-{seed}"
     if seed == 1 and not mark.exists():
         mark.write_text(str(os.getpid()))
         os._exit(9)
@@ -106,18 +109,18 @@ def test_plans_export_is_one_flat_table(tmp_path):
     assert {"quality", "epsilon", "wrist_yaw", "preshape_thumb_abd", "lifted"} <= set(numeric.columns)
 
 
-def test_a_failure_is_recorded_kept_and_retried_on_request(tmp_path, monkeypatch):
-    monkeypatch.setenv("SYNERGRASP_TEST_FLAGS", str(tmp_path))
+def test_a_failure_is_recorded_kept_and_retried_on_request(tmp_path):
+    flaky = functools.partial(flaky_task, str(tmp_path))
     db = tmp_path / "g.sqlite"
     objects, sets = resolve_objects(["ball"]), resolve_synergies(None, db)
     (tmp_path / "fail-ball-1").write_text("")
-    report = generate(objects, sets, db, GenerateSettings(seeds=3, **FAST), task=flaky_task)
+    report = generate(objects, sets, db, GenerateSettings(seeds=3, **FAST), task=flaky)
     assert report.count("done") == 2 and report.count("failed") == 1
     failed = rows(db).query("status == 'failed'")
     assert list(failed["error"]) == ["flag fail-ball-1 is set"] and failed["plan"].isna().all()
     (tmp_path / "fail-ball-1").unlink()
-    assert generate(objects, sets, db, GenerateSettings(seeds=3, **FAST), task=flaky_task).count("skipped") == 3
-    retry = generate(objects, sets, db, GenerateSettings(seeds=3, retry_failed=True, **FAST), task=flaky_task)
+    assert generate(objects, sets, db, GenerateSettings(seeds=3, **FAST), task=flaky).count("skipped") == 3
+    retry = generate(objects, sets, db, GenerateSettings(seeds=3, retry_failed=True, **FAST), task=flaky)
     assert retry.count("done") == 1 and retry.count("skipped") == 2
     table = rows(db)
     assert set(table["status"]) == {"done"} and list(table["attempts"]) == [1, 2, 1]
@@ -161,11 +164,11 @@ def test_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys, args, needle
 
 
 @pytest.mark.slow
-def test_a_killed_worker_is_retried_and_nothing_is_lost_or_doubled(tmp_path, monkeypatch):
-    monkeypatch.setenv("SYNERGRASP_TEST_FLAGS", str(tmp_path))
+def test_a_killed_worker_is_retried_and_nothing_is_lost_or_doubled(tmp_path):
     db = tmp_path / "g.sqlite"
     settings = GenerateSettings(seeds=3, compute=ExecutorSettings(workers=2), **FAST)
-    report = generate(resolve_objects(["ball"]), resolve_synergies(None, db), db, settings, task=dying_task)
+    report = generate(resolve_objects(["ball"]), resolve_synergies(None, db), db, settings,
+                      task=functools.partial(dying_task, str(tmp_path)))
     assert (tmp_path / "died-ball-1").exists()  # the worker did die once
     assert report.count("done") == 3 and len(report.outcomes) == 3
     table = rows(db)

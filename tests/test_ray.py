@@ -3,6 +3,7 @@ tasks, and no Ray process left behind by a driver killed with SIGKILL. Loopback 
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import signal
@@ -53,7 +54,6 @@ def _plans(db: Path) -> list[tuple]:
 def test_ray_ingests_and_generates_the_same_rows_as_the_local_path(tmp_path, monkeypatch):
     # the Ray workers import the test's task (dying_task) from here
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")]))
-    monkeypatch.setenv("SYNERGRASP_TEST_FLAGS", str(tmp_path))
     sys.path.insert(0, str(TESTS))
     from test_generate import FAST, dying_task
 
@@ -75,7 +75,7 @@ def test_ray_ingests_and_generates_the_same_rows_as_the_local_path(tmp_path, mon
     assert generate(objects, sets, local, GenerateSettings(seeds=3, **FAST)).count("done") == 6
     # on Ray, the worker running seed 1 of each object dies once: Ray runs the task again
     report = generate(objects, sets, ray, GenerateSettings(seeds=3, compute=ExecutorSettings(ray=RAY), **FAST),
-                      task=dying_task)
+                      task=functools.partial(dying_task, str(tmp_path)))
     assert report.count("done") == 6 and len(report.outcomes) == 6 and report.start_s > 0
     assert (tmp_path / "died-ball-1").exists() and (tmp_path / "died-cylinder-1").exists()
     assert _plans(local) == _plans(ray)  # bit for bit, but the wall-clock timings
