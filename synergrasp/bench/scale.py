@@ -61,10 +61,14 @@ def _replay(obj, synergies, seed, iterations, execute) -> dict:
 
 def _driver_ms(source: Path, target: Path, seeds: int) -> float:
     """The driver's time per row, the 1-worker run's results replayed in this process."""
+    from synergrasp.robot.report import ExecutionReport
+    from synergrasp.synthesis.plan import GraspPlan
+
     with sqlite3.connect(source) as conn:
         for name, seed, plan, execution, plan_s, execute_s in conn.execute(
                 "SELECT object, seed, plan, execution, plan_s, execute_s FROM plans WHERE status = 'done'"):
-            _REPLAY[(name, seed)] = {"plan": json.loads(plan), "execution": json.loads(execution) if execution else None,
+            _REPLAY[(name, seed)] = {"plan": GraspPlan.from_dict(json.loads(plan)),
+                                     "execution": ExecutionReport.from_dict(json.loads(execution)) if execution else None,
                                      "plan_s": plan_s, "execute_s": execute_s, "worker": "replay"}
     run = _generate(target, seeds, task=_replay)
     _REPLAY.clear()
