@@ -1,0 +1,43 @@
+"""What ``synergrasp experiments paper`` runs: its settings and the paper's Table II start orientations."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+FORMAT = "synergrasp.experiments/1"
+#: Table II's start wrist orientations (deg, roll pitch yaw as given by the seed).
+START_ORIENTATIONS = (("Santello database", (8.87, 30.0, 0.0)), ("motion analysis", (-0.48, -45.0, 0.0)))
+FINGERS = ("thumb", "index", "middle", "ring", "little")
+
+
+@dataclass(frozen=True)
+class ExperimentSettings:
+    """What the paper run does. Lengths in m, durations in s. Defaults: the full run."""
+
+    seed: int = 0
+    seeds: int = 10                                  # runs per configuration (seed, seed+1, ...)
+    objects: tuple[str, ...] = ("ball", "cylinder")
+    iterations: int = 1000                           # annealing iterations outside Case 5
+    distances_m: tuple[float, ...] = (0.03, 0.05, 0.08)
+    temperatures: tuple[str, ...] = ("eq5", "100", "vector")
+    iteration_grid: tuple[int, ...] = (100, 200, 500, 1000, 2000, 5000, 10000)
+    early_fraction: float = 0.2                      # "the minimum comes early": by this fraction of N ...
+    early_tolerance: float = 0.01                    # ... the best Q is within this of the final
+    trials: int = 3                                  # robot trials per object (Figs. 7, 9, 10)
+    placement_dx_m: tuple[float, float] = (-0.05, 0.0)    # offsets from the catalogue placement
+    placement_dy_m: tuple[float, float] = (-0.05, 0.05)
+    reach_duration_s: float = 20.0
+    quick: bool = False
+
+    @classmethod
+    def full(cls, seed: int = 0) -> "ExperimentSettings":
+        return cls(seed=seed)
+
+    @classmethod
+    def reduced(cls, seed: int = 0) -> "ExperimentSettings":
+        """The ``--quick`` setting: fewer seeds, a coarser iteration grid, two short robot trials."""
+        return cls(seed=seed, seeds=3, iteration_grid=(100, 300, 1000, 3000, 10000), trials=2,
+                   reach_duration_s=3.0, quick=True)
+
+    def run_seeds(self) -> list[int]:
+        return [self.seed + i for i in range(self.seeds)]
