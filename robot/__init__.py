@@ -1,1 +1,16 @@
-"""Robot: arm kinematics, CLIK, trajectories, hand control, simulation, trajectory export."""
+"""Robot: arm kinematics, CLIK, trajectories, hand control, simulation, trajectory export.
+
+What a user imports::
+
+    from synergrasp.robot import execute, verified_plan, ExecutionReport, ExecuteSettings
+"""
+
+from synergrasp.robot.execute import ExecuteSettings, execute, plan_motion
+from synergrasp.robot.export import write_csv, write_mcap
+from synergrasp.robot.plans import handbuilt_plan
+from synergrasp.robot.report import ExecutionReport
+from synergrasp.robot.verify import VerifySettings, verified_plan
+from synergrasp.synthesis.plan import Verification
+
+__all__ = ["ExecuteSettings", "ExecutionReport", "Verification", "VerifySettings", "execute", "handbuilt_plan",
+           "plan_motion", "verified_plan", "write_csv", "write_mcap"]

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from synergrasp.errors import FormatError, RobotError
-from synergrasp.robot import execute as ex
+from synergrasp.robot.execute import HOME, ExecuteSettings, execute, plan_motion
 from synergrasp.robot.hand import FINGERS, JOINT_NAMES, default_mount, load_hand
 from synergrasp.robot.plans import handbuilt_plan
 from synergrasp.robot.simulation import Simulation
@@ -26,7 +26,7 @@ def _plan(name="ball", **kw):
 @pytest.fixture(scope="module")
 def ball_execution():
     """One simulated execution of the hand-built ball plan, shared by the tests that read it."""
-    return ex.execute(_plan("ball"), ex.ExecuteSettings(**FAST))
+    return execute(_plan("ball"), ExecuteSettings(**FAST))
 
 
 def test_mujoco_fingertips_match_synthesis_hand_model(rng):
@@ -37,7 +37,7 @@ def test_mujoco_fingertips_match_synthesis_hand_model(rng):
     hand = load_hand()
     obj = {"kind": "sphere", "radius": 0.03, "centre": [0.3, 0.3, 0.13]}
     base = pose_matrix([-0.8, -0.1, 0.0], [0.0, 0.0, 0.0])
-    sim = Simulation(obj, base, default_mount(), np.asarray(ex.HOME), hand.lower)
+    sim = Simulation(obj, base, default_mount(), np.asarray(HOME), hand.lower)
     m, d = sim.model, sim.data
     for _ in range(3):
         q = rng.uniform(hand.lower, hand.upper)
@@ -58,7 +58,7 @@ def test_coupled_distal_joints_move_with_their_pip():
     hand = load_hand()
     obj = {"kind": "sphere", "radius": 0.03, "centre": [0.3, 0.3, 0.13]}   # out of the hand's way
     base = pose_matrix([-0.8, -0.1, 0.0], [0.0, 0.0, 0.0])
-    q_home = np.asarray(ex.HOME)
+    q_home = np.asarray(HOME)
     sim = Simulation(obj, base, default_mount(), q_home, hand.lower)
     target = hand.lower.copy()
     target[2::3] = 0.9                                                    # every pip to 0.9 rad
@@ -135,16 +135,16 @@ def test_the_object_is_free_and_only_pushed_by_contacts(ball_execution):
 def test_without_fingers_the_ball_is_not_lifted():
     plan = _plan("ball")
     hand = load_hand()
-    settings = ex.ExecuteSettings(**FAST)
+    settings = ExecuteSettings(**FAST)
     settings.hand.kp = (6.0, 0.0, 0.0)          # a limp hand cannot hold anything
     settings.hand.kd = (0.25, 0.0, 0.0)
-    result = ex.execute(plan, settings)
+    result = execute(plan, settings)
     assert result.lifted is False
     assert hand.effort.shape == (15,)
 
 
 def test_kinematic_mode_reports_without_physics():
-    result = ex.execute(_plan("cylinder"), ex.ExecuteSettings(**FAST), sim="kinematic")
+    result = execute(_plan("cylinder"), ExecuteSettings(**FAST), sim="kinematic")
     report = result
     assert report.physics is False and report.lifted is False
     assert report.wrist_position_error_m < 1e-5
@@ -155,36 +155,36 @@ def test_bad_plans_give_clear_errors(tmp_path):
     path = tmp_path / "x.json"
     path.write_text(json.dumps({"format": "something/else"}))
     with pytest.raises(FormatError, match="not a grasp plan"):
-        ex.execute(load_plan(path))
+        execute(load_plan(path))
     plan = _plan("ball")
     plan = replace(plan, preshape={k: v for k, v in plan.preshape.items() if k != "thumb_mcp"})
     with pytest.raises(RobotError, match="thumb_mcp"):
-        ex.plan_motion(plan)
+        plan_motion(plan)
     below = _plan("ball", centre=[0.0, 0.0, 0.03], in_hand=[0.105, 0.042, 0.05])
     below = replace(below, object={**below.object, "centre": [0.0, 0.0, 0.13]})
     with pytest.raises(RobotError, match="below the table"):
-        ex.plan_motion(below)
+        plan_motion(below)
     low = _plan("ball", centre=[0.0, 0.0, 0.035])
     with pytest.raises(RobotError, match="below the table"):
-        ex.plan_motion(low)
+        plan_motion(low)
     far = _plan("ball", centre=[0.6, 0.0, 0.13])
     with pytest.raises(RobotError, match="unreachable"):
-        ex.plan_motion(far)
+        plan_motion(far)
     skew = _plan("ball")
     xyz = skew.wrist_robot_base["xyz"]
     skew = replace(skew, wrist_robot_base={**skew.wrist_robot_base, "xyz": [xyz[0] + 0.05, *xyz[1:]]})
     with pytest.raises(RobotError, match="disagrees"):
-        ex.plan_motion(skew)
+        plan_motion(skew)
     bad_mount = _plan("ball")
     bad_mount = replace(bad_mount, settings={**bad_mount.settings, "mount": [[1, 0], [0, 1]]})
     with pytest.raises(FormatError, match="mount"):
-        ex.plan_motion(bad_mount)
+        plan_motion(bad_mount)
 
 
 def test_default_base_is_refused_with_the_reason():
     plan = _plan("ball", robot_base={"xyz": [-0.55, -0.10, 0.0], "rpy": [0.0, 0.0, 0.0]})
     with pytest.raises(RobotError, match="unreachable|position limit"):
-        ex.plan_motion(plan, ex.ExecuteSettings(**FAST))
+        plan_motion(plan, ExecuteSettings(**FAST))
 
 
 def test_mcap_and_csv_export_read_back(tmp_path, ball_execution):
@@ -242,8 +242,8 @@ def test_log_execution_puts_every_entity_under_its_prefix(tmp_path):
     from synergrasp.robot.recording import log_execution, record_execution
     from synergrasp.viz import entity_paths, recording
 
-    settings = ex.ExecuteSettings(**FAST)
-    runs = {name: (ex.execute(_plan(name), settings, sim="kinematic"), _plan(name)) for name in ("ball", "cylinder")}
+    settings = ExecuteSettings(**FAST)
+    runs = {name: (execute(_plan(name), settings, sim="kinematic"), _plan(name)) for name in ("ball", "cylinder")}
     path = tmp_path / "two.rrd"
     with recording(path) as rec:
         for name, (execution, plan) in runs.items():
@@ -345,8 +345,8 @@ def test_closing_references_never_lead_a_blocked_joint_by_more_than_the_limit():
 
 
 def test_the_hand_approaches_open_and_ends_at_the_plan_pose():
-    settings = ex.ExecuteSettings(**FAST)
-    motion = ex.plan_motion(_plan("ball"), settings)
+    settings = ExecuteSettings(**FAST)
+    motion = plan_motion(_plan("ball"), settings)
     from synergrasp.robot.arm import forward_kinematics
 
     end = forward_kinematics(motion.approach.q[-1]) @ motion.mount
@@ -370,14 +370,14 @@ def test_a_synthesised_palm_grasp_of_the_ball_is_lifted():
         warnings.simplefilter("ignore")
         p = plan(catalogue_scene("ball"), load_synergies(), PlannerSettings(seed=4))
     assert p.selection["kind"] == "palm"
-    report = ex.execute(p, ex.ExecuteSettings(**FAST))
+    report = execute(p, ExecuteSettings(**FAST))
     assert report.lifted is True and report.object_rise_m > 0.08
 
 
 def test_skip_reach_starts_where_the_reach_ends_and_simulates_the_rest(ball_execution):
     """ExecuteSettings.skip_reach (the lift check of robot/verify.py): reset at the reach's last
     configuration, the same phases after it, the same pose reached."""
-    report = ex.execute(_plan("ball"), ex.ExecuteSettings(**FAST, skip_reach=True))
+    report = execute(_plan("ball"), ExecuteSettings(**FAST, skip_reach=True))
     full = ball_execution
     assert report.lifted and report.wrist_position_error_m < 1e-3
     reach_s = FAST["reach_duration_s"]

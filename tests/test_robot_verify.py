@@ -8,18 +8,18 @@ import numpy as np
 import pytest
 
 from synergrasp.errors import RobotError
-from synergrasp.robot import execute as ex
+from synergrasp.robot.execute import ExecuteSettings, execute, plan_frames
 from synergrasp.robot.verify import VerifySettings, displaced, lift_runs, verified_plan
 from synergrasp.rotations import pose_matrix
 from synergrasp.synthesis.objects import catalogue_scene
 from synergrasp.synthesis.planner import PlannerSettings, load_synergies, plan
 
-FAST = ex.ExecuteSettings(reach_duration_s=2.0)
+FAST = ExecuteSettings(reach_duration_s=2.0)
 
 
-def _limp() -> ex.ExecuteSettings:
+def _limp() -> ExecuteSettings:
     """A hand without flexion gains: it closes on nothing and can lift nothing."""
-    settings = ex.ExecuteSettings(reach_duration_s=2.0)
+    settings = ExecuteSettings(reach_duration_s=2.0)
     settings.hand.kp = (6.0, 0.0, 0.0)
     settings.hand.kd = (0.25, 0.0, 0.0)
     return settings
@@ -37,7 +37,7 @@ def test_displaced_moves_the_wrist_and_keeps_the_frames_consistent(ball_plan):
     moved = displaced(ball_plan, offset, rotation)
     np.testing.assert_allclose(np.subtract(moved.wrist_world["xyz"], ball_plan.wrist_world["xyz"]), offset, atol=1e-15)
     np.testing.assert_allclose(np.subtract(moved.wrist_world["rpy"], ball_plan.wrist_world["rpy"]), rotation, atol=1e-15)
-    base_world, _, wrist_base = ex.plan_frames(moved)   # the executor's own consistency check
+    base_world, _, wrist_base = plan_frames(moved)   # the executor's own consistency check
     ww = moved.wrist_world
     np.testing.assert_allclose(base_world @ wrist_base, pose_matrix(ww["xyz"], ww["rpy"]), atol=1e-12)
     assert ball_plan.wrist_world["xyz"] != moved.wrist_world["xyz"]        # the original is left as it was
@@ -59,7 +59,7 @@ def test_verified_plan_keeps_the_first_candidate_that_lifts_in_every_run():
     assert p.selection["holds"]
     one = verified_plan(scene, syn, PlannerSettings(seed=4), VerifySettings(runs=2, execute=FAST, workers=1))
     assert one.wrist_world == p.wrist_world and one.verification.tried == v.tried   # whatever the workers
-    report = ex.execute(p, FAST)     # the whole execution, reach included
+    report = execute(p, FAST)     # the whole execution, reach included
     assert report.lifted
 
 
