@@ -4,7 +4,7 @@ A channel's kind comes from its schema (ROS 2 ``sensor_msgs/msg/Image`` / ``Comp
 ``CameraInfo`` in CDR, or Foxglove ``foxglove.RawImage`` / ``CompressedImage`` /
 ``CameraCalibration`` in protobuf); a raw image is colour or depth by the encoding of its first message.
 Among the channels that fit a role, the first found of: the topic the caller names (it must exist and
-fit), the default topics of DESIGN.md, the realsense-ros ≥ 4.54 names (``/camera/camera/...``), a topic
+fit), the default topics of docs/formats.md, the realsense-ros ≥ 4.54 names (``/camera/camera/...``), a topic
 beside the colour topic (camera info), any fitting channel (raw colour before compressed; depth
 registered to colour, ``aligned_depth_to_color``, before any other depth).
 """

@@ -4,7 +4,7 @@ Every layout is mapped linearly onto our 17-joint human hand (``human = A @ x``)
 hand linearly onto the robot's 15 joints (``robot = M @ human``), clamped into the robot's limits
 for postures (directions such as eigengrasps use the linear part only).
 
-Human (DESIGN.md): flexion positive towards the palm, abduction positive towards the thumb
+Human (docs/conventions.md): flexion positive towards the palm, abduction positive towards the thumb
 (radial), all zero in the flat calibration posture.
 
 Robot (``../shared/reference/kinematics/dlr_hit_hand_ii.json``): each finger has ``abd`` (about the
@@ -50,9 +50,9 @@ from __future__ import annotations
 import numpy as np
 
 from synergrasp.estimation.handmodel import JOINT_NAMES as HUMAN_JOINT_NAMES
+from synergrasp.hardware import HAND_JOINT_NAMES
 
-FINGERS = ["thumb", "index", "middle", "ring", "little"]
-ROBOT_JOINT_NAMES: list[str] = [f"{f}_{j}" for f in FINGERS for j in ("abd", "mcp", "pip")]
+ROBOT_JOINT_NAMES: list[str] = list(HAND_JOINT_NAMES)
 
 #: Robot joint limits (rad), ROBOT_JOINT_NAMES order: the datasheet's software limits.
 ROBOT_LIMITS: np.ndarray = np.radians(np.tile([[-15.0, 15.0], [5.0, 85.0], [5.0, 65.0]], (5, 1)))

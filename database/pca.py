@@ -3,8 +3,8 @@
 Eigengrasps are the principal axes (unit vectors, variance order); each is signed so that a
 positive amplitude closes the hand on average (its joint values sum to ≥ 0). Amplitude limits
 come from the spread of the grasps' own amplitudes (their range, widened by a margin), or the
-seed's ±2 rad when there are too few grasps to trust a spread. The starting wrist orientation is
-the rotation mean of the grasps' task-frame wrist orientations (the seed's Table II).
+paper's ±2 rad when there are too few grasps to trust a spread. The starting wrist orientation is
+the rotation mean of the grasps' task-frame wrist orientations (the paper's Table II).
 
 In human space, joints a source does not measure (NULL, e.g. a glove's thumb MCP abduction) are
 held at the calibration posture (0), so they carry no variance.
@@ -16,7 +16,7 @@ its recorded hand length, glove data by the default hand).
 
 Validation: k components need at least k + 1 grasps whose postures span k directions (a 2-grasp
 selection gives one synergy, not two); a selection that does not is an error naming what it has.
-Fewer than ``min_grasps_for_limits`` grasps is a warning (the limits fall back to the seed's ±2).
+Fewer than ``min_grasps_for_limits`` grasps is a warning (the limits fall back to the paper's ±2).
 A robot set also gets its ``self_collision_fraction`` (synthesis/freeregion.py), with a warning
 naming the parts when it exceeds a half.
 """
@@ -50,7 +50,7 @@ WRIST_RPY_COLUMNS = ["wrist_task_roll", "wrist_task_pitch", "wrist_task_yaw"]
 @dataclass(frozen=True)
 class SynergySettings:
     """n_components eigengrasps in ``space``; limits widen the amplitudes' range by ``limit_margin``
-    of it, or are ±default_limit (rad, the seed's) with fewer than ``min_grasps_for_limits`` grasps."""
+    of it, or are ±default_limit (rad, the paper's) with fewer than ``min_grasps_for_limits`` grasps."""
 
     n_components: int = 2
     space: str = "robot"

@@ -8,11 +8,11 @@ are scaled by the same factor, so an amplitude moves the robot as far as it move
 
 SynGrasp: ``S`` (20 × k) holds the synergies as columns, not unit norm (normalised here), ``qm``
 (1 × 20) the mean posture; the files carry no variances, so ``explained_variance_ratio`` is the
-columns' squared norms normalised to sum 1 (said so in ``source``); limits are the seed's ±2.
+columns' squared norms normalised to sum 1 (said so in ``source``); limits are the paper's ±2.
 
 GraspIt! (``<EigenGrasps dimensions="n">``, ``<EG>`` with ``<EigenValue>``, optional ``<Limits>``,
 ``<DimVals d0=.. >``; ``<ORIGIN>`` the mean): GraspIt normalises each EG on load, and so do we;
-missing dimensions are 0; missing limits are the seed's ±2. 20 dimensions are GraspIt's human
+missing dimensions are 0; missing limits are the paper's ±2. 20 dimensions are GraspIt's human
 hand, 15 the DLR/HIT Hand II, 17 our human hand (our own exports). Exports write the explained
 variance ratio as ``EigenValue`` and every number with full precision, so export → import gives
 the same vectors.

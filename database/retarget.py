@@ -80,9 +80,9 @@ def default_geometry(hand_length: float = DEFAULT_HAND_LENGTH) -> HandGeometry:
 
 @lru_cache(maxsize=1)
 def _robot():
-    from synergrasp.synthesis.hand import load_hand
+    from synergrasp.synthesis.hand import hand_model
 
-    hand = load_hand()
+    hand = hand_model()
     palm = hand.base_p[1:].mean(axis=0)
     tips = robot_tips(np.zeros(15), hand)
     return hand, palm, float(tips[2, 0] - palm[0])

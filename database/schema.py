@@ -1,7 +1,7 @@
 """The grasp database's schema (SQLite DDL), its version, and the migrations between versions.
 
 The version lives in ``PRAGMA user_version``; ``PRAGMA application_id`` marks the file as ours.
-Joint values are plain REAL columns named after the joints (human: DESIGN.md names; robot:
+Joint values are plain REAL columns named after the joints (human: the names of docs/conventions.md; robot:
 ``robot_<finger>_<joint>``), so the file reads directly with ``sqlite3`` and ``pandas.read_sql``.
 JSON columns hold text JSON.
 """

@@ -33,7 +33,7 @@ def compare_trajectory(trajectory: pd.DataFrame, truth: Truth | str, grasp_joint
                        grasp_window: tuple[int, int] | None = None) -> dict:
     """One session's error sums against its truth parquet.
 
-    trajectory: the tracker's table (DESIGN.md columns); truth: a Truth or the path of its parquet; grasp_joints (17,) rad and grasp_window
+    trajectory: the tracker's table (the columns of docs/formats.md); truth: a Truth or the path of its parquet; grasp_joints (17,) rad and grasp_window
     (first, last frame) of the extracted grasp, if any. Returns sums and counts for pooling, plus
     ``joint_sq_err`` (17,) rad² (mean over tracking frames, NaN without any).
     """

@@ -18,7 +18,7 @@ averaged over ``exposure_s``; depth stays sharp). Frames are rendered by
 :mod:`synergrasp.datasets.render` and written on a background thread.
 
 Everything random (camera pose, placements, lighting, noise) comes from one numpy Generator seeded
-by the spec, so a spec gives the same session every time. The truth (DESIGN.md; see
+by the spec, so a spec gives the same session every time. The truth (docs/formats.md; see
 :mod:`synergrasp.datasets.truth`) is written beside the MCAP.
 """
 
@@ -85,7 +85,7 @@ class SessionSpec:
         return f"s{self.subject:02d}_{self.object}_{self.grasp_type}_t{self.trial:02d}"
 
 
-@dataclass
+@dataclass(frozen=True)
 class GeneratorSettings:
     """Image, timing, scene, lighting and sensor settings of generated sessions (m, s, deg)."""
 

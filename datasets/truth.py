@@ -1,6 +1,6 @@
 """The ground truth of a synthetic session: ``<name>.truth.parquet`` beside its MCAP.
 
-Columns (DESIGN.md): ``frame``, ``t``, ``wrist_x wrist_y wrist_z`` (m) and ``wrist_roll wrist_pitch
+Columns (docs/formats.md): ``frame``, ``t``, ``wrist_x wrist_y wrist_z`` (m) and ``wrist_roll wrist_pitch
 wrist_yaw`` (rad) of the hand frame in the camera frame, the 17 joints (rad), and per marker
 ``marker_NN_x/_y/_z`` (m, camera frame) and ``marker_NN_visible`` (not hidden in the colour image).
 The Parquet schema metadata key ``synergrasp.truth`` holds a JSON record with what benchmarks need

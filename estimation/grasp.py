@@ -30,7 +30,7 @@ class GraspSettings:
 
 @dataclass
 class GraspInstant:
-    """The grasp of one session (DESIGN.md / contracts).
+    """The grasp of one session (docs/formats.md).
 
     frame_start, frame_end: the window (inclusive frame indices). joints: (17,) rad.
     wrist_camera, wrist_task: (6,) x y z m, roll pitch yaw rad of the hand frame in the camera

@@ -5,7 +5,7 @@ IP, tip; 5–8 index MCP, PIP, DIP, tip; 9–12 middle; 13–16 ring; 17–20 li
 in marker space: each joint's rotation centre is the marker on it, so segment lengths are marker
 distances and a subject is calibrated from one posture.
 
-Hand frame (DESIGN.md): origin at the wrist marker, X from the wrist towards the middle finger's
+Hand frame (docs/conventions.md): origin at the wrist marker, X from the wrist towards the middle finger's
 MCP, Y out of the palm, Z = X × Y towards the thumb. With all joints zero (the calibration posture)
 the hand is flat: every marker lies in the plane Y = 0, each finger straight along its rest
 direction, at a splay angle β about the palm normal (positive towards the thumb).

@@ -6,7 +6,7 @@ inside a box around its detections (the hand holds the calibration posture) whil
 subject is calibrated from those frames, the tracker runs over them (their rows keep the status
 ``calibrating``), and every later frame is detected only inside the region around the markers the
 tracker predicts (the whole frame again while it is ``lost``). The trajectory has one row per
-paired frame with the columns of DESIGN.md.
+paired frame with the columns of docs/formats.md.
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ class ProcessedSession:
 
 
 def trajectory_frame(tracker: HandTracker, frames: np.ndarray, t: np.ndarray) -> pd.DataFrame:
-    """The DESIGN.md trajectory table from a tracker's arrays (first ``len(frames)`` rows)."""
+    """The trajectory table (docs/formats.md) from a tracker's arrays (first ``len(frames)`` rows)."""
     n = len(frames)
     rpy = matrix_to_rpy(tracker.rotation[:n]) if n else np.zeros((0, 3))
     data = {"frame": np.asarray(frames, dtype=np.int64), "t": np.asarray(t, dtype=float)}

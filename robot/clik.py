@@ -27,7 +27,7 @@ from synergrasp.robot.arm import JOINT_NAMES, ArmModel, dh_arrays, fk_jacobian_n
 from synergrasp.robot.trajectory import CartesianPath
 
 
-@dataclass
+@dataclass(frozen=True)
 class ClikSettings:
     """Gains and refusal thresholds of the inversion."""
 

@@ -1,6 +1,6 @@
 """Execution of a grasp plan: reach, preshape, close, lift — planned and checked before any motion.
 
-Phases (the seed's validation on the LWR 4+ with the DLR/HIT Hand II):
+Phases (the paper's validation on the LWR 4+ with the DLR/HIT Hand II):
 
 1. settle: the arm holds its home configuration (the object settles on its support);
 2. reach: a minimum-jerk Cartesian path of the hand frame from the home pose to the pre-grasp
@@ -45,7 +45,7 @@ Everything the arm will do (reach and lift) is inverted and checked first: an un
 joint position or velocity limit, a singularity, or a hand below the table refuses the plan with
 the reason before the simulation starts.
 
-The report is DESIGN.md's ``synergrasp.execution/1``. ``preshape_joint_error_rad`` is reached − planned
+The report is ``synergrasp.execution/1`` (docs/formats.md). ``preshape_joint_error_rad`` is reached − planned
 per hand joint over the last ``error_window_s`` of the preshape phase (mean, sd), "planned" being
 the commanded (opened) preshape, which the report gives as ``preshape_commanded``; ``torques_nm`` the
 hand's joint torques over the last ``error_window_s`` of the closing phase.
@@ -62,7 +62,8 @@ from scipy.spatial.transform import Rotation
 from synergrasp.errors import FormatError, RobotError
 from synergrasp.robot.arm import JOINT_NAMES as ARM_JOINTS, forward_kinematics, load_arm
 from synergrasp.robot.clik import ClikSettings, JointPath, plan_joint_path
-from synergrasp.robot.hand import JOINT_NAMES as HAND_JOINTS, default_mount, load_hand, posture_vector
+from synergrasp.hardware import default_mount, default_robot_base, load_hand
+from synergrasp.robot.hand import JOINT_NAMES as HAND_JOINTS, posture_vector
 from synergrasp.robot.hand_control import ClosingCommand, HandControlSettings, grip_force, opened_preshape
 from synergrasp.robot.mjcf import SceneSettings
 from synergrasp.robot.report import ExecutionReport
@@ -70,17 +71,14 @@ from synergrasp.robot.simulation import ArmControlSettings, Simulation
 from synergrasp.robot.trajectory import cubic_joint_path, minimum_jerk_pose_path
 from synergrasp.rotations import matrix_to_rpy, pose_matrix
 from synergrasp.synthesis.plan import GraspPlan
-from synergrasp.synthesis.planner import ROBOT_BASE_XYZ
 
 #: Home: upper arm 30° forward, elbow 90°, hand level with fingers forward and the palm facing +Y,
 #: turned 20° to the arm's right so the reach comes from the object's −Y side (deg in the comment:
 #: A1 −20, A2 −30, E1 0, A3 90, A4 0, A5 30, A6 90).
 HOME = tuple(np.radians([-20.0, -30.0, 0.0, 90.0, 0.0, 30.0, 90.0]).tolist())
-#: The contract's default robot base in the world (used when a plan does not carry one).
-DEFAULT_ROBOT_BASE = {"xyz": list(ROBOT_BASE_XYZ), "rpy": [0.0, 0.0, 0.0]}
 
 
-@dataclass
+@dataclass(frozen=True)
 class ExecuteSettings:
     """How a plan is executed. Durations in s, rates in Hz, lengths in m."""
 
@@ -159,7 +157,7 @@ def plan_frames(plan: GraspPlan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     The plan's ``wrist_robot_base`` must agree with ``wrist_world`` and the base pose (1 mm, 0.1°).
     """
     settings = plan.settings
-    base = settings.get("robot_base_world", DEFAULT_ROBOT_BASE)
+    base = settings.get("robot_base_world") or default_robot_base()   # a plan without one: the default
     try:
         base_world = pose_matrix(base["xyz"], base["rpy"])
     except (KeyError, TypeError, ValueError):

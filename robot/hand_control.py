@@ -32,10 +32,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from synergrasp.robot.hand import FINGERS, JOINT_NAMES, HandData, load_hand
+from synergrasp.hardware import HandDatasheet, load_hand
+from synergrasp.robot.hand import FINGERS, JOINT_NAMES
 
 
-@dataclass
+@dataclass(frozen=True)
 class HandControlSettings:
     """Gains per joint kind (abd, mcp, pip), the preshape's opening, closing speed and grip force."""
 
@@ -75,7 +76,7 @@ def pd_torque(q: np.ndarray, dq: np.ndarray, q_ref: np.ndarray, dq_ref: np.ndarr
     return np.minimum(np.maximum(tau, -effort), effort)
 
 
-def opened_preshape(preshape: np.ndarray, scale: float, hand: HandData | None = None) -> np.ndarray:
+def opened_preshape(preshape: np.ndarray, scale: float, hand: HandDatasheet | None = None) -> np.ndarray:
     """(15,) rad: the preshape with every flexion scaled towards its open limit,
     lower + scale·(preshape − lower); abductions as planned. scale 1 is the preshape, 0 a flat hand."""
     hand = hand or load_hand()
@@ -92,7 +93,7 @@ class ClosingCommand:
     """
 
     def __init__(self, q_start: np.ndarray, q_preshape: np.ndarray, grip_force_n: float,
-                 settings: HandControlSettings | None = None, hand: HandData | None = None):
+                 settings: HandControlSettings | None = None, hand: HandDatasheet | None = None):
         self.settings = s = settings or HandControlSettings()
         self.grip_force_n = float(grip_force_n)
         self.hand = hand or load_hand()

@@ -26,7 +26,8 @@ from scipy.spatial.transform import Rotation
 
 from synergrasp.errors import RobotError
 from synergrasp.robot.arm import ArmModel, load_arm
-from synergrasp.robot.hand import FINGERS, HAND_FROM_PALM, HandData, load_hand, modified_dh
+from synergrasp.hardware import P_TO_HAND, HandDatasheet, load_hand
+from synergrasp.robot.hand import FINGERS, modified_dh
 from synergrasp.robot.hand import JOINT_NAMES as HAND_JOINTS
 
 STAND_RADIUS = 0.008
@@ -35,7 +36,7 @@ ARM_LINK_MASSES = (2.35, 2.35, 2.35, 2.35, 2.35, 1.1, 0.25)   # URDF inertials, 
 ARM_RADII = (0.07, 0.07, 0.065, 0.065, 0.06, 0.055, 0.04)
 
 
-@dataclass
+@dataclass(frozen=True)
 class SceneSettings:
     """Physical parameters of the simulated scene."""
 
@@ -90,7 +91,7 @@ def _arm_xml(arm: ArmModel, s: SceneSettings, hand_xml: str) -> str:
     return inner
 
 
-def _finger_xml(finger: str, hand: HandData, s: SceneSettings) -> str:
+def _finger_xml(finger: str, hand: HandDatasheet, s: SceneSettings) -> str:
     """abd → mcp (proximal) → pip (medial) → dip (distal) bodies of one finger, in the palm frame."""
     dh = hand.dh
     frames = [modified_dh(*row) for row in dh]
@@ -135,12 +136,12 @@ def _finger_xml(finger: str, hand: HandData, s: SceneSettings) -> str:
     )
 
 
-def _hand_xml(hand: HandData, mount: np.ndarray, s: SceneSettings) -> str:
+def _hand_xml(hand: HandDatasheet, mount: np.ndarray, s: SceneSettings) -> str:
     """The hand body (the hand frame, on the flange by the mount): synthesis's palm box, then the
     fingers in the palm frame p."""
-    from synergrasp.synthesis.hand import load_hand as load_synthesis_hand
+    from synergrasp.synthesis.hand import hand_model
 
-    palm = load_synthesis_hand()
+    palm = hand_model()
     fingers = "".join(_finger_xml(f, hand, s) for f in FINGERS)
     return (
         f'<body name="hand" pos="{_fmt(mount[:3, 3])}" quat="{_quat(mount[:3, :3])}">'
@@ -148,7 +149,7 @@ def _hand_xml(hand: HandData, mount: np.ndarray, s: SceneSettings) -> str:
         f'<geom name="palm_box" type="box" pos="{_fmt(palm.palm_centre)}" size="{_fmt(palm.palm_half)}" '
         f'mass="{hand.masses["palm"]}" class="hand"/>'
         f'<site name="palm_centre" pos="{_fmt(palm.palm_contact)}" size="0.004"/>'
-        f'<body name="palm" quat="{_quat(HAND_FROM_PALM)}">{fingers}</body></body>'
+        f'<body name="palm" quat="{_quat(P_TO_HAND)}">{fingers}</body></body>'
     )
 
 
@@ -205,7 +206,7 @@ def _object_xml(obj: dict, s: SceneSettings) -> tuple[str, str]:
 
 
 def build_mjcf(obj: dict, robot_base_world: np.ndarray, mount: np.ndarray, settings: SceneSettings | None = None,
-               arm: ArmModel | None = None, hand: HandData | None = None) -> str:
+               arm: ArmModel | None = None, hand: HandDatasheet | None = None) -> str:
     """The scene as MJCF text.
 
     obj: the plan's object dict (kind, radius/height/size, centre in the world, m);

@@ -3,7 +3,7 @@
 A hand-built plan places the hand by hand: the object's centre at a chosen point of the hand frame
 (in front of the palm, below the finger bases), the wrist on the object's −Y side with the palm
 (+Y of the hand frame) towards it and the fingers along +X, and a mildly flexed preshape. It follows
-the plan contract of DESIGN.md; the fields only synthesis can fill (Q, trace, contacts, ε) are
+the plan format (docs/formats.md); the fields only synthesis can fill (Q, trace, contacts, ε) are
 marked as not computed.
 """
 
@@ -11,13 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from synergrasp.robot.hand import JOINT_NAMES, default_mount
+from synergrasp.hardware import default_mount, default_robot_base
+from synergrasp.robot.hand import JOINT_NAMES
 from synergrasp.rotations import matrix_to_rpy, pose_matrix, rpy_to_matrix
 from synergrasp.synthesis.plan import GraspPlan
-
-#: The robot base this stage recommends (see the README): 0.25 m further back than the contract's
-#: default, which leaves the LWR's elbow at its 120° limit for grasps of the catalogue objects.
-RECOMMENDED_ROBOT_BASE = {"xyz": [-0.80, -0.10, 0.0], "rpy": [0.0, 0.0, 0.0]}
 
 #: Object centre in the hand frame (m) per object: in front of the palm (whose surface is at
 #: Y = 5 mm), under the finger bases (X ≈ 0.12), so the fingers wrap it and the thumb closes over it.
@@ -46,7 +43,7 @@ def handbuilt_plan(name: str, robot_base: dict | None = None, in_hand=None, wris
     obj = dict(spec["object"])
     if centre is not None:
         obj["centre"] = [float(v) for v in centre]
-    base = robot_base or RECOMMENDED_ROBOT_BASE
+    base = robot_base or default_robot_base()
     rpy = np.asarray(spec["wrist_rpy"] if wrist_rpy is None else wrist_rpy, dtype=float)
     rot = rpy_to_matrix(rpy)
     offset = np.asarray(spec["in_hand"] if in_hand is None else in_hand, dtype=float)

@@ -39,7 +39,7 @@ def log_execution(rec, execution, plan: GraspPlan, prefix: str = "robot", rate_h
     import rerun as rr
 
     from synergrasp.robot.export import motion_samples
-    from synergrasp.synthesis.hand import forward_hand_frame, load_hand
+    from synergrasp.synthesis.hand import forward_hand_frame, hand_model
 
     p = prefix.strip("/")
     samples = motion_samples(execution)
@@ -52,7 +52,7 @@ def log_execution(rec, execution, plan: GraspPlan, prefix: str = "robot", rate_h
     base = m.robot_base_world
     arm_pts = np.einsum("ij,kmj->kmi", base[:3, :3], frames[:, :, :3, 3]) + base[:3, 3]
     hand_world = base @ frames[:, 7] @ m.mount                          # (K, 4, 4)
-    pose = forward_hand_frame(load_hand(), q[:, 7:])
+    pose = forward_hand_frame(hand_model(), q[:, 7:])
     joints = np.einsum("kij,kfpj->kfpi", hand_world[:, :3, :3], pose.joints) + hand_world[:, None, None, :3, 3]
     obj = plan.object
     log = execution.log

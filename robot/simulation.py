@@ -16,12 +16,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from synergrasp.robot.hand import FINGERS, JOINT_NAMES as HAND_JOINTS, load_hand
+from synergrasp.hardware import load_hand
+from synergrasp.robot.hand import FINGERS, JOINT_NAMES as HAND_JOINTS
 from synergrasp.robot.hand_control import ClosingCommand, HandControlSettings, gains, pd_torque
 from synergrasp.robot.mjcf import SceneSettings, build_mjcf
 
 
-@dataclass
+@dataclass(frozen=True)
 class ArmControlSettings:
     """Computed-torque gains (1/s², 1/s): a critically damped 30 rad/s error dynamics."""
 

@@ -29,7 +29,7 @@ from synergrasp.errors import DatabaseError
 DEMO_MARKER = ".synergrasp-demo"
 
 
-@dataclass
+@dataclass(frozen=True)
 class DemoSettings:
     """What the demo runs; the defaults finish in about three minutes on two cores."""
 

@@ -2,7 +2,7 @@
 
 Eigengrasps are unit vectors in the hand's joint space (variance order); amplitudes are in
 radians along them; ``wrist_rpy_start`` is the mean wrist orientation of the source grasps in
-their task frames (the seed's Table II).
+their task frames (the paper's Table II).
 
 ``explained_variance_ratio`` is null where the source gives no variance (a published set's
 columns, an all-zero EigenValue list), with ``explained_variance_note`` saying why;

@@ -1,4 +1,4 @@
-"""Simulated annealing over x = (a₁, a₂, x, y, z, roll, pitch, yaw), the seed's search.
+"""Simulated annealing over x = (a₁, a₂, x, y, z, roll, pitch, yaw), the paper's search.
 
 Schedule (Ingber's very fast simulated re-annealing, VFSR):
 
@@ -313,7 +313,7 @@ def _schedule(problem: Problem, settings: AnnealSettings) -> tuple[int, float]:
 
 def collision_free_start(problem: Problem, settings: AnnealSettings, rng: np.random.Generator) -> tuple[np.ndarray, float]:
     """The start x0 clipped into the bounds; if it collides, the first collision-free uniform draw
-    that keeps the start's wrist orientation (the seed's Table II start must keep its say), and only
+    that keeps the start's wrist orientation (the paper's Table II start must keep its say), and only
     when none does, the first collision-free draw of every free variable."""
     lo, hi = problem.bounds.lower, problem.bounds.upper
     x = np.clip(problem.x0, lo, hi)

@@ -2,7 +2,7 @@
 
 Table I gives the wrist's bounds as functions of the object's centre c = (x_c, y_c, z_c), its radius
 r (horizontal half-extent), the hand length ``l_hand`` and the palm width ``h_hand``, read in the
-world frame of DESIGN.md (X reaching, Z up; at zero orientation the palm faces +Y, thumb up).
+world frame of docs/conventions.md (X reaching, Z up; at zero orientation the palm faces +Y, thumb up).
 
 ``paper`` is Table I literally:
 
@@ -28,7 +28,7 @@ axis, so the upper z bound is the object's top z_top (the lid of the standing cy
 z_c + r = 0.15 m), which the tall cylinder needs: the DLR/HIT II's thumb base stands 6 cm out of the
 palm, so it holds the cylinder near its top with the thumb over the lid; (3) the orientation ranges
 were taken symmetric about the semi-pronated start (±45°), since the paper's φ, θ, ψ conventions
-cannot be fully recovered from its text (DESIGN.md).
+cannot be fully recovered from its text (docs/conventions.md).
 
 The amplitudes are bounded by the synergy file's ``amplitude_limits`` (the paper's ±2).
 

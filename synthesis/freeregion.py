@@ -26,7 +26,7 @@ import numpy as np
 
 from synergrasp.synergies import Synergies
 from synergrasp.synthesis.collisions import LINK_PAIRS, PALM_LINKS, _box_segment_clearance, segment_distance
-from synergrasp.synthesis.hand import FINGERS, HandModel, forward_hand_frame, load_hand
+from synergrasp.synthesis.hand import FINGERS, HandModel, forward_hand_frame, hand_model
 
 RESOLUTION = 41
 #: Above this share of the amplitude box self-colliding, a set is reported with a warning naming the parts.
@@ -102,7 +102,7 @@ def self_clearances(hand: HandModel, q: np.ndarray) -> np.ndarray:
 def map_free_region(synergies: Synergies, hand: HandModel | None = None, limits: np.ndarray | None = None,
                     resolution: int = RESOLUTION, tolerance: float = 0.001) -> FreeRegion:
     """The self-collision map of the first two eigengrasps over ``limits`` (2, 2) rad (default: the set's)."""
-    hand = hand or load_hand()
+    hand = hand or hand_model()
     box = np.asarray(synergies.amplitude_limits[:2] if limits is None else limits, dtype=float)
     a1 = np.linspace(box[0, 0], box[0, 1], resolution)
     a2 = np.linspace(box[1, 0], box[1, 1], resolution)

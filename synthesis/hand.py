@@ -1,6 +1,6 @@
 """The DLR/HIT Hand II: joints, forward kinematics, contact points and collision geometry.
 
-Kinematics come from the datasheet file ``data/dlr_hit_hand_ii.json``: five identical fingers whose
+Kinematics come from the datasheet (:func:`synergrasp.hardware.load_hand`): five identical fingers whose
 DH rows (modified/Craig convention: ``Rx(alpha_{i-1}) Tx(a_{i-1}) Rz(theta_i + offset) Tz(d_i)``)
 give an abduction joint, then a flexion joint about an axis perpendicular to it, then links of 55,
 25 and 25 mm flexing in one plane; the distal joint follows the ``pip`` joint 1:1. Every finger
@@ -8,7 +8,7 @@ therefore reduces to: a base point ``b``, the finger's direction ``u`` after abd
 direction ``v`` (the finger base's z axis, out of the palm for the long fingers), and link k pointing
 along ``cos φ_k u + sin φ_k v`` with φ₁ = mcp, φ₂ = mcp + pip, φ₃ = mcp + 2·pip.
 
-Frames (DESIGN.md): the datasheet palm frame p has the fingers along z_p and the palm normal along
+Frames (docs/conventions.md): the datasheet palm frame p has the fingers along z_p and the palm normal along
 x_p; the hand frame is X = z_p, Y = x_p (out of the palm), Z = y_p (thumb side), origin at the hand
 base (the flange mount, p's origin). Everything here is expressed in the hand frame, then placed in
 the world by the wrist pose (xyz, rpy).
@@ -28,26 +28,22 @@ four long fingers' bases along Z (little −43.4 mm … index +36.8 mm) plus one
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 from numba import njit
 
 from synergrasp.errors import SynthesisError
+from synergrasp.hardware import HAND_FINGERS, HAND_JOINT_NAMES, P_TO_HAND, load_hand
 from synergrasp.rotations import rpy_to_matrix
 from synergrasp.synergies import ROBOT_HAND, Synergies
 
-DATA = Path(__file__).resolve().parent / "data" / "dlr_hit_hand_ii.json"
-FINGERS = ("thumb", "index", "middle", "ring", "little")
-JOINT_NAMES = [f"{f}_{j}" for f in FINGERS for j in ("abd", "mcp", "pip")]
+FINGERS = HAND_FINGERS
+JOINT_NAMES = list(HAND_JOINT_NAMES)
 LINK_NAMES = [f"{f}_{k}" for f in FINGERS for k in ("proximal", "medial", "distal")]
 CONTACT_NAMES = [f"{f}_{k}" for f in FINGERS for k in ("proximal", "distal")] + ["palm"]
-#: Hand-frame coordinates of a p-frame vector: X = z_p, Y = x_p, Z = y_p.
-P_TO_HAND = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 LINK_RADIUS = 0.010
 #: Palm box in the p frame (m): 30 mm thick behind the palmar surface x_p = 5 mm (the long fingers'
 #: capsules reach x_p ≈ 6 mm), from the flange to just past the little finger's base, as wide as h_hand.
@@ -182,18 +178,14 @@ def _palm_samples(centre: np.ndarray, half: np.ndarray, spacing: float) -> np.nd
 
 
 @lru_cache(maxsize=1)
-def load_hand(path: str | None = None) -> HandModel:
-    """The DLR/HIT Hand II model from its datasheet file."""
-    src = Path(path) if path else DATA
-    data = json.loads(src.read_text())
-    lim = data["joint_limits"]
+def hand_model() -> HandModel:
+    """The DLR/HIT Hand II's model for synthesis, from its datasheet (:func:`synergrasp.hardware.load_hand`)."""
+    data = load_hand()
     # plan within the controller's software limits (it clips mcp/pip to 5°), so the executed hand is the planned one
-    soft = data.get("software_lower_limits", {})
-    lower = np.array([max(lim[j][0], soft.get(j, -np.inf)) for _ in FINGERS for j in ("abd", "mcp", "pip")], dtype=float)
-    upper = np.array([lim[j][1] for _ in FINGERS for j in ("abd", "mcp", "pip")], dtype=float)
-    base_R = np.stack([P_TO_HAND @ np.asarray(data["finger_base_in_palm"][f]["R"], float) for f in FINGERS])
-    base_p = np.stack([P_TO_HAND @ np.asarray(data["finger_base_in_palm"][f]["p"], float) for f in FINGERS])
-    lengths = np.array([data["link_lengths"][k] for k in ("proximal", "medial", "distal")], dtype=float)
+    lower, upper = data.lower.copy(), data.upper.copy()
+    base_R = np.stack([P_TO_HAND @ data.finger_base[f][:3, :3] for f in FINGERS])
+    base_p = np.stack([P_TO_HAND @ data.finger_base[f][:3, 3] for f in FINGERS])
+    lengths = data.link_lengths.copy()
     long_z = base_p[1:, 2]
     h_hand = float(long_z.max() - long_z.min() + 2 * LINK_RADIUS)
     z_lo, z_hi = long_z.min() - LINK_RADIUS, long_z.max() + LINK_RADIUS
@@ -205,7 +197,7 @@ def load_hand(path: str | None = None) -> HandModel:
         lower=lower, upper=upper, base_R=base_R, base_p=base_p, lengths=lengths, radius=LINK_RADIUS,
         palm_centre=centre, palm_half=half, palm_contact=palm_contact,
         palm_samples=_palm_samples(centre, half, PALM_SAMPLE_SPACING),
-        l_hand=float(data["l_hand"]), h_hand=h_hand,
+        l_hand=data.l_hand, h_hand=h_hand,
     )
 
 

@@ -1,6 +1,6 @@
 """Objects to grasp: analytic solids with vectorised signed distance, closest point and normal.
 
-The world frame (DESIGN.md): origin on the table top, X along the reaching direction, Z up.
+The world frame (docs/conventions.md): origin on the table top, X along the reaching direction, Z up.
 Every solid rests on or above the table (z ≥ 0). A scene is the object to grasp plus the
 obstacles around it (the ball's stand); the table is the plane z = 0.
 
@@ -56,7 +56,7 @@ class Solid:
 
     @property
     def radius(self) -> float:
-        """The object's radius for the seed's Table I bounds (horizontal half-extent, m)."""
+        """The object's radius for the paper's Table I bounds (horizontal half-extent, m)."""
         raise NotImplementedError
 
     @property

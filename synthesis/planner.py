@@ -1,4 +1,4 @@
-"""Grasp planning end to end: bounds, annealing, closing, ε and the plan dict of DESIGN.md.
+"""Grasp planning end to end: bounds, annealing, closing, ε and the plan (docs/formats.md).
 
 The annealing minimises eq. 2; the final choice is success-aware (selection.py): of the chain's
 best distinct collision-free states, the best-Q one whose closed grasp holds (a palm grasp, else
@@ -7,7 +7,7 @@ chain is annealed from the same start with the next seed (``restarts`` at most; 
 for the k-th), and the first chain whose choice holds gives the plan; if none does, the best-Q
 state over all chains is kept, with a warning in the plan.
 
-The free-wrist mode is the seed's (eigengrasp amplitudes and wrist searched together); the
+The free-wrist mode is the paper's (eigengrasp amplitudes and wrist searched together); the
 fixed-wrist mode is Ciocarlie & Allen's eigengrasp planner (only the amplitudes, the wrist given).
 """
 
@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from synergrasp.errors import SynthesisError
+from synergrasp.hardware import default_mount, default_robot_base
 from synergrasp.rotations import matrix_to_rpy, pose_matrix, rpy_to_matrix
 from synergrasp.synergies import Synergies
 from synergrasp.synthesis.annealing import AnnealSettings, Problem, anneal, anneal_batched
@@ -29,26 +30,21 @@ from synergrasp.synthesis.bounds import Bounds, table_one
 from synergrasp.synthesis.closing import ClosingSettings
 from synergrasp.synthesis.collisions import CollisionSettings, check
 from synergrasp.synthesis.epsilon import EpsilonSettings, grasp_type
-from synergrasp.synthesis.hand import CONTACT_NAMES, JOINT_NAMES, P_TO_HAND, HandModel, check_synergies, load_hand
+from synergrasp.synthesis.hand import CONTACT_NAMES, JOINT_NAMES, HandModel, check_synergies, hand_model
 from synergrasp.synthesis.objects import Scene
 from synergrasp.synthesis.plan import GraspPlan
 from synergrasp.synthesis.quality import quality
+from synergrasp.synthesis.variables import AMPLITUDES, N_VARIABLES, WRIST_RPY, WRIST_XYZ
 from synergrasp.synthesis.selection import SelectionSettings, holding
 
 DEFAULT_SYNERGIES = Path(__file__).resolve().parent / "data" / "default_synergies.json"
-#: Hand frame on the flange: the DLR palm frame p coincides with the flange frame, and the hand frame
-#: is X = z_p, Y = x_p, Z = y_p (columns of the rotation), so hand X is the flange's z.
-DEFAULT_MOUNT = [[*row, 0.0] for row in P_TO_HAND.T.tolist()] + [[0.0, 0.0, 0.0, 1.0]]
 
 
-#: The KUKA base in the world (m): far enough behind the object that the LWR's elbow limit (A4 ±120°)
-#: leaves the Table I wrist region reachable with ~28° of joint margin (measured by the robot stage).
-ROBOT_BASE_XYZ = (-0.80, -0.10, 0.0)
 #: Seed offset of each further chain (a prime, so restarts of nearby seeds do not share chains).
 RESTART_SEED_STEP = 7919
 
 
-@dataclass
+@dataclass(frozen=True)
 class PlannerSettings:
     iterations: int = 1000
     seed: int = 0
@@ -80,8 +76,8 @@ class PlannerSettings:
     max_closings: int = SelectionSettings.max_closings
     max_epsilon: int = SelectionSettings.max_epsilon
     opposition_angle: float = SelectionSettings.opposition_angle
-    robot_base_world: dict = field(default_factory=lambda: {"xyz": list(ROBOT_BASE_XYZ), "rpy": [0.0, 0.0, 0.0]})
-    mount: list = field(default_factory=lambda: [row[:] for row in DEFAULT_MOUNT])
+    robot_base_world: dict = field(default_factory=default_robot_base)
+    mount: list = field(default_factory=lambda: default_mount().tolist())   # hand on flange (4, 4)
 
 
 def load_synergies(path: str | Path | None = None) -> Synergies:
@@ -99,7 +95,7 @@ def usable_synergies(syn: Synergies) -> Synergies:
 
 def build_problem(scene: Scene, synergies: Synergies, settings: PlannerSettings, hand: HandModel | None = None) -> tuple[Problem, list[str]]:
     """The annealing problem and the warnings raised while setting it up."""
-    hand = hand or load_hand()
+    hand = hand or hand_model()
     check_synergies(synergies)
     notes: list[str] = []
     limits = synergies.amplitude_limits[:2]
@@ -108,19 +104,20 @@ def build_problem(scene: Scene, synergies: Synergies, settings: PlannerSettings,
         if wrist.shape != (6,) or not np.all(np.isfinite(wrist)):
             raise SynthesisError("--fixed-wrist needs six finite numbers x,y,z,roll,pitch,yaw")
         bounds = Bounds(np.concatenate([limits[:, 0], wrist]), np.concatenate([limits[:, 1], wrist]), "fixed-wrist")
-        free = np.array([True, True] + [False] * 6)
+        free = np.zeros(N_VARIABLES, dtype=bool)
+        free[AMPLITUDES] = True
         x0 = np.concatenate([[0.0, 0.0], wrist])
     else:
         bounds = table_one(scene.target, hand.l_hand, hand.h_hand, limits, settings.bounds, distance=settings.distance_m,
                            l_palm=hand.l_palm)
         rpy = np.asarray(settings.wrist_rpy_start if settings.wrist_rpy_start is not None else synergies.wrist_rpy_start, float)
-        clipped = np.clip(rpy, bounds.lower[5:], bounds.upper[5:])
+        clipped = np.clip(rpy, bounds.lower[WRIST_RPY], bounds.upper[WRIST_RPY])
         if not np.allclose(clipped, rpy):
             notes.append(f"start wrist orientation {np.round(rpy, 3).tolist()} rad lies outside the {bounds.mode} bounds; "
                          f"clipped to {np.round(clipped, 3).tolist()}")
-        x0 = np.concatenate([[0.0, 0.0], (bounds.lower[2:5] + bounds.upper[2:5]) / 2, clipped])
-        free = np.ones(8, dtype=bool)
-    x0[:2] = np.clip(x0[:2], limits[:, 0], limits[:, 1])
+        x0 = np.concatenate([[0.0, 0.0], (bounds.lower[WRIST_XYZ] + bounds.upper[WRIST_XYZ]) / 2, clipped])
+        free = np.ones(N_VARIABLES, dtype=bool)
+    x0[AMPLITUDES] = np.clip(x0[AMPLITUDES], limits[:, 0], limits[:, 1])
     problem = Problem(hand, synergies, scene, bounds, free, x0, settings.alpha, CollisionSettings(settings.tolerance))
     return problem, notes
 
@@ -152,7 +149,7 @@ def candidates(scene: Scene, synergies: Synergies, settings: PlannerSettings | N
     candidate further (a lift in simulation, robot/verify.py) takes the next.
     """
     settings = settings or PlannerSettings()
-    hand = hand or load_hand()
+    hand = hand or hand_model()
     problem, notes = build_problem(scene, synergies, settings, hand)
     for note in notes:
         warnings.warn(note, stacklevel=2)
@@ -195,9 +192,9 @@ def plan(scene: Scene, synergies: Synergies, settings: PlannerSettings | None = 
 def _grasp_plan(problem: Problem, settings: PlannerSettings, hand: HandModel, synergies: Synergies, scene: Scene,
                 result, sel, chain_seed: int, chains: int, spent: dict, notes: list[str]) -> GraspPlan:
     x, closed, eps = result.kept_x[sel.index], sel.closed, sel.epsilon
-    q = hand.posture(synergies, x[:2] @ np.eye(2, synergies.n_components))
-    R = rpy_to_matrix(x[5:8])
-    t = x[2:5]
+    q = hand.posture(synergies, x[AMPLITUDES] @ np.eye(2, synergies.n_components))
+    R = rpy_to_matrix(x[WRIST_RPY])
+    t = x[WRIST_XYZ]
     pre = hand.forward_placed(q, R, t)
     post = hand.forward_placed(closed.q, R, t)
     collision_free = not bool(check(hand, pre, scene, CollisionSettings(settings.tolerance)).collides[0])
@@ -205,9 +202,9 @@ def _grasp_plan(problem: Problem, settings: PlannerSettings, hand: HandModel, sy
     return GraspPlan(
         object=scene.target.to_dict() | {"name": scene.name},
         obstacles=[solid.to_dict() for solid in scene.obstacles],  # the stand: part of the scene for collisions
-        amplitudes=x[:2].tolist(),
-        wrist_world={"xyz": t.tolist(), "rpy": x[5:8].tolist()},
-        wrist_robot_base=wrist_in_robot_base(t, x[5:8], settings.robot_base_world),
+        amplitudes=x[AMPLITUDES].tolist(),
+        wrist_world={"xyz": t.tolist(), "rpy": x[WRIST_RPY].tolist()},
+        wrist_robot_base=wrist_in_robot_base(t, x[WRIST_RPY], settings.robot_base_world),
         preshape=_joints(q),
         closed=_joints(closed.q),
         quality=q_check,
@@ -224,7 +221,7 @@ def _grasp_plan(problem: Problem, settings: PlannerSettings, hand: HandModel, sy
         settings={
             **{k: v for k, v in asdict(settings).items() if k not in ("fixed_wrist", "wrist_rpy_start")},
             "fixed_wrist": None if settings.fixed_wrist is None else list(map(float, settings.fixed_wrist)),
-            "wrist_rpy_start": problem.x0[5:8].tolist(),
+            "wrist_rpy_start": problem.x0[WRIST_RPY].tolist(),
             "bounds_used": problem.bounds.to_dict(),
             "start_temperature": result.t_in,
             "cooling_c": result.cooling_c,

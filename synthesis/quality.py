@@ -1,4 +1,4 @@
-"""The seed's eq. 2: how well the 11 contact points lie on the object, summed over the contacts.
+"""The paper's eq. 2: how well the 11 contact points lie on the object, summed over the contacts.
 
 Q = Σ_i |o_i|/α + (1 − n̂_i·o_i/|o_i|), with o_i the vector from contact i to the nearest point of
 the object's surface and n̂_i the contact's palmar normal; the cosine term is 0 where |o_i| = 0.

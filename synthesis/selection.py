@@ -1,6 +1,6 @@
 """The success-aware final choice: of the chain's best distinct states, the best-Q one whose grasp holds.
 
-The annealing minimises eq. 2 alone (DESIGN.md); eq. 2 rewards contacts near the surface but not
+The annealing minimises eq. 2 alone (docs/conventions.md); eq. 2 rewards contacts near the surface but not
 that they oppose each other, so the best-Q state may close to a one-sided grasp (ε = 0) that the
 robot cannot lift. The chain keeps its ``keep`` best distinct collision-free states (annealing.py);
 here they are closed in Q order (at most ``max_closings``) and the best-Q one whose closed grasp
@@ -38,6 +38,7 @@ from synergrasp.synthesis.closing import ClosingResult, ClosingSettings, close_h
 from synergrasp.synthesis.epsilon import EpsilonSettings, epsilon_quality
 from synergrasp.synthesis.hand import FINGERS, HandModel
 from synergrasp.synthesis.objects import Scene
+from synergrasp.synthesis.variables import AMPLITUDES, WRIST_RPY, WRIST_XYZ
 from synergrasp.rotations import rpy_to_matrix
 from synergrasp.synergies import Synergies
 
@@ -124,9 +125,9 @@ def holding(hand: HandModel, scene: Scene, synergies: Synergies, kept_x: np.ndar
         return out
 
     def closed_at(x):
-        q = hand.posture(synergies, x[:2] @ np.eye(2, synergies.n_components))
+        q = hand.posture(synergies, x[AMPLITUDES] @ np.eye(2, synergies.n_components))
         count["closings"] += 1
-        return close_hand(hand, scene, q, rpy_to_matrix(x[5:8]), x[2:5], closing)
+        return close_hand(hand, scene, q, rpy_to_matrix(x[WRIST_RPY]), x[WRIST_XYZ], closing)
 
     def eps_of(closed):
         count["epsilon"] += 1
@@ -150,7 +151,7 @@ def holding(hand: HandModel, scene: Scene, synergies: Synergies, kept_x: np.ndar
     base_line = finger_base_line(hand)
     palm = set()
     for i, x in enumerate(states):
-        centre_in_hand = rpy_to_matrix(x[5:8]).T @ (centre - x[2:5])
+        centre_in_hand = rpy_to_matrix(x[WRIST_RPY]).T @ (centre - x[WRIST_XYZ])
         if centre_in_hand[0] > base_line:
             continue
         contacts = closed_state(i).contacts

@@ -1,6 +1,6 @@
 """Rerun logging of a grasp plan: the scene, the hand at the preshape and closed, contacts, the Q trace.
 
-Everything is drawn from the plan dict alone (DESIGN.md's plan file), so a saved plan can be looked
+Everything is drawn from the plan dict alone (the plan file, docs/formats.md), so a saved plan can be looked
 at later. Entities sit under ``prefix``:
 
 - ``world/object`` and ``world/obstacles/<k>`` (the stand): ellipsoid, cylinder, box or mesh;
@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from synergrasp.synthesis.hand import JOINT_NAMES, load_hand
+from synergrasp.synthesis.hand import JOINT_NAMES, hand_model
 
 if TYPE_CHECKING:
     from synergrasp.synthesis.plan import GraspPlan
@@ -86,7 +86,7 @@ def log_plan(rec, plan: GraspPlan, prefix: str = "synthesis") -> None:
     import rerun as rr
 
     path = _path(prefix)
-    hand = load_hand()
+    hand = hand_model()
     trace = list(plan.trace)
     for k, q in enumerate(trace):
         rec.set_time("iteration", sequence=k)

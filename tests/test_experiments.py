@@ -20,6 +20,8 @@ from synergrasp.experiments import (
     typical_pose,
 )
 
+pytestmark = pytest.mark.slow   # the paper's experiments on the reduced setting: minutes of set-up
+
 CLAIM_IDS = {"distance_5cm", "eq5_best", "start_decides_type", "more_iterations_lower_q", "minimum_early",
              "free_wrist_closes_less", "thumb_index_torques"}
 

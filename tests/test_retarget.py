@@ -21,12 +21,12 @@ from synergrasp.estimation.handmodel import JOINT_LIMITS, JOINT_NAMES
 from synergrasp.synergies import ROBOT_HAND, Synergies
 from synergrasp.synthesis.collisions import segment_distance
 from synergrasp.synthesis.hand import JOINT_NAMES as ROBOT_NAMES
-from synergrasp.synthesis.hand import forward_hand_frame, load_hand
+from synergrasp.synthesis.hand import forward_hand_frame, hand_model
 
 
 def _distal_gap(q: np.ndarray, finger: int = 1) -> np.ndarray:
     """Surface gap (N,) m between the thumb's and a finger's distal capsules."""
-    hand = load_hand()
+    hand = hand_model()
     seg = forward_hand_frame(hand, np.atleast_2d(q)).segments
     k = 3 * finger + 2
     return segment_distance(seg[:, 2, 0], seg[:, 2, 1], seg[:, k, 0], seg[:, k, 1]) - 2 * hand.radius
@@ -41,7 +41,7 @@ def _pinches(rng, n=12) -> np.ndarray:
 
 def test_flat_human_hand_gives_flat_robot_hand():
     q = retarget(np.zeros(17))[0].reshape(5, 3)
-    hand = load_hand()
+    hand = hand_model()
     lower = hand.lower.reshape(5, 3)
     np.testing.assert_allclose(q[:, 1:], lower[:, 1:], atol=np.radians(1.0))  # flexions at the software limit
     assert np.all(np.abs(q[:, 0]) < np.radians(1.0))
@@ -58,7 +58,7 @@ def test_human_pinch_gives_robot_pinch(rng):
 def test_joint_limits_held_and_targets_approached(rng):
     x = rng.uniform(JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1], (60, 17))
     q = retarget(x)
-    hand = load_hand()
+    hand = hand_model()
     assert np.all(q >= hand.lower - 1e-12) and np.all(q <= hand.upper + 1e-12)
     err = np.linalg.norm(robot_tips(q) - human_targets(x, default_geometry()), axis=-1)
     start = np.linalg.norm(robot_tips(hand.clamp(np.zeros((60, 15)))) - human_targets(x, default_geometry()), axis=-1)
@@ -83,7 +83,7 @@ def test_compiled_fingertips_and_clearances_equal_numpy(rng):
     from synergrasp.database._kernels import N_CLEAR, clearances_nb
     from synergrasp.synthesis.freeregion import self_clearances
 
-    hand = load_hand()
+    hand = hand_model()
     q = rng.uniform(hand.lower, hand.upper, (20, 15))
     np.testing.assert_allclose(robot_tips(q), forward_hand_frame(hand, q).joints[..., 3, :], atol=1e-12)
     out = np.empty(N_CLEAR)
@@ -115,7 +115,7 @@ def test_two_grasp_set_is_refused(rng):
 
 def _self_colliding_set() -> Synergies:
     """The thumb curled across the palm into the index: every amplitude pair collides."""
-    hand = load_hand()
+    hand = hand_model()
     mean = hand.lower.copy()
     mean[0:3] = [hand.lower[0], hand.upper[1], hand.upper[2]]
     mean[3:6] = [hand.upper[3], hand.upper[4], hand.upper[5]]

@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 from synergrasp.errors import RobotError
 from synergrasp.robot import arm, clik, trajectory
 from synergrasp.robot.execute import HOME
-from synergrasp.robot.hand import default_mount
+from synergrasp.hardware import default_mount
 from synergrasp.rotations import pose_matrix
 
 

@@ -10,11 +10,14 @@ import pytest
 
 from synergrasp.errors import FormatError, RobotError
 from synergrasp.robot.execute import HOME, ExecuteSettings, execute, plan_motion
-from synergrasp.robot.hand import FINGERS, JOINT_NAMES, default_mount, load_hand
+from synergrasp.hardware import default_mount, load_hand
+from synergrasp.robot.hand import FINGERS, JOINT_NAMES
 from synergrasp.robot.plans import handbuilt_plan
 from synergrasp.robot.simulation import Simulation
 from synergrasp.rotations import pose_matrix
 from synergrasp.synthesis.plan import load_plan, save_plan
+
+pytestmark = pytest.mark.slow   # whole executions in MuJoCo
 
 FAST = dict(reach_duration_s=2.0)
 
@@ -32,7 +35,7 @@ def ball_execution():
 def test_mujoco_fingertips_match_synthesis_hand_model(rng):
     import mujoco
 
-    from synergrasp.synthesis.hand import forward_hand_frame, load_hand as load_synthesis_hand
+    from synergrasp.synthesis.hand import forward_hand_frame, hand_model
 
     hand = load_hand()
     obj = {"kind": "sphere", "radius": 0.03, "centre": [0.3, 0.3, 0.13]}
@@ -49,7 +52,7 @@ def test_mujoco_fingertips_match_synthesis_hand_model(rng):
         hand_world = sim.hand_pose_world()
         tips = np.array([d.site_xpos[m.site(f"{f}_tip").id] for f in FINGERS])
         tips_hand = (tips - hand_world[:3, 3]) @ hand_world[:3, :3]
-        expected = forward_hand_frame(load_synthesis_hand(), q).joints[:, 3]
+        expected = forward_hand_frame(hand_model(), q).joints[:, 3]
         # 1 µm: the datasheet rotations have 6 decimals; MuJoCo makes them orthonormal quaternions
         np.testing.assert_allclose(tips_hand, expected, atol=1e-6)
 
@@ -135,9 +138,8 @@ def test_the_object_is_free_and_only_pushed_by_contacts(ball_execution):
 def test_without_fingers_the_ball_is_not_lifted():
     plan = _plan("ball")
     hand = load_hand()
-    settings = ExecuteSettings(**FAST)
-    settings.hand.kp = (6.0, 0.0, 0.0)          # a limp hand cannot hold anything
-    settings.hand.kd = (0.25, 0.0, 0.0)
+    limp = replace(ExecuteSettings().hand, kp=(6.0, 0.0, 0.0), kd=(0.25, 0.0, 0.0))   # a limp hand cannot hold anything
+    settings = ExecuteSettings(**FAST, hand=limp)
     result = execute(plan, settings)
     assert result.lifted is False
     assert hand.effort.shape == (15,)

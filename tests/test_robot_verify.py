@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -14,15 +15,14 @@ from synergrasp.rotations import pose_matrix
 from synergrasp.synthesis.objects import catalogue_scene
 from synergrasp.synthesis.planner import PlannerSettings, load_synergies, plan
 
+pytestmark = pytest.mark.slow   # candidate plans executed in MuJoCo
+
 FAST = ExecuteSettings(reach_duration_s=2.0)
 
 
 def _limp() -> ExecuteSettings:
     """A hand without flexion gains: it closes on nothing and can lift nothing."""
-    settings = ExecuteSettings(reach_duration_s=2.0)
-    settings.hand.kp = (6.0, 0.0, 0.0)
-    settings.hand.kd = (0.25, 0.0, 0.0)
-    return settings
+    return ExecuteSettings(reach_duration_s=2.0, hand=replace(ExecuteSettings().hand, kp=(6.0, 0.0, 0.0), kd=(0.25, 0.0, 0.0)))
 
 
 @pytest.fixture(scope="module")

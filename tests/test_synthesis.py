@@ -19,14 +19,14 @@ from synergrasp.synthesis.closing import close_hand, opposition_abduction
 from synergrasp.synthesis.collisions import check
 from synergrasp.synthesis.collisions import segment_clearance
 from synergrasp.synthesis.epsilon import epsilon_quality
-from synergrasp.synthesis.hand import DATA as HAND_DATA, JOINT_NAMES, load_hand
+from synergrasp.synthesis.hand import DATA as HAND_DATA, JOINT_NAMES, hand_model
 from synergrasp.synthesis.objects import Cylinder, Scene, Sphere, catalogue_scene, load_mesh
 from synergrasp.synthesis.plan import GraspPlan, load_plan
 from synergrasp.synthesis.planner import PlannerSettings, build_problem, candidates, load_synergies, plan
 from synergrasp.synthesis.selection import palm_grasp, thumb_opposes
 from synergrasp.rotations import rpy_to_matrix
 
-HAND = load_hand()
+HAND = hand_model()
 #: The tests of mechanics plan with a fixed synergy set of hand-made DLR postures (the package's
 #: provisional default before the generated study), independent of the shipped default.
 TEMPLATES = Path(__file__).parent / "data" / "synergies_templates.json"

@@ -10,13 +10,13 @@ from synergrasp.synthesis.bounds import table_one
 from synergrasp.synthesis.collisions import (
     CollisionSettings, check, collides_nb, link_other_clearance_nb, link_solid_clearance_nb, segment_clearance,
 )
-from synergrasp.synthesis.hand import CONTACT_NAMES, forward_nb, load_hand, rpy_matrix_nb
+from synergrasp.synthesis.hand import CONTACT_NAMES, forward_nb, hand_model, rpy_matrix_nb
 from synergrasp.synthesis.objects import Cylinder, Sphere, catalogue_scene, pack_solids, solid_sdf
 from synergrasp.synthesis.planner import load_synergies
 from synergrasp.synthesis.quality import quality, quality_nb
 from synergrasp.rotations import rpy_to_matrix
 
-HAND = load_hand()
+HAND = hand_model()
 TEMPLATES = Path(__file__).parent / "data" / "synergies_templates.json"
 
 

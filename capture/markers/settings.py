@@ -11,7 +11,7 @@ from synergrasp.capture.colour_model import ColourSettings
 class DetectorSettings:
     """Parameters of the marker detector (lengths in m, image sizes in full-resolution px).
 
-    marker_diameter_m: physical diameter of a marker (the seed's paper markers: 10–15 mm).
+    marker_diameter_m: physical diameter of a marker (the paper's markers: 10–15 mm).
     depth_range_m: depths at which markers can be (valid depth outside it is ignored).
     downsample: max-pooling factor of the proposal stage (1 = full resolution throughout).
     mask_prob: colour probability threshold of a marker pixel.

@@ -46,7 +46,7 @@ DETECTION_COLUMNS = ["frame", "u", "v", "depth_m", "x", "y", "z", "area_px", "sc
 
 
 def detections_table(per_frame: list[Detections], frames: list[int] | None = None):
-    """The detections file (DESIGN.md): one row per detection, columns DETECTION_COLUMNS.
+    """The detections file (docs/formats.md): one row per detection, columns DETECTION_COLUMNS.
 
     per_frame: one Detections per frame; frames: their frame indices (default 0, 1, 2, ...).
     """

@@ -70,9 +70,9 @@ def _pca_thumb_share(x: np.ndarray, names: list[str]) -> float:
 
 def _distal_gap(q: np.ndarray) -> np.ndarray:
     from synergrasp.synthesis.collisions import segment_distance
-    from synergrasp.synthesis.hand import forward_hand_frame, load_hand
+    from synergrasp.synthesis.hand import forward_hand_frame, hand_model
 
-    hand = load_hand()
+    hand = hand_model()
     seg = forward_hand_frame(hand, q).segments
     return segment_distance(seg[:, 2, 0], seg[:, 2, 1], seg[:, 5, 0], seg[:, 5, 1]) - 2 * hand.radius
 
@@ -80,7 +80,7 @@ def _distal_gap(q: np.ndarray) -> np.ndarray:
 def _source_figures(human: np.ndarray, hands: list, mapping: str, repeats: int, settings=None) -> dict:
     from synergrasp.database.retarget import human_targets, map_human, robot_tips, thumb_finger_distances
     from synergrasp.synthesis.freeregion import self_clearances
-    from synergrasp.synthesis.hand import load_hand
+    from synergrasp.synthesis.hand import hand_model
     from synergrasp.estimation.handmodel import JOINT_NAMES
     from synergrasp.synthesis.hand import JOINT_NAMES as ROBOT_NAMES
 
@@ -105,7 +105,7 @@ def _source_figures(human: np.ndarray, hands: list, mapping: str, repeats: int, 
         "fingertip_error_p90_m": float(np.percentile(errors, 90)), "pinches": int(pinch.sum()),
         "pinches_kept": int((gap[pinch] <= 0.01).sum()),
         "thumb_share_robot": _pca_thumb_share(robot, ROBOT_NAMES), "thumb_share_human": _pca_thumb_share(human, JOINT_NAMES),
-        "self_colliding": float((self_clearances(load_hand(), robot).min(axis=1) < -0.001).mean()),
+        "self_colliding": float((self_clearances(hand_model(), robot).min(axis=1) < -0.001).mean()),
         "postures": int(len(human)),
     }
 

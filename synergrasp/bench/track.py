@@ -101,7 +101,7 @@ def _run_case(specs, out_dir: Path, settings, process: str = "constant_velocity"
 
 
 def run(quick: bool = False, study: str | None = None) -> dict:
-    """Figures of DESIGN.md's track keys (see the module docstring for what each includes);
+    """Figures of the track keys (docs/bench.md) (see the module docstring for what each includes);
     ``study="broad"``: those of :mod:`synergrasp.bench.track_broad` instead."""
     if study == "broad":
         from synergrasp.bench import track_broad

@@ -12,7 +12,7 @@ app = typer.Typer(
 session_app = typer.Typer(help="Inspect recorded sessions (MCAP).", no_args_is_help=True)
 datasets_app = typer.Typer(help="Generate synthetic sessions with known truth.", no_args_is_help=True)
 db_app = typer.Typer(help="The grasp database: inspect, export, import external data.", no_args_is_help=True)
-experiments_app = typer.Typer(help="Reproduce the seed paper's experiments.", no_args_is_help=True)
+experiments_app = typer.Typer(help="Reproduce the paper's experiments (Cordella, Zollo et al.).", no_args_is_help=True)
 
 app.add_typer(session_app, name="session")
 app.add_typer(datasets_app, name="datasets")

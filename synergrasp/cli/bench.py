@@ -21,7 +21,7 @@ def bench(
     quick: bool = typer.Option(False, "--quick", help="A reduced run (smaller data, fewer repeats)."),
     study: str = typer.Option(None, "--study", help="track only: 'broad', on held-out hands, markers and cameras."),
 ) -> None:
-    """Measure a stage on generated data and report its figures (see DESIGN.md for the keys)."""
+    """Measure a stage on generated data and report its figures (docs/bench.md lists the keys)."""
     if stage not in STAGES:
         raise SynergraspError(f"unknown bench stage {stage!r}; choose one of {', '.join(STAGES)}")
     if study is not None and stage != "track":

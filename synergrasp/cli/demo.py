@@ -25,9 +25,10 @@ def demo(
 
     from synergrasp.demo import DemoSettings, run_demo, quick_settings
 
-    settings = quick_settings(seed) if quick else DemoSettings(seed=seed)
-    settings.keep_sessions = keep_sessions
-    settings.verify = verify and not quick
+    from dataclasses import replace
+
+    settings = replace(quick_settings(seed) if quick else DemoSettings(seed=seed), keep_sessions=keep_sessions,
+                       verify=verify and not quick)
     if sys.stdout.isatty() and not json_out:
         with console.status("starting") as status:
             summary = run_demo(out, settings, step=lambda message: status.update(message))

@@ -1,4 +1,4 @@
-"""``synergrasp experiments paper``: the seed's synthesis cases and robot validation, each claim checked."""
+"""``synergrasp experiments paper``: the paper's synthesis cases and robot validation, each claim checked."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ def paper(
     synergies: Path | None = typer.Option(None, "--synergies", help="Synergies JSON (default: the package's set)."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object: the verdicts and the files written."),
 ) -> None:
-    """Reproduce the seed's Cases 1-5, the wrist against the fixed wrist and Figs. 7, 9, 10 in simulation."""
+    """Reproduce the paper's Cases 1-5, the wrist against the fixed wrist and Figs. 7, 9, 10 in simulation."""
     from rich.table import Table
 
     from synergrasp.experiments import ExperimentSettings, run_paper, write_report

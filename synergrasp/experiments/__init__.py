@@ -1,4 +1,4 @@
-"""The seed paper's experiments, reproduced in simulation: its five synthesis cases, the wrist against
+"""The paper's experiments (Cordella, Zollo et al.), reproduced in simulation: its five synthesis cases, the wrist against
 the fixed wrist, and the counterparts of its robot validation (Figs. 7, 9, 10); each claim checked.
 
 Every case runs over several seeds (``ExperimentSettings.seeds``) and both validation objects, so
@@ -7,7 +7,7 @@ that each verdict rests on medians, not on one run. Each case is one function re
 claim; :func:`write_report` writes ``report.md``, ``results.json`` and the plots. Everything but
 the timings (keys ending in ``_ms`` or ``_s``) is deterministic for a seed.
 
-Choices where the seed is silent (stated in the report too):
+Choices where the paper is silent (stated in the report too):
 
 - Case 1 passes the hand–object distance to the planner as ``PlannerSettings.distance_m``;
 - the fixed wrist of the wrist-against-fixed-wrist comparison is the free-wrist result (same

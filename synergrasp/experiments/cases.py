@@ -13,6 +13,7 @@ import numpy as np
 from synergrasp.errors import SynergraspError, SynthesisError
 from synergrasp.experiments.settings import FINGERS, START_ORIENTATIONS, ExperimentSettings
 from synergrasp.rotations import mean_rpy
+from synergrasp.synthesis.variables import WRIST_RPY, WRIST_XYZ
 
 
 # --- one planner run, summarised --------------------------------------------------------------------
@@ -141,7 +142,7 @@ def case1_distance(s: ExperimentSettings, runner: Runner) -> dict:
         for d in s.distances_m:
             group = _group(runner.runs(name, s.run_seeds(), s.early_tolerance, iterations=s.iterations, distance_m=d))
             b = build_problem(catalogue_scene(name), runner.synergies, PlannerSettings(distance_m=d))[0].bounds
-            group["wrist_x_bounds_m"] = [float(b.lower[2]), float(b.upper[2])]
+            group["wrist_x_bounds_m"] = [float(b.lower[WRIST_XYZ][0]), float(b.upper[WRIST_XYZ][0])]
             groups[f"{d:.2f}"] = group
         medians = {k: g["quality"]["median"] for k, g in groups.items()}
         best = min(medians, key=lambda k: math.inf if medians[k] is None else medians[k])
@@ -160,7 +161,7 @@ def case2_bounds(s: ExperimentSettings, runner: Runner) -> dict:
         for mode in ("reconstructed", "wide"):
             group = _group(runner.runs(name, s.run_seeds(), s.early_tolerance, iterations=s.iterations, bounds=mode))
             b = build_problem(catalogue_scene(name), runner.synergies, PlannerSettings(bounds=mode))[0].bounds
-            group["angle_bounds_deg"] = np.degrees(np.stack([b.lower[5:8], b.upper[5:8]], axis=1)).tolist()
+            group["angle_bounds_deg"] = np.degrees(np.stack([b.lower[WRIST_RPY], b.upper[WRIST_RPY]], axis=1)).tolist()
             per[mode] = group
         out["objects"][name] = per
     return out
@@ -192,7 +193,7 @@ def case4_start_orientation(s: ExperimentSettings, runner: Runner) -> dict:
             problem, notes = build_problem(scene, runner.synergies, PlannerSettings(wrist_rpy_start=rpy))
             group = _group(runner.runs(name, s.run_seeds(), s.early_tolerance, iterations=s.iterations,
                                        wrist_rpy_start=rpy))
-            group["start_used_deg"] = np.degrees(problem.x0[5:8]).tolist()
+            group["start_used_deg"] = np.degrees(problem.x0[WRIST_RPY]).tolist()
             group["clip_warnings"] = notes
             group["start_collision_free"] = bool(np.isfinite(problem.costs(problem.x0)[0]))
             per[label] = group
@@ -242,7 +243,7 @@ def typical_pose(runs: list[dict], metre_per_rad: float = 0.05) -> tuple[float, 
 
 
 def wrist_vs_fixed(s: ExperimentSettings, runner: Runner) -> dict:
-    """The seed's free wrist against the fixed wrist (Ciocarlie & Allen): planning time and closing distance."""
+    """The paper's free wrist against the fixed wrist (Ciocarlie & Allen): planning time and closing distance."""
     out = {"objects": {}}
     for name in s.objects:
         free = runner.runs(name, s.run_seeds(), s.early_tolerance, iterations=s.iterations)

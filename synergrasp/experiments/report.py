@@ -54,12 +54,12 @@ def render_markdown(results: dict) -> str:
     s = results["settings"]
     cases = results["cases"]
     lines = [
-        "# The seed's experiments, reproduced in simulation",
+        "# The paper's experiments, reproduced in simulation",
         "",
         f"Setting: {'reduced (--quick)' if s['quick'] else 'full'}; base seed {s['seed']}; {s['seeds']} seeds per "
         f"configuration ({s['seed']}…{s['seed'] + s['seeds'] - 1}); objects {', '.join(s['objects'])} "
         f"(catalogue placement); {s['iterations']} annealing iterations outside Case 5. "
-        "Q is the seed's eq. 2 summed over the 11 contacts (lower is better). Tables give the median over seeds "
+        "Q is the paper's eq. 2 summed over the 11 contacts (lower is better). Tables give the median over seeds "
         "and, in brackets, the quartiles. Angles in degrees (roll, pitch, yaw); times are wall clock on a shared "
         "2-core machine (noisy).",
         f"Synergies: {results['synergies_source'].get('what', results['synergies_source'])}",
@@ -74,7 +74,7 @@ def render_markdown(results: dict) -> str:
     verdicts = [c["reproduced"] for c in results["claims"]]
     lines += ["", f"{verdicts.count(True)} of {len(verdicts)} claims reproduced, {verdicts.count(False)} not reproduced, "
               f"{verdicts.count(None)} not testable in this build.", "",
-              "Method notes (where the seed is silent):", "",
+              "Method notes (where the paper is silent):", "",
               "- Case 5's criterion for \"early\" reads the Q trace (best Q so far after each iteration) of the longest "
               "runs; the annealing's cooling schedule is scaled to N, so each N is its own run, not a prefix of a longer one.",
               "- The fixed wrist is the free-wrist result (same object and iterations) nearest the mean free-wrist pose "
@@ -103,7 +103,7 @@ def render_markdown(results: dict) -> str:
         lines += ["", "![Case 1](plots/case1_distance.png)", ""]
 
     lines += ["## Case 2: wide orientation bounds", "",
-              "Table I's bounds against the wide bounds (the seed's Case 2: φ −70°…65°, θ −15°…30°, ψ −90°…90°); "
+              "Table I's bounds against the wide bounds (the paper's Case 2: φ −70°…65°, θ −15°…30°, ψ −90°…90°); "
               "the angle bounds column shows what the planner's `bounds` setting actually used.", ""]
     rows = []
     for name, o in cases["case2_bounds"]["objects"].items():

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 FORMAT = "synergrasp.experiments/1"
-#: Table II's start wrist orientations (deg, roll pitch yaw as given by the seed).
+#: Table II's start wrist orientations (deg, roll pitch yaw as given by the paper).
 START_ORIENTATIONS = (("Santello database", (8.87, 30.0, 0.0)), ("motion analysis", (-0.48, -45.0, 0.0)))
 FINGERS = ("thumb", "index", "middle", "ring", "little")
 
