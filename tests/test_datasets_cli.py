@@ -17,7 +17,7 @@ from synergrasp.datasets.truth import read_truth
 def short_sessions(monkeypatch):
     """The CLI's default settings, shortened and on a small image so the test stays quick."""
 
-    @dataclass
+    @dataclass(frozen=True)
     class Short(generator.GeneratorSettings):
         width: int = 160
         height: int = 120

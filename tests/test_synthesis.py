@@ -19,7 +19,8 @@ from synergrasp.synthesis.closing import close_hand, opposition_abduction
 from synergrasp.synthesis.collisions import check
 from synergrasp.synthesis.collisions import segment_clearance
 from synergrasp.synthesis.epsilon import epsilon_quality
-from synergrasp.synthesis.hand import DATA as HAND_DATA, JOINT_NAMES, hand_model
+from synergrasp.hardware import DATASHEET as HAND_DATA
+from synergrasp.synthesis.hand import JOINT_NAMES, hand_model
 from synergrasp.synthesis.objects import Cylinder, Scene, Sphere, catalogue_scene, load_mesh
 from synergrasp.synthesis.plan import GraspPlan, load_plan
 from synergrasp.synthesis.planner import PlannerSettings, build_problem, candidates, load_synergies, plan
