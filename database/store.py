@@ -12,9 +12,11 @@ from __future__ import annotations
 import contextlib
 import datetime as _dt
 import json
+import os
 import random
 import sqlite3
 import time
+import urllib.parse
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -56,30 +58,104 @@ def _is_lock_error(exc: sqlite3.OperationalError) -> bool:
 class GraspDatabase:
     """An open grasp database. Use as a context manager; ``create=False`` refuses a missing file."""
 
-    def __init__(self, path: str | Path, *, create: bool = True, settings: StoreSettings | None = None):
+    def __init__(self, path: str | Path, *, create: bool = True, settings: StoreSettings | None = None,
+                 read_only_ok: bool = False):
+        """read_only_ok: a command that only reads opens the file read-only when it (or its folder,
+        where SQLite keeps its -wal/-shm files) cannot be written."""
         self.path = Path(path)
         self.settings = settings or StoreSettings()
         if not create and not self.path.is_file():
             raise DatabaseError(f"{self.path}: no such database")
         if self.path.is_dir():
             raise DatabaseError(f"{self.path}: is a directory, not a database")
-        if create:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.conn = sqlite3.connect(
-            str(self.path), timeout=self.settings.busy_timeout_s, isolation_level=None, check_same_thread=False
-        )
+        self.created = not self.path.exists()
+        self.read_only = False
+        try:
+            if create:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+            try:
+                self._open(read_only=False)
+            except DatabaseError:
+                if not (read_only_ok and self.path.is_file() and self._access_problem()):
+                    raise
+                self._open(read_only=True)
+        except OSError as exc:
+            self._discard_new()
+            raise DatabaseError(f"{self.path}: cannot create: {exc.strerror or exc}") from None
+        except BaseException:
+            self._discard_new()
+            raise
+
+    def _open(self, read_only: bool) -> None:
+        if read_only:
+            # immutable: with no -wal beside it and a folder we cannot write, no one is writing it
+            immutable = "&immutable=1" if not Path(f"{self.path}-wal").exists() else ""
+            uri = f"file:{urllib.parse.quote(str(self.path.resolve()))}?mode=ro{immutable}"
+            self.conn = sqlite3.connect(uri, uri=True, timeout=self.settings.busy_timeout_s, isolation_level=None,
+                                        check_same_thread=False)
+        else:
+            # checked first: SQLite would open an unwritable file read-only and fail (or lose a WAL) later
+            problem = self._access_problem()
+            if problem:
+                raise DatabaseError(f"{self.path}: cannot write: {problem}")
+            try:
+                self.conn = sqlite3.connect(str(self.path), timeout=self.settings.busy_timeout_s,
+                                            isolation_level=None, check_same_thread=False)
+            except sqlite3.Error as exc:
+                raise self.error(exc, "open") from None
+        self.read_only = read_only
         try:
             self._retry(self._check_identity)
+            if read_only:
+                if self.schema_version < SCHEMA_VERSION:
+                    raise DatabaseError(f"{self.path}: schema version {self.schema_version} needs migrating, "
+                                        "which cannot be done read-only (make it writable and run any db command)")
+                return
             self._retry(lambda: self.conn.execute("PRAGMA journal_mode=WAL"))
             self.conn.execute("PRAGMA foreign_keys=ON")
             self.conn.execute(f"PRAGMA busy_timeout={int(self.settings.busy_timeout_s * 1000)}")
             self._migrate()
         except sqlite3.DatabaseError as exc:
             self.conn.close()
-            raise DatabaseError(f"{self.path}: not a usable SQLite database ({exc})") from None
+            raise self.error(exc, "open") from None
         except BaseException:
             self.conn.close()
             raise
+
+    def _access_problem(self) -> str | None:
+        """Why this process cannot write the database (file or folder), or None."""
+        folder = self.path.parent
+        if not folder.is_dir():
+            return f"its folder {folder} does not exist"
+        if self.path.exists() and not os.access(self.path, os.W_OK):
+            return "the file is read-only"
+        if not os.access(folder, os.W_OK | os.X_OK):
+            return f"its folder {folder} is read-only (SQLite keeps its -wal and -shm files beside the database)"
+        return None
+
+    def _discard_new(self) -> None:
+        """Remove the file this open created (a failed command leaves no empty database behind)."""
+        if self.created:
+            for suffix in ("", "-wal", "-shm", "-journal"):
+                with contextlib.suppress(OSError):
+                    Path(f"{self.path}{suffix}").unlink()
+
+    def error(self, exc: sqlite3.Error, action: str) -> DatabaseError:
+        """One line naming the real cause of an SQLite error met while doing ``action``."""
+        text = str(exc).lower()
+        cause = str(exc)
+        if "readonly" in text or "read-only" in text or "unable to open" in text:
+            cause = self._access_problem() or ("the file cannot be opened" if "unable to open" in text else cause)
+        elif "full" in text:
+            cause = "no space left on the device (or the database's size limit is reached)"
+        elif _is_lock_error(exc):
+            cause = f"locked by another process (gave up after {self.settings.retry_s:g} s)"
+        elif "not a database" in text or "malformed" in text:
+            cause = "not a usable SQLite database (not one, or damaged)"
+        elif "disk i/o" in text:
+            cause = "a disk I/O error"
+        detail = "" if cause == str(exc) else f" [{exc}]"
+        return DatabaseError(f"{self.path}: cannot {action}: {cause}{detail}")
 
     # -- opening ------------------------------------------------------------------------------
 
@@ -124,12 +200,24 @@ class GraspDatabase:
     def __enter__(self) -> "GraspDatabase":
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, exc_type, *exc) -> None:
+        empty = exc_type is not None and self.created and not self.read_only and self._is_empty()
         self.close()
+        if empty:
+            self._discard_new()
+
+    def _is_empty(self) -> bool:
+        """Whether nothing but the schema was ever written (sessions, grasps, imports, synergy sets)."""
+        try:
+            tables = [r[0] for r in self.conn.execute("SELECT name FROM sqlite_master WHERE type = 'table' AND name IN "
+                                                      "('sessions', 'grasps', 'imports', 'synergy_sets')")]
+            return not any(self.conn.execute(f"SELECT 1 FROM {t} LIMIT 1").fetchone() for t in tables)
+        except sqlite3.Error:
+            return False
 
     # -- transactions -------------------------------------------------------------------------
 
-    def _retry(self, action):
+    def _retry(self, action, doing: str = "open"):
         deadline = time.monotonic() + self.settings.retry_s
         delay = 0.01
         while True:
@@ -137,22 +225,26 @@ class GraspDatabase:
                 return action()
             except sqlite3.OperationalError as exc:
                 if not _is_lock_error(exc) or time.monotonic() > deadline:
-                    raise DatabaseError(f"{self.path}: {exc} (gave up after {self.settings.retry_s:.0f} s)") from None
+                    raise self.error(exc, doing) from None
                 time.sleep(delay * (1.0 + random.random()))
                 delay = min(delay * 2.0, 1.0)
 
     @contextlib.contextmanager
     def transaction(self) -> Iterator[sqlite3.Cursor]:
         """One atomic write transaction (BEGIN IMMEDIATE); rolled back on any exception."""
+        if self.read_only:
+            raise DatabaseError(f"{self.path}: cannot write: opened read-only (the file or its folder is read-only)")
         cur = self.conn.cursor()
-        self._retry(lambda: cur.execute("BEGIN IMMEDIATE"))
+        self._retry(lambda: cur.execute("BEGIN IMMEDIATE"), "write")
         try:
             yield cur
-        except BaseException:
+        except BaseException as exc:
             if self.conn.in_transaction:
                 cur.execute("ROLLBACK")
+            if isinstance(exc, sqlite3.OperationalError):
+                raise self.error(exc, "write") from None
             raise
-        self._retry(lambda: cur.execute("COMMIT"))
+        self._retry(lambda: cur.execute("COMMIT"), "write")
 
     # -- dimension tables ---------------------------------------------------------------------
 
@@ -178,7 +270,10 @@ class GraspDatabase:
     # -- reading ------------------------------------------------------------------------------
 
     def read_sql(self, query: str, params: tuple | list = ()) -> pd.DataFrame:
-        return pd.read_sql_query(query, self.conn, params=list(params))
+        try:
+            return pd.read_sql_query(query, self.conn, params=list(params))
+        except pd.errors.DatabaseError as exc:  # pandas wraps the sqlite3 error
+            raise self.error(exc.__cause__ or exc, "read") from None
 
     def counts(self) -> dict:
         one = lambda q: int(self.conn.execute(q).fetchone()[0])  # noqa: E731

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib
 import pkgutil
+import sqlite3
 import sys
 
 from synergrasp.cli.app import app
@@ -33,6 +34,9 @@ def main(argv: list[str] | None = None) -> int:
         code = 130
     except (SynergraspError, OSError, MemoryError) as exc:
         sys.stderr.write(f"error: {exc}\n")
+        code = 1
+    except sqlite3.Error as exc:  # the store names the cause of its own; this is the net under it
+        sys.stderr.write(f"error: database: {exc}\n")
         code = 1
     if argv is None:
         sys.exit(code)

@@ -87,7 +87,7 @@ def info_command(db: Path = DB_OPTION, json_out: bool = JSON_OPTION) -> None:
     """Counts of sessions, grasps, synergy sets and more."""
     from synergrasp.database.store import GraspDatabase
 
-    with GraspDatabase(db, create=False) as store:
+    with GraspDatabase(db, create=False, read_only_ok=True) as store:
         counts = {"path": str(db), **store.counts()}
     if json_out:
         emit_json(counts)
@@ -107,7 +107,7 @@ def list_command(
     """List sessions, grasps or synergy sets."""
     from synergrasp.database.store import GraspDatabase, parse_where
 
-    with GraspDatabase(db, create=False) as store:
+    with GraspDatabase(db, create=False, read_only_ok=True) as store:
         if what == "sessions":
             table = store.sessions(status or None)
             table["file"] = [Path(p).name for p in table["source_path"]]
@@ -150,7 +150,7 @@ def export_command(
     from synergrasp.database.export import export_database, export_plans
     from synergrasp.database.store import GraspDatabase, parse_where
 
-    with GraspDatabase(db, create=False) as store:
+    with GraspDatabase(db, create=False, read_only_ok=True) as store:
         if plans:
             if where or synergy_set:
                 raise SynergraspError("--plans exports the plans table alone (no --where or --synergy-set)")
