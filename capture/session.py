@@ -12,6 +12,10 @@ re-projected into the colour camera (:mod:`synergrasp.capture.registration`) whe
 the depth image's camera info and the transform between the two frames (``/tf_static`` or ``/tf``);
 without them it is read as it is, with a warning and an entry in ``problems``.
 
+Chunk CRCs are verified on every open; a damaged chunk (or a record that runs past its chunk, a
+message on an undefined channel) costs only its own messages: one warning line and one entry in
+``problems`` each, naming the byte offset and the frames skipped (:mod:`synergrasp.capture.mcapscan`).
+
 A truncated file (cut anywhere, also mid-chunk) gives the frames wholly before the cut, a warning and
 an entry in ``problems`` naming how many; with none it is a :class:`SessionError`, as is every other
 unreadable input (no image channels, unknown encodings, colour and depth of different sizes, no camera
@@ -60,6 +64,18 @@ def open_session(path, *, color_topic: str | None = None, depth_topic: str | Non
                          intrinsics=intrinsics)
 
 
+def _ranges(values: list[int]) -> str:
+    """[3, 4, 5, 9] → "3–5, 9"."""
+    parts, start = [], None
+    for i, v in enumerate(values):
+        if start is None:
+            start = v
+        if i + 1 == len(values) or values[i + 1] != v + 1:
+            parts.append(str(start) if start == v else f"{start}–{v}")
+            start = None
+    return ", ".join(parts)
+
+
 def _unstamped(refs: list[MessageRef]) -> bool:
     return len(refs) > 1 and all(r.stamp_ns == refs[0].stamp_ns for r in refs)
 
@@ -73,7 +89,9 @@ class SessionReader:
     spacing); ``duration_s`` (frame_count / rate_hz); ``problems`` (unpaired images, truncation, ...).
     """
 
-    def __init__(self, path, *, color_topic=None, depth_topic=None, info_topic=None, intrinsics=None):
+    def __init__(self, path, *, color_topic=None, depth_topic=None, info_topic=None, intrinsics=None,
+                 verify_crc: bool = True):
+        self._verify_crc = verify_crc  # False only to measure what the check costs (bench capture)
         self.path = Path(path)
         self._file = McapFile(self.path)
         try:
@@ -99,7 +117,7 @@ class SessionReader:
                 f.encoding, f.frame_id = ch.image_header(f.kind, f.codec, data)
             return ros2msg.stamp_of(data) if f.codec == "ros2" else foxglove.stamp_of(data)
 
-        scan = self._file.scan(stamp)
+        scan = self._file.scan(stamp, self._verify_crc)
         for channel in scan.channels.values():
             if channel.id not in found:
                 found[channel.id] = ch.Found(channel, *ch.kind_of(channel))
@@ -132,6 +150,10 @@ class SessionReader:
 
         self._pairs = self._pair(scan.messages.get(color.channel.id, []), scan.messages.get(depth.channel.id, []))
         self.frame_count = len(self._pairs)
+        self.faults, self.truncated = scan.faults, scan.truncated
+        for note in self._fault_notes(scan, color, depth, self._file.message_counts()):
+            self.problems.append(note)
+            warnings.warn(f"{self.path.name}: {note}", stacklevel=4)
         if scan.truncated:
             if self.frame_count == 0:
                 raise SessionError(f"{self.path.name} is truncated ({scan.truncated}) and holds no complete frame")
@@ -228,6 +250,48 @@ class SessionReader:
             )
         return [(color_refs[i], depth_refs[j]) for i, j in zip(ci, di)]
 
+    @staticmethod
+    def _fault_notes(scan, color, depth, counts: dict[int, int] | None) -> list[str]:
+        """One line per fault of the scan, naming the images (and, by sequence number, the frames) it cost,
+        and one for images missing from the colour/depth sequence numbers, or from the counts of the
+        file's statistics (``counts``), without a fault to explain them."""
+        ids = {color.channel.id: "colour", depth.channel.id: "depth"}
+        notes = []
+        explained = {i: set() for i in ids}
+        for fault in scan.faults:
+            cost = []
+            for cid, seqs in fault.skipped.items():
+                role = ids.get(cid, scan.channels[cid].topic if cid in scan.channels else f"channel {cid}")
+                cost.append(f"{len(seqs)} {role} messages")
+                # a message on an undefined channel may be any image's: it explains a gap in either
+                for explains in ([cid] if cid in scan.channels else ids):
+                    explained.get(explains, set()).update(seqs)
+            frames = sorted({q for cid in ids for q in fault.skipped.get(cid, [])})
+            text = fault.text + ": skipped " + (", ".join(cost) or "no message")
+            if frames:
+                text += f" (frames {_ranges(frames)})"
+            if fault.rest_lost:
+                text += ", and whatever followed it there"
+            notes.append(text)
+        for cid, role in ids.items():
+            seen = scan.sequences.get(cid, [])
+            if len(seen) < 2 or any(b <= a for a, b in zip(seen, seen[1:])):
+                continue  # sequence numbers not counting up: they cannot tell what is missing
+            missing = sorted(set(range(seen[0], seen[-1] + 1)) - set(seen) - explained[cid])
+            if missing:
+                notes.append(f"{len(missing)} {role} images missing from the sequence (frames {_ranges(missing)})"
+                             + (" after the damage above" if scan.faults else ""))
+        for cid, role in ids.items():
+            read = len(scan.sequences.get(cid, [])) + len(explained[cid])
+            stated = (counts or {}).get(cid)
+            if stated is not None and stated > read and not scan.truncated:
+                seen = scan.sequences.get(cid, [])
+                gaps = len(set(range(seen[0], seen[-1] + 1)) - set(seen) - explained[cid]) if len(seen) > 1 else 0
+                if stated - read > gaps:
+                    notes.append(f"{stated - read - gaps} more {role} images than found are counted in the file's "
+                                 f"statistics ({stated}): lost" + (" after the damage above" if scan.faults else ""))
+        return notes
+
     def _intrinsics(self, scan, info, given: Intrinsics | None, listed, w: int, h: int) -> Intrinsics:
         if given is not None:
             if given.width == 0 and given.height == 0:
@@ -279,6 +343,11 @@ class SessionReader:
                 raise SessionError(f"frame {index} is {color.shape[1]}x{color.shape[0]} / {depth.shape[1]}x"
                                    f"{depth.shape[0]}, the session started at {self._size[1]}x{self._size[0]}")
             yield Frame(index, (color_ref.stamp_ns - self._t0) / 1e9, color_ref.stamp_ns, color, depth)
+
+    def verify(self):
+        """The whole-file checks beyond the chunk CRCs every open verifies (data-section and summary
+        CRCs): a list of :class:`synergrasp.capture.mcapscan.Fault`."""
+        return self._file.verify()
 
     def close(self) -> None:
         self._file.close()

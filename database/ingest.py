@@ -68,6 +68,34 @@ class IngestSettings:
     max_retries: int = 2
     start_method: str = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
     store: StoreSettings = field(default_factory=StoreSettings)
+    metadata: dict = field(default_factory=dict)  # subject/object/grasp_type/trial given for every session
+
+
+#: The session metadata the database keys grasps by (DESIGN.md: the ``synergrasp.session`` record).
+METADATA_KEYS = ("subject", "object", "grasp_type", "trial")
+SIDECAR_SUFFIX = ".meta.json"
+
+
+def sidecar_path(path: str | Path) -> Path:
+    """``NAME.meta.json`` beside ``NAME.mcap``."""
+    path = Path(path)
+    return path.with_name(path.stem + SIDECAR_SUFFIX)
+
+
+def session_metadata(path: str | Path, recorded: dict, given: dict) -> dict:
+    """The recording's own metadata, overridden by a sidecar ``NAME.meta.json`` beside it, overridden by
+    what the command line gives (values as strings, like MCAP metadata)."""
+    from synergrasp.atomic import read_json
+
+    merged = dict(recorded or {})
+    side = sidecar_path(path)
+    if side.is_file():
+        extra = read_json(side)
+        if not isinstance(extra, dict):
+            raise SynergraspError(f"{side}: a metadata sidecar must be one JSON object")
+        merged.update({k: str(v) for k, v in extra.items() if v is not None})
+    merged.update({k: str(v) for k, v in (given or {}).items() if v is not None})
+    return merged
 
 
 @dataclass
@@ -152,9 +180,10 @@ def _owner_alive(owner: str | None) -> bool:
 
 
 class _Ingester:
-    def __init__(self, db: GraspDatabase, mapping: str = "kinematic"):
+    def __init__(self, db: GraspDatabase, mapping: str = "kinematic", metadata: dict | None = None):
         self.db = db
         self.mapping = mapping
+        self.metadata = metadata or {}
         self.owner = f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:12]}"
 
     def claim(self, path: str, hashing: Future) -> tuple[int | None, SessionOutcome | None]:
@@ -215,7 +244,7 @@ class _Ingester:
             return SessionOutcome(path, "failed", sid, str(payload))
 
     def _write(self, cur, path: str, sid: int, result: Any) -> SessionOutcome:
-        metadata = dict(getattr(result, "metadata", {}) or {})
+        metadata = session_metadata(path, getattr(result, "metadata", {}) or {}, self.metadata)
         subject_id = self.db.ensure(cur, "subjects", metadata.get("subject"))
         description = metadata.get("object_description")
         if isinstance(description, str):  # MCAP metadata values are strings: a JSON object here
@@ -253,8 +282,11 @@ class _Ingester:
              grasp_type_id, None if trial is None else str(trial), int(getattr(result, "frames", frames)),
              json.dumps(task), utc_now(), sid),
         )
-        message = "" if grasps else "no grasp instant found"
-        return SessionOutcome(path, "done", sid, message, frames=frames, grasps=grasps)
+        notes = [] if grasps else ["no grasp instant found"]
+        if not any(metadata.get(k) for k in METADATA_KEYS):
+            notes.append(f"warning: no metadata ({', '.join(METADATA_KEYS)}): give --subject/--object/--grasp-type/"
+                         f"--trial or {sidecar_path(path).name}, or fix it with synergrasp db set-meta")
+        return SessionOutcome(path, "done", sid, "; ".join(notes), frames=frames, grasps=grasps)
 
     @staticmethod
     def _write_trajectory(cur, sid: int, trajectory: pd.DataFrame) -> int:
@@ -309,7 +341,7 @@ def iter_ingest(
         cleanup.callback(hasher.shutdown, wait=True, cancel_futures=True)
         # Hash ahead in a thread (hashlib releases the GIL) so claiming never waits on reading a file.
         pending = [(p, hasher.submit(file_sha256, p)) for p in paths]
-        ingester = _Ingester(db, settings.mapping)
+        ingester = _Ingester(db, settings.mapping, settings.metadata)
         if on_start:
             on_start(pool)
 

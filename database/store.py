@@ -346,6 +346,28 @@ class GraspDatabase:
             params.append(status)
         return self.read_sql(query + " ORDER BY sessions.id", params)
 
+    def set_session_metadata(self, session: str, given: dict) -> dict:
+        """Set subject/object/grasp_type/trial of the session ``session`` (id or source path) and of its
+        grasps; returns the session's new metadata with its id."""
+        with self.transaction() as cur:
+            query = "SELECT id, metadata FROM sessions WHERE " + ("id = ?" if session.isdigit() else "source_path = ?")
+            row = cur.execute(query, (int(session) if session.isdigit() else str(session),)).fetchone()
+            if row is None:
+                raise DatabaseError(f"{self.path}: no session {session!r} (give its id or its file's path as stored)")
+            sid, stored = row
+            metadata = {**json.loads(stored or "{}"), **{k: str(v) for k, v in given.items()}}
+            ids = {
+                "subject_id": self.ensure(cur, "subjects", metadata.get("subject")),
+                "object_id": self.ensure(cur, "objects", metadata.get("object")),
+                "grasp_type_id": self.ensure(cur, "grasp_types", metadata.get("grasp_type")),
+            }
+            trial = metadata.get("trial")
+            for table, key in (("sessions", "id"), ("grasps", "session_id")):
+                cur.execute(f"UPDATE {table} SET subject_id = ?, object_id = ?, grasp_type_id = ?, trial = ? WHERE {key} = ?",
+                            (*ids.values(), trial, sid))
+            cur.execute("UPDATE sessions SET metadata = ? WHERE id = ?", (json.dumps(metadata), sid))
+        return {"id": sid, **{k: metadata.get(k) for k in ("subject", "object", "grasp_type", "trial")}}
+
     # -- imports and synergy sets -------------------------------------------------------------
 
     @staticmethod

@@ -6,22 +6,41 @@ Also the project's JSON reading and numpy-aware JSON encoding, so every file for
 from __future__ import annotations
 
 import contextlib
+import glob
 import json
 import os
 import tempfile
 from pathlib import Path
 from typing import Any, Iterator
 
+from synergrasp.lifetime import pid_alive
+
+
+def remove_stale(target: Path) -> list[Path]:
+    """Remove the temporary files of ``target`` that a killed writer left (``.NAME.PID.xxxx.tmp``
+    whose PID is no longer alive); returns them. A live writer's file is left alone."""
+    removed = []
+    for tmp in target.parent.glob(f".{glob.escape(target.name)}.*.tmp"):
+        pid = tmp.name[len(target.name) + 2 :].split(".", 1)[0]
+        if pid.isdigit() and int(pid) != os.getpid() and not pid_alive(int(pid)):
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+                removed.append(tmp)
+    return removed
+
 
 @contextlib.contextmanager
 def atomic_path(target: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path in the target's folder; on success it is renamed onto ``target``.
 
-    On any exception the temporary file is removed and ``target`` is left as it was.
+    On any exception the temporary file is removed and ``target`` is left as it was. A kill (which
+    runs no cleanup) strands the temporary file; it carries the writer's pid, and the next write of
+    the same target removes it.
     """
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    remove_stale(target)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.{os.getpid()}.", suffix=".tmp", dir=target.parent)
     os.close(fd)
     # mkstemp makes the file owner-only; give it the mode a plain open() would have.
     umask = os.umask(0)

@@ -48,7 +48,8 @@ def parent_death_signal(sig: int = signal.SIGKILL) -> bool:
         return False
 
 
-def _alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether a process with this pid exists (another user's counts)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -65,12 +66,12 @@ def _watch(owner: int, parent: int) -> None:
         try:
             pidfd = os.pidfd_open(owner)
         except OSError:
-            pidfd = None if _alive(owner) else -1
+            pidfd = None if pid_alive(owner) else -1
     if pidfd is not None and pidfd >= 0:
         while select.select([pidfd], [], [], _POLL_S)[0] == [] and os.getppid() == parent:
             pass
     elif pidfd is None:
-        while _alive(owner) and os.getppid() == parent:
+        while pid_alive(owner) and os.getppid() == parent:
             time.sleep(_POLL_S)
     os.kill(os.getpid(), signal.SIGKILL)
 
@@ -86,7 +87,7 @@ def die_with(owner: int | None = None) -> None:
         return
     _armed.add(os.getpid())
     parent_death_signal()
-    if os.getppid() != parent or not _alive(owner):  # died while we were arming
+    if os.getppid() != parent or not pid_alive(owner):  # died while we were arming
         os.kill(os.getpid(), signal.SIGKILL)
     threading.Thread(target=_watch, args=(owner, parent), name="die-with-owner", daemon=True).start()
 

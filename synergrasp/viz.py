@@ -1,7 +1,8 @@
 """Rerun recordings (``--rrd FILE``): one place that opens, closes and reads them back.
 
-A recording is written to a temporary name beside the target and renamed when it is closed, so
-an interrupted command never leaves a half-written ``.rrd`` under the requested name.
+A recording is written to a temporary name beside the target and renamed when it is closed
+(:func:`synergrasp.atomic.atomic_path`), so an interrupted command never leaves a half-written
+``.rrd`` under the requested name, and a killed one's temporary file goes on the next run.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import os
 from pathlib import Path
 from typing import Iterator
 
+from synergrasp.atomic import atomic_path
 from synergrasp.errors import FormatError
 
 
@@ -19,20 +21,14 @@ def recording(path: str | os.PathLike, application_id: str = "synergrasp") -> It
     """Yield a ``rerun.RecordingStream`` saving to ``path``; the file appears when the block ends."""
     import rerun as rr
 
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(f".{target.name}.tmp")
-    rec = rr.RecordingStream(application_id)
-    rec.save(str(tmp))
-    try:
-        yield rec
-        rec.flush()
-        rec.disconnect()
-        os.replace(tmp, target)
-    finally:
-        if tmp.exists():
+    with atomic_path(path) as tmp:
+        rec = rr.RecordingStream(application_id)
+        rec.save(str(tmp))
+        try:
+            yield rec
+            rec.flush()
+        finally:
             rec.disconnect()
-            tmp.unlink()
 
 
 def entity_paths(path: str | os.PathLike) -> set[str]:

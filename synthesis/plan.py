@@ -1,8 +1,9 @@
 """The grasp plan (``"format": "synergrasp.plan/1"``): what synthesis hands the robot.
 
 :class:`GraspPlan` is the plan as a frozen record; :meth:`GraspPlan.to_dict` gives the file's
-fields in the file's order and :meth:`GraspPlan.from_dict` checks the ones a consumer relies on,
-so a foreign or truncated file is one clear error. :class:`Verification` is the plan's record of
+fields in the file's order and :meth:`GraspPlan.from_dict` checks every field a consumer uses and
+every field whose type is fixed (positive object sizes, numeric amplitudes, ...), so a foreign,
+truncated or hand-edited file is one clear error before any motion. :class:`Verification` is the plan's record of
 its check in simulation (written by the robot stage, ``robot/verify.py``); it lives beside the plan
 because it is part of the plan's file and synthesis does not import the robot stage.
 """
@@ -35,6 +36,19 @@ def _finite_vector(value, length: int, what: str) -> list[float]:
     return arr.tolist()
 
 
+def _numbers(value, what: str) -> np.ndarray:
+    """A number or list of numbers, all finite (bools and text refused)."""
+    if isinstance(value, (bool, str)) or (isinstance(value, list) and any(isinstance(v, (bool, str)) for v in value)):
+        raise FormatError(f"plan: {what} must be numbers, got {value!r}")
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise FormatError(f"plan: {what} must be numbers, got {value!r}") from None
+    if not np.all(np.isfinite(arr)):
+        raise FormatError(f"plan: {what} must be finite numbers")
+    return arr
+
+
 def _pose(value, what: str) -> dict:
     if not isinstance(value, dict) or "xyz" not in value or "rpy" not in value:
         raise FormatError(f"plan: {what} must be {{xyz, rpy}}")
@@ -54,7 +68,22 @@ def _validate(plan: dict) -> None:
     for key in OBJECT_KINDS[obj["kind"]]:
         if key not in obj:
             raise FormatError(f"plan: a {obj['kind']} object needs {key!r}")
+        sizes = np.atleast_1d(_numbers(obj[key], f"object.{key}"))
+        if sizes.size == 0 or np.any(sizes <= 0):
+            raise FormatError(f"plan: object.{key} must be positive (m), got {obj[key]}")
     _finite_vector(obj.get("centre"), 3, "object.centre")
+    if _numbers(plan["amplitudes"], "amplitudes").ndim != 1:  # empty for a hand-built plan (robot.plans)
+        raise FormatError("plan: amplitudes must be a list of numbers (rad)")
+    if _numbers(plan["alpha"], "alpha").ndim != 0 or plan["alpha"] <= 0:
+        raise FormatError(f"plan: alpha must be a positive number (m), got {plan['alpha']!r}")
+    for key in ("quality", "epsilon"):  # null in a hand-built plan
+        if plan[key] is not None and _numbers(plan[key], key).ndim != 0:
+            raise FormatError(f"plan: {key} must be a number or null")
+    if not isinstance(plan["collision_free"], bool):
+        raise FormatError(f"plan: collision_free must be true or false, got {plan['collision_free']!r}")
+    for key in ("trace", "preshape_contacts", "closed_contacts"):
+        if not isinstance(plan[key], list):
+            raise FormatError(f"plan: {key} must be a list")
     _pose(plan["wrist_world"], "wrist_world")
     _pose(plan["wrist_robot_base"], "wrist_robot_base")
     for key in ("preshape", "closed"):

@@ -6,6 +6,9 @@ open (the index scan) included. The content is sensor-like: a smooth shaded scen
 noise (σ = 3 grey levels) and a depth surface with mm-scale noise and 3 % dropouts, so chunk
 compression sees what it would see on a recording, neither constant images nor pure noise.
 ``compression`` gives the same figures for each chunk compression (read frames/s, write frames/s, MB).
+``read_fps`` verifies every chunk's CRC, as every reader does; ``read_fps_without_crc`` reads the same
+file with the check off, in the same run and alternating with it, and ``crc_cost`` is the fraction of
+read time the check adds (1 − read_fps / read_fps_without_crc).
 ``generate_fps``: frames/s of one synthetic session by ``synergrasp.datasets.generator``, writing
 included; None when the generator is not installed.
 """
@@ -48,11 +51,11 @@ def _write(path: Path, frames, compression: str) -> float:
     return time.perf_counter() - start
 
 
-def _read(path: Path) -> tuple[float, int]:
-    from synergrasp.capture.session import open_session
+def _read(path: Path, verify_crc: bool = True) -> tuple[float, int]:
+    from synergrasp.capture.session import SessionReader
 
     start = time.perf_counter()
-    with open_session(path) as session:
+    with SessionReader(path, verify_crc=verify_crc) as session:
         count = sum(1 for _ in session.frames())
     return time.perf_counter() - start, count
 
@@ -65,9 +68,14 @@ def read_figures(frames: int, compressions, repeats: int) -> dict:
         for compression in compressions:
             path = Path(tmp) / f"bench_{compression}.mcap"
             write_s = _write(path, data, compression)
-            best = min(_read(path)[0] for _ in range(repeats))
+            times = {True: [], False: []}
+            for _ in range(repeats):
+                for verify in (True, False):
+                    times[verify].append(_read(path, verify)[0])
+            best = min(times[True])
             out[compression] = {
                 "read_fps": frames / best,
+                "read_fps_without_crc": frames / min(times[False]),
                 "write_fps": frames / write_s,
                 "mb": path.stat().st_size / 1e6,
             }
@@ -100,8 +108,11 @@ def run(quick: bool = False) -> dict:
     compressions = [DEFAULT_COMPRESSION] if quick else [DEFAULT_COMPRESSION] + [
         c for c in COMPRESSIONS if c != DEFAULT_COMPRESSION]
     figures = read_figures(frames, compressions, repeats=1 if quick else 3)
+    default = figures[DEFAULT_COMPRESSION]
     return {
-        "read_fps": figures[DEFAULT_COMPRESSION]["read_fps"],
+        "read_fps": default["read_fps"],
+        "read_fps_without_crc": default["read_fps_without_crc"],
+        "crc_cost": 1.0 - default["read_fps"] / default["read_fps_without_crc"],
         "generate_fps": generate_fps(),
         "frames": frames,
         "default_compression": DEFAULT_COMPRESSION,

@@ -1,7 +1,7 @@
 """The ``synergrasp`` command: one entry point, a subcommand per job.
 
 Bad input never shows a traceback: library errors (:class:`synergrasp.errors.SynergraspError`)
-and OS errors become one line on stderr and exit code 1; usage errors exit 2.
+and OS errors become one line on stderr and exit code 1; usage errors are one line too and exit 2.
 """
 
 from __future__ import annotations
@@ -20,13 +20,31 @@ for _module in pkgutil.iter_modules(__path__):
         importlib.import_module(f"{__name__}.{_module.name}")
 
 
+def _one_line_warning(message, category, filename, lineno, line=None) -> str:
+    """Warnings print as one ``warning: ...`` line (not Python's two lines with the source)."""
+    return f"warning: {str(message).splitlines()[0] if str(message) else category.__name__}\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI. With ``argv`` given (tests), return the exit code; otherwise exit with it."""
+    import warnings
+
     from synergrasp.cli.common import err_console
 
+    warnings.formatwarning = _one_line_warning
+    from typer import Abort
+    from typer._click.exceptions import ClickException
+
     try:
-        app(args=argv, prog_name="synergrasp")
-        code = 0
+        result = app(args=argv, prog_name="synergrasp", standalone_mode=False)
+        code = result if isinstance(result, int) else 0  # --help and typer.Exit give their exit code
+    except ClickException as exc:  # a usage error: one line, not click's usage box
+        if exc.format_message():  # empty when the help was shown for a bare command
+            sys.stderr.write(f"error: {exc.format_message()} (see --help)\n")
+        code = exc.exit_code
+    except Abort:
+        sys.stderr.write("aborted\n")
+        code = 1
     except SystemExit as exc:
         code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
     except KeyboardInterrupt:

@@ -11,7 +11,7 @@ from synergrasp.cli.app import app
 from synergrasp.cli.common import console, emit_json, key_value_table
 from synergrasp.errors import SynergraspError
 
-STAGES = ["capture", "detect", "track", "ingest", "synth", "robot", "retarget", "scale"]
+STAGES = ["capture", "detect", "track", "ingest", "synth", "robot", "retarget", "scale", "faults"]
 
 
 @app.command("bench")

@@ -34,14 +34,25 @@ def info(
     depth_topic: str = DEPTH_TOPIC,
     info_topic: str = INFO_TOPIC,
     intrinsics: str = INTRINSICS,
+    check: bool = typer.Option(False, "--check", help="Also verify the data-section and summary CRCs; exit 1 on any fault."),
 ) -> None:
-    """Channels, encodings, paired frames, rate, duration, intrinsics, metadata and problems of a session."""
+    """Channels, encodings, paired frames, rate, duration, intrinsics, metadata and problems of a session.
+
+    Chunk CRCs are always verified; with --check the whole file is (like ``mcap doctor``) and any
+    fault, truncation included, makes the exit code 1."""
     import warnings
 
+    from synergrasp.errors import SessionError
+
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # truncation is reported under "problems"
+        warnings.simplefilter("ignore")  # truncation and faults are reported under "problems"
         reader = open_from_options(session, color_topic, depth_topic, info_topic, intrinsics)
     with reader:
+        faults = [f.text for f in reader.faults] + ([f"truncated: {reader.truncated}"] if reader.truncated else [])
+        if check:
+            extra = [f.text for f in reader.verify()]
+            reader.problems.extend(extra)
+            faults += extra
         k = reader.intrinsics
         summary = {
             "path": str(session),
@@ -58,6 +69,8 @@ def info(
         }
     if json_out:
         emit_json(summary)
+        if check and faults:
+            raise SessionError(f"{session.name}: {len(faults)} faults found by the check")
         return
     rows = {
         "frames": summary["frames"],
@@ -76,3 +89,5 @@ def info(
     for c in reader.channels:
         table.add_row(c["topic"], c["schema"], c["encoding"] or "", str(c["messages"]), c["role"] or "")
     console.print(table)
+    if check and faults:
+        raise SessionError(f"{session.name}: {len(faults)} faults found by the check (listed above)")

@@ -42,9 +42,18 @@ def ingest_command(
     mapping: str = MAPPING_OPTION,
     ray: str | None = typer.Option(None, "--ray", help=RAY_HELP),
     connect_timeout: float = typer.Option(10.0, "--connect-timeout", help="Seconds to reach a Ray cluster."),
+    subject: str = typer.Option(None, "--subject", help="Subject of every session given (overrides its metadata)."),
+    object_: str = typer.Option(None, "--object", help="Object grasped in every session given."),
+    grasp_type: str = typer.Option(None, "--grasp-type", help="Grasp type of every session given."),
+    trial: str = typer.Option(None, "--trial", help="Trial of every session given."),
     json_out: bool = JSON_OPTION,
 ) -> None:
-    """Process sessions (decode, detect, track, extract the grasp) into the database, in parallel."""
+    """Process sessions (decode, detect, track, extract the grasp) into the database, in parallel.
+
+    A session's metadata is its MCAP's synergrasp.session record, overridden by a sidecar
+    NAME.meta.json beside NAME.mcap ({"subject": ..., "object": ..., "grasp_type": ..., "trial": ...};
+    JSON only: no YAML library is a dependency), overridden by these options. A session with none
+    is stored with a one-line warning; fix it later with synergrasp db set-meta."""
     import time
 
     from synergrasp.database.ingest import IngestReport, IngestSettings, iter_ingest
@@ -61,7 +70,10 @@ def ingest_command(
     outcomes = []
     ray_settings = None if ray is None else RaySettings(ray, num_cpus=workers if workers > 1 else None,
                                                         connect_timeout_s=connect_timeout)
-    stream = iter_ingest(sessions, db, processor, settings=IngestSettings(workers=workers, mapping=mapping, ray=ray_settings))
+    given = {"subject": subject, "object": object_, "grasp_type": grasp_type, "trial": trial}
+    stream = iter_ingest(sessions, db, processor, settings=IngestSettings(
+        workers=workers, mapping=mapping, ray=ray_settings,
+        metadata={k: v for k, v in given.items() if v is not None}))
     with progress_bar("ingest", len(sessions), shown=not json_out) as advance:
         for outcome in stream:
             outcomes.append(outcome)
@@ -93,6 +105,31 @@ def info_command(db: Path = DB_OPTION, json_out: bool = JSON_OPTION) -> None:
         emit_json(counts)
     else:
         console.print(key_value_table(f"grasp database {db}", counts))
+
+
+@db_app.command("set-meta")
+def set_meta_command(
+    session: str = typer.Argument(..., help="The session: its id in the database, or its file's path."),
+    db: Path = DB_OPTION,
+    subject: str = typer.Option(None, "--subject"),
+    object_: str = typer.Option(None, "--object"),
+    grasp_type: str = typer.Option(None, "--grasp-type"),
+    trial: str = typer.Option(None, "--trial"),
+    json_out: bool = JSON_OPTION,
+) -> None:
+    """Set a stored session's subject, object, grasp type or trial (and its grasps'), without re-ingesting."""
+    from synergrasp.database.store import GraspDatabase
+
+    given = {"subject": subject, "object": object_, "grasp_type": grasp_type, "trial": trial}
+    given = {k: v for k, v in given.items() if v is not None}
+    if not given:
+        raise SynergraspError("nothing to set: give --subject, --object, --grasp-type or --trial")
+    with GraspDatabase(db, create=False) as store:
+        row = store.set_session_metadata(session, given)
+    if json_out:
+        emit_json(row)
+    else:
+        console.print(key_value_table(f"session {row['id']} in {db}", row))
 
 
 @db_app.command("list")

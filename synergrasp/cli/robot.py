@@ -22,7 +22,10 @@ def execute_command(
     rate_hz: float = typer.Option(1000.0, "--rate", help="Control rate (Hz)."),
     json_out: bool = typer.Option(False, "--json", help="Print the report as one JSON object."),
 ) -> None:
-    """Execute a plan: a minimum-jerk reach by CLIK, the preshape, the closing command, a 10 cm lift."""
+    """Execute a plan: a minimum-jerk reach by CLIK, the preshape, the closing command, a 10 cm lift.
+
+    The report is written after the motion files (--mcap, --csv, --rrd): it is the unit, and the set
+    is complete when it exists."""
     import numpy as np
 
     from synergrasp.atomic import write_json
@@ -35,8 +38,6 @@ def execute_command(
     plan = load_plan(plan_path)
     result = execute(plan, ExecuteSettings(reach_duration_s=reach_s, rate_hz=rate_hz), sim=sim)
     report = result
-    if report_path:
-        write_json(report_path, report.to_dict())
     if mcap_path or csv_path:
         from synergrasp.robot.export import write_csv, write_mcap
 
@@ -48,6 +49,8 @@ def execute_command(
         from synergrasp.robot.recording import record_execution
 
         record_execution(rrd_path, result, plan)
+    if report_path:  # last: a report on disk means its motion files are complete (the report is the unit)
+        write_json(report_path, report.to_dict())
     if json_out:
         emit_json(report.to_dict())
         return

@@ -39,6 +39,37 @@ def _numbers(text: str | None, n: int, flag: str) -> list[float] | None:
     return values
 
 
+def check_request(scene, settings) -> None:
+    """Refuse what no search can satisfy, before searching: an object beyond the arm's reach, a fixed
+    wrist beyond the arm's reach or outside the bounds' position box (where no hand can touch it)."""
+    import numpy as np
+
+    from synergrasp.robot.arm import load_arm
+    from synergrasp.synthesis.bounds import table_one
+    from synergrasp.synthesis.hand import load_hand
+
+    arm, hand = load_arm(), load_hand()
+    shoulder = np.asarray(settings.robot_base_world["xyz"], float) + [0.0, 0.0, arm.shoulder_height]
+    reach = arm.reach + arm.flange_offset + hand.l_hand
+    centre = np.asarray(scene.target.centre, float)
+    far = float(np.linalg.norm(centre - shoulder))
+    if far > reach:
+        raise SynthesisError(f"the object at {np.round(centre, 3).tolist()} m is {far:.2f} m from the arm's shoulder, "
+                             f"beyond its reach of {reach:.2f} m (arm {arm.reach:.2f} + flange {arm.flange_offset:.3f} "
+                             f"+ hand {hand.l_hand:.3f} m)")
+    if settings.fixed_wrist is None:
+        return
+    wrist = np.asarray(settings.fixed_wrist[:3], float)
+    if np.linalg.norm(wrist - shoulder) > arm.reach + arm.flange_offset:
+        raise SynthesisError(f"--fixed-wrist at {wrist.tolist()} m is beyond the arm's reach "
+                             f"({arm.reach + arm.flange_offset:.2f} m from its shoulder)")
+    box = table_one(scene.target, hand.l_hand, hand.h_hand, np.array([[-2.0, 2.0]] * 2), settings.bounds)
+    for name, value, lo, hi in zip(("x", "y", "z"), wrist, box.lower[2:5], box.upper[2:5]):
+        if not lo - 1e-9 <= value <= hi + 1e-9:
+            raise SynthesisError(f"--fixed-wrist {name} = {value:g} m lies outside the bounds' {name} interval "
+                                 f"[{lo:.3f}, {hi:.3f}] m for this object: the hand could not reach it from there")
+
+
 @app.command("synthesize")
 def synthesize(
     object_: str = typer.Option(..., "--object", help="A catalogue object (ball, cylinder, box, ...) or a mesh file (.stl/.obj, metres)."),
@@ -62,7 +93,9 @@ def synthesize(
     rrd: Path | None = typer.Option(None, "--rrd", help="Write a rerun recording of the grasp and the Q trace."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object (the plan's summary)."),
 ) -> None:
-    """Synthesise a grasp: annealing over two eigengrasp amplitudes and the wrist pose, then close the fingers."""
+    """Synthesise a grasp: annealing over two eigengrasp amplitudes and the wrist pose, then close the fingers.
+
+    The plan is written after its --rrd: it is the unit, and the pair is complete when it exists."""
     from synergrasp.synthesis.objects import load_scene
     from synergrasp.synthesis.plan import save_plan
     from synergrasp.synthesis.planner import PlannerSettings, load_synergies, plan
@@ -73,6 +106,7 @@ def synthesize(
     settings = PlannerSettings(iterations=iterations, seed=seed, bounds=bounds, temperature=temperature, distance_m=distance_m,
                                fixed_wrist=_numbers(fixed_wrist, 6, "--fixed-wrist"), chains=chains,
                                wrist_rpy_start=_numbers(start_rpy, 3, "--start-rpy"))
+    check_request(scene, settings)
     if verify:
         from synergrasp.robot.verify import VerifySettings, verified_plan
 
@@ -85,13 +119,13 @@ def synthesize(
             result = plan(scene, syn, settings)
     for note in result.warnings:
         err_console.print(f"warning: {note}", style="yellow")
-    save_plan(out, result)
     if rrd is not None:
         from synergrasp.synthesis.visual import log_plan
         from synergrasp.viz import recording
 
         with recording(rrd, "synergrasp-synthesize") as rec:
             log_plan(rec, result)
+    save_plan(out, result)  # last: the plan is the unit, its .rrd is complete when it exists
     summary = {
         "plan": str(out),
         "object": result.object["name"],
