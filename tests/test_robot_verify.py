@@ -80,7 +80,8 @@ def test_verify_of_an_object_the_robot_cannot_reach_is_one_error_line(tmp_path, 
     out = tmp_path / "far.json"
     code = main(["synthesize", "--object", "ball", "--at", "1.5,0,0.13", "-o", str(out), "--verify", "--iterations", "100"])
     err = capsys.readouterr().err.strip().splitlines()
-    assert code == 1 and len(err) == 1 and "refused all" in err[0] and not out.exists()
+    # refused before any search: 2.3 m from the shoulder is beyond the arm's reach with the hand
+    assert code == 1 and len(err) == 1 and "beyond its reach" in err[0] and not out.exists()
 
 
 def test_verify_refuses_an_object_the_simulation_has_no_model_of(tmp_path, capsys):

@@ -174,7 +174,7 @@ def _plan_class(folder: Path, rng: random.Random) -> dict:
             "wrist_robot_base": {"xyz": [0, 0, 0], "rpy": [0, 0, 0]}, "preshape": {"thumb_abd": 0.0},
             "closed": {"thumb_abd": 0.0}, "quality": 1.0, "alpha": 0.05, "trace": [], "collision_free": True,
             "preshape_contacts": [], "closed_contacts": [], "epsilon": 0.0, "settings": {}, "seed": 0}
-    bad_values = ["abc", None, -1, 0, [1, "x"], {"a": 1}, float("nan"), True]
+    bad_values = ["abc", {"a": 1}, True]  # wrong for every field's type (a bool only where none is one)
     out = _tally()
     for i, field_name in enumerate([k for k in base if k not in ("format", "settings", "seed")] + ["object.radius"] * 3):
         plan = json.loads(json.dumps(base))
@@ -182,7 +182,7 @@ def _plan_class(folder: Path, rng: random.Random) -> dict:
         if field_name == "object.radius":
             plan["object"]["radius"] = rng.choice([0, -0.01, "abc"])
         else:
-            plan[field_name] = value
+            plan[field_name] = "yes" if field_name == "collision_free" else value
         path = folder / "plan.json"
         path.write_text(json.dumps(plan, allow_nan=True))
         _judge(out, *_cli(["execute", str(path), "--sim", "kinematic"]))
