@@ -8,7 +8,8 @@ chunk by chunk. A cut chunk still gives the messages that lie wholly before the 
 lz4 and, where its blocks are complete, zstd). Record layouts: https://mcap.dev/spec.
 
 Integrity: each chunk's CRC (of its uncompressed records, when the writer stored one) is checked as
-the chunk is walked (``zlib.crc32``; its cost is in ``synergrasp bench capture``). A chunk that fails
+the chunk is walked (ISA-L's CRC-32 through ``isal``, else ``zlib.crc32``; its cost is in
+``synergrasp bench capture``). A chunk that fails
 it gives none of its messages; a record whose length runs past its chunk, a message on a channel id
 no Channel record defines, and a record length that runs past the end of a file that ends properly
 with its footer (corruption, not a cut) are faults too. Each fault is a :class:`Fault` naming its
@@ -20,7 +21,11 @@ from __future__ import annotations
 import contextlib
 import mmap
 import struct
-import zlib
+
+try:  # ISA-L's CRC-32 (the same polynomial as zlib's) is several times faster on large chunks
+    from isal.isal_zlib import crc32
+except ImportError:  # a platform without its wheel
+    from zlib import crc32
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterator
@@ -238,7 +243,7 @@ class McapFile:
 
     def _checked_walk(self, out: McapScan, data, index: int, stamp: StampFn, pos: int, crc: int) -> None:
         """Walk a chunk's records, or, when they fail the chunk's CRC (0: none stored), only count them."""
-        actual = zlib.crc32(data) if crc else 0
+        actual = crc32(data) if crc else 0
         if actual == crc:
             self._walk_chunk(out, data, index, stamp, pos)
             return
@@ -327,7 +332,7 @@ class McapFile:
                 faults.append(Fault("crc", footer, f"footer at byte {footer} points its summary past itself ({start})"))
             else:
                 with memoryview(mm) as mv, mv[start:footer + 9 + 16] as covered:
-                    actual = zlib.crc32(covered)
+                    actual = crc32(covered)
                 if actual != summary_crc:
                     faults.append(Fault("crc", start, f"summary at byte {start} fails its CRC (stored "
                                                       f"0x{summary_crc:08x}, computed 0x{actual:08x})"))
@@ -336,7 +341,7 @@ class McapFile:
             (data_crc,) = struct.unpack_from("<I", mm, data_end + 9)
             if data_crc:
                 with memoryview(mm) as mv, mv[:data_end] as covered:
-                    actual = zlib.crc32(covered)
+                    actual = crc32(covered)
                 if actual != data_crc:
                     faults.append(Fault("crc", data_end, f"data section fails its CRC (DataEnd at byte {data_end}: "
                                                          f"stored 0x{data_crc:08x}, computed 0x{actual:08x})"))

@@ -69,6 +69,7 @@ def read_figures(frames: int, compressions, repeats: int) -> dict:
             path = Path(tmp) / f"bench_{compression}.mcap"
             write_s = _write(path, data, compression)
             times = {True: [], False: []}
+            _read(path, False)  # untimed: imports and first page touches are neither side's cost
             for _ in range(repeats):
                 for verify in (True, False):
                     times[verify].append(_read(path, verify)[0])
