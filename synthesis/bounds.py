@@ -110,7 +110,7 @@ def table_one(target: Solid, l_hand: float, h_hand: float, amplitude_limits: np.
         if not (math.isfinite(distance) and distance >= 0):
             raise SynthesisError(f"the hand–object distance must be a finite number ≥ 0 m, got {distance}")
         x_d = xc - r - l_palm - distance
-        farthest = l_hand - r - l_palm + DISTANCE_BAND  # the band still touches Table I's x interval
+        farthest = xc - r - l_palm + DISTANCE_BAND - pos[0][0]  # the band still touches Table I's x interval
         if x_d + DISTANCE_BAND < pos[0][0]:
             raise SynthesisError(f"a hand–object distance of {distance:g} m puts the wrist at x = {x_d:.3f} m, beyond "
                                  f"Table I's x interval [{pos[0][0]:.3f}, {pos[0][1]:.3f}] m: at most {farthest:.3f} m")

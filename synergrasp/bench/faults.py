@@ -3,7 +3,7 @@
 Per class: ``tries``; ``clean`` (a typed error or a named warning/problem: one clear line);
 ``recovered`` (tries that still gave a usable result: frames read, the rest of a file);
 ``tracebacks`` (an exception that is not the library's typed error: target 0); ``silent_losses``
-(frames lost, or bad input accepted, with nothing said: target 0). Classes:
+(frames lost, damaged data or bad input accepted, with nothing said: target 0). Classes:
 
 - sessions (a 90-frame 64×48 session, uncompressed and zstd): ``crc`` (16 flipped bytes at a random
   place of a random chunk), ``truncation`` (a cut at a random byte), ``record_length`` (a random
@@ -130,7 +130,8 @@ def _session_class(kind: str, sources: dict, folder: Path, tries: int, rng: rand
                     named = bool(s.problems) or bool(said)
             out["recovered"] += frames > 0
             out["clean"] += named
-            out["silent_losses"] += frames < FRAMES and not named
+            # silent: frames lost, or damage (anything but a cut, which may miss the data) accepted unnamed
+            out["silent_losses"] += not named and (frames < FRAMES or kind != "truncation")
         except SynergraspError:
             out["clean"] += 1
         except Exception:  # noqa: BLE001 - counting exactly these is the point
