@@ -83,3 +83,15 @@ def test_a_killed_writers_temporary_file_goes_on_the_next_write(tmp_path):
     with atomic_path(target) as tmp:
         tmp.write_text("whole")
     assert target.read_text() == "whole" and list(tmp_path.glob(".out.json.*.tmp")) == []
+
+
+def test_db_list_shows_each_error_whole(tmp_path, capsys):
+    junk = tmp_path / ("a_long_session_name_" * 3 + ".mcap")
+    junk.write_bytes(b"\x89MCAP0\r\njunk")
+    db = tmp_path / "g.sqlite"
+    assert main(["ingest", str(junk), "--db", str(db)]) == 1
+    capsys.readouterr()
+    assert main(["db", "list", "--db", str(db), "--status", "failed"]) == 0
+    with GraspDatabase(db, create=False) as store:
+        error = store.sessions("failed").loc[0, "error"]
+    assert len(error) > 80 and f"session 1 (failed): {error}" in capsys.readouterr().out.splitlines()

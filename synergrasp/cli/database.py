@@ -163,14 +163,19 @@ def list_command(
         return
     from rich.table import Table
 
+    # errors are long: one whole line each under the table, never a column cut at the terminal's width
+    errors = "error" in shown
+    shown = [c for c in shown if c != "error"]
     out = Table(title=f"{what} in {db} ({len(table)})")
     for column in shown:
-        wide = column in ("error", "name")
-        out.add_column(column, no_wrap=not wide, overflow="fold" if wide else "ellipsis", min_width=None if column == "file" else min(len(column), 12))
+        out.add_column(column, overflow="fold", min_width=min(len(column), 5))
     rows = table if limit == 0 else table.head(limit)
     for _, row in rows.iterrows():
         out.add_row(*("" if v is None or v != v else f"{v:.4g}" if isinstance(v, float) else str(v) for v in row[shown]))
     console.print(out)
+    if errors:
+        for _, row in rows[rows["error"].notna()].iterrows():
+            console.print(f"session {row['id']} ({row['status']}): {row['error']}", soft_wrap=True, markup=False, highlight=False)
 
 
 @db_app.command("export")
