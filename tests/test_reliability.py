@@ -9,6 +9,7 @@ import sys
 
 import pytest
 
+import synergrasp.synthesis  # noqa: F401  first: synergrasp.hardware imported before it is circular (on main)
 from synergrasp.atomic import atomic_path
 from synergrasp.cli import main
 from synergrasp.database.ingest import IngestSettings, ingest
