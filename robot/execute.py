@@ -40,6 +40,20 @@ Phases (the paper's validation on the LWR 4+ with the DLR/HIT Hand II):
    end of closing and of the hold, each with its normal force and friction use (tangential over μ ×
    normal; 1: sliding on the edge of its friction cone), which show which links carry the load and
    how close each is to slipping.
+7. disturbance: if lifted, with the arm holding and the closing command running, an external force
+   of m·g on the object's centre of mass along +x, −x, +y, −y, +z, −z (world) in turn,
+   ``disturbance_s`` each (MuJoCo's ``xfrc_applied``); the grasp passes if the object moves less
+   than ``disturbance_move_m`` (2 cm) and turns less than ``disturbance_turn_rad`` (15°) relative to the
+   hand in each, measured from its pose in the hand when the test began. The report's
+   ``disturbance`` is {passed, per_axis, max_penetration_mm, contacts} (the last two: the closed
+   grasp's deepest hand–object overlap and its number of hand–object contacts, at the end of
+   closing); ``held`` is lifted and passed.
+
+Physics sanity (``PhysicsLimits``, checked every few steps of every phase): a non-finite or diverged
+state, the object through the table or flying off (an energy blow-up), or a contact overlapping
+deeper than ``max_penetration_m`` makes the run unphysical: ``sim_ok`` false, ``sim_problem`` the
+first such state in one line, and the execution fails as unphysical (``lifted`` and ``held``
+false), not as a grasp that did not lift.
 
 Everything the arm will do (reach and lift) is inverted and checked first: an unreachable pose, a
 joint position or velocity limit, a singularity, or a hand below the table refuses the plan with
@@ -67,7 +81,7 @@ from synergrasp.robot.hand import JOINT_NAMES as HAND_JOINTS, posture_vector
 from synergrasp.robot.hand_control import ClosingCommand, HandControlSettings, grip_force, opened_preshape
 from synergrasp.robot.mjcf import SceneSettings
 from synergrasp.robot.report import ExecutionReport
-from synergrasp.robot.simulation import ArmControlSettings, Simulation
+from synergrasp.robot.simulation import DISTURBANCE_AXES, ArmControlSettings, PhysicsLimits, Simulation
 from synergrasp.robot.trajectory import cubic_joint_path, minimum_jerk_pose_path
 from synergrasp.rotations import matrix_to_rpy, pose_matrix
 from synergrasp.synthesis.plan import GraspPlan
@@ -107,6 +121,14 @@ class ExecuteSettings:
     table_clearance_m: float = 0.0           # the hand's joints and tips must stay above z = this
     lift_tolerance: float = 0.8              # the object must rise ≥ this fraction of the lift
     hold_tolerance_m: float = 0.01           # and move ≤ this relative to the hand during the hold
+    # the disturbance test after the hold: ``disturbance_force_weights`` × m·g along ±x, ±y, ±z in turn,
+    # ``disturbance_s`` each; passed if the object moves < ``disturbance_move_m`` and turns <
+    # ``disturbance_turn_rad`` relative to the hand (DexGraspBench's test, MuJoCo as here)
+    disturbance_s: float = 1.0
+    disturbance_force_weights: float = 1.0
+    disturbance_move_m: float = 0.02
+    disturbance_turn_rad: float = float(np.radians(15.0))
+    limits: PhysicsLimits = field(default_factory=PhysicsLimits)
     clik: ClikSettings = field(default_factory=ClikSettings)
     hand: HandControlSettings = field(default_factory=HandControlSettings)
     scene: SceneSettings = field(default_factory=SceneSettings)
@@ -331,7 +353,8 @@ def _kinematic(plan: GraspPlan, motion: MotionPlan, s: ExecuteSettings) -> Execu
     reached = forward_kinematics(motion.approach.q[-1]) @ motion.mount
     zero = {n: {"mean": 0.0, "sd": 0.0} for n in HAND_JOINTS}
     timings = {"clik_s": motion.clik_s, "simulate_s": 0.0, "sim_time_s": 0.0, "realtime_factor": None}
-    extra = {"sim": "kinematic", "physics": False,
+    extra = {"sim": "kinematic", "physics": False, "sim_ok": None, "sim_problem": None, "disturbance": None,
+             "held": False,
              "clik_final_position_error_m": motion.approach.final_position_error,
              "clik_final_orientation_error_rad": motion.approach.final_orientation_error,
              **_approach_fields(motion)}
@@ -346,7 +369,7 @@ def _simulate(plan: GraspPlan, motion: MotionPlan, s: ExecuteSettings) -> Execut
     reach = motion.reach
     q_start = reach.q[-1] if s.skip_reach else reach.q[0]
     sim = Simulation(plan.object, motion.robot_base_world, motion.mount, q_start, motion.hand_start,
-                     scene, s.arm_control, s.hand)
+                     scene, s.arm_control, s.hand, s.limits)
     build_s = time.perf_counter() - t0
     t1, c1 = time.perf_counter(), time.process_time()
     n_settle = int(round(s.settle_s * s.rate_hz))
@@ -378,6 +401,7 @@ def _simulate(plan: GraspPlan, motion: MotionPlan, s: ExecuteSettings) -> Execut
                                     if s.envelop_speed_m_s > 0 else (0.0, False))
     torques = np.asarray(lg.tau_hand[-window:])
     closed_links = sim.touching_links()
+    closed_contacts, closed_penetration = sim.hand_object_contacts()
     closed_loads = sim.contact_loads()
     hand_force = sim.hand_force_on_object()      # what the squeeze leaves for the support to carry
     closed_posture = sim.hand_joints()
@@ -388,7 +412,6 @@ def _simulate(plan: GraspPlan, motion: MotionPlan, s: ExecuteSettings) -> Execut
     hand_lifted, object_lifted = sim.hand_pose_world(), sim.object_position()
     n = int(round(s.hold_s * s.rate_hz))
     sim.grasp(*hold_arm(lift.q[-1], n), command, "hold")
-    simulate_s, simulate_cpu_s = time.perf_counter() - t1, time.process_time() - c1
     object_end = sim.object_position()
     hold_force = sim.hand_force_on_object()
     hold_loads = sim.contact_loads()
@@ -400,7 +423,19 @@ def _simulate(plan: GraspPlan, motion: MotionPlan, s: ExecuteSettings) -> Execut
     rel_lifted = hand_lifted[:3, :3].T @ (object_lifted - hand_lifted[:3, 3])
     drift = float(np.linalg.norm(rel_end - rel_lifted))
     lifted = (rise >= s.lift_tolerance * s.lift_height_m and drift <= s.hold_tolerance_m
-              and bool(sim.touching_links()))
+              and bool(sim.touching_links()) and sim.problem is None)
+    mass = float(sim.model.body_mass[sim.object_body])
+    per_axis = []
+    if lifted:     # a dropped object has nothing left to disturb
+        per_axis = sim.disturb(lift.q[-1], command, s.disturbance_force_weights * mass * 9.81,
+                               int(round(s.disturbance_s * s.rate_hz)), s.disturbance_move_m, s.disturbance_turn_rad)
+    simulate_s, simulate_cpu_s = time.perf_counter() - t1, time.process_time() - c1
+    sim_ok = sim.problem is None
+    lifted = lifted and sim_ok
+    disturbance = {"passed": bool(lifted and len(per_axis) == len(DISTURBANCE_AXES) and all(a["passed"] for a in per_axis)),
+                   "per_axis": per_axis,
+                   "max_penetration_mm": closed_penetration * 1e3, "contacts": closed_contacts,
+                   "force_n": s.disturbance_force_weights * mass * 9.81, "duration_s": s.disturbance_s}
     sim_time = sim.time
     timings = {
         "clik_s": motion.clik_s, "build_s": build_s, "simulate_s": simulate_s, "sim_time_s": sim_time,
@@ -410,17 +445,19 @@ def _simulate(plan: GraspPlan, motion: MotionPlan, s: ExecuteSettings) -> Execut
     }
     extra = {
         "sim": "mujoco", "physics": True,
+        "sim_ok": sim_ok, "sim_problem": sim.problem,
+        "disturbance": disturbance, "held": disturbance["passed"],
         "arm_joints_reached": {n: float(v) for n, v in zip(ARM_JOINTS, q_arm_reached)},
         "closed_posture": {n: float(v) for n, v in zip(HAND_JOINTS, closed_posture)},
         "preshape_stopped_fingers": stopped,
         "closed_links": closed_links,
         "fingers_in_contact": command.fingers_in_contact,
-        "object_mass_kg": float(sim.model.body_mass[sim.object_body]),
+        "object_mass_kg": mass,
         "envelop_travel_m": envelop_travel,
         "envelop_palm_contact": palm_touched,
         "closing_hand_force_n": hand_force.tolist(),
         "closing_hand_force_to_weight": float(np.linalg.norm(hand_force)
-                                              / (sim.model.body_mass[sim.object_body] * 9.81)),
+                                              / (mass * 9.81)),
         "hold_hand_force_n": hold_force.tolist(),
         "contact_loads_closed": closed_loads,
         "contact_loads_hold": hold_loads,

@@ -23,6 +23,7 @@ _SIMULATED = (
     "object_mass_kg", "envelop_travel_m", "envelop_palm_contact", "closing_hand_force_n",
     "closing_hand_force_to_weight", "hold_hand_force_n", "contact_loads_closed", "contact_loads_hold", "grip_force_n",
     "object_rise_m", "object_slip_m", "object_hold_drift_m", "object_moved_before_lift_m",
+    "sim_ok", "sim_problem", "disturbance",
 )
 _NOT_IN_FILE = ("motion", "log", "extra")
 
@@ -31,7 +32,11 @@ _NOT_IN_FILE = ("motion", "log", "extra")
 class ExecutionReport:
     """What the robot did with a plan (robot/execute.py's docstring describes each field): arm joints
     at the end (rad), the wrist reached vs planned in the robot base frame (m, rad), the preshape's
-    joint errors and the closing's torques per hand joint (mean, sd; rad, N·m), whether it lifted."""
+    joint errors and the closing's torques per hand joint (mean, sd; rad, N·m), whether it lifted,
+    and whether it held: lifted and passed the disturbance test (``disturbance``:
+    {passed, per_axis, max_penetration_mm, contacts, force_n, duration_s}). ``sim_ok`` false (with
+    ``sim_problem``, one line) marks an unphysical run, which neither lifted nor held. Reports
+    written before these fields read with ``held`` false and the rest None."""
 
     arm_joints: dict
     mount: list                      # (4, 4) hand on flange, row-major
@@ -42,6 +47,7 @@ class ExecutionReport:
     preshape_joint_error_rad: dict
     torques_nm: dict
     lifted: bool
+    held: bool = False
     timings: dict
     sim: str                         # mujoco | kinematic
     physics: bool
@@ -63,6 +69,9 @@ class ExecutionReport:
     object_slip_m: float | None = None
     object_hold_drift_m: float | None = None
     object_moved_before_lift_m: float | None = None
+    sim_ok: bool | None = None
+    sim_problem: str | None = None
+    disturbance: dict | None = None
     clik_final_position_error_m: float
     clik_final_orientation_error_rad: float
     preshape_commanded: dict

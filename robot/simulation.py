@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from synergrasp.hardware import load_hand
 from synergrasp.robot.hand import FINGERS, JOINT_NAMES as HAND_JOINTS
@@ -28,6 +29,24 @@ class ArmControlSettings:
 
     kp: float = 900.0
     kd: float = 60.0
+
+
+@dataclass
+class PhysicsLimits:
+    """What a physical run stays within; a run that leaves them is unphysical (a solver blow-up or a
+    tunnelling contact), which an execution reports as such rather than as a grasp that failed.
+    Checked every ``every_steps`` control steps."""
+
+    max_penetration_m: float = 0.010      # deepest contact overlap (a grip ≈ 1-2 mm, a dropped object's impact ≈ 6 mm)
+    below_table_m: float = 0.01           # the object's centre this far below the table top: it fell through
+    max_object_speed_m_s: float = 5.0     # a drop from the lift height reaches 1.6 m/s
+    max_object_spin_rad_s: float = 200.0
+    every_steps: int = 10
+
+
+#: The disturbance test's directions (world frame), in the order they are applied.
+DISTURBANCE_AXES = {"+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0), "+y": (0.0, 1.0, 0.0), "-y": (0.0, -1.0, 0.0),
+                    "+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0)}
 
 
 @dataclass
@@ -54,7 +73,7 @@ class Simulation:
 
     def __init__(self, obj: dict, robot_base_world: np.ndarray, mount: np.ndarray, q_arm0: np.ndarray,
                  q_hand0: np.ndarray, scene: SceneSettings | None = None, arm_control: ArmControlSettings | None = None,
-                 hand_control: HandControlSettings | None = None):
+                 hand_control: HandControlSettings | None = None, limits: PhysicsLimits | None = None):
         import mujoco
 
         self._mj = mujoco
@@ -81,6 +100,10 @@ class Simulation:
         self.hand_u = np.array([m.actuator(f"m_{n}").id for n in HAND_JOINTS])
         self.object_body = m.body("object").id
         self.object_geom = m.geom("object").id
+        self.object_dof = int(m.body_dofadr[self.object_body])
+        self.limits = limits or PhysicsLimits()
+        self.problem: str | None = None    # the first unphysical state seen (None: the run is physical)
+        self._steps = 0
         self.hand_site = m.site("hand_frame").id
         self.base_body = m.body("lwr_base").id
         # geom id -> (finger index, 0 proximal / 1 medial or distal), palm -> (-1, 0)
@@ -216,6 +239,84 @@ class Simulation:
                     names.append(self.model.geom(int(b)).name)
         return sorted(set(names))
 
+    def hand_object_contacts(self) -> tuple[int, float]:
+        """(number of contacts between the hand and the object now, the deepest one's penetration, m ≥ 0)."""
+        count, deepest = 0, 0.0
+        hand = self.finger_geoms.keys() | self.palm_geoms
+        d = self.data
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if (g1 == self.object_geom and g2 in hand) or (g2 == self.object_geom and g1 in hand):
+                count += 1
+                deepest = max(deepest, -float(c.dist))
+        return count, deepest
+
+    def object_in_hand(self) -> tuple[np.ndarray, np.ndarray]:
+        """The object's position (3,) m and orientation (3, 3) in the hand frame."""
+        hand = self.hand_pose_world()
+        rot = self.data.xmat[self.object_body].reshape(3, 3)
+        return hand[:3, :3].T @ (self.data.xpos[self.object_body] - hand[:3, 3]), hand[:3, :3].T @ rot
+
+    def _check_physics(self) -> None:
+        """Record the first unphysical state: non-finite or diverged state, the object through the
+        table or flying off, a contact overlapping deeper than the limit."""
+        mj, d, lim = self._mj, self.data, self.limits
+        t = d.time
+        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+            self.problem = f"non-finite state (NaN or inf) at t = {t:.3f} s"
+        elif any(d.warning[w].number > 0 for w in (mj.mjtWarning.mjWARN_BADQPOS, mj.mjtWarning.mjWARN_BADQVEL,
+                                                   mj.mjtWarning.mjWARN_BADQACC)):
+            self.problem = f"the simulation diverged (non-finite or huge state, reset by MuJoCo) by t = {t:.3f} s"
+        elif d.xpos[self.object_body, 2] < -lim.below_table_m:
+            self.problem = f"the object fell through the table (z = {d.xpos[self.object_body, 2]:.3f} m at t = {t:.3f} s)"
+        else:
+            v = d.qvel[self.object_dof:self.object_dof + 6]
+            speed, spin = float(np.linalg.norm(v[:3])), float(np.linalg.norm(v[3:]))
+            if speed > lim.max_object_speed_m_s or spin > lim.max_object_spin_rad_s:
+                self.problem = (f"energy blow-up: the object moves at {speed:.1f} m/s, {spin:.0f} rad/s "
+                                f"at t = {t:.3f} s")
+            elif d.ncon:
+                dist = d.contact.dist[:d.ncon]
+                k = int(np.argmin(dist))
+                if -dist[k] > lim.max_penetration_m:
+                    c = d.contact[k]
+                    names = " and ".join(self.model.geom(int(g)).name or f"geom {int(g)}" for g in (c.geom1, c.geom2))
+                    self.problem = (f"penetration of {-dist[k] * 1e3:.1f} mm between {names} (limit "
+                                    f"{lim.max_penetration_m * 1e3:.1f} mm) at t = {t:.3f} s")
+
+    def disturb(self, qa_hold: np.ndarray, command: ClosingCommand, force_n: float, steps: int, max_move_m: float,
+                max_turn_rad: float, sample_every: int = 10) -> list[dict]:
+        """The disturbance test: with the arm holding ``qa_hold`` and the closing command running, a
+        force of ``force_n`` (N, world frame) on the object's centre of mass along each of
+        :data:`DISTURBANCE_AXES` in turn, ``steps`` control steps each. Returns per axis the largest
+        displacement (m) and rotation (rad) of the object relative to the hand, measured from its
+        pose in the hand when the test began (so drift accumulates over the axes), and whether it stayed
+        under ``max_move_m`` and ``max_turn_rad``; the test stops at the first axis that fails (the
+        axes not tried are left out)."""
+        p0, r0 = self.object_in_hand()
+        zeros = np.zeros((sample_every, 7))
+        arm = np.broadcast_to(qa_hold, (sample_every, 7))
+        out = []
+        try:
+            for name, axis in DISTURBANCE_AXES.items():
+                self.data.xfrc_applied[self.object_body, :3] = force_n * np.asarray(axis)
+                moved = turned = 0.0
+                for _ in range(max(steps // sample_every, 1)):
+                    self.grasp(arm, zeros, zeros, command, f"disturb {name}")
+                    p, r = self.object_in_hand()
+                    moved = max(moved, float(np.linalg.norm(p - p0)))
+                    turned = max(turned, float(Rotation.from_matrix(r0.T @ r).magnitude()))
+                    if moved >= max_move_m or turned >= max_turn_rad:
+                        break
+                passed = bool(moved < max_move_m and turned < max_turn_rad)
+                out.append({"axis": name, "moved_m": moved, "turned_rad": turned, "passed": passed})
+                if not passed:   # the grasp has failed; pushing a lost object on would only throw it about
+                    break
+        finally:
+            self.data.xfrc_applied[self.object_body] = 0.0
+        return out
+
     # stepping --------------------------------------------------------------------------------------
     def step(self, qa_ref, dqa_ref, ddqa_ref, qh_ref, dqh_ref, phase: str = "") -> None:
         """One control step: torques from the references and the current state, then integrate."""
@@ -232,6 +333,9 @@ class Simulation:
         d.ctrl[self.hand_u] = pd_torque(d.qpos[self.hand_q], d.qvel[self.hand_v], qh_ref, dqh_ref, self.kp_hand,
                                         self.kd_hand, self.hand.effort, ff)
         mj.mj_step2(m, d)
+        self._steps += 1
+        if self.problem is None and self._steps % self.limits.every_steps == 0:
+            self._check_physics()
         lg = self.log
         lg.t.append(d.time)
         lg.q_arm.append(d.qpos[self.arm_q])

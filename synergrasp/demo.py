@@ -186,6 +186,7 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None,
         "executions": {
             name: {
                 "lifted": e.lifted,
+                "held": e.held,
                 "wrist_position_error_mm": 1000 * e.wrist_position_error_m,
                 "wrist_orientation_error_deg": float(np.degrees(e.wrist_orientation_error_rad)),
                 "realtime_factor": e.timings.get("realtime_factor"),

@@ -93,6 +93,14 @@ def test_reach_preshape_close_lift_holds_the_ball(ball_execution):
     assert set(report.arm_joints) == {f"a{i}" for i in range(1, 8)}
     np.testing.assert_allclose(report.mount, default_mount())
     json.dumps(report.to_dict(), allow_nan=False)
+    # physical, and the disturbance test (m·g along ±x, ±y, ±z) passed along all six axes
+    assert report.sim_ok is True and report.sim_problem is None
+    dist = report.disturbance
+    assert report.held is True and dist["passed"] is True
+    assert [a["axis"] for a in dist["per_axis"]] == ["+x", "-x", "+y", "-y", "+z", "-z"]
+    assert all(a["moved_m"] < 0.02 and a["turned_rad"] < np.radians(15) for a in dist["per_axis"])
+    assert dist["force_n"] == pytest.approx(report.object_mass_kg * 9.81)
+    assert dist["contacts"] >= 3 and 0.0 < dist["max_penetration_mm"] < 5.0
 
 
 def test_the_held_object_hangs_on_the_hand_and_the_squeeze_is_balanced(ball_execution):
@@ -143,6 +151,76 @@ def test_without_fingers_the_ball_is_not_lifted():
     result = execute(plan, settings)
     assert result.lifted is False
     assert hand.effort.shape == (15,)
+
+
+def _hand_at_home(obj: dict):
+    """A simulation of ``obj`` with the arm at home and the hand open; the object's stand (which
+    would pass through the hand) is taken out of the collisions, as if the object had been lifted off it."""
+    from synergrasp.robot.hand_control import ClosingCommand
+
+    hand = load_hand()
+    base = pose_matrix([-0.8, -0.1, 0.0], [0.0, 0.0, 0.0])
+    q_home, q_open = np.asarray(ex.HOME), hand.open_posture()
+    sim = Simulation(obj, base, default_mount(), q_home, q_open)
+    for k in range(sim.model.ngeom):
+        if sim.model.geom(k).name.startswith("stand"):
+            sim.model.geom_contype[k] = sim.model.geom_conaffinity[k] = 0
+    # a grip force this small stops a finger as soon as it touches: the hand holds its posture
+    return sim, q_home, ClosingCommand(q_open, q_open, 0.02)
+
+
+def test_an_object_held_by_one_finger_fails_the_disturbance_test():
+    # a flat plate resting across the open thumb (the top finger with the hand's plane vertical):
+    # one finger carries it against gravity and it stays put, but nothing opposes a push along the finger
+    sim, q_home, command = _hand_at_home({"kind": "sphere", "radius": 0.02, "centre": [0.3, 0.3, 0.13]})
+    thumb = sim.data.geom_xpos[sim.model.geom("thumb_pip_link").id]
+    plate = {"kind": "box", "size": [0.06, 0.06, 0.01], "centre": (thumb + [0.0, 0.0, 0.015]).tolist()}
+    sim, q_home, command = _hand_at_home(plate)
+    zero = np.zeros((1000, 7))
+    sim.grasp(np.broadcast_to(q_home, (1000, 7)), zero, zero, command, "hold")
+    rest = sim.object_position()
+    sim.grasp(np.broadcast_to(q_home, (500, 7)), zero[:500], zero[:500], command, "hold")
+    assert np.linalg.norm(sim.object_position() - rest) < 1e-3          # held, at rest
+    assert {name.split("_")[0] for name in sim.touching_links()} == {"thumb"}
+    weight = float(sim.model.body_mass[sim.object_body]) * 9.81
+    per_axis = sim.disturb(q_home, command, weight, 1000, 0.02, np.radians(15))
+    assert not all(a["passed"] for a in per_axis)
+    failed = per_axis[-1]
+    assert failed["moved_m"] >= 0.02 or failed["turned_rad"] >= np.radians(15)
+    assert sim.problem is None                                          # a failed grasp, not an unphysical run
+
+
+def test_unphysical_states_are_named():
+    ball = {"kind": "sphere", "radius": 0.02, "centre": [0.3, 0.3, 0.13]}
+    cases = {"fell through the table": lambda d, a: d.qpos.__setitem__(slice(a, a + 3), [0.3, 0.3, -0.2]),
+             "energy blow-up": lambda d, a: d.qvel.__setitem__(slice(a, a + 3), [40.0, 0.0, 0.0]),
+             "non-finite": lambda d, a: d.qvel.__setitem__(a, np.nan)}
+    for what, spoil in cases.items():
+        sim, q_home, command = _hand_at_home(ball)
+        zero = np.zeros((20, 7))
+        sim.grasp(np.broadcast_to(q_home, (20, 7)), zero, zero, command, "hold")
+        assert sim.problem is None
+        joint = sim.model.body_jntadr[sim.object_body]
+        spoil(sim.data, int(sim.model.jnt_qposadr[joint]) if what == "fell through the table"
+              else int(sim.model.jnt_dofadr[joint]))
+        sim.grasp(np.broadcast_to(q_home, (20, 7)), zero, zero, command, "hold")
+        assert sim.problem is not None and (what in sim.problem or "diverged" in sim.problem and what == "non-finite"), (what, sim.problem)
+    # a box sunk 2 cm into the table: a contact overlapping deeper than the limit
+    sim, q_home, command = _hand_at_home({"kind": "box", "size": [0.05, 0.05, 0.05], "centre": [0.3, 0.3, 0.025]})
+    joint = sim.model.body_jntadr[sim.object_body]
+    sim.data.qpos[sim.model.jnt_qposadr[joint] + 2] = 0.005
+    sim.grasp(np.broadcast_to(q_home, (20, 7)), zero, zero, command, "hold")
+    assert sim.problem is not None and "penetration" in sim.problem and "table" in sim.problem
+
+
+@pytest.mark.slow
+def test_an_unphysical_run_fails_as_unphysical_not_as_not_lifted():
+    from synergrasp.robot.simulation import PhysicsLimits
+
+    # a penetration limit no grip can keep (0.01 mm): the same ball grasp is now an unphysical run
+    report = ex.execute(_plan("ball"), ex.ExecuteSettings(**FAST, limits=PhysicsLimits(max_penetration_m=1e-5)))
+    assert report.sim_ok is False and "penetration" in report.sim_problem
+    assert report.lifted is False and report.held is False and report.disturbance["passed"] is False
 
 
 def test_kinematic_mode_reports_without_physics():

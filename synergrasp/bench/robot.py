@@ -7,7 +7,10 @@
 - ``realtime_factor``: simulated time / wall time of the MuJoCo executions (median over the plans);
   ``realtime_factor_cpu`` and ``clik_plan_cpu_s`` are the same on this process's CPU time, which
   other jobs on a shared machine do not inflate;
-- ``lift_success_rate``: fraction of the plans whose object was lifted and held.
+- ``lift_success_rate``: fraction of the plans whose object was lifted and held;
+- ``held_rate``: fraction of the plans whose object was lifted and then passed the disturbance test
+  (m·g along ±x, ±y, ±z for 1 s each, moving < 2 cm and turning < 15° in the hand); a run the
+  physics sanity checks flag (``sim_ok`` false) counts as neither.
 
 Plans: synthesised by ``synergrasp synthesize --verify`` (ball and cylinder, seeds 1–5, executed with
 the robot base the plan carries; each plan's check in simulation under ``verification``) when the
@@ -66,7 +69,7 @@ def _evaluate(plans: list[tuple[str, dict]], settings) -> dict:
         try:
             report = execute(plan, settings)
         except SynergraspError as exc:
-            rows.append({"plan": label, "refused": str(exc), "lifted": False})
+            rows.append({"plan": label, "refused": str(exc), "lifted": False, "held": False})
             continue
         rtf.append(report.timings["realtime_factor"])
         rtf_cpu.append(report.timings["realtime_factor_cpu"])
@@ -74,7 +77,11 @@ def _evaluate(plans: list[tuple[str, dict]], settings) -> dict:
         ori_err.append(report.clik_final_orientation_error_rad)
         sim_pos.append(report.wrist_position_error_m)
         sim_ori.append(report.wrist_orientation_error_rad)
-        rows.append({"plan": label, "lifted": report.lifted, "rise_m": report.object_rise_m,
+        dist = report.disturbance
+        rows.append({"plan": label, "lifted": report.lifted, "held": report.held,
+                     "disturbance_failed_axes": [a["axis"] for a in dist["per_axis"] if not a["passed"]],
+                     "max_penetration_mm": dist["max_penetration_mm"], "contacts": dist["contacts"],
+                     "sim_problem": report.sim_problem, "rise_m": report.object_rise_m,
                      "slip_m": report.object_slip_m,
                      "hold_drift_m": report.object_hold_drift_m, "fingers_in_contact": report.fingers_in_contact,
                      "friction_use_closed": {k: v["friction_use"] for k, v in report.contact_loads_closed.items()},
@@ -90,6 +97,7 @@ def _evaluate(plans: list[tuple[str, dict]], settings) -> dict:
         "final_orientation_error_rad": worst(ori_err),
         "realtime_factor": float(np.median(rtf)) if rtf else float("nan"),
         "lift_success_rate": float(np.mean([r["lifted"] for r in rows])) if rows else float("nan"),
+        "held_rate": float(np.mean([r["held"] for r in rows])) if rows else float("nan"),
         "realtime_factor_cpu": float(np.median(rtf_cpu)) if rtf_cpu else float("nan"),
         "refused": sum("refused" in r for r in rows),
         "sim_wrist_position_error_m": worst(sim_pos),
@@ -132,7 +140,7 @@ def run(quick: bool = False) -> dict:
     else:
         main_figures = hand_figures
         source = f"hand-built (synergrasp.robot.plans; {why})"
-    keys = ("final_position_error_m", "final_orientation_error_rad", "realtime_factor", "lift_success_rate")
+    keys = ("final_position_error_m", "final_orientation_error_rad", "realtime_factor", "lift_success_rate", "held_rate")
     return {
         "clik_plan_s": float(min(clik_times)),
         **{k: main_figures[k] for k in keys},

@@ -72,7 +72,8 @@ def summary_table(summary: dict):
         for note in p["warnings"]:
             table.add_row("", "note", note)
     for name, e in summary["executions"].items():
-        table.add_row(f"robot: {name}", "lifted", "yes" if e["lifted"] else "no")
+        table.add_row(f"robot: {name}", "lifted / held (disturbance test)",
+                      f"{'yes' if e['lifted'] else 'no'} / {'yes' if e['held'] else 'no'}")
         table.add_row("", "wrist error", f"{e['wrist_position_error_mm']:.3f} mm, {e['wrist_orientation_error_deg']:.3f}°")
     table.add_row("time", "total", f"{sum(summary['timings_s'].values()):.0f} s")
     return table

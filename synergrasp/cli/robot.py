@@ -62,10 +62,15 @@ def execute_command(
                        f"{np.degrees(report.wrist_orientation_error_rad):.3f}°",
         "preshape error (mean |·|)": f"{np.degrees(np.abs(pre).mean()):.2f}°",
         "lifted": report.lifted,
+        "held (disturbance test)": report.held,
         "CLIK planning": f"{t['clik_s']:.2f} s",
     }
     if report.physics:
         rows["contacts after closing"] = ", ".join(report.closed_links) or "none"
         rows["object rise"] = f"{report.object_rise_m * 1e3:.1f} mm"
         rows["real-time factor"] = f"{t['realtime_factor']:.1f}×"
+        dist = report.disturbance
+        rows["closed grasp"] = f"{dist['contacts']} contacts, deepest {dist['max_penetration_mm']:.2f} mm"
+        if not report.sim_ok:
+            rows["unphysical run"] = report.sim_problem
     console.print(key_value_table(f"execute {plan_path.name}", rows))
