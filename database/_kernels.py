@@ -20,7 +20,7 @@ import math
 import numpy as np
 from numba import njit
 
-from synergrasp.synthesis.collisions import _pair_clearance_nb, _palm_link_clearance_nb, segment_distance_nb
+from synergrasp.synthesis._kernels import _pair_clearance_nb, _palm_link_clearance_nb, segment_distance_nb
 from synergrasp.synthesis.hand import forward_nb
 
 #: Residual rows: 15 fingertip, 12 thumb→finger, 15 regularisation, then up to 90 link pairs + 11 palm links.

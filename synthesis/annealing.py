@@ -23,7 +23,7 @@ Schedule (Ingber's very fast simulated re-annealing, VFSR):
   evaluated (no two closer than ``min_separation`` of every free variable's range, max norm), for the
   planner's success-aware final choice (planner.py): the search itself still minimises eq. 2 alone.
 
-The sequential chain is compiled (numba) for analytic objects. :func:`anneal_batched` runs many
+The sequential chain is compiled (numba, _kernels.py) for analytic objects. :func:`anneal_batched` runs many
 chains at once with numpy (and serves meshes, whose signed distance is not compiled).
 :meth:`Problem.evaluate` is the fully vectorised numpy evaluation (meshes, tests); the compiled
 kernels agree with it (tests/test_synthesis_kernels.py).
@@ -35,22 +35,19 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
 
 from synergrasp.errors import SynthesisError
 from synergrasp.synergies import Synergies
+from synergrasp.synthesis._kernels import (
+    BOUND_REDRAWS, REDRAW_SHRINK, Kernel, _chain_nb, _propose_batch_nb, _seed_nb, evaluate_nb,
+)
 from synergrasp.synthesis.bounds import Bounds
-from synergrasp.synthesis.collisions import CollisionSettings, check, collides_nb
-from synergrasp.synthesis.hand import HandModel, forward_nb, posture_nb, rpy_matrix_nb
+from synergrasp.synthesis.collisions import CollisionSettings, check
+from synergrasp.synthesis.hand import HandModel
 from synergrasp.synthesis.objects import Scene, pack_solids
-from synergrasp.synthesis.quality import quality, quality_nb
+from synergrasp.synthesis.quality import quality
 
 TEMPERATURES = ("eq5", "100", "vector")
-#: Ingber's generating distribution is drawn again for a component that leaves its bounds, at most this often.
-BOUND_REDRAWS = 50
-#: Each redraw of a colliding neighbour halves the generating temperatures: near contact (where the
-#: optimum lies) shorter steps are the ones that stay collision-free.
-REDRAW_SHRINK = 0.5
 
 
 @dataclass(frozen=True)
@@ -111,15 +108,15 @@ class Problem:
         """Q (N,) of candidates X (N, 8), +inf where they collide: compiled for analytic scenes, numpy for meshes."""
         X = np.ascontiguousarray(np.atleast_2d(X), dtype=float)
         if self.compiled:
-            return evaluate_nb(X, *self.kernel())
+            return evaluate_nb(X, self.kernel())
         Q, hit = self.evaluate(X)
         return np.where(hit, np.inf, Q)
 
-    def kernel(self) -> tuple:
+    def kernel(self) -> Kernel:
         h = self.hand
-        return (self.mean, self.eig, h.lower, h.upper, h.base_R, h.base_p, h.lengths, float(h.radius),
-                h.palm_contact, h.palm_centre, h.palm_half, h.palm_samples, self.packed, float(self.alpha),
-                float(self.collision.tolerance))
+        return Kernel(self.mean, self.eig, h.lower, h.upper, h.base_R, h.base_p, h.lengths, float(h.radius),
+                      h.palm_contact, h.palm_centre, h.palm_half, h.palm_samples, self.packed, float(self.alpha),
+                      float(self.collision.tolerance))
 
 
 @dataclass
@@ -136,168 +133,6 @@ class AnnealResult:
     chain_q: np.ndarray | None = None  # (chains,) best Q of each chain (batched mode)
     kept_x: np.ndarray | None = None   # (K, 8) best distinct collision-free candidates, best first
     kept_q: np.ndarray | None = None   # (K,) their Q
-
-
-# --- compiled one-candidate evaluation and the sequential chain ---------------------------------------
-
-
-@njit(cache=True)
-def _evaluate_nb(x, mean, eig, lower, upper, base_R, base_p, lengths, radius, palm_contact, palm_centre,
-                 palm_half, palm_samples, solids, alpha, tol, q, R, seg, contacts, normals):
-    """Q of one candidate x (8,), or +inf when it collides (scratch arrays q, R, seg, contacts, normals)."""
-    posture_nb(mean, eig, x[:2], lower, upper, q)
-    rpy_matrix_nb(x[5], x[6], x[7], R)
-    t = x[2:5]
-    forward_nb(q, R, t, base_R, base_p, lengths, radius, palm_contact, seg, contacts, normals)
-    if collides_nb(seg, R, t, radius, palm_centre, palm_half, palm_samples, solids, tol):
-        return np.inf
-    return quality_nb(solids[0], contacts, normals, alpha)
-
-
-@njit(cache=True)
-def evaluate_nb(X, mean, eig, lower, upper, base_R, base_p, lengths, radius, palm_contact, palm_centre,
-                palm_half, palm_samples, solids, alpha, tol):
-    """Q (N,) of candidates X (N, 8), +inf where they collide (the compiled twin of Problem.evaluate)."""
-    out = np.empty(X.shape[0])
-    q, R, seg = np.empty(15), np.empty((3, 3)), np.empty((15, 2, 3))
-    contacts, normals = np.empty((11, 3)), np.empty((11, 3))
-    for i in range(X.shape[0]):
-        out[i] = _evaluate_nb(X[i], mean, eig, lower, upper, base_R, base_p, lengths, radius, palm_contact,
-                              palm_centre, palm_half, palm_samples, solids, alpha, tol, q, R, seg, contacts, normals)
-    return out
-
-
-@njit(cache=True)
-def _ingber_step(t, u):
-    y = t * ((1.0 + 1.0 / t) ** abs(2.0 * u - 1.0) - 1.0)
-    return -y if u < 0.5 else y
-
-
-@njit(cache=True)
-def _neighbour(x, lo, hi, free, gen_t, out):
-    for i in range(x.shape[0]):
-        out[i] = x[i]
-        if not free[i]:
-            continue
-        span = hi[i] - lo[i]
-        for _ in range(BOUND_REDRAWS):
-            v = x[i] + _ingber_step(gen_t[i], np.random.random()) * span
-            if lo[i] <= v <= hi[i]:
-                out[i] = v
-                break
-        else:
-            out[i] = min(max(v, lo[i]), hi[i])
-
-
-@njit(cache=True)
-def _propose_nb(cur, lo, hi, free, gen_t0, decay, max_redraws, cand, mean, eig, lower, upper, base_R, base_p, lengths,
-                radius, palm_contact, palm_centre, palm_half, palm_samples, solids, alpha, tol, q, R, seg, contacts, normals):
-    """A collision-free neighbour of cur in cand and its Q, or +inf after max_redraws + 1 colliding draws.
-
-    Returns (Q, colliding draws). Each redraw halves the generating temperatures.
-    """
-    gen_t = gen_t0 * decay
-    hits = 0
-    for _ in range(max_redraws + 1):
-        _neighbour(cur, lo, hi, free, gen_t, cand)
-        qn = _evaluate_nb(cand, mean, eig, lower, upper, base_R, base_p, lengths, radius, palm_contact,
-                          palm_centre, palm_half, palm_samples, solids, alpha, tol, q, R, seg, contacts, normals)
-        if qn < np.inf:
-            return qn, hits
-        hits += 1
-        gen_t *= REDRAW_SHRINK
-    return np.inf, hits
-
-
-@njit(cache=True)
-def _remember_nb(kept_x, kept_q, x, qx, lo, hi, free, min_sep):
-    """Keep x (Q qx) among the best distinct candidates kept_x (K, 8), kept_q (K,) (unsorted, +inf empty).
-
-    A candidate within ``min_sep`` of a kept one (max over free variables of |Δ|/range) replaces it
-    only when better; otherwise it replaces the worst kept one when better than that.
-    """
-    worst = 0
-    for i in range(kept_q.shape[0]):
-        if kept_q[i] > kept_q[worst]:
-            worst = i
-    if qx >= kept_q[worst]:
-        return
-    for i in range(kept_q.shape[0]):
-        if kept_q[i] == np.inf:
-            continue
-        near = True
-        for d in range(x.shape[0]):
-            if free[d] and hi[d] > lo[d] and abs(x[d] - kept_x[i, d]) > min_sep * (hi[d] - lo[d]):
-                near = False
-                break
-        if near:
-            if qx < kept_q[i]:
-                kept_x[i] = x
-                kept_q[i] = qx
-            return
-    kept_x[worst] = x
-    kept_q[worst] = qx
-
-
-@njit(cache=True)
-def _seed_nb(seed):
-    np.random.seed(seed)
-
-
-@njit(cache=True)
-def _chain_nb(x0, q0, lo, hi, free, n_iter, t_in, gen_t0, c, dim, max_redraws, energy_scale, seed, keep, min_sep,
-              mean, eig, lower, upper, base_R, base_p, lengths, radius, palm_contact, palm_centre, palm_half,
-              palm_samples, solids, alpha, tol):
-    np.random.seed(seed)
-    q, R, seg = np.empty(15), np.empty((3, 3)), np.empty((15, 2, 3))
-    contacts, normals = np.empty((11, 3)), np.empty((11, 3))
-    cur = x0.copy()
-    cur_q = q0
-    best = x0.copy()
-    best_q = q0
-    cand = np.empty_like(x0)
-    trace = np.empty(n_iter)
-    hits = 0
-    accepted = 0
-    kept_x = np.zeros((keep, x0.shape[0]))
-    kept_q = np.full(keep, np.inf)
-    _remember_nb(kept_x, kept_q, x0, q0, lo, hi, free, min_sep)
-    for k in range(1, n_iter + 1):
-        decay = math.exp(-c * k ** (1.0 / dim))
-        temp = t_in * decay
-        qn, h = _propose_nb(cur, lo, hi, free, gen_t0, decay, max_redraws, cand, mean, eig, lower, upper, base_R, base_p,
-                            lengths, radius, palm_contact, palm_centre, palm_half, palm_samples, solids, alpha, tol,
-                            q, R, seg, contacts, normals)
-        hits += h
-        if qn < np.inf:
-            _remember_nb(kept_x, kept_q, cand, qn, lo, hi, free, min_sep)
-            dq = (qn - cur_q) * energy_scale
-            if dq <= 0.0 or np.random.random() < math.exp(-dq / temp):
-                cur[:] = cand
-                cur_q = qn
-                accepted += 1
-                if qn < best_q:
-                    best[:] = cand
-                    best_q = qn
-        trace[k - 1] = best_q
-    return best, best_q, trace, hits, accepted, kept_x, kept_q
-
-
-@njit(cache=True)
-def _propose_batch_nb(cur, lo, hi, free, gen_t0, decay, max_redraws, mean, eig, lower, upper, base_R, base_p, lengths,
-                      radius, palm_contact, palm_centre, palm_half, palm_samples, solids, alpha, tol):
-    """:func:`_propose_nb` for every chain (row of cur): (candidates, Q, colliding draws)."""
-    q, R, seg = np.empty(15), np.empty((3, 3)), np.empty((15, 2, 3))
-    contacts, normals = np.empty((11, 3)), np.empty((11, 3))
-    cand = np.empty_like(cur)
-    qn = np.empty(cur.shape[0])
-    hits = 0
-    for i in range(cur.shape[0]):
-        qn[i], h = _propose_nb(cur[i], lo, hi, free, gen_t0, decay, max_redraws, cand[i], mean, eig, lower, upper, base_R,
-                               base_p, lengths, radius, palm_contact, palm_centre, palm_half, palm_samples, solids, alpha,
-                               tol, q, R, seg, contacts, normals)
-        hits += h
-    return cand, qn, hits
 
 
 # --- set-up shared by both modes ------------------------------------------------------------------------
@@ -405,7 +240,7 @@ def anneal(problem: Problem, settings: AnnealSettings = AnnealSettings(), seed: 
     best, best_q, trace, hits, accepted, kept_x, kept_q = _chain_nb(
         x0, q0, problem.bounds.lower, problem.bounds.upper, problem.free, int(settings.iterations), t_in, gen_t0,
         c, float(dim), int(settings.max_redraws), float(settings.energy_scale), int(rng.integers(2**31 - 1)),
-        max(1, int(settings.keep)), float(settings.min_separation), *problem.kernel(),
+        max(1, int(settings.keep)), float(settings.min_separation), problem.kernel(),
     )
     filled = np.isfinite(kept_q)
     order = np.argsort(kept_q[filled], kind="stable")
@@ -479,7 +314,7 @@ def anneal_batched(problem: Problem, settings: AnnealSettings = AnnealSettings()
         decay = math.exp(-c * k ** (1.0 / dim))
         temp = t_in * decay
         if problem.compiled:
-            cand, qn, h = _propose_batch_nb(cur, lo, hi, problem.free, gen_t0, decay, int(settings.max_redraws), *kernel)
+            cand, qn, h = _propose_batch_nb(cur, lo, hi, problem.free, gen_t0, decay, int(settings.max_redraws), kernel)
         else:
             cand, qn, h = _propose_np(problem, cur, gen_t0 * decay, settings.max_redraws, rng)
         hits += h

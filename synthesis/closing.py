@@ -23,9 +23,8 @@ import numpy as np
 
 from numba import njit
 
-from synergrasp.synthesis.collisions import (
-    CollisionSettings, check, link_other_clearance_nb, link_solid_clearance_nb, palm_clearances_nb, segment_clearance,
-)
+from synergrasp.synthesis._kernels import link_other_clearance_nb, link_solid_clearance_nb, palm_clearances_nb
+from synergrasp.synthesis.collisions import CollisionSettings, check, segment_clearance
 from synergrasp.synthesis.hand import FINGERS, LINK_NAMES, HandModel, forward_nb
 from synergrasp.synthesis.objects import Scene, Solid, pack_solids, solid_sdf
 

@@ -11,8 +11,9 @@ import pytest
 from synergrasp.cli import main
 from synergrasp.errors import FormatError, SynthesisError
 from synergrasp.synergies import Synergies
+from synergrasp.synthesis._kernels import _propose_batch_nb
 from synergrasp.synthesis.annealing import (
-    AnnealSettings, _neighbours_np, _propose_batch_nb, anneal, anneal_batched, cooling_constant, start_temperature,
+    AnnealSettings, _neighbours_np, anneal, anneal_batched, cooling_constant, start_temperature,
 )
 from synergrasp.synthesis.bounds import table_one
 from synergrasp.synthesis.closing import close_hand, opposition_abduction
@@ -105,7 +106,7 @@ def test_every_sample_respects_the_bounds(rng):
     for decay in (1.0, 0.05, 1e-3):
         cand = _neighbours_np(cur, lo, hi, problem.free, np.ones(8) * decay, rng)
         assert problem.bounds.contains(cand).all()
-        cand, q, _ = _propose_batch_nb(cur, lo, hi, problem.free, np.ones(8), decay, 3, *problem.kernel())
+        cand, q, _ = _propose_batch_nb(cur, lo, hi, problem.free, np.ones(8), decay, 3, problem.kernel())
         assert problem.bounds.contains(cand).all()
         assert np.all(np.isfinite(q) | np.isinf(q))
     result = anneal(problem, AnnealSettings(iterations=300), seed=3)

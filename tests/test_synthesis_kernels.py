@@ -5,11 +5,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from synergrasp.synthesis.annealing import Problem, evaluate_nb
+from synergrasp.synthesis._kernels import collides_nb, evaluate_nb, link_other_clearance_nb, link_solid_clearance_nb
+from synergrasp.synthesis.annealing import Problem
 from synergrasp.synthesis.bounds import table_one
-from synergrasp.synthesis.collisions import (
-    CollisionSettings, check, collides_nb, link_other_clearance_nb, link_solid_clearance_nb, segment_clearance,
-)
+from synergrasp.synthesis.collisions import CollisionSettings, check, segment_clearance
 from synergrasp.synthesis.hand import CONTACT_NAMES, forward_nb, hand_model, rpy_matrix_nb
 from synergrasp.synthesis.objects import Cylinder, Sphere, catalogue_scene, pack_solids, solid_sdf
 from synergrasp.synthesis.planner import load_synergies
@@ -67,7 +66,7 @@ def test_compiled_kernels_agree_with_numpy(rng):
         X = rng.uniform(bounds.lower, bounds.upper, (150, 8))
         problem = Problem(HAND, syn, scene, bounds, np.ones(8, bool), X[0])
         Q, hit = problem.evaluate(X)
-        Qc = evaluate_nb(X, *problem.kernel())
+        Qc = evaluate_nb(X, problem.kernel())
         np.testing.assert_array_equal(np.isinf(Qc), hit)
         np.testing.assert_allclose(Qc[~hit], Q[~hit], rtol=1e-10)
         q = HAND.clamp(syn.mean + X[:, :2] @ syn.eigengrasps[:2])

@@ -1,0 +1,451 @@
+"""The compiled (numba) kernels of synthesis's collisions and annealing, one candidate at a time.
+
+Their numpy twins, vectorised over candidates, stay beside the geometry they compute
+(collisions.py, annealing.py); tests/test_synthesis_kernels.py checks that both agree. Every kernel's
+name ends in ``_nb``. The annealing kernels take the hand, synergies and scene arrays as one
+:class:`Kernel` (a NamedTuple, which numba reads field by field) instead of fifteen positional arrays.
+
+Collisions (the geometry is collisions.py's docstring): link vs solid by a golden-section search
+along the link's axis (convex solids), link vs link, link vs palm box, palm vs solids at the palm's
+surface samples, each skipping pairs whose bounding spheres are more than ``EXACT_WITHIN`` apart
+and reporting that lower bound. Annealing (annealing.py's docstring): one candidate's Q or +inf,
+Ingber's neighbours, the redraws of colliding neighbours, the kept distinct states, the chain.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from synergrasp.synthesis.hand import forward_nb, posture_nb, rpy_matrix_nb
+from synergrasp.synthesis.objects import SPHERE, solid_sdf
+from synergrasp.synthesis.quality import quality_nb
+
+GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+GOLDEN_STEPS = 16
+#: Clearances skip a solid whose bounding sphere is farther than this (m) and report that lower
+#: bound instead: decisions near contact always see exact numbers.
+EXACT_WITHIN = 0.005
+#: Ingber's generating distribution is drawn again for a component that leaves its bounds, at most this often.
+BOUND_REDRAWS = 50
+#: Each redraw of a colliding neighbour halves the generating temperatures: near contact (where the
+#: optimum lies) shorter steps are the ones that stay collision-free.
+REDRAW_SHRINK = 0.5
+
+
+class Kernel(NamedTuple):
+    """What the annealing kernels read of one problem (hand.py's HandModel arrays, m and rad)."""
+
+    mean: np.ndarray          # (15,) the synergies' mean posture
+    eig: np.ndarray           # (2, 15) the first two eigengrasps
+    lower: np.ndarray         # (15,) joint limits
+    upper: np.ndarray
+    base_R: np.ndarray        # the fingers' base rotations and positions in the hand frame
+    base_p: np.ndarray
+    lengths: np.ndarray       # link lengths
+    radius: float             # link capsule radius
+    palm_contact: np.ndarray  # (3,) the palm's contact point, hand frame
+    palm_centre: np.ndarray   # (3,) palm box centre and half sizes, hand frame
+    palm_half: np.ndarray
+    palm_samples: np.ndarray  # (M, 3) points covering the palm's surface, hand frame
+    solids: np.ndarray        # (n, 8) packed solids, the target first (objects.pack_solids)
+    alpha: float              # eq. 2's α (m)
+    tol: float                # interpenetration allowed (m)
+
+
+# --- collisions: one candidate --------------------------------------------------------------------
+
+
+@njit(cache=True)
+def segment_clearance_nb(s, ax, ay, az, bx, by, bz):
+    """min over the segment of the packed convex solid's signed distance (golden-section search)."""
+    dx, dy, dz = bx - ax, by - ay, bz - az
+    lo, hi = 0.0, 1.0
+    x1 = hi - GOLDEN * (hi - lo)
+    x2 = lo + GOLDEN * (hi - lo)
+    f1 = solid_sdf(s, ax + x1 * dx, ay + x1 * dy, az + x1 * dz)[0]
+    f2 = solid_sdf(s, ax + x2 * dx, ay + x2 * dy, az + x2 * dz)[0]
+    for _ in range(GOLDEN_STEPS):
+        if f1 < f2:
+            hi = x2
+            x2, f2 = x1, f1
+            x1 = hi - GOLDEN * (hi - lo)
+            f1 = solid_sdf(s, ax + x1 * dx, ay + x1 * dy, az + x1 * dz)[0]
+        else:
+            lo = x1
+            x1, f1 = x2, f2
+            x2 = lo + GOLDEN * (hi - lo)
+            f2 = solid_sdf(s, ax + x2 * dx, ay + x2 * dy, az + x2 * dz)[0]
+    m = min(f1, f2)
+    m = min(m, solid_sdf(s, ax, ay, az)[0])
+    return min(m, solid_sdf(s, bx, by, bz)[0])
+
+
+@njit(cache=True)
+def box_sdf_nb(px, py, pz, centre, half):
+    qx = abs(px - centre[0]) - half[0]
+    qy = abs(py - centre[1]) - half[1]
+    qz = abs(pz - centre[2]) - half[2]
+    ox, oy, oz = max(qx, 0.0), max(qy, 0.0), max(qz, 0.0)
+    return math.sqrt(ox * ox + oy * oy + oz * oz) + min(max(qx, max(qy, qz)), 0.0)
+
+
+@njit(cache=True)
+def box_segment_clearance_nb(ax, ay, az, bx, by, bz, centre, half):
+    dx, dy, dz = bx - ax, by - ay, bz - az
+    lo, hi = 0.0, 1.0
+    x1 = hi - GOLDEN * (hi - lo)
+    x2 = lo + GOLDEN * (hi - lo)
+    f1 = box_sdf_nb(ax + x1 * dx, ay + x1 * dy, az + x1 * dz, centre, half)
+    f2 = box_sdf_nb(ax + x2 * dx, ay + x2 * dy, az + x2 * dz, centre, half)
+    for _ in range(GOLDEN_STEPS):
+        if f1 < f2:
+            hi = x2
+            x2, f2 = x1, f1
+            x1 = hi - GOLDEN * (hi - lo)
+            f1 = box_sdf_nb(ax + x1 * dx, ay + x1 * dy, az + x1 * dz, centre, half)
+        else:
+            lo = x1
+            x1, f1 = x2, f2
+            x2 = lo + GOLDEN * (hi - lo)
+            f2 = box_sdf_nb(ax + x2 * dx, ay + x2 * dy, az + x2 * dz, centre, half)
+    m = min(min(f1, f2), box_sdf_nb(ax, ay, az, centre, half))
+    return min(m, box_sdf_nb(bx, by, bz, centre, half))
+
+
+@njit(cache=True)
+def segment_distance_nb(seg, i, j):
+    """Shortest distance between link axes i and j of seg (15, 2, 3)."""
+    d1x, d1y, d1z = seg[i, 1, 0] - seg[i, 0, 0], seg[i, 1, 1] - seg[i, 0, 1], seg[i, 1, 2] - seg[i, 0, 2]
+    d2x, d2y, d2z = seg[j, 1, 0] - seg[j, 0, 0], seg[j, 1, 1] - seg[j, 0, 1], seg[j, 1, 2] - seg[j, 0, 2]
+    rx, ry, rz = seg[i, 0, 0] - seg[j, 0, 0], seg[i, 0, 1] - seg[j, 0, 1], seg[i, 0, 2] - seg[j, 0, 2]
+    a = d1x * d1x + d1y * d1y + d1z * d1z
+    e = d2x * d2x + d2y * d2y + d2z * d2z
+    f = d2x * rx + d2y * ry + d2z * rz
+    c = d1x * rx + d1y * ry + d1z * rz
+    b = d1x * d2x + d1y * d2y + d1z * d2z
+    denom = a * e - b * b
+    s = 0.0
+    if denom > 1e-18:
+        s = min(max((b * f - c * e) / denom, 0.0), 1.0)
+    t = (b * s + f) / max(e, 1e-18)
+    if t < 0:
+        s = min(max(-c / max(a, 1e-18), 0.0), 1.0)
+    elif t > 1:
+        s = min(max((b - c) / max(a, 1e-18), 0.0), 1.0)
+    t = min(max(t, 0.0), 1.0)
+    ex = rx + s * d1x - t * d2x
+    ey = ry + s * d1y - t * d2y
+    ez = rz + s * d1z - t * d2z
+    return math.sqrt(ex * ex + ey * ey + ez * ez)
+
+
+@njit(cache=True)
+def link_solid_clearance_nb(seg, k, radius, solids):
+    """Clearance of link k against every packed solid (m). Exact up to ``EXACT_WITHIN``; beyond, a lower bound."""
+    best = np.inf
+    ax, ay, az = seg[k, 0, 0], seg[k, 0, 1], seg[k, 0, 2]
+    bx, by, bz = seg[k, 1, 0], seg[k, 1, 1], seg[k, 1, 2]
+    mx, my, mz = 0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz)
+    half = 0.5 * math.sqrt((bx - ax) ** 2 + (by - ay) ** 2 + (bz - az) ** 2)
+    for s in range(solids.shape[0]):
+        sol = solids[s]
+        reach = math.sqrt((mx - sol[1]) ** 2 + (my - sol[2]) ** 2 + (mz - sol[3]) ** 2) - half - radius - sol[7]
+        if reach > EXACT_WITHIN:
+            best = min(best, reach)
+            continue
+        # the sdf is 1-Lipschitz: its value at the midpoint bounds it along the segment
+        reach = solid_sdf(sol, mx, my, mz)[0] - half - radius
+        if reach > EXACT_WITHIN:
+            best = min(best, reach)
+        else:
+            best = min(best, segment_clearance_nb(sol, ax, ay, az, bx, by, bz) - radius)
+    return best
+
+
+@njit(cache=True)
+def _pair_clearance_nb(seg, i, j, radius, cutoff):
+    """Clearance of links i and j, or a lower bound above ``cutoff`` (bounding spheres apart)."""
+    mx = 0.5 * (seg[i, 0, 0] + seg[i, 1, 0] - seg[j, 0, 0] - seg[j, 1, 0])
+    my = 0.5 * (seg[i, 0, 1] + seg[i, 1, 1] - seg[j, 0, 1] - seg[j, 1, 1])
+    mz = 0.5 * (seg[i, 0, 2] + seg[i, 1, 2] - seg[j, 0, 2] - seg[j, 1, 2])
+    li = math.sqrt((seg[i, 1, 0] - seg[i, 0, 0]) ** 2 + (seg[i, 1, 1] - seg[i, 0, 1]) ** 2 + (seg[i, 1, 2] - seg[i, 0, 2]) ** 2)
+    lj = math.sqrt((seg[j, 1, 0] - seg[j, 0, 0]) ** 2 + (seg[j, 1, 1] - seg[j, 0, 1]) ** 2 + (seg[j, 1, 2] - seg[j, 0, 2]) ** 2)
+    bound = math.sqrt(mx * mx + my * my + mz * mz) - 0.5 * (li + lj) - 2 * radius
+    if bound > cutoff:
+        return bound
+    return segment_distance_nb(seg, i, j) - 2 * radius
+
+
+@njit(cache=True)
+def _palm_link_clearance_nb(seg, k, R, t, radius, palm_centre, palm_half, cutoff):
+    """Clearance of link k against the palm box, or a lower bound above ``cutoff``."""
+    ax = R[0, 0] * (seg[k, 0, 0] - t[0]) + R[1, 0] * (seg[k, 0, 1] - t[1]) + R[2, 0] * (seg[k, 0, 2] - t[2])
+    ay = R[0, 1] * (seg[k, 0, 0] - t[0]) + R[1, 1] * (seg[k, 0, 1] - t[1]) + R[2, 1] * (seg[k, 0, 2] - t[2])
+    az = R[0, 2] * (seg[k, 0, 0] - t[0]) + R[1, 2] * (seg[k, 0, 1] - t[1]) + R[2, 2] * (seg[k, 0, 2] - t[2])
+    bx = R[0, 0] * (seg[k, 1, 0] - t[0]) + R[1, 0] * (seg[k, 1, 1] - t[1]) + R[2, 0] * (seg[k, 1, 2] - t[2])
+    by = R[0, 1] * (seg[k, 1, 0] - t[0]) + R[1, 1] * (seg[k, 1, 1] - t[1]) + R[2, 1] * (seg[k, 1, 2] - t[2])
+    bz = R[0, 2] * (seg[k, 1, 0] - t[0]) + R[1, 2] * (seg[k, 1, 1] - t[1]) + R[2, 2] * (seg[k, 1, 2] - t[2])
+    half = 0.5 * math.sqrt((bx - ax) ** 2 + (by - ay) ** 2 + (bz - az) ** 2)
+    # the box's sdf is 1-Lipschitz: its value at the midpoint bounds it along the whole segment
+    bound = box_sdf_nb(0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz), palm_centre, palm_half) - half - radius
+    if bound > cutoff:
+        return bound
+    return box_segment_clearance_nb(ax, ay, az, bx, by, bz, palm_centre, palm_half) - radius
+
+
+@njit(cache=True)
+def checks_palm_nb(k):
+    """Whether link k is checked against the palm (the thumb's links, the long fingers' medial and distal)."""
+    return k < 3 or k % 3 != 0
+
+
+@njit(cache=True)
+def link_other_clearance_nb(seg, k, R, t, radius, palm_centre, palm_half):
+    """Clearance of link k against the table, the other fingers' links and (if checked) the palm.
+
+    Exact up to ``EXACT_WITHIN``; beyond, a lower bound.
+    """
+    best = min(seg[k, 0, 2], seg[k, 1, 2]) - radius
+    fk = k // 3
+    for j in range(15):
+        if j // 3 != fk:
+            best = min(best, _pair_clearance_nb(seg, k, j, radius, EXACT_WITHIN))
+    if checks_palm_nb(k):
+        best = min(best, _palm_link_clearance_nb(seg, k, R, t, radius, palm_centre, palm_half, EXACT_WITHIN))
+    return best
+
+
+@njit(cache=True)
+def self_collides_nb(seg, R, t, radius, palm_centre, palm_half, tol):
+    """Finger–finger or finger–palm interpenetration beyond ``tol`` (each pair tested once).
+
+    Pairs whose bounding spheres (about the link midpoints) are apart are skipped without a
+    segment–segment distance.
+    """
+    lim = -tol
+    mid = np.empty((15, 3))
+    half = np.empty(15)
+    for i in range(15):
+        for d in range(3):
+            mid[i, d] = 0.5 * (seg[i, 0, d] + seg[i, 1, d])
+        half[i] = 0.5 * math.sqrt((seg[i, 1, 0] - seg[i, 0, 0]) ** 2 + (seg[i, 1, 1] - seg[i, 0, 1]) ** 2
+                                  + (seg[i, 1, 2] - seg[i, 0, 2]) ** 2)
+    for i in range(15):
+        for j in range(3 * (i // 3 + 1), 15):
+            reach = half[i] + half[j] + 2 * radius
+            d2 = (mid[i, 0] - mid[j, 0]) ** 2 + (mid[i, 1] - mid[j, 1]) ** 2 + (mid[i, 2] - mid[j, 2]) ** 2
+            if d2 < reach * reach and segment_distance_nb(seg, i, j) - 2 * radius < lim:
+                return True
+        if checks_palm_nb(i) and _palm_link_clearance_nb(seg, i, R, t, radius, palm_centre, palm_half, 0.0) < lim:
+            return True
+    return False
+
+
+@njit(cache=True)
+def palm_clearances_nb(R, t, palm_centre, palm_half, palm_samples, solids):
+    """(palm against solids, lowest palm corner z) of one candidate.
+
+    Spheres are exact (box sdf at the centre − r); other solids use the surface samples, skipping
+    those out of reach of the solid's bounding sphere (tested in the hand frame).
+    """
+    cx = R[0, 0] * palm_centre[0] + R[0, 1] * palm_centre[1] + R[0, 2] * palm_centre[2] + t[0]
+    cy = R[1, 0] * palm_centre[0] + R[1, 1] * palm_centre[1] + R[1, 2] * palm_centre[2] + t[1]
+    cz = R[2, 0] * palm_centre[0] + R[2, 1] * palm_centre[1] + R[2, 2] * palm_centre[2] + t[2]
+    diag = math.sqrt(palm_half[0] ** 2 + palm_half[1] ** 2 + palm_half[2] ** 2)
+    zmin = cz - (abs(R[2, 0]) * palm_half[0] + abs(R[2, 1]) * palm_half[1] + abs(R[2, 2]) * palm_half[2])
+    best = np.inf
+    for s in range(solids.shape[0]):
+        sol = solids[s]
+        reach = math.sqrt((cx - sol[1]) ** 2 + (cy - sol[2]) ** 2 + (cz - sol[3]) ** 2) - diag - sol[7]
+        if reach > EXACT_WITHIN:
+            best = min(best, reach)
+            continue
+        # the solid's centre in the hand frame
+        lx = R[0, 0] * (sol[1] - t[0]) + R[1, 0] * (sol[2] - t[1]) + R[2, 0] * (sol[3] - t[2])
+        ly = R[0, 1] * (sol[1] - t[0]) + R[1, 1] * (sol[2] - t[1]) + R[2, 1] * (sol[3] - t[2])
+        lz = R[0, 2] * (sol[1] - t[0]) + R[1, 2] * (sol[2] - t[1]) + R[2, 2] * (sol[3] - t[2])
+        if int(sol[0]) == SPHERE:
+            best = min(best, box_sdf_nb(lx, ly, lz, palm_centre, palm_half) - sol[4])
+            continue
+        cut = (sol[7] + EXACT_WITHIN) ** 2
+        for m in range(palm_samples.shape[0]):
+            p = palm_samples[m]
+            if (p[0] - lx) ** 2 + (p[1] - ly) ** 2 + (p[2] - lz) ** 2 > cut:
+                continue
+            x = R[0, 0] * p[0] + R[0, 1] * p[1] + R[0, 2] * p[2] + t[0]
+            y = R[1, 0] * p[0] + R[1, 1] * p[1] + R[1, 2] * p[2] + t[1]
+            z = R[2, 0] * p[0] + R[2, 1] * p[1] + R[2, 2] * p[2] + t[2]
+            best = min(best, solid_sdf(sol, x, y, z)[0])
+        best = min(best, sol[7] + EXACT_WITHIN)
+    return best, zmin
+
+
+@njit(cache=True)
+def collides_nb(seg, R, t, radius, palm_centre, palm_half, palm_samples, solids, tol):
+    """True when one candidate interpenetrates anything by more than ``tol``; cheapest tests first."""
+    lim = -tol
+    for k in range(15):
+        if min(seg[k, 0, 2], seg[k, 1, 2]) - radius < lim:
+            return True
+    for k in range(15):
+        if link_solid_clearance_nb(seg, k, radius, solids) < lim:
+            return True
+    pc, pz = palm_clearances_nb(R, t, palm_centre, palm_half, palm_samples, solids)
+    if pz < lim or pc < lim:
+        return True
+    return self_collides_nb(seg, R, t, radius, palm_centre, palm_half, tol)
+
+
+# --- annealing: one candidate's evaluation and the sequential chain ------------------------------------
+
+
+@njit(cache=True)
+def _evaluate_nb(x, k, q, R, seg, contacts, normals):
+    """Q of one candidate x (8,), or +inf when it collides; k a :class:`Kernel` (scratch arrays q, R,
+    seg, contacts, normals)."""
+    posture_nb(k.mean, k.eig, x[:2], k.lower, k.upper, q)
+    rpy_matrix_nb(x[5], x[6], x[7], R)
+    t = x[2:5]
+    forward_nb(q, R, t, k.base_R, k.base_p, k.lengths, k.radius, k.palm_contact, seg, contacts, normals)
+    if collides_nb(seg, R, t, k.radius, k.palm_centre, k.palm_half, k.palm_samples, k.solids, k.tol):
+        return np.inf
+    return quality_nb(k.solids[0], contacts, normals, k.alpha)
+
+
+@njit(cache=True)
+def evaluate_nb(X, k):
+    """Q (N,) of candidates X (N, 8), +inf where they collide (the compiled twin of Problem.evaluate)."""
+    out = np.empty(X.shape[0])
+    q, R, seg = np.empty(15), np.empty((3, 3)), np.empty((15, 2, 3))
+    contacts, normals = np.empty((11, 3)), np.empty((11, 3))
+    for i in range(X.shape[0]):
+        out[i] = _evaluate_nb(X[i], k, q, R, seg, contacts, normals)
+    return out
+
+
+@njit(cache=True)
+def _ingber_step_nb(t, u):
+    y = t * ((1.0 + 1.0 / t) ** abs(2.0 * u - 1.0) - 1.0)
+    return -y if u < 0.5 else y
+
+
+@njit(cache=True)
+def _neighbour_nb(x, lo, hi, free, gen_t, out):
+    for i in range(x.shape[0]):
+        out[i] = x[i]
+        if not free[i]:
+            continue
+        span = hi[i] - lo[i]
+        for _ in range(BOUND_REDRAWS):
+            v = x[i] + _ingber_step_nb(gen_t[i], np.random.random()) * span
+            if lo[i] <= v <= hi[i]:
+                out[i] = v
+                break
+        else:
+            out[i] = min(max(v, lo[i]), hi[i])
+
+
+@njit(cache=True)
+def _propose_nb(cur, lo, hi, free, gen_t0, decay, max_redraws, cand, k, q, R, seg, contacts, normals):
+    """A collision-free neighbour of cur in cand and its Q, or +inf after max_redraws + 1 colliding draws.
+
+    Returns (Q, colliding draws). Each redraw halves the generating temperatures.
+    """
+    gen_t = gen_t0 * decay
+    hits = 0
+    for _ in range(max_redraws + 1):
+        _neighbour_nb(cur, lo, hi, free, gen_t, cand)
+        qn = _evaluate_nb(cand, k, q, R, seg, contacts, normals)
+        if qn < np.inf:
+            return qn, hits
+        hits += 1
+        gen_t *= REDRAW_SHRINK
+    return np.inf, hits
+
+
+@njit(cache=True)
+def _remember_nb(kept_x, kept_q, x, qx, lo, hi, free, min_sep):
+    """Keep x (Q qx) among the best distinct candidates kept_x (K, 8), kept_q (K,) (unsorted, +inf empty).
+
+    A candidate within ``min_sep`` of a kept one (max over free variables of |Δ|/range) replaces it
+    only when better; otherwise it replaces the worst kept one when better than that.
+    """
+    worst = 0
+    for i in range(kept_q.shape[0]):
+        if kept_q[i] > kept_q[worst]:
+            worst = i
+    if qx >= kept_q[worst]:
+        return
+    for i in range(kept_q.shape[0]):
+        if kept_q[i] == np.inf:
+            continue
+        near = True
+        for d in range(x.shape[0]):
+            if free[d] and hi[d] > lo[d] and abs(x[d] - kept_x[i, d]) > min_sep * (hi[d] - lo[d]):
+                near = False
+                break
+        if near:
+            if qx < kept_q[i]:
+                kept_x[i] = x
+                kept_q[i] = qx
+            return
+    kept_x[worst] = x
+    kept_q[worst] = qx
+
+
+@njit(cache=True)
+def _seed_nb(seed):
+    np.random.seed(seed)
+
+
+@njit(cache=True)
+def _chain_nb(x0, q0, lo, hi, free, n_iter, t_in, gen_t0, c, dim, max_redraws, energy_scale, seed, keep, min_sep, kernel):
+    np.random.seed(seed)
+    q, R, seg = np.empty(15), np.empty((3, 3)), np.empty((15, 2, 3))
+    contacts, normals = np.empty((11, 3)), np.empty((11, 3))
+    cur = x0.copy()
+    cur_q = q0
+    best = x0.copy()
+    best_q = q0
+    cand = np.empty_like(x0)
+    trace = np.empty(n_iter)
+    hits = 0
+    accepted = 0
+    kept_x = np.zeros((keep, x0.shape[0]))
+    kept_q = np.full(keep, np.inf)
+    _remember_nb(kept_x, kept_q, x0, q0, lo, hi, free, min_sep)
+    for k in range(1, n_iter + 1):
+        decay = math.exp(-c * k ** (1.0 / dim))
+        temp = t_in * decay
+        qn, h = _propose_nb(cur, lo, hi, free, gen_t0, decay, max_redraws, cand, kernel, q, R, seg, contacts, normals)
+        hits += h
+        if qn < np.inf:
+            _remember_nb(kept_x, kept_q, cand, qn, lo, hi, free, min_sep)
+            dq = (qn - cur_q) * energy_scale
+            if dq <= 0.0 or np.random.random() < math.exp(-dq / temp):
+                cur[:] = cand
+                cur_q = qn
+                accepted += 1
+                if qn < best_q:
+                    best[:] = cand
+                    best_q = qn
+        trace[k - 1] = best_q
+    return best, best_q, trace, hits, accepted, kept_x, kept_q
+
+
+@njit(cache=True)
+def _propose_batch_nb(cur, lo, hi, free, gen_t0, decay, max_redraws, k):
+    """:func:`_propose_nb` for every chain (row of cur): (candidates, Q, colliding draws)."""
+    q, R, seg = np.empty(15), np.empty((3, 3)), np.empty((15, 2, 3))
+    contacts, normals = np.empty((11, 3)), np.empty((11, 3))
+    cand = np.empty_like(cur)
+    qn = np.empty(cur.shape[0])
+    hits = 0
+    for i in range(cur.shape[0]):
+        qn[i], h = _propose_nb(cur[i], lo, hi, free, gen_t0, decay, max_redraws, cand[i], k, q, R, seg, contacts, normals)
+        hits += h
+    return cand, qn, hits
