@@ -68,7 +68,7 @@ hand's joint torques over the last ``error_window_s`` of the closing phase.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -313,10 +313,13 @@ def _wrist_errors(reached: np.ndarray, planned: np.ndarray) -> tuple[float, floa
 
 
 def execute(plan: GraspPlan, settings: ExecuteSettings | None = None, sim: str = "mujoco") -> ExecutionReport:
-    """Plan, then run the plan in MuJoCo (``sim="mujoco"``) or replay it kinematically (``"kinematic"``)."""
+    """Plan, then run the plan in MuJoCo (``sim="mujoco"``) or replay it kinematically (``"kinematic"``).
+    The object's density is the plan's ``density_kg_m3`` when it has one (else the scene setting's)."""
     if sim not in ("mujoco", "kinematic"):
         raise RobotError(f"unknown simulation {sim!r}; choose mujoco or kinematic")
     s = settings or ExecuteSettings()
+    if plan.density_kg_m3 is not None:
+        s = replace(s, scene=replace(s.scene, object_density=float(plan.density_kg_m3)))
     motion = plan_motion(plan, s)
     if sim == "kinematic":
         return _kinematic(plan, motion, s)

@@ -21,7 +21,7 @@ import numpy as np
 from numba import njit
 
 from synergrasp.synthesis.hand import forward_nb, posture_nb, rpy_matrix_nb
-from synergrasp.synthesis.objects import SPHERE, solid_sdf
+from synergrasp.synthesis.objects import MESH, SPHERE, solid_sdf
 from synergrasp.synthesis.quality import quality_nb
 
 GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
@@ -29,6 +29,9 @@ GOLDEN_STEPS = 16
 #: Clearances skip a solid whose bounding sphere is farther than this (m) and report that lower
 #: bound instead: decisions near contact always see exact numbers.
 EXACT_WITHIN = 0.005
+#: A mesh's clearance along a link is sampled this finely (m), then refined about the least sample
+#: (a mesh's distance along a segment need not be convex).
+MESH_SEGMENT_STEP = 0.0025
 #: Ingber's generating distribution is drawn again for a component that leaves its bounds, at most this often.
 BOUND_REDRAWS = 50
 #: Each redraw of a colliding neighbour halves the generating temperatures: near contact (where the
@@ -61,9 +64,19 @@ class Kernel(NamedTuple):
 
 @njit(cache=True)
 def segment_clearance_nb(s, ax, ay, az, bx, by, bz):
-    """min over the segment of the packed convex solid's signed distance (golden-section search)."""
+    """min over the segment of the packed solid's signed distance: a golden-section search for a
+    convex solid; for a mesh, samples every ``MESH_SEGMENT_STEP`` and the search about the least."""
     dx, dy, dz = bx - ax, by - ay, bz - az
     lo, hi = 0.0, 1.0
+    best = np.inf
+    if int(s[0]) == MESH:
+        n = max(int(math.ceil(math.sqrt(dx * dx + dy * dy + dz * dz) / MESH_SEGMENT_STEP)), 1)
+        arg = 0
+        for i in range(n + 1):
+            f = solid_sdf(s, ax + i / n * dx, ay + i / n * dy, az + i / n * dz)[0]
+            if f < best:
+                best, arg = f, i
+        lo, hi = max(arg - 1, 0) / n, min(arg + 1, n) / n
     x1 = hi - GOLDEN * (hi - lo)
     x2 = lo + GOLDEN * (hi - lo)
     f1 = solid_sdf(s, ax + x1 * dx, ay + x1 * dy, az + x1 * dz)[0]
@@ -81,6 +94,7 @@ def segment_clearance_nb(s, ax, ay, az, bx, by, bz):
             f2 = solid_sdf(s, ax + x2 * dx, ay + x2 * dy, az + x2 * dz)[0]
     m = min(f1, f2)
     m = min(m, solid_sdf(s, ax, ay, az)[0])
+    m = min(m, best)
     return min(m, solid_sdf(s, bx, by, bz)[0])
 
 

@@ -93,8 +93,8 @@ class Problem:
         self.x0 = np.asarray(self.x0, dtype=float)
         self.mean = np.ascontiguousarray(self.synergies.mean, dtype=float)
         self.eig = np.ascontiguousarray(self.synergies.eigengrasps[:2], dtype=float)
-        self.compiled = all(s.kind != "mesh" for s in self.scene.solids())
-        self.packed = pack_solids(self.scene.solids()) if self.compiled else None
+        self.packed = pack_solids(self.scene.solids())
+        self.compiled = True    # every solid, a mesh too (its distance field), has a compiled signed distance
 
     def evaluate(self, X) -> tuple[np.ndarray, np.ndarray]:
         """(Q (N,), collides (N,)) of candidates X (N, 8), vectorised with numpy."""

@@ -52,7 +52,7 @@ class _Clearances:
 
     def __init__(self, hand: HandModel, scene: Scene, R: np.ndarray, t: np.ndarray):
         self.hand, self.scene, self.R, self.t = hand, scene, np.ascontiguousarray(R), np.ascontiguousarray(t)
-        self.compiled = all(s.kind != "mesh" for s in scene.solids())
+        self.compiled = True    # every solid, a mesh too (its distance field), is packed for the kernels
         if self.compiled:
             self.target = pack_solids([scene.target])
             self.obstacles = pack_solids(scene.obstacles)

@@ -6,17 +6,17 @@ cylinder can sink at most ~0.6 mm between them). A pair "collides" when it inter
 than ``tolerance`` (1 mm by default), the same slack the closing command allows.
 
 - link vs solid: the clearance is min over the axis of sdf − ρ. For a convex solid the sdf along a
-  segment is convex, so a golden-section search finds that minimum to micrometres; non-convex meshes
-  are sampled every 5 mm instead.
+  segment is convex, so a golden-section search finds that minimum to micrometres; meshes
+  (not convex) are sampled every 2.5 mm and the search refines about the least sample.
 - link vs table (z = 0): the lowest end of the axis minus ρ; the palm box by its corners.
 - finger vs finger: segment–segment distance − 2ρ for every pair of links of different fingers.
 - finger vs palm: the thumb's links and the long fingers' medial and distal links (the proximal
   links are attached at the palm's edge) against the palm box's exact signed distance.
 
-The numpy functions are vectorised over candidates (meshes, tests); their compiled twins for one
-candidate (the annealing chains, closing) are in _kernels.py. Both skip pairs whose
-bounding spheres are more than ``EXACT_WITHIN`` apart and then report that lower bound (numpy only
-for meshes, where exact queries are slow): every clearance within 5 mm of contact is exact.
+The numpy functions are vectorised over candidates (tests, the batched chains); their compiled twins
+for one candidate (the annealing chains, closing) are in _kernels.py. The compiled ones skip pairs
+whose bounding spheres are more than ``EXACT_WITHIN`` apart and then report that lower bound: every
+clearance within 5 mm of contact is exact.
 """
 
 from __future__ import annotations
@@ -26,11 +26,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from synergrasp.synthesis._kernels import EXACT_WITHIN, GOLDEN, GOLDEN_STEPS
+from synergrasp.synthesis._kernels import GOLDEN, GOLDEN_STEPS, MESH_SEGMENT_STEP
 from synergrasp.synthesis.hand import HandModel, HandPose
 from synergrasp.synthesis.objects import Scene, Solid, Sphere
 
-MESH_SAMPLE_SPACING = 0.005
 #: Link indices checked against the palm: the thumb's three links and the long fingers' medial + distal.
 PALM_LINKS = np.array([0, 1, 2] + [3 * f + k for f in range(1, 5) for k in (1, 2)])
 #: Every pair of links on different fingers.
@@ -45,19 +44,11 @@ class CollisionSettings:
 # --- numpy, vectorised over candidates ---------------------------------------------------------
 
 
-def near_signed_distance(solid: Solid, points: np.ndarray) -> np.ndarray:
-    """The solid's signed distance (...,) where within ``EXACT_WITHIN`` of its bounding sphere; beyond,
-    the lower bound |p − c| − R (saves the slow exact queries of meshes)."""
-    lower = np.linalg.norm(points - solid.centre, axis=-1) - solid.bounding_radius
-    near = lower <= EXACT_WITHIN
-    if near.any():
-        lower[near] = solid.signed_distance(points[near])
-    return lower
-
-
-def golden_min(f, shape) -> np.ndarray:
-    """min over s ∈ [0, 1] of a convex f(s) for arrays of problems of ``shape`` (golden-section search)."""
-    lo, hi = np.zeros(shape), np.ones(shape)
+def golden_min(f, shape, lo=None, hi=None) -> np.ndarray:
+    """min over s ∈ [lo, hi] (default [0, 1]) of a convex f(s) for arrays of problems of ``shape``
+    (golden-section search), and f at 0 and 1."""
+    lo = np.zeros(shape) if lo is None else lo
+    hi = np.ones(shape) if hi is None else hi
     x1, x2 = hi - GOLDEN * (hi - lo), lo + GOLDEN * (hi - lo)
     f1, f2 = f(x1), f(x2)
     for _ in range(GOLDEN_STEPS):
@@ -74,12 +65,16 @@ def golden_min(f, shape) -> np.ndarray:
 
 def segment_clearance(solid: Solid, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """min over the segment a→b of the solid's signed distance (...,), for segments (..., 3)."""
-    if not solid.convex:
+    if not solid.convex:    # samples, then the search about the least (as segment_clearance_nb)
         length = np.linalg.norm(b - a, axis=-1).max(initial=0.0)
-        n = max(2, int(math.ceil(length / MESH_SAMPLE_SPACING)) + 1)
-        s = np.linspace(0.0, 1.0, n)
+        n = max(int(math.ceil(length / MESH_SEGMENT_STEP)), 1)
+        s = np.linspace(0.0, 1.0, n + 1)
         pts = a[..., None, :] + s[:, None] * (b - a)[..., None, :]
-        return near_signed_distance(solid, pts).min(axis=-1)
+        d = solid.signed_distance(pts)
+        arg = d.argmin(axis=-1)
+        refined = golden_min(lambda t: solid.signed_distance(a + t[..., None] * (b - a)), a.shape[:-1],
+                             np.maximum(arg - 1, 0) / n, np.minimum(arg + 1, n) / n)
+        return np.minimum(d.min(axis=-1), refined)
     return golden_min(lambda s: solid.signed_distance(a + s[..., None] * (b - a)), a.shape[:-1])
 
 
@@ -143,7 +138,7 @@ def check(model: HandModel, pose: HandPose, scene: Scene, settings: CollisionSet
             local = np.einsum("nji,nj->ni", R, solid.centre - t)
             palm_solid = np.minimum(palm_solid, box_sdf(local, model.palm_centre, model.palm_half) - solid.radius_m)
         else:
-            palm_solid = np.minimum(palm_solid, near_signed_distance(solid, palm_world).min(-1))
+            palm_solid = np.minimum(palm_solid, solid.signed_distance(palm_world).min(-1))
     table = np.minimum(a[..., 2], b[..., 2]) - rho
     i, j = LINK_PAIRS[:, 0], LINK_PAIRS[:, 1]
     pair = segment_distance(a[:, i], b[:, i], a[:, j], b[:, j]) - 2 * rho

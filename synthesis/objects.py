@@ -5,8 +5,10 @@ Every solid rests on or above the table (z ≥ 0). A scene is the object to gras
 obstacles around it (the ball's stand); the table is the plane z = 0.
 
 Sphere, cylinder and box are analytic (and have a compiled twin, :func:`solid_sdf`, for the
-annealing kernels); triangle meshes (STL/OBJ/PLY via trimesh, metres) use exact point–triangle
-queries through numpy and so take the slower, uncompiled path.
+annealing kernels); triangle meshes (STL/OBJ/PLY via trimesh, metres) are read through their signed
+distance field (distance_field.py: built once per mesh content and cached), which the same compiled
+kernels read, so a mesh plans at the analytic objects' speed. A mesh need not be watertight: its
+inside is where its winding number exceeds ½.
 """
 
 from __future__ import annotations
@@ -19,6 +21,8 @@ import numpy as np
 from numba import njit
 
 from synergrasp.errors import SynthesisError
+from synergrasp.synthesis._field_kernels import field_sdf_nb
+from synergrasp.synthesis.distance_field import DistanceField, FieldSettings, build_field, cached_field, field_sdf
 
 
 def _as_points(points) -> np.ndarray:
@@ -234,14 +238,17 @@ class Box(Solid):
 
 @dataclass(frozen=True, eq=False)
 class Mesh(Solid):
-    """A closed triangle mesh (metres, world frame); ``centre`` is the centre of its bounding box.
+    """A triangle mesh (metres, world frame); ``centre`` is the centre of its bounding box.
 
-    Signed distance, closest point and normal come from trimesh's exact point-triangle queries
-    (negative inside, by its containment test). Meshes are not assumed convex.
+    Signed distance, closest point and normal come from its distance field (negative inside, trilinear
+    between the field's nodes, ≤ 0.5 mm off within 1 cm of the surface). Meshes are not assumed
+    convex, nor watertight. ``sha256`` is the content hash of the file it was read from.
     """
 
     mesh: object  # trimesh.Trimesh
     source: str = ""
+    field: DistanceField | None = None
+    sha256: str = ""
     kind: str = "mesh"
     convex: bool = False
 
@@ -251,30 +258,17 @@ class Mesh(Solid):
             raise SynthesisError(f"mesh {self.source}: no triangles")
         if not np.all(np.isfinite(m.vertices)):
             raise SynthesisError(f"mesh {self.source}: non-finite vertices")
-        if not m.is_watertight:
-            raise SynthesisError(f"mesh {self.source}: not a closed (watertight) surface, so inside and outside are undefined")
         if not np.all(m.extents > 1e-4):
             raise SynthesisError(f"mesh {self.source}: degenerate (flat) extents {np.round(m.extents, 6).tolist()} m")
+        if self.field is None:
+            object.__setattr__(self, "field", build_field(m.vertices, m.faces, FieldSettings(), self.source or "mesh"))
 
     @property
     def centre(self) -> np.ndarray:
         return np.asarray(self.mesh.bounds.mean(axis=0), dtype=float)
 
     def sdf_and_gradient(self, points):
-        import trimesh
-
-        shape = points.shape[:-1]
-        flat = points.reshape(-1, 3)
-        if flat.shape[0] == 0:
-            return np.zeros(shape), np.zeros(shape + (3,))
-        closest, dist, tri = trimesh.proximity.closest_point(self.mesh, flat)
-        inside = self.mesh.contains(flat)
-        sign = np.where(inside, -1.0, 1.0)
-        diff = flat - closest
-        norm = np.linalg.norm(diff, axis=-1)
-        face_n = self.mesh.face_normals[tri]
-        g = np.where((norm > 1e-9)[:, None], sign[:, None] * diff / np.maximum(norm, 1e-12)[:, None], face_n)
-        return (sign * dist).reshape(shape), g.reshape(shape + (3,))
+        return field_sdf(self.field, points)
 
     @property
     def radius(self):
@@ -293,33 +287,50 @@ class Mesh(Solid):
         return float(self.mesh.bounds[1, 2])
 
     def at(self, centre):
+        delta = np.asarray(centre, dtype=float).reshape(3) - self.centre
         moved = self.mesh.copy()
-        moved.apply_translation(np.asarray(centre, dtype=float).reshape(3) - self.centre)
-        return Mesh(moved, self.source)
+        moved.apply_translation(delta)
+        return Mesh(moved, self.source, self.field.moved(delta), self.sha256)
 
     def to_dict(self):
-        return {"kind": "mesh", "file": self.source, "extents": self.mesh.extents.tolist(), "centre": self.centre.tolist()}
+        return {"kind": "mesh", "file": self.source, "sha256": self.sha256, "extents": self.mesh.extents.tolist(),
+                "centre": self.centre.tolist()}
 
 
-def load_mesh(path: str | Path) -> Mesh:
-    """Read an STL/OBJ/PLY mesh in metres, placed standing on the table with its centre over the origin."""
+#: The largest extent (m) a mesh may have: a graspable object, in metres (a file in millimetres reads 1000× too large).
+MAX_MESH_EXTENT_M = 1.0
+
+
+def load_mesh(path: str | Path, field: FieldSettings = FieldSettings()) -> Mesh:
+    """Read an STL/OBJ/PLY mesh in metres, placed standing on the table with its centre over the origin;
+    its distance field from the cache (by the file's content hash) or built and cached."""
+    import hashlib
+    import io
+
     import trimesh
 
     path = Path(path)
     if not path.is_file():
         raise SynthesisError(f"{path}: no such mesh file")
+    data = path.read_bytes()
     try:
-        loaded = trimesh.load_mesh(path, process=True)
-    except Exception as exc:  # trimesh raises many types for unreadable files
+        loaded = trimesh.load(io.BytesIO(data), file_type=path.suffix.lstrip(".").lower(), process=True, force="mesh")
+    except Exception as exc:  # noqa: BLE001 - trimesh raises many types for unreadable files
         raise SynthesisError(f"{path}: not a readable mesh ({type(exc).__name__}: {exc})".rstrip()) from None
     if isinstance(loaded, trimesh.Scene):
         geoms = list(loaded.geometry.values())
         loaded = trimesh.util.concatenate(geoms) if geoms else None
     if loaded is None or not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise SynthesisError(f"{path}: the mesh is empty (no triangles)")
-    if float(np.max(loaded.extents)) > 2.0:
-        raise SynthesisError(f"{path}: extents {np.round(loaded.extents, 3).tolist()} — meshes must be in metres")
-    mesh = Mesh(loaded, str(path))
+    if not np.all(np.isfinite(loaded.vertices)):
+        raise SynthesisError(f"{path}: non-finite vertices")
+    if float(np.max(loaded.extents)) > MAX_MESH_EXTENT_M:
+        raise SynthesisError(f"{path}: extents {np.round(loaded.extents, 3).tolist()} m — larger than "
+                             f"{MAX_MESH_EXTENT_M:g} m: meshes must be in metres")
+    if not np.all(loaded.extents > 1e-4):
+        raise SynthesisError(f"{path}: degenerate (flat) extents {np.round(loaded.extents, 6).tolist()} m")
+    sha = hashlib.sha256(data).hexdigest()
+    mesh = Mesh(loaded, str(path), cached_field(sha, loaded.vertices, loaded.faces, field, str(path)), sha)
     low = mesh.mesh.bounds[0]
     return mesh.at([0.0, 0.0, mesh.centre[2] - low[2]])
 
@@ -402,14 +413,17 @@ def load_scene(name: str, at=None) -> Scene:
 
 
 # --- Compiled signed distance for the analytic solids (the annealing kernels' inner loop) ---------
-#: Row layout of a packed solid: kind, centre (3), three shape numbers, bounding radius about the centre.
-SPHERE, CYLINDER, BOX = 0, 1, 2
+#: Row layout of a packed solid: kind, centre (3), three shape numbers, bounding radius about the centre;
+#: a mesh's row goes on with its distance field (_field_kernels.FIELD_HEADER).
+SPHERE, CYLINDER, BOX, MESH = 0, 1, 2, 3
 
 
 def pack_solids(solids) -> np.ndarray:
-    """The analytic solids as an (n, 8) array for the compiled kernels (see :func:`solid_sdf`).
+    """The solids as an (n, 8) array for the compiled kernels (see :func:`solid_sdf`), wider when a
+    mesh is among them (every row padded to the widest).
 
-    Sphere: (r, 0, 0); cylinder: (r, h/2, 0); box: half sizes. Meshes cannot be packed.
+    Sphere: (r, 0, 0); cylinder: (r, h/2, 0); box: half sizes; mesh: its field's node counts, then
+    after the bounding radius the field's origin (3), spacing and node values.
     """
     rows = []
     for s in solids:
@@ -421,9 +435,17 @@ def pack_solids(solids) -> np.ndarray:
         elif isinstance(s, Box):
             h = s.size / 2
             rows.append([BOX, *c, *h, float(np.linalg.norm(h))])
+        elif isinstance(s, Mesh):
+            f = s.field
+            rows.append(np.concatenate([[MESH, *c, *f.values.shape, s.bounding_radius, *f.origin, f.spacing],
+                                        f.values.ravel()]))
         else:
             raise SynthesisError(f"a {s.kind} has no compiled signed distance")
-    return np.asarray(rows, dtype=float).reshape(-1, 8)
+    width = max((len(r) for r in rows), default=8)
+    out = np.zeros((len(rows), width))
+    for k, r in enumerate(rows):
+        out[k, :len(r)] = r
+    return out
 
 
 @njit(cache=True)
@@ -454,6 +476,8 @@ def solid_sdf(s, px, py, pz):
         if dr >= dz:
             return dr, rx, ry, 0.0
         return dz, 0.0, 0.0, az
+    if kind == MESH:
+        return field_sdf_nb(s, px, py, pz)
     qx = abs(vx) - s[4]
     qy = abs(vy) - s[5]
     qz = abs(vz) - s[6]

@@ -10,6 +10,7 @@ because it is part of the plan's file and synthesis does not import the robot st
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
@@ -55,6 +56,22 @@ def _pose(value, what: str) -> dict:
     return {"xyz": _finite_vector(value["xyz"], 3, f"{what}.xyz"), "rpy": _finite_vector(value["rpy"], 3, f"{what}.rpy")}
 
 
+#: kg/m³, the object's density when none is given: a hollow plastic or light wooden object (the
+#: simulation's mass is volume × density; a plan stores its value as ``density_kg_m3``).
+DEFAULT_DENSITY_KG_M3 = 300.0
+
+
+def check_density(value, what: str = "density") -> float:
+    """The density (kg/m³) as a float, or :class:`FormatError` unless finite and positive."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise FormatError(f"{what} must be a number (kg/m³), got {value!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise FormatError(f"{what} must be positive (kg/m³), got {value!r}")
+    return v
+
+
 def _validate(plan: dict) -> None:
     """Check a plan dict against the format; raises :class:`FormatError`."""
     if not isinstance(plan, dict) or plan.get("format") != FORMAT:
@@ -95,6 +112,8 @@ def _validate(plan: dict) -> None:
         raise FormatError("plan: settings must be an object")
     if plan.get("verification") is not None and not isinstance(plan["verification"], dict):
         raise FormatError("plan: verification must be an object")
+    if plan.get("density_kg_m3") is not None:
+        check_density(plan["density_kg_m3"], "plan: density_kg_m3")
 
 
 @dataclass(frozen=True)
@@ -131,7 +150,7 @@ class Verification:
 
 
 #: Fields written only when set (a hand-built plan has none of them).
-_OPTIONAL = ("obstacles", "contacts", "grasp_type", "warnings", "timings", "verification")
+_OPTIONAL = ("obstacles", "contacts", "grasp_type", "warnings", "timings", "verification", "density_kg_m3")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -162,6 +181,7 @@ class GraspPlan:
     seed: int
     warnings: tuple[str, ...] | None = None
     timings: dict | None = None
+    density_kg_m3: float | None = None  # the object's, for its simulated mass (None: the simulation's default)
     verification: Verification | None = None
     extra: dict = field(default_factory=dict)
 

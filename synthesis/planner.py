@@ -32,7 +32,7 @@ from synergrasp.synthesis.collisions import CollisionSettings, check
 from synergrasp.synthesis.epsilon import EpsilonSettings, grasp_type
 from synergrasp.synthesis.hand import CONTACT_NAMES, JOINT_NAMES, HandModel, check_synergies, hand_model
 from synergrasp.synthesis.objects import Scene
-from synergrasp.synthesis.plan import GraspPlan
+from synergrasp.synthesis.plan import DEFAULT_DENSITY_KG_M3, GraspPlan, check_density
 from synergrasp.synthesis.quality import quality
 from synergrasp.synthesis.variables import AMPLITUDES, N_VARIABLES, WRIST_RPY, WRIST_XYZ
 from synergrasp.synthesis.selection import SelectionSettings, holding
@@ -68,6 +68,7 @@ class PlannerSettings:
     # ε's Coulomb coefficient: conservative for rubber pads on plastic (0.5–1.0); the simulation uses
     # 1.0, and force closure at 0.5 implies it at 1.0
     friction: float = 0.5
+    density_kg_m3: float = DEFAULT_DENSITY_KG_M3  # the object's, for its simulated mass (stored in the plan)
     restarts: int = 9                             # chains annealed after the first when no choice holds
     keep: int = 16                                # best distinct states the chain keeps for the final choice
     min_separation: float = 0.05                  # "distinct": this fraction of some free variable's range apart
@@ -149,6 +150,8 @@ def candidates(scene: Scene, synergies: Synergies, settings: PlannerSettings | N
     candidate further (a lift in simulation, robot/verify.py) takes the next.
     """
     settings = settings or PlannerSettings()
+    check_density(settings.density_kg_m3)
+    started, started_cpu = time.perf_counter(), time.thread_time()
     hand = hand or hand_model()
     problem, notes = build_problem(scene, synergies, settings, hand)
     for note in notes:
@@ -157,8 +160,12 @@ def candidates(scene: Scene, synergies: Synergies, settings: PlannerSettings | N
     closing = ClosingSettings(collision=CollisionSettings(settings.tolerance))
     choice = SelectionSettings(max_closings=settings.max_closings, max_epsilon=settings.max_epsilon,
                                opposition_angle=settings.opposition_angle)
+    field = getattr(scene.target, "field", None)      # a mesh's distance field: built (or read) when it was loaded
     spent = {"anneal_ms": 0.0, "anneal_cpu_ms": 0.0, "closing_ms": 0.0, "epsilon_ms": 0.0, "closing_cpu_ms": 0.0,
-             "epsilon_cpu_ms": 0.0, "closings": 0, "epsilon_evaluations": 0}
+             "epsilon_cpu_ms": 0.0, "closings": 0, "epsilon_evaluations": 0,
+             "field_ms": 1e3 * field.build_s if field is not None else 0.0,
+             "field_cpu_ms": 1e3 * field.build_cpu_s if field is not None else 0.0,
+             "started": started, "started_cpu": started_cpu}
     fallbacks = []
     for k in range(1 + max(0, settings.restarts)):
         t0, c0 = time.perf_counter(), time.thread_time()
@@ -238,6 +245,22 @@ def _grasp_plan(problem: Problem, settings: PlannerSettings, hand: HandModel, sy
         warnings=tuple(notes),
         # wall clock, and this thread's CPU time (what one core spends, whatever else runs)
         # closing covers every state closed while choosing (and the cheap filter), epsilon every ε computed
-        timings={k: spent[k] for k in ("anneal_ms", "closing_ms", "epsilon_ms", "anneal_cpu_ms", "closing_cpu_ms",
-                                       "epsilon_cpu_ms")},
+        timings=_timings(spent),
+        density_kg_m3=float(settings.density_kg_m3),
     )
+
+
+def _timings(spent: dict) -> dict:
+    """The plan's timings (ms): each phase's wall clock and this thread's CPU time; ``setup_ms`` is
+    the rest of the wall time since planning began (bounds, start, bookkeeping), so ``field_ms`` (a
+    mesh's distance field, built or read from the cache) + anneal + closing + ε + setup = ``total_ms``."""
+    out = {k: spent[k] for k in ("field_ms", "anneal_ms", "closing_ms", "epsilon_ms", "field_cpu_ms", "anneal_cpu_ms",
+                                 "closing_cpu_ms", "epsilon_cpu_ms")}
+    wall = 1e3 * (time.perf_counter() - spent["started"])
+    cpu = 1e3 * (time.thread_time() - spent["started_cpu"])
+    out["setup_ms"] = max(wall - out["anneal_ms"] - out["closing_ms"] - out["epsilon_ms"], 0.0)
+    out["setup_cpu_ms"] = max(cpu - out["anneal_cpu_ms"] - out["closing_cpu_ms"] - out["epsilon_cpu_ms"], 0.0)
+    out["total_ms"] = out["field_ms"] + out["anneal_ms"] + out["closing_ms"] + out["epsilon_ms"] + out["setup_ms"]
+    out["total_cpu_ms"] = (out["field_cpu_ms"] + out["anneal_cpu_ms"] + out["closing_cpu_ms"] + out["epsilon_cpu_ms"]
+                           + out["setup_cpu_ms"])
+    return out

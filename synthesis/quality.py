@@ -36,7 +36,8 @@ def quality(solid: Solid, contacts: np.ndarray, normals: np.ndarray, alpha: floa
 
 @njit(cache=True)
 def quality_nb(target, contacts, normals, alpha):
-    """Q of one candidate: target packed solid (8,), contacts and normals (C, 3)."""
+    """Q of one candidate: target a packed solid's row (objects.pack_solids: (8,), a mesh's wider),
+    contacts and normals (C, 3)."""
     q = 0.0
     for i in range(contacts.shape[0]):
         d, gx, gy, gz = solid_sdf(target, contacts[i, 0], contacts[i, 1], contacts[i, 2])

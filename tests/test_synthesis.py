@@ -277,8 +277,13 @@ def test_bad_input_is_clear(tmp_path):
     open_mesh.update_faces(np.arange(len(open_mesh.faces)) > 1)
     hole = tmp_path / "hole.stl"
     open_mesh.export(hole)
-    with pytest.raises(SynthesisError, match="watertight"):
-        load_mesh(hole)
+    holed = load_mesh(hole)                                  # not watertight: its inside by winding numbers
+    assert holed.signed_distance(holed.centre[None])[0] < 0
+    big = tmp_path / "big.stl"
+    trimesh.creation.box([100.0, 100.0, 100.0]).export(big)
+    for args in (["--object", str(big)], ["--object", str(hole), "--at", "0,0,-0.01"],
+                 ["--object", "ball", "--density", "0"], ["--object", "ball", "--density", "-5"]):
+        assert main(["synthesize", *args, "-o", str(tmp_path / "p.json")]) == 1
     assert main(["synthesize", "--object", "ball", "--at", "0,0,-0.1", "-o", str(tmp_path / "p.json")]) == 1
     assert main(["synthesize", "--object", str(empty), "-o", str(tmp_path / "p.json")]) == 1
     assert main(["synthesize", "--object", "ball", "--synergies", str(path), "-o", str(tmp_path / "p.json")]) == 1

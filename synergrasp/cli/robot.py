@@ -20,6 +20,8 @@ def execute_command(
     rrd_path: Path | None = typer.Option(None, "--rrd", help="Write a rerun recording of the robot's motion."),
     reach_s: float = typer.Option(20.0, "--reach-s", help="Duration of the reach (s)."),
     rate_hz: float = typer.Option(1000.0, "--rate", help="Control rate (Hz)."),
+    density: float | None = typer.Option(None, "--density", help="The object's density (kg/m³, > 0) for its simulated "
+                                         "mass (default: the plan's density_kg_m3, else 300)."),
     json_out: bool = typer.Option(False, "--json", help="Print the report as one JSON object."),
 ) -> None:
     """Execute a plan: a minimum-jerk reach by CLIK, the preshape, the closing command, a 10 cm lift.
@@ -28,14 +30,20 @@ def execute_command(
     is complete when it exists."""
     import numpy as np
 
+    from dataclasses import replace
+
     from synergrasp.atomic import write_json
     from synergrasp.errors import RobotError
     from synergrasp.robot.execute import ExecuteSettings, execute
-    from synergrasp.synthesis.plan import load_plan
+    from synergrasp.synthesis.plan import check_density, load_plan
 
     if not (reach_s > 0 and rate_hz > 0):
         raise RobotError("--reach-s and --rate must be positive")
+    if density is not None:
+        density = check_density(density, "--density")
     plan = load_plan(plan_path)
+    if density is not None:
+        plan = replace(plan, density_kg_m3=density)
     result = execute(plan, ExecuteSettings(reach_duration_s=reach_s, rate_hz=rate_hz), sim=sim)
     report = result
     if mcap_path or csv_path:

@@ -90,6 +90,8 @@ def synthesize(
     verify: bool = typer.Option(False, "--verify", help="Execute candidate plans in MuJoCo (reach's end onwards) and keep the "
                                 "first that lifts the object in every run, as planned and with the wrist displaced."),
     verify_runs: int = typer.Option(4, "--verify-runs", min=1, help="Simulated runs per candidate with --verify."),
+    density: float = typer.Option(300.0, "--density", help="The object's density (kg/m³, > 0) for its simulated mass "
+                                  "(volume × density); stored in the plan. Default: a hollow plastic or light wooden object."),
     rrd: Path | None = typer.Option(None, "--rrd", help="Write a rerun recording of the grasp and the Q trace."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object (the plan's summary)."),
 ) -> None:
@@ -97,15 +99,16 @@ def synthesize(
 
     The plan is written after its --rrd: it is the unit, and the pair is complete when it exists."""
     from synergrasp.synthesis.objects import load_scene
-    from synergrasp.synthesis.plan import save_plan
+    from synergrasp.synthesis.plan import check_density, save_plan
     from synergrasp.synthesis.planner import PlannerSettings, load_synergies, plan
 
+    density = check_density(density, "--density")
     scene = load_scene(object_, _numbers(at, 3, "--at"))
     syn = load_synergies(synergies)
     distance_m = PlannerSettings.distance_m if distance is None else (None if distance.lower() == "none" else _numbers(distance, 1, "--distance")[0])
     settings = PlannerSettings(iterations=iterations, seed=seed, bounds=bounds, temperature=temperature, distance_m=distance_m,
                                fixed_wrist=_numbers(fixed_wrist, 6, "--fixed-wrist"), chains=chains,
-                               wrist_rpy_start=_numbers(start_rpy, 3, "--start-rpy"))
+                               wrist_rpy_start=_numbers(start_rpy, 3, "--start-rpy"), density_kg_m3=density)
     check_request(scene, settings)
     if verify:
         from synergrasp.robot.verify import VerifySettings, verified_plan
