@@ -220,7 +220,9 @@ class _KinematicScene:
                        ("hand", "palm", "thumb", "index", "middle", "ring", "little")}
         self.hand_bodies = sorted(hand_bodies)
         self.hand_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] in hand_bodies]
-        self.targets = [m.geom(n).id for n in ("object", "stand") if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) >= 0]
+        # the object's geoms (a mesh: its convex parts) and the stand's
+        self.targets = [int(g) for g in np.flatnonzero(m.geom_bodyid == m.body("object").id)]
+        self.targets += [m.geom("stand").id] if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "stand") >= 0 else []
         self.tips = [m.site(f"{f}_tip").id for f in ("thumb", "index", "middle", "ring", "little")]
 
     def pose(self, q_arm: np.ndarray, q_hand: np.ndarray) -> None:

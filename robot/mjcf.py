@@ -173,15 +173,50 @@ def _stand_xml(centre: np.ndarray, bottom: float, sphere_radius: float | None) -
             f'class="static" rgba="0.5 0.5 0.5 1"/>{nubs}')
 
 
-#: The object kinds the simulation models (as MuJoCo primitives).
-SIMULATED_KINDS = ("sphere", "cylinder", "box")
+#: The object kinds the simulation models (MuJoCo primitives; a mesh as its convex parts).
+SIMULATED_KINDS = ("sphere", "cylinder", "box", "mesh")
 
 
-def _object_xml(obj: dict, s: SceneSettings) -> tuple[str, str]:
-    """The free object body and, if it floats above the table, a stand under it (static)."""
+def _mesh_parts(obj: dict, s: SceneSettings) -> tuple[str, list[str], float]:
+    """A mesh object as MuJoCo assets and geoms: its CoACD convex parts (robot/convex.py), each a
+    geom whose density makes the body's mass the mesh's own volume × ``object_density`` (the parts'
+    hulls hold a little more than the mesh). Returns (assets, geom attribute strings, bottom z)."""
+    import hashlib
+
+    import trimesh
+
+    from synergrasp.robot.convex import convex_parts
+    from synergrasp.synthesis.objects import load_mesh
+
+    path = obj.get("file", "")
+    try:
+        data = open(path, "rb").read()
+    except OSError:
+        raise RobotError(f"the plan's mesh file {path!r} cannot be read") from None
+    if obj.get("sha256") and hashlib.sha256(data).hexdigest() != obj["sha256"]:
+        raise RobotError(f"the plan's mesh file {path!r} changed since it was planned (its sha256 differs)")
+    mesh = load_mesh(path)
+    sha = hashlib.sha256(data).hexdigest()
+    parts = convex_parts(sha, mesh.mesh.vertices, mesh.mesh.faces)
+    hull_volume = sum(trimesh.Trimesh(v, f).convex_hull.volume for v, f in parts)
+    # the mesh's own volume: its field's inside nodes (defined for meshes with holes too)
+    volume = float((mesh.field.values < 0).sum()) * mesh.field.spacing ** 3
+    density = s.object_density * volume / hull_volume
+    assets = "".join(f'<mesh name="object_part{k}" vertex="{_fmt(v)}" face="{" ".join(str(int(i)) for i in f.ravel())}"/>'
+                     for k, (v, f) in enumerate(parts))
+    geoms = [f'type="mesh" mesh="object_part{k}" density="{density:.12g}"' for k in range(len(parts))]
+    return assets, geoms, float(np.asarray(obj["centre"], dtype=float)[2] - mesh.mesh.extents[2] / 2)
+
+
+def _object_xml(obj: dict, s: SceneSettings) -> tuple[str, str, str]:
+    """The free object body, if it floats above the table a stand under it (static), and the
+    object's assets (a mesh's parts)."""
     centre = np.asarray(obj["centre"], dtype=float)
     kind = obj["kind"]
-    if kind == "sphere":
+    assets = ""
+    if kind == "mesh":
+        assets, geoms, bottom = _mesh_parts(obj, s)
+    elif kind == "sphere":
         r = float(obj["radius"])
         geom, bottom = f'type="sphere" size="{r}"', centre[2] - r
     elif kind == "cylinder":
@@ -190,19 +225,23 @@ def _object_xml(obj: dict, s: SceneSettings) -> tuple[str, str]:
     elif kind == "box":
         size = np.asarray(obj["size"], dtype=float)
         geom, bottom = f'type="box" size="{_fmt(size / 2)}"', centre[2] - size[2] / 2
-    else:
+    if kind in ("sphere", "cylinder", "box"):
+        geoms = [f'{geom} density="{s.object_density}"']
+    elif kind != "mesh":
         raise RobotError(f"the simulation has no model of a {kind!r} object ({', '.join(SIMULATED_KINDS)} only)")
     if bottom < -1e-6:
         raise RobotError(f"the object reaches below the table (bottom z = {bottom:.4f} m)")
     body = (
         f'<body name="object" pos="{_fmt(centre)}"><freejoint name="object_free"/>'
-        f'<geom name="object" {geom} density="{s.object_density}" condim="6" '
-        f'friction="{s.friction} {s.torsional_friction} {s.rolling_friction}" contype="1" conaffinity="3" rgba="0.9 0.4 0.1 1"/></body>'
+        + "".join(f'<geom name="{"object" if k == 0 else f"object_{k}"}" {g} condim="6" '
+                  f'friction="{s.friction} {s.torsional_friction} {s.rolling_friction}" contype="1" conaffinity="3" '
+                  f'rgba="0.9 0.4 0.1 1"/>' for k, g in enumerate(geoms))
+        + "</body>"
     )
     stand = ""
     if bottom > 1e-3:
         stand = _stand_xml(centre, bottom, float(obj["radius"]) if kind == "sphere" else None)
-    return body, stand
+    return body, stand, assets
 
 
 def build_mjcf(obj: dict, robot_base_world: np.ndarray, mount: np.ndarray, settings: SceneSettings | None = None,
@@ -215,7 +254,7 @@ def build_mjcf(obj: dict, robot_base_world: np.ndarray, mount: np.ndarray, setti
     s = settings or SceneSettings()
     arm = arm or load_arm()
     hand = hand or load_hand()
-    obj_body, stand = _object_xml(obj, s)
+    obj_body, stand, assets = _object_xml(obj, s)
     tx, ty = s.table_size
     centre = np.asarray(obj["centre"], dtype=float)
     table_centre = [(centre[0] + robot_base_world[0, 3]) / 2, (centre[1] + robot_base_world[1, 3]) / 2, -0.02]
@@ -240,6 +279,7 @@ def build_mjcf(obj: dict, robot_base_world: np.ndarray, mount: np.ndarray, setti
     <default class="hand"><geom contype="2" conaffinity="1" condim="4" friction="{s.friction} {s.torsional_friction} {s.rolling_friction}" rgba="0.3 0.3 0.35 1"/></default>
     <default class="static"><geom contype="1" conaffinity="0" friction="{s.table_friction} 0.005 0.0001"/></default>
   </default>
+  <asset>{assets}</asset>
   <worldbody>
     <light pos="0 0 2" dir="0 0 -1"/>
     <geom name="table" type="box" pos="{_fmt(table_centre)}" size="{tx / 2} {ty / 2} 0.02" class="static" rgba="0.8 0.8 0.75 1"/>

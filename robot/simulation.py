@@ -99,7 +99,8 @@ class Simulation:
         self.arm_u = np.array([m.actuator(f"m_a{i}").id for i in range(1, 8)])
         self.hand_u = np.array([m.actuator(f"m_{n}").id for n in HAND_JOINTS])
         self.object_body = m.body("object").id
-        self.object_geom = m.geom("object").id
+        # every geom of the object's body (a mesh object is several convex parts)
+        self.object_geoms = frozenset(int(g) for g in np.flatnonzero(m.geom_bodyid == self.object_body))
         self.object_dof = int(m.body_dofadr[self.object_body])
         self.limits = limits or PhysicsLimits()
         self.problem: str | None = None    # the first unphysical state seen (None: the run is physical)
@@ -160,9 +161,9 @@ class Simulation:
         for i in range(d.ncon):
             c = d.contact[i]
             g1, g2 = int(c.geom1), int(c.geom2)
-            if g1 == self.object_geom:
+            if g1 in self.object_geoms:
                 other = g2
-            elif g2 == self.object_geom:
+            elif g2 in self.object_geoms:
                 other = g1
             else:
                 continue
@@ -197,7 +198,7 @@ class Simulation:
             if other not in self.finger_geoms and other not in self.palm_geoms:
                 continue
             force = c.frame.reshape(3, 3).T @ wrench[:3]      # on geom2, in the world
-            total += force if int(c.geom2) == self.object_geom else -force
+            total += force if int(c.geom2) in self.object_geoms else -force
         return total
 
     def _object_contacts(self):
@@ -207,10 +208,10 @@ class Simulation:
         for i in range(d.ncon):
             c = d.contact[i]
             g1, g2 = int(c.geom1), int(c.geom2)
-            if self.object_geom not in (g1, g2):
+            if g1 not in self.object_geoms and g2 not in self.object_geoms:
                 continue
             self._mj.mj_contactForce(self.model, d, i, self._wrench)
-            yield c, (g2 if g1 == self.object_geom else g1), self._wrench
+            yield c, (g2 if g1 in self.object_geoms else g1), self._wrench
 
     def contact_loads(self, min_normal_n: float = 0.05) -> dict:
         """The object's contacts now, per touching geom (hand links, palm, table, stand):
@@ -235,7 +236,7 @@ class Simulation:
         for i in range(self.data.ncon):
             c = self.data.contact[i]
             for a, b in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
-                if a == self.object_geom and (b in self.finger_geoms or b in self.palm_geoms):
+                if a in self.object_geoms and (b in self.finger_geoms or b in self.palm_geoms):
                     names.append(self.model.geom(int(b)).name)
         return sorted(set(names))
 
@@ -247,7 +248,7 @@ class Simulation:
         for i in range(d.ncon):
             c = d.contact[i]
             g1, g2 = int(c.geom1), int(c.geom2)
-            if (g1 == self.object_geom and g2 in hand) or (g2 == self.object_geom and g1 in hand):
+            if (g1 in self.object_geoms and g2 in hand) or (g2 in self.object_geoms and g1 in hand):
                 count += 1
                 deepest = max(deepest, -float(c.dist))
         return count, deepest

@@ -223,6 +223,41 @@ def test_an_unphysical_run_fails_as_unphysical_not_as_not_lifted():
     assert report.lifted is False and report.held is False and report.disturbance["passed"] is False
 
 
+@pytest.mark.slow
+def test_a_mesh_object_is_planned_executed_and_disturbance_tested(tmp_path, capsys):
+    import trimesh
+    from dataclasses import replace
+
+    from synergrasp.cli import main
+    from synergrasp.synthesis.plan import load_plan
+
+    # the hand-built cylinder grasp on a 64-sided mesh of the same cylinder: MuJoCo gets its convex
+    # parts, the mass is the mesh's volume × the density, and the disturbance test runs after the lift
+    path = tmp_path / "cylinder.stl"
+    trimesh.creation.cylinder(radius=0.04, height=0.22, sections=64).export(path)
+    plan = _plan("cylinder")
+    mesh_plan = replace(plan, object={"kind": "mesh", "file": str(path), "centre": plan.object["centre"]},
+                        density_kg_m3=300.0)
+    report = ex.execute(mesh_plan, ex.ExecuteSettings(**FAST, skip_reach=True))
+    analytic = 300.0 * np.pi * 0.04 ** 2 * 0.22
+    assert report.object_mass_kg == pytest.approx(analytic, rel=0.02)
+    assert report.sim_ok is True and report.lifted is True
+    assert report.disturbance["per_axis"] and report.disturbance["contacts"] > 0
+    assert report.held == report.disturbance["passed"]
+    # planned from the file (its field) and executed by the command line, kinematically here
+    out = tmp_path / "mesh_plan.json"
+    assert main(["synthesize", "--object", str(path), "--iterations", "30", "--density", "500", "-o", str(out)]) == 0
+    planned = load_plan(out)
+    assert planned.object["kind"] == "mesh" and planned.object["sha256"] and planned.density_kg_m3 == 500.0
+    t = planned.timings
+    assert t["total_ms"] == pytest.approx(t["field_ms"] + t["anneal_ms"] + t["closing_ms"] + t["epsilon_ms"] + t["setup_ms"])
+    assert main(["execute", str(out), "--sim", "kinematic", "--reach-s", "2"]) == 0
+    path.write_bytes(path.read_bytes() + b" ")                 # the file changed since it was planned
+    capsys.readouterr()
+    assert main(["execute", str(out), "--reach-s", "2"]) == 1
+    assert "changed since it was planned" in capsys.readouterr().err
+
+
 def test_kinematic_mode_reports_without_physics():
     result = execute(_plan("cylinder"), ExecuteSettings(**FAST), sim="kinematic")
     report = result

@@ -84,20 +84,6 @@ def test_verify_of_an_object_the_robot_cannot_reach_is_one_error_line(tmp_path, 
     assert code == 1 and len(err) == 1 and "beyond its reach" in err[0] and not out.exists()
 
 
-def test_verify_refuses_an_object_the_simulation_has_no_model_of(tmp_path, capsys):
-    import trimesh
-
-    from synergrasp.cli import main
-
-    mesh = tmp_path / "cup.stl"
-    trimesh.creation.cylinder(radius=0.035, height=0.1).export(mesh)
-    assert main(["synthesize", "--object", str(mesh), "--at", "0,0,0.05", "-o", str(tmp_path / "p.json"), "--verify",
-                 "--iterations", "50"]) == 1
-    err = capsys.readouterr().err
-    assert "no model of a mesh object" in err and len(err.strip().splitlines()) == 1
-    assert not (tmp_path / "p.json").exists()
-
-
 def test_cli_synthesize_verify_writes_the_check_into_the_plan(tmp_path, capsys):
     from synergrasp.cli import main
     from synergrasp.synthesis.plan import load_plan

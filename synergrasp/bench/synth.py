@@ -23,6 +23,10 @@ and the same collision rules; for the peers a colliding candidate costs a fixed 
   (``PlannerSettings.distance_m = 0.04``, the former default; the default is Table I's whole x
   interval): success rate, median Q and time, to show what the whole interval buys.
 
+- ``mesh``: the mesh set of synergrasp/bench/meshes.py (12 procedural shapes 6–12 cm, convex and
+  not, 4 of them open): per mesh the distance field's build time and its largest error within 1 cm
+  of the surface, the first plan on the unseen mesh (field included) and plans with it cached.
+
 Success (``success_rate``, per object ``per_object``): the plan is collision-free and its final
 choice holds (selection.py: a palm grasp, or ≥ 3 contacts with the thumb opposing and ε > 0), what
 the planner itself predicts. ``force_closure_rate`` is the former, stricter figure: collision-free,
@@ -140,6 +144,9 @@ def run(quick: bool = False) -> dict:
             case_one["ok"].append(_success(p))
             case_one["fc"].append(_force_closure(p))
     ours_peer = float(np.median(ours_q_peer))
+    from synergrasp.bench.meshes import mesh_figures
+
+    meshes = mesh_figures(quick)
     return {
         "median_ms_per_plan": float(np.median(rows["ms"])),
         "median_q": float(np.median(rows["q"])),
@@ -173,5 +180,7 @@ def run(quick: bool = False) -> dict:
                                                 for i, n in enumerate(OBJECTS)}},
         "seeds": len(seeds),
         "peer_seeds": len(peer_seeds),
+        # our mesh set (bench/meshes.py): distance-field build and accuracy, plans with the field cached
+        "mesh": meshes,
         **warm,
     }
