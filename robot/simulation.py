@@ -38,7 +38,7 @@ class PhysicsLimits:
     Checked every ``every_steps`` control steps."""
 
     max_penetration_m: float = 0.010      # deepest contact overlap (a grip ≈ 1-2 mm, a dropped object's impact ≈ 6 mm)
-    below_table_m: float = 0.01           # the object's centre this far below the table top: it fell through
+    below_table_m: float = 0.01           # the object's centre this far below the table top: through it or off its edge
     max_object_speed_m_s: float = 5.0     # a drop from the lift height reaches 1.6 m/s
     max_object_spin_rad_s: float = 200.0
     every_steps: int = 10
@@ -260,8 +260,8 @@ class Simulation:
         return hand[:3, :3].T @ (self.data.xpos[self.object_body] - hand[:3, 3]), hand[:3, :3].T @ rot
 
     def _check_physics(self) -> None:
-        """Record the first unphysical state: non-finite or diverged state, the object through the
-        table or flying off, a contact overlapping deeper than the limit."""
+        """Record the first unphysical state: non-finite or diverged state, the object below the table
+        top (through it, or flung off its edge) or flying off, a contact overlapping deeper than the limit."""
         mj, d, lim = self._mj, self.data, self.limits
         t = d.time
         if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
@@ -270,7 +270,8 @@ class Simulation:
                                                    mj.mjtWarning.mjWARN_BADQACC)):
             self.problem = f"the simulation diverged (non-finite or huge state, reset by MuJoCo) by t = {t:.3f} s"
         elif d.xpos[self.object_body, 2] < -lim.below_table_m:
-            self.problem = f"the object fell through the table (z = {d.xpos[self.object_body, 2]:.3f} m at t = {t:.3f} s)"
+            self.problem = (f"the object is below the table top (z = {d.xpos[self.object_body, 2]:.3f} m at t = {t:.3f} s): "
+                            f"it went through the table or off its edge")
         else:
             v = d.qvel[self.object_dof:self.object_dof + 6]
             speed, spin = float(np.linalg.norm(v[:3])), float(np.linalg.norm(v[3:]))

@@ -192,7 +192,7 @@ def test_an_object_held_by_one_finger_fails_the_disturbance_test():
 
 def test_unphysical_states_are_named():
     ball = {"kind": "sphere", "radius": 0.02, "centre": [0.3, 0.3, 0.13]}
-    cases = {"fell through the table": lambda d, a: d.qpos.__setitem__(slice(a, a + 3), [0.3, 0.3, -0.2]),
+    cases = {"below the table top": lambda d, a: d.qpos.__setitem__(slice(a, a + 3), [0.3, 0.3, -0.2]),
              "energy blow-up": lambda d, a: d.qvel.__setitem__(slice(a, a + 3), [40.0, 0.0, 0.0]),
              "non-finite": lambda d, a: d.qvel.__setitem__(a, np.nan)}
     for what, spoil in cases.items():
@@ -201,7 +201,7 @@ def test_unphysical_states_are_named():
         sim.grasp(np.broadcast_to(q_home, (20, 7)), zero, zero, command, "hold")
         assert sim.problem is None
         joint = sim.model.body_jntadr[sim.object_body]
-        spoil(sim.data, int(sim.model.jnt_qposadr[joint]) if what == "fell through the table"
+        spoil(sim.data, int(sim.model.jnt_qposadr[joint]) if what == "below the table top"
               else int(sim.model.jnt_dofadr[joint]))
         sim.grasp(np.broadcast_to(q_home, (20, 7)), zero, zero, command, "hold")
         assert sim.problem is not None and (what in sim.problem or "diverged" in sim.problem and what == "non-finite"), (what, sim.problem)
