@@ -160,7 +160,7 @@ def _hand_at_home(obj: dict):
 
     hand = load_hand()
     base = pose_matrix([-0.8, -0.1, 0.0], [0.0, 0.0, 0.0])
-    q_home, q_open = np.asarray(ex.HOME), hand.open_posture()
+    q_home, q_open = np.asarray(HOME), hand.open_posture()
     sim = Simulation(obj, base, default_mount(), q_home, q_open)
     for k in range(sim.model.ngeom):
         if sim.model.geom(k).name.startswith("stand"):
@@ -218,7 +218,7 @@ def test_an_unphysical_run_fails_as_unphysical_not_as_not_lifted():
     from synergrasp.robot.simulation import PhysicsLimits
 
     # a penetration limit no grip can keep (0.01 mm): the same ball grasp is now an unphysical run
-    report = ex.execute(_plan("ball"), ex.ExecuteSettings(**FAST, limits=PhysicsLimits(max_penetration_m=1e-5)))
+    report = execute(_plan("ball"), ExecuteSettings(**FAST, limits=PhysicsLimits(max_penetration_m=1e-5)))
     assert report.sim_ok is False and "penetration" in report.sim_problem
     assert report.lifted is False and report.held is False and report.disturbance["passed"] is False
 
@@ -238,7 +238,7 @@ def test_a_mesh_object_is_planned_executed_and_disturbance_tested(tmp_path, caps
     plan = _plan("cylinder")
     mesh_plan = replace(plan, object={"kind": "mesh", "file": str(path), "centre": plan.object["centre"]},
                         density_kg_m3=300.0)
-    report = ex.execute(mesh_plan, ex.ExecuteSettings(**FAST, skip_reach=True))
+    report = execute(mesh_plan, ExecuteSettings(**FAST, skip_reach=True))
     analytic = 300.0 * np.pi * 0.04 ** 2 * 0.22
     assert report.object_mass_kg == pytest.approx(analytic, rel=0.02)
     assert report.sim_ok is True and report.lifted is True
