@@ -195,7 +195,8 @@ def test_generate_killed_and_rerun_finishes_the_rest_only(tmp_path):
     proc.wait()
     before = rows(db)
     done_before = before.query("status == 'done'")
-    assert 2 <= len(done_before) < 8 and "processing" in set(before["status"])
+    # a claimed row may or may not be left "processing": the kill can fall between a commit and a claim
+    assert 2 <= len(done_before) < 8
     report = generate(resolve_objects(["ball", "cylinder"]), resolve_synergies(None, db), db, GenerateSettings(seeds=4, **FAST))
     assert report.count("skipped") == len(done_before) and report.count("done") == 8 - len(done_before)
     after = rows(db)
