@@ -27,8 +27,12 @@ P_TO_HAND = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 #: The KUKA base in the world (m): far enough behind the object that the LWR's elbow limit (A4 ±120°)
 #: leaves the Table I wrist region reachable with ~28° of joint margin (measured by the robot stage).
 ROBOT_BASE_XYZ = (-0.80, -0.10, 0.0)
-#: The hand's datasheet file (a package resource: ``.read_text()``).
-DATASHEET = resources.files("synergrasp.synthesis").joinpath("data/dlr_hit_hand_ii.json")
+
+
+def datasheet():
+    """The hand's datasheet file (a package resource: ``.read_text()``). A function, not a constant:
+    resolving synthesis's resources imports synthesis, which itself imports this module."""
+    return resources.files("synergrasp.synthesis").joinpath("data/dlr_hit_hand_ii.json")
 
 
 def default_robot_base() -> dict:
@@ -72,7 +76,7 @@ class HandDatasheet:
 @lru_cache(maxsize=1)
 def load_hand() -> HandDatasheet:
     """The DLR/HIT Hand II's datasheet (the package's data file)."""
-    data = json.loads(DATASHEET.read_text())
+    data = json.loads(datasheet().read_text())
     limits, efforts = data["joint_limits"], data["joint_efforts_nm"]
     # the controller clips mcp/pip commands to their software lower limits (5°)
     soft = data.get("software_lower_limits", {})

@@ -20,7 +20,7 @@ from synergrasp.synthesis.closing import close_hand, opposition_abduction
 from synergrasp.synthesis.collisions import check
 from synergrasp.synthesis.collisions import segment_clearance
 from synergrasp.synthesis.epsilon import epsilon_quality
-from synergrasp.hardware import DATASHEET as HAND_DATA
+from synergrasp.hardware import datasheet
 from synergrasp.synthesis.hand import JOINT_NAMES, hand_model
 from synergrasp.synthesis.objects import Cylinder, Scene, Sphere, catalogue_scene, load_mesh
 from synergrasp.synthesis.plan import GraspPlan, load_plan
@@ -357,7 +357,7 @@ def test_shipped_default_synergies_plan_a_collision_free_grasp():
 
 def test_postures_stay_within_the_software_limits():
     """The robot clips mcp/pip to their 5° software lower limits: the planner never goes below them."""
-    data = json.loads(HAND_DATA.read_text())
+    data = json.loads(datasheet().read_text())
     soft = data["software_lower_limits"]
     for k, name in enumerate(JOINT_NAMES):
         joint = name.split("_")[1]
