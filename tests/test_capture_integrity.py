@@ -155,6 +155,7 @@ def test_a_corrupt_chunk_length_is_corruption_not_truncation(tmp_path, sessions)
     assert main(["session", "info", str(path), "--check"]) == 1
 
 
+@pytest.mark.slow
 def test_cli_warning_is_one_line(tmp_path, sessions):
     import subprocess
     import sys

@@ -85,6 +85,7 @@ def test_foreign_and_missing_files_are_clear_errors(tmp_path, capsys):
     assert not (tmp_path / "none.sqlite").exists()
 
 
+@pytest.mark.slow
 def test_empty_selection_is_an_error_that_writes_nothing(tmp_path, capsys):
     db = tmp_path / "g.sqlite"
     run(["db", "import-glove", str(DATA / "glove.csv"), "--format", "csv", "--db", str(db)], capsys)

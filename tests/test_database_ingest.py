@@ -113,6 +113,7 @@ def test_ingest_stores_everything_and_is_idempotent(tmp_path):
     assert third.outcomes[0].status == "skipped" and "same content" in third.outcomes[0].message
 
 
+@pytest.mark.slow
 def test_failing_session_does_not_stop_the_batch(tmp_path):
     paths = make_sessions(tmp_path, 5, fail={1, 3})
     db = tmp_path / "g.sqlite"
@@ -149,6 +150,7 @@ def _ingest_script(db: Path, paths: list[Path], workers: int) -> list[str]:
     return [sys.executable, "-c", code, str(TESTS), str(db), str(workers), *map(str, paths)]
 
 
+@pytest.mark.slow
 def test_kill_and_resume(tmp_path):
     paths = make_sessions(tmp_path, 8, sleep=0.25)
     db = tmp_path / "g.sqlite"
@@ -172,6 +174,7 @@ def test_kill_and_resume(tmp_path):
     assert counts["grasps"] == 8 and set(frames["n"]) == {20}
 
 
+@pytest.mark.slow
 def test_two_concurrent_writers_lose_nothing(tmp_path):
     paths = make_sessions(tmp_path, 10, sleep=0.05)
     db = tmp_path / "g.sqlite"

@@ -33,6 +33,7 @@ def table(light):
     return render_static(surfaces, DOWN, W, H, F, F, CX, CY, light, 0.4, np.random.default_rng(0))
 
 
+@pytest.mark.slow
 def test_static_depth_is_the_table_and_a_sphere_casts_a_shadow_under_itself():
     surfaces = [Surface("box", ((0.0, 0.0, -0.015), (2.0, 2.0, 0.03)), (0.5, 0.5, 0.5)),
                 Surface("sphere", ((0.2, 0.0, 0.3), 0.05), (0.8, 0.2, 0.1))]
@@ -48,6 +49,7 @@ def test_static_depth_is_the_table_and_a_sphere_casts_a_shadow_under_itself():
     assert depth[v, u] == pytest.approx(1.0, abs=1e-6) and shadow.sum() < 0.6 * lit.sum()
 
 
+@pytest.mark.slow
 def test_hand_capsules_occlude_markers_and_cast_shadows():
     color, depth, table_xy = table(SLANT)
     renderer = FrameRenderer(color, depth, (F, F, CX, CY), DOWN[:3, :3].T @ SLANT, 0.4, [[200, 150, 120]] * 2,

@@ -54,6 +54,7 @@ POOL_SCRIPT = (
 )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["forkserver", "spawn"])
 def test_pool_workers_die_with_a_killed_parent(method):
     proc = subprocess.Popen([sys.executable, "-c", POOL_SCRIPT, method], stdout=subprocess.PIPE, text=True,
