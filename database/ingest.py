@@ -73,27 +73,44 @@ class IngestSettings:
 
 #: The session metadata the database keys grasps by (DESIGN.md: the ``synergrasp.session`` record).
 METADATA_KEYS = ("subject", "object", "grasp_type", "trial")
-SIDECAR_SUFFIX = ".meta.json"
+#: Sidecar names beside ``NAME.mcap``, in the order they are looked for (the first that exists is read).
+SIDECAR_SUFFIXES = (".meta.json", ".meta.yaml", ".meta.yml")
 
 
 def sidecar_path(path: str | Path) -> Path:
-    """``NAME.meta.json`` beside ``NAME.mcap``."""
+    """The metadata sidecar of ``NAME.mcap``: the first of ``NAME.meta.json``, ``.meta.yaml``,
+    ``.meta.yml`` that exists (``NAME.meta.json`` when none does)."""
     path = Path(path)
-    return path.with_name(path.stem + SIDECAR_SUFFIX)
+    candidates = [path.with_name(path.stem + suffix) for suffix in SIDECAR_SUFFIXES]
+    return next((c for c in candidates if c.is_file()), candidates[0])
+
+
+def _read_sidecar(side: Path) -> dict:
+    """One sidecar's mapping; anything else is one clear :class:`FormatError`."""
+    from synergrasp.atomic import read_json
+    from synergrasp.errors import FormatError
+
+    if side.suffix == ".json":
+        extra = read_json(side)
+    else:
+        import yaml
+
+        try:
+            extra = yaml.safe_load(side.read_text())
+        except (yaml.YAMLError, UnicodeDecodeError) as exc:
+            raise FormatError(f"{side}: not YAML ({' '.join(str(exc).split())})") from None
+    if not isinstance(extra, dict):
+        raise FormatError(f"{side}: a metadata sidecar must be one mapping (subject, object, grasp_type, trial)")
+    return extra
 
 
 def session_metadata(path: str | Path, recorded: dict, given: dict) -> dict:
-    """The recording's own metadata, overridden by a sidecar ``NAME.meta.json`` beside it, overridden by
-    what the command line gives (values as strings, like MCAP metadata)."""
-    from synergrasp.atomic import read_json
-
+    """The recording's own metadata, overridden by a sidecar (``NAME.meta.json`` or ``NAME.meta.yaml``)
+    beside it, overridden by what the command line gives (values as strings, like MCAP metadata)."""
     merged = dict(recorded or {})
     side = sidecar_path(path)
     if side.is_file():
-        extra = read_json(side)
-        if not isinstance(extra, dict):
-            raise SynergraspError(f"{side}: a metadata sidecar must be one JSON object")
-        merged.update({k: str(v) for k, v in extra.items() if v is not None})
+        merged.update({k: str(v) for k, v in _read_sidecar(side).items() if v is not None})
     merged.update({k: str(v) for k, v in (given or {}).items() if v is not None})
     return merged
 

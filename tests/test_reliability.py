@@ -9,7 +9,6 @@ import sys
 
 import pytest
 
-import synergrasp.synthesis  # noqa: F401  first: synergrasp.hardware imported before it is circular (on main)
 from synergrasp.atomic import atomic_path
 from synergrasp.cli import main
 from synergrasp.database.ingest import IngestSettings, ingest
@@ -96,3 +95,22 @@ def test_db_list_shows_each_error_whole(tmp_path, capsys):
     with GraspDatabase(db, create=False) as store:
         error = store.sessions("failed").loc[0, "error"]
     assert len(error) > 80 and f"session 1 (failed): {error}" in capsys.readouterr().out.splitlines()
+
+
+def test_yaml_sidecar_is_read_and_a_bad_one_is_one_line(tmp_path):
+    paths = make_sessions(tmp_path, 2)
+    for p in paths:
+        spec = json.loads(p.read_text())
+        spec["metadata"] = {}
+        p.write_text(json.dumps(spec))
+    (tmp_path / f"{paths[0].stem}.meta.yaml").write_text("subject: 5\nobject: cup\ngrasp_type: lateral\ntrial: 1\n")
+    (tmp_path / f"{paths[1].stem}.meta.yml").write_text("subject: [unclosed\n")
+    db = tmp_path / "g.sqlite"
+    report = ingest(paths, db, processor=fake_processor)
+    good, bad = report.outcomes
+    assert good.status == "done" and "metadata" not in good.message
+    assert bad.status == "failed" and "not YAML" in bad.message and "\n" not in bad.message
+    with GraspDatabase(db, create=False) as store:
+        sessions = store.sessions()
+    row = sessions[sessions["source_path"].str.endswith(paths[0].name)].iloc[0]
+    assert row[["subject", "object", "grasp_type", "trial"]].tolist() == ["5", "cup", "lateral", "1"]

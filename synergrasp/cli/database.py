@@ -51,8 +51,8 @@ def ingest_command(
     """Process sessions (decode, detect, track, extract the grasp) into the database, in parallel.
 
     A session's metadata is its MCAP's synergrasp.session record, overridden by a sidecar
-    NAME.meta.json beside NAME.mcap ({"subject": ..., "object": ..., "grasp_type": ..., "trial": ...};
-    JSON only: no YAML library is a dependency), overridden by these options. A session with none
+    NAME.meta.json or NAME.meta.yaml beside NAME.mcap (one mapping of subject, object, grasp_type,
+    trial), overridden by these options. A session with none
     is stored with a one-line warning; fix it later with synergrasp db set-meta."""
     import time
 
