@@ -26,6 +26,49 @@ _SIMULATED = (
     "sim_ok", "sim_problem", "disturbance",
 )
 _NOT_IN_FILE = ("motion", "log", "extra")
+#: The JSON type each field of the file must have (a simulated-only field may also be null).
+_NUMBER, _BOOL, _DICT, _LIST, _STR = "a number", "true or false", "an object", "a list", "a string"
+_KINDS = {
+    "arm_joints": _DICT, "mount": _LIST, "wrist_reached": _DICT, "wrist_planned": _DICT,
+    "wrist_position_error_m": _NUMBER, "wrist_orientation_error_rad": _NUMBER, "preshape_joint_error_rad": _DICT,
+    "torques_nm": _DICT, "lifted": _BOOL, "held": _BOOL, "timings": _DICT, "sim": _STR, "physics": _BOOL,
+    "arm_joints_reached": _DICT, "closed_posture": _DICT, "closed_links": _LIST, "object_mass_kg": _NUMBER,
+    "envelop_travel_m": _NUMBER, "envelop_palm_contact": _BOOL, "closing_hand_force_n": _LIST,
+    "closing_hand_force_to_weight": _NUMBER, "hold_hand_force_n": _LIST, "grip_force_n": _NUMBER,
+    "object_rise_m": _NUMBER, "object_slip_m": _NUMBER, "object_hold_drift_m": _NUMBER,
+    "object_moved_before_lift_m": _NUMBER, "sim_ok": _BOOL, "sim_problem": _STR, "disturbance": _DICT,
+    "clik_final_position_error_m": _NUMBER, "clik_final_orientation_error_rad": _NUMBER,
+    "preshape_commanded": _DICT, "preshape_opening": _NUMBER, "approach_clearance_m": _NUMBER,
+}
+_IS = {
+    _NUMBER: lambda v: isinstance(v, (int, float)) and not isinstance(v, bool),
+    _BOOL: lambda v: isinstance(v, bool), _DICT: lambda v: isinstance(v, dict),
+    _LIST: lambda v: isinstance(v, list), _STR: lambda v: isinstance(v, str),
+}
+
+
+def _check(data: dict) -> None:
+    """Every known field has its fixed JSON type; the wrist poses are 3 + 3 numbers; ``sim`` is one of
+    the two simulators. One :class:`FormatError` line naming the first field that is wrong."""
+    for name, kind in _KINDS.items():
+        if name not in data or (data[name] is None and name in _SIMULATED):
+            continue
+        if not _IS[kind](data[name]):
+            raise FormatError(f"execution report: {name} must be {kind}, not {_json_type(data[name])}")
+    for name in ("wrist_reached", "wrist_planned"):
+        pose = data.get(name)
+        if isinstance(pose, dict) and not all(
+                isinstance(pose.get(k), list) and len(pose[k]) == 3 and all(map(_IS[_NUMBER], pose[k]))
+                for k in ("xyz", "rpy")):
+            raise FormatError(f"execution report: {name} must have xyz and rpy, 3 numbers each")
+    if "sim" in data and data["sim"] not in ("mujoco", "kinematic"):
+        raise FormatError(f"execution report: sim must be mujoco or kinematic, not {data['sim']!r}")
+
+
+def _json_type(value: Any) -> str:
+    """The JSON name of a value's type, for error lines."""
+    return {bool: "true/false", int: "a number", float: "a number", str: "a string", list: "a list",
+            dict: "an object", type(None): "null"}.get(type(value), type(value).__name__)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -94,6 +137,7 @@ class ExecutionReport:
     def from_dict(cls, data: dict) -> "ExecutionReport":
         if not isinstance(data, dict) or data.get("format") != FORMAT:
             raise FormatError(f"not an execution report (expected \"format\": \"{FORMAT}\")")
+        _check(data)
         names = {f.name for f in fields(cls)} - set(_NOT_IN_FILE)
         try:
             return cls(**{k: v for k, v in data.items() if k in names},

@@ -73,6 +73,26 @@ def test_plan_fields_are_validated_before_motion(tmp_path, capsys):
         assert len(err) == 1 and words in err[0], err
 
 
+def test_report_fields_are_validated_on_load(tmp_path):
+    """A report loads back as written, and every field of fixed type is checked: one line each."""
+    from synergrasp.errors import FormatError
+    from synergrasp.robot import execute
+    from synergrasp.robot.plans import handbuilt_plan
+    from synergrasp.robot.report import ExecutionReport
+
+    plan = handbuilt_plan("ball")
+    data = json.loads(json.dumps(execute(plan, sim="kinematic").to_dict()))
+    assert ExecutionReport.from_dict(data).to_dict() == data
+    for change, words in (({"lifted": "yes"}, "lifted must be true or false"),
+                          ({"wrist_position_error_m": "0.1"}, "wrist_position_error_m must be a number"),
+                          ({"wrist_reached": {"xyz": [0, 0], "rpy": [0, 0, 0]}}, "wrist_reached must have xyz"),
+                          ({"sim": "gazebo"}, "sim must be mujoco or kinematic"),
+                          ({"mount": "eye"}, "mount must be a list")):
+        with pytest.raises(FormatError, match=words) as err:
+            ExecutionReport.from_dict({**data, **change})
+        assert "\n" not in str(err.value)
+
+
 def test_a_killed_writers_temporary_file_goes_on_the_next_write(tmp_path):
     target = tmp_path / "out.json"
     code = ("import os, sys; from synergrasp.atomic import atomic_path\n"
