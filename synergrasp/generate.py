@@ -17,8 +17,9 @@ So a run is idempotent and resumable, and two runs on one database share the wor
 Objects are catalogue names, mesh files (identified by the sha256 of their content, read by
 each worker from their path: a path every node of a cluster sees) or folders of meshes. Synergy
 sets are files or the ids of the database's ``synergy_sets`` (identified by the sha256 of their
-canonical JSON, sent to the workers once). ``held`` is the lift and the disturbance test passed
-(DESIGN.md); it stays null while the execution report has no ``disturbance`` record.
+canonical JSON, sent to the workers once). ``held`` is the report's own: lifted and passed the
+disturbance test (docs/conventions.md); it stays null for a report without a ``disturbance`` record
+(a kinematic execution runs no such test).
 """
 
 from __future__ import annotations
@@ -229,9 +230,8 @@ def _held(report) -> tuple[bool | None, dict | None, bool | None]:
     """(lifted, disturbance record, held) of an ExecutionReport (None: not executed)."""
     if report is None:
         return None, None, None
-    disturbance = getattr(report, "disturbance", None) or report.extra.get("disturbance")
-    held = None if disturbance is None else (bool(report.lifted) and bool(disturbance.get("passed")))
-    return bool(report.lifted), disturbance, held
+    held = None if report.disturbance is None else bool(report.held)
+    return bool(report.lifted), report.disturbance, held
 
 
 class _Generator:

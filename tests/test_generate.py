@@ -234,3 +234,18 @@ def test_a_version_1_database_is_migrated_intact(tmp_path):
     assert counts["sessions"] == 1 and counts["subjects"] == 1 and counts["plans"] == 0
     report = generate(resolve_objects(["ball"]), resolve_synergies(None, db), db, GenerateSettings(seeds=1, **FAST))
     assert report.count("done") == 1
+
+
+@pytest.mark.slow
+def test_an_executed_row_stores_the_disturbance_test_and_held(tmp_path):
+    db = tmp_path / "g.sqlite"
+    report = generate(resolve_objects(["cylinder"]), resolve_synergies(None, db), db,
+                      GenerateSettings(seeds=1, iterations=300))
+    assert report.count("done") == 1
+    row = rows(db).iloc[0]
+    execution, disturbance = json.loads(row["execution"]), json.loads(row["disturbance"])
+    assert row["executed"] == 1 and execution["sim"] == "mujoco"
+    assert disturbance == execution["disturbance"] and {"passed", "per_axis", "max_penetration_mm", "contacts"} <= set(disturbance)
+    # held is the report's own: lifted and passed the test, never passed without a lift
+    assert row["held"] == int(execution["held"]) == int(bool(row["lifted"]) and disturbance["passed"])
+    assert report.summary()["held"] == row["held"]

@@ -93,7 +93,7 @@ def run(quick: bool = False) -> dict:
     from synergrasp.bench.ingest import _sessions
     from synergrasp.raycluster import RaySettings
 
-    seeds = 1 if quick else 3
+    seeds = 1 if quick else 6  # 12 tasks: enough that 2 workers' makespans are not one task's luck
     ray = RaySettings("local", num_cpus=2)
     load_before = os.getloadavg()
     t0 = time.perf_counter()
@@ -104,15 +104,16 @@ def run(quick: bool = False) -> dict:
         on_ray = _generate(folder / "ray.sqlite", seeds, ray=ray)
         rows = [_rows(folder / f"{n}.sqlite") for n in ("one", "two", "ray")]
         same = rows[0] == rows[1] == rows[2] and len(rows[0]) == 2 * seeds
-        lifted = sum(json.loads(r[4])["lifted"] for r in rows[0] if r[4])
-        task_s = _task_s(folder / "one.sqlite")
+        reports = [json.loads(r[4]) for r in rows[0] if r[4]]
+        lifted, held = sum(r["lifted"] for r in reports), sum(r.get("held", False) for r in reports)
+        task_s = {n: _task_s(folder / f"{n}.sqlite") for n in ("one", "two", "ray")}
         driver_ms = _driver_ms(folder / "one.sqlite", folder / "replay.sqlite", seeds)
         paths = _sessions(folder / "sessions", 4 if quick else 8)
         s_two = _ingest(paths, folder / "s_two.sqlite", workers=2)
         s_ray = _ingest(paths, folder / "s_ray.sqlite", ray=ray)
     overhead = (on_ray["wall_s"] - two["wall_s"]) / two["wall_s"]
     cores = 64
-    by_cpu = cores * 60.0 / (task_s * (1.0 + max(overhead, 0.0)))
+    by_cpu = cores * 60.0 / (task_s["one"] * (1.0 + max(overhead, 0.0)))
     by_driver = 60e3 / driver_ms
     projected = min(by_cpu, by_driver)
     return {
@@ -128,10 +129,14 @@ def run(quick: bool = False) -> dict:
         "ray_start_s_ingest": s_ray["start_s"],
         "plans": 2 * seeds,
         "plans_lifted": lifted,
+        "plans_held": held,
         "failed": one["failed"] + two["failed"] + on_ray["failed"],
         "same_rows": same,
         "wall_s": {"1_worker": one["wall_s"], "2_workers": two["wall_s"], "ray_local": on_ray["wall_s"]},
-        "task_s_mean": task_s,
+        "task_s_mean": task_s["one"],
+        # the workers' own seconds per task under each executor: an overhead that shows here is the
+        # workers computing slower (threads, load), not the executor's scheduling
+        "task_s_mean_by_executor": {"1_worker": task_s["one"], "2_workers": task_s["two"], "ray_local": task_s["ray"]},
         "driver_ms_per_plan": driver_ms,
         "projection_64_cores": {
             "label": "projection, not a measurement",
