@@ -229,8 +229,8 @@ def render_scree_plot(path: str | Path, explained_variance_ratio: np.ndarray, n_
     evr = np.asarray(explained_variance_ratio, dtype=float)
     idx = np.arange(1, len(evr) + 1)
     fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
-    colours = ["tab:blue" if i <= n_components else "tab:gray" for i in idx]
-    ax.bar(idx, evr, color=colours, label="explained variance ratio")
+    colors = ["tab:blue" if i <= n_components else "tab:gray" for i in idx]
+    ax.bar(idx, evr, color=colors, label="explained variance ratio")
     ax.plot(idx, np.cumsum(evr), "o-", color="tab:orange", label="cumulative")
     ax.set_xlabel("principal component")
     ax.set_ylabel("fraction of variance")

@@ -49,11 +49,11 @@ HAND_SCALE_RANGE = (0.85, 1.15)
 SKIN_LIGHT = np.array([0.88, 0.68, 0.57])
 SKIN_DARK = np.array([0.42, 0.28, 0.20])
 #: Albedo of the named objects (none of them blue); unknown names get a grey.
-OBJECT_COLOURS = {
+OBJECT_COLORS = {
     "ball": (0.85, 0.30, 0.12), "tennis_ball": (0.78, 0.85, 0.22), "cylinder": (0.30, 0.62, 0.32),
     "can": (0.75, 0.75, 0.72), "bottle": (0.35, 0.55, 0.40), "box": (0.66, 0.50, 0.33), "cube": (0.80, 0.20, 0.22),
 }
-STAND_COLOUR = (0.55, 0.55, 0.58)
+STAND_COLOR = (0.55, 0.55, 0.58)
 _SUBJECT_SALT = 0x5EB7EC7
 
 
@@ -385,8 +385,8 @@ def generate_session(spec: SessionSpec, out_dir, settings: GeneratorSettings | N
     object_xy = np.asarray(settings.object_at) + rng.uniform(-1, 1, 2) * settings.object_jitter_m
     base = catalogue_scene(spec.object)
     scene = base.moved_to([object_xy[0], object_xy[1], base.target.centre[2]])
-    surfaces = room + [_surface(scene.target, OBJECT_COLOURS.get(spec.object, (0.6, 0.6, 0.6)))]
-    surfaces += [_surface(s, STAND_COLOUR) for s in scene.obstacles]
+    surfaces = room + [_surface(scene.target, OBJECT_COLORS.get(spec.object, (0.6, 0.6, 0.6)))]
+    surfaces += [_surface(s, STAND_COLOR) for s in scene.obstacles]
     if spec.distractors:
         surfaces.append(_distractor(rng, settings, object_xy))
     light_task = np.array([-0.3, -0.5, 1.0]) / np.linalg.norm([-0.3, -0.5, 1.0])

@@ -13,7 +13,7 @@ import numpy as np
 from synergrasp.estimation.handmodel import JOINT_NAMES, SKELETON_EDGES, WRIST_NAMES, markers_in_camera
 from synergrasp.viz import depth_image
 
-STATUS_COLOURS = {"calibrating": [80, 160, 255], "tracking": [40, 220, 90], "lost": [255, 60, 60]}
+STATUS_COLORS = {"calibrating": [80, 160, 255], "tracking": [40, 220, 90], "lost": [255, 60, 60]}
 #: Depth is logged every this many frames (6 Hz at 30 fps); colour, detections and skeleton every frame.
 DEPTH_EVERY = 5
 
@@ -36,7 +36,7 @@ def log_tracked_session(rec, reader, result, prefix: str = "", max_frames: int |
         rec.set_time("frame", sequence=int(frame.index))
         rec.set_time("time", duration=float(frame.t))
         status = traj["status"].iat[row]
-        colour = STATUS_COLOURS[status]
+        color = STATUS_COLORS[status]
         uv_det, xyz_det = result.detections[row]
         m = markers[row]
         uv = k.project(m)
@@ -44,9 +44,9 @@ def log_tracked_session(rec, reader, result, prefix: str = "", max_frames: int |
         if row % DEPTH_EVERY == 0:
             rec.log(path("camera/depth"), depth_image(frame.depth))
         rec.log(path("camera/detections"), rr.Points2D(uv_det, radii=2.0, colors=[255, 220, 0]))
-        rec.log(path("camera/skeleton"), rr.LineStrips2D(uv[edges], radii=1.0, colors=colour))
+        rec.log(path("camera/skeleton"), rr.LineStrips2D(uv[edges], radii=1.0, colors=color))
         ok = np.isfinite(xyz_det).all(axis=1)
         rec.log(path("detections"), rr.Points3D(xyz_det[ok], radii=0.003, colors=[255, 220, 0]))
-        rec.log(path("hand/skeleton"), rr.LineStrips3D(m[edges], radii=0.0015, colors=colour))
-        rec.log(path("hand/markers"), rr.Points3D(m, radii=0.003, colors=colour))
+        rec.log(path("hand/skeleton"), rr.LineStrips3D(m[edges], radii=0.0015, colors=color))
+        rec.log(path("hand/markers"), rr.Points3D(m, radii=0.003, colors=color))
         rec.log(path("hand/status"), rr.TextLog(status))

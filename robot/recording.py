@@ -22,15 +22,15 @@ if TYPE_CHECKING:
 
 
 def _object_archetype(rr, obj: dict, centre):
-    colour = [230, 110, 30]
+    color = [230, 110, 30]
     if obj["kind"] == "sphere":
         r = float(obj["radius"])
-        return rr.Ellipsoids3D(centers=[centre], half_sizes=[[r, r, r]], colors=[colour], fill_mode="solid")
+        return rr.Ellipsoids3D(centers=[centre], half_sizes=[[r, r, r]], colors=[color], fill_mode="solid")
     if obj["kind"] == "cylinder":
         return rr.Cylinders3D(centers=[centre], lengths=[float(obj["height"])], radii=[float(obj["radius"])],
-                              colors=[colour], fill_mode="solid")
+                              colors=[color], fill_mode="solid")
     size = np.asarray(obj.get("size", [0.05, 0.05, 0.05]), dtype=float)
-    return rr.Boxes3D(centers=[centre], half_sizes=[size / 2], colors=[colour], fill_mode="solid")
+    return rr.Boxes3D(centers=[centre], half_sizes=[size / 2], colors=[color], fill_mode="solid")
 
 
 def log_execution(rec, execution, plan: GraspPlan, prefix: str = "robot", rate_hz: float = 30.0) -> None:

@@ -28,10 +28,10 @@ from synergrasp.synthesis.hand import JOINT_NAMES, hand_model
 if TYPE_CHECKING:
     from synergrasp.synthesis.plan import GraspPlan
 
-PRESHAPE_COLOUR = [120, 160, 255]
-CLOSED_COLOUR = [255, 150, 60]
-CONTACT_COLOUR = [255, 60, 60]
-OBJECT_COLOUR = [200, 200, 200]
+PRESHAPE_COLOR = [120, 160, 255]
+CLOSED_COLOR = [255, 150, 60]
+CONTACT_COLOR = [255, 60, 60]
+OBJECT_COLOR = [200, 200, 200]
 NORMAL_LENGTH = 0.03  # m
 
 
@@ -47,23 +47,23 @@ def _log_solid(rec, entity: str, solid: dict) -> None:
     centre = np.asarray(solid["centre"], dtype=float)
     kind = solid["kind"]
     if kind == "sphere":
-        rec.log(entity, rr.Ellipsoids3D(half_sizes=[[solid["radius"]] * 3], centers=[centre], colors=[OBJECT_COLOUR]))
+        rec.log(entity, rr.Ellipsoids3D(half_sizes=[[solid["radius"]] * 3], centers=[centre], colors=[OBJECT_COLOR]))
     elif kind == "cylinder":
         rec.log(entity, rr.Cylinders3D(lengths=[solid["height"]], radii=[solid["radius"]], centers=[centre],
-                                       colors=[OBJECT_COLOUR]))
+                                       colors=[OBJECT_COLOR]))
     elif kind == "box":
-        rec.log(entity, rr.Boxes3D(half_sizes=[np.asarray(solid["size"], float) / 2], centers=[centre], colors=[OBJECT_COLOUR]))
+        rec.log(entity, rr.Boxes3D(half_sizes=[np.asarray(solid["size"], float) / 2], centers=[centre], colors=[OBJECT_COLOR]))
     elif kind == "mesh" and Path(solid.get("file", "")).is_file():
         from synergrasp.synthesis.objects import load_mesh
 
         mesh = load_mesh(solid["file"]).at(centre).mesh
         rec.log(entity, rr.Mesh3D(vertex_positions=np.asarray(mesh.vertices), triangle_indices=np.asarray(mesh.faces),
-                                  albedo_factor=OBJECT_COLOUR))
+                                  albedo_factor=OBJECT_COLOR))
     else:  # a mesh whose file is gone: its bounding box
-        rec.log(entity, rr.Boxes3D(half_sizes=[np.asarray(solid["extents"], float) / 2], centers=[centre], colors=[OBJECT_COLOUR]))
+        rec.log(entity, rr.Boxes3D(half_sizes=[np.asarray(solid["extents"], float) / 2], centers=[centre], colors=[OBJECT_COLOR]))
 
 
-def _log_hand(rec, entity, hand, q: np.ndarray, xyz: np.ndarray, rpy: np.ndarray, colour) -> None:
+def _log_hand(rec, entity, hand, q: np.ndarray, xyz: np.ndarray, rpy: np.ndarray, color) -> None:
     import rerun as rr
     from scipy.spatial.transform import Rotation
 
@@ -74,11 +74,11 @@ def _log_hand(rec, entity, hand, q: np.ndarray, xyz: np.ndarray, rpy: np.ndarray
     # Capsules3D run along their local +Z: turn +Z onto each link
     quats = np.array([Rotation.align_vectors([v], [[0.0, 0.0, 1.0]])[0].as_quat() for v in d])
     rec.log(f"{entity}/links", rr.Capsules3D(lengths=lengths, radii=np.full(15, hand.radius), translations=seg[:, 0],
-                                             quaternions=quats, colors=[colour]))
-    rec.log(f"{entity}/fingers", rr.LineStrips3D(list(pose.joints), radii=0.002, colors=[colour]))
+                                             quaternions=quats, colors=[color]))
+    rec.log(f"{entity}/fingers", rr.LineStrips3D(list(pose.joints), radii=0.002, colors=[color]))
     R = pose.R
     rec.log(f"{entity}/palm", rr.Boxes3D(half_sizes=[hand.palm_half], centers=[R @ hand.palm_centre + xyz],
-                                         quaternions=[Rotation.from_matrix(R).as_quat()], colors=[colour]))
+                                         quaternions=[Rotation.from_matrix(R).as_quat()], colors=[color]))
 
 
 def log_plan(rec, plan: GraspPlan, prefix: str = "synthesis") -> None:
@@ -97,16 +97,16 @@ def log_plan(rec, plan: GraspPlan, prefix: str = "synthesis") -> None:
         _log_solid(rec, path(f"world/obstacles/{k}"), solid)
     xyz = np.asarray(plan.wrist_world["xyz"], dtype=float)
     rpy = np.asarray(plan.wrist_world["rpy"], dtype=float)
-    for stage, colour in (("preshape", PRESHAPE_COLOUR), ("closed", CLOSED_COLOUR)):
+    for stage, color in (("preshape", PRESHAPE_COLOR), ("closed", CLOSED_COLOR)):
         q = np.array([getattr(plan, stage)[n] for n in JOINT_NAMES], dtype=float)
-        _log_hand(rec, path(f"hand/{stage}"), hand, q, xyz, rpy, colour)
+        _log_hand(rec, path(f"hand/{stage}"), hand, q, xyz, rpy, color)
     pre = plan.preshape_contacts
     pts = np.array([c["point"] for c in pre], dtype=float).reshape(-1, 3)
     nrm = np.array([c["normal"] for c in pre], dtype=float).reshape(-1, 3)
-    rec.log(path("contacts/preshape"), rr.Points3D(pts, radii=0.003, labels=[c["name"] for c in pre], colors=[PRESHAPE_COLOUR]))
-    rec.log(path("contacts/preshape_normals"), rr.Arrows3D(origins=pts, vectors=NORMAL_LENGTH * nrm, colors=[PRESHAPE_COLOUR]))
+    rec.log(path("contacts/preshape"), rr.Points3D(pts, radii=0.003, labels=[c["name"] for c in pre], colors=[PRESHAPE_COLOR]))
+    rec.log(path("contacts/preshape_normals"), rr.Arrows3D(origins=pts, vectors=NORMAL_LENGTH * nrm, colors=[PRESHAPE_COLOR]))
     closed = plan.closed_contacts
     cp = np.array([c["point"] for c in closed], dtype=float).reshape(-1, 3)
     cn = np.array([c["normal"] for c in closed], dtype=float).reshape(-1, 3)
-    rec.log(path("contacts/closed"), rr.Points3D(cp, radii=0.004, labels=[c["link"] for c in closed], colors=[CONTACT_COLOUR]))
-    rec.log(path("contacts/closed_normals"), rr.Arrows3D(origins=cp, vectors=NORMAL_LENGTH * cn, colors=[CONTACT_COLOUR]))
+    rec.log(path("contacts/closed"), rr.Points3D(cp, radii=0.004, labels=[c["link"] for c in closed], colors=[CONTACT_COLOR]))
+    rec.log(path("contacts/closed_normals"), rr.Arrows3D(origins=cp, vectors=NORMAL_LENGTH * cn, colors=[CONTACT_COLOR]))

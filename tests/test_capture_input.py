@@ -199,7 +199,7 @@ def test_unknown_encoding(tmp_path):
         open_session(path)
 
 
-def _colour_bytes(rgb: np.ndarray, encoding: str) -> bytes:
+def _color_bytes(rgb: np.ndarray, encoding: str) -> bytes:
     """rgb (H, W, 3) uint8 as the raw bytes of ``encoding`` (the alpha channel 255)."""
     alpha = np.full(rgb.shape[:2] + (1,), 255, np.uint8)
     return {"rgba8": np.concatenate([rgb, alpha], -1), "bgra8": np.concatenate([rgb[..., ::-1], alpha], -1),
@@ -207,12 +207,12 @@ def _colour_bytes(rgb: np.ndarray, encoding: str) -> bytes:
 
 
 @pytest.mark.parametrize("encoding", ["rgba8", "bgra8", "8UC3", "8UC4"])
-def test_four_channel_and_opencv_colour_encodings_read_as_rgb(tmp_path, rng, encoding):
+def test_four_channel_and_opencv_color_encodings_read_as_rgb(tmp_path, rng, encoding):
     path = tmp_path / f"{encoding}.mcap"
     colors = [rng.integers(0, 256, (H, W, 3), dtype=np.uint8) for _ in range(2)]
     messages = []
     for i, rgb in enumerate(colors):
-        data = _colour_bytes(rgb, encoding)
+        data = _color_bytes(rgb, encoding)
         messages += [("/i", ros2msg.CAMERA_INFO, i * PERIOD, info_msg(i * PERIOD)),
                      ("/c", ros2msg.IMAGE, i * PERIOD, ros2msg.encode_image(i * PERIOD, "cam", W, H, encoding, len(data) // H, data)),
                      ("/d", ros2msg.IMAGE, i * PERIOD, image_msg(i * PERIOD, "16UC1", fill=1))]
@@ -222,7 +222,7 @@ def test_four_channel_and_opencv_colour_encodings_read_as_rgb(tmp_path, rng, enc
 
 
 @pytest.mark.parametrize("encoding, order", [("yuv422", "UYVY"), ("yuv422_yuy2", "YUYV")])
-def test_packed_yuv422_colour_reads_as_rgb(tmp_path, encoding, order):
+def test_packed_yuv422_color_reads_as_rgb(tmp_path, encoding, order):
     # BT.601 limited range: pure blue is Y 41, U 240, V 110 (a marker's colour, near enough)
     y, u, v = 41, 240, 110
     pair = {"UYVY": [u, y, v, y], "YUYV": [y, u, y, v]}[order]
@@ -237,7 +237,7 @@ def test_packed_yuv422_colour_reads_as_rgb(tmp_path, encoding, order):
     assert rgb[0, 0, 2] > 240 and rgb[0, 0, 0] < 15 and rgb[0, 0, 1] < 15
 
 
-def test_an_infrared_stream_does_not_shadow_the_colour_one(tmp_path):
+def test_an_infrared_stream_does_not_shadow_the_color_one(tmp_path):
     path = tmp_path / "ir.mcap"
     messages = [("/cam/infra1/image_rect_raw", ros2msg.IMAGE, i * PERIOD, image_msg(i * PERIOD, "mono8")) for i in range(2)]
     messages += frame_messages(2, "/cam/rgb", "/cam/depth", "/cam/rgb_info")
@@ -246,7 +246,7 @@ def test_an_infrared_stream_does_not_shadow_the_colour_one(tmp_path):
         assert roles(s)["color"] == "/cam/rgb" and len(list(s.frames())) == 2
 
 
-def test_colour_and_depth_of_different_sizes(tmp_path):
+def test_color_and_depth_of_different_sizes(tmp_path):
     path = tmp_path / "sizes.mcap"
     messages = [m for m in frame_messages(2) if m[0] != "/d"]
     messages += [("/d", ros2msg.IMAGE, i * PERIOD, image_msg(i * PERIOD, "16UC1", 32, 24)) for i in range(2)]
@@ -315,7 +315,7 @@ def test_no_warning_for_a_complete_file(tmp_path, rng):
             assert s.problems == []
 
 
-def test_ros_compressed_colour_with_image_transport_format(tmp_path, rng):
+def test_ros_compressed_color_with_image_transport_format(tmp_path, rng):
     import cv2
 
     color = rng.integers(0, 256, (H, W, 3), dtype=np.uint8)
@@ -355,7 +355,7 @@ def test_images_without_header_stamps_pair_by_log_time(tmp_path):
         assert [(f.stamp_ns, f.color[0, 0, 0]) for f in s.frames()] == [(i * PERIOD, i) for i in range(3)]
 
 
-def test_depth_in_another_frame_than_colour_is_reported(tmp_path):
+def test_depth_in_another_frame_than_color_is_reported(tmp_path):
     path = tmp_path / "unregistered.mcap"
     messages = []
     for i in range(2):

@@ -30,7 +30,7 @@ def test_chain_transform_walks_the_tree_both_ways():
     assert chain_transform(tree, "color_optical", "imu") is None
 
 
-def test_a_tilted_plane_registers_onto_the_colour_camera_within_a_millimetre():
+def test_a_tilted_plane_registers_onto_the_color_camera_within_a_millimetre():
     color_from_depth = _pose([0.5, 3.0, -1.0], [0.015, 0.001, -0.002])
     R, t = color_from_depth[:3, :3], color_from_depth[:3, 3]
     n, d = np.array([0.1, -0.05, -1.0]) / np.linalg.norm([0.1, -0.05, -1.0]), -0.8   # n·p = d in the colour frame

@@ -79,7 +79,7 @@ def test_32fc1_depth_is_exact(tmp_path, rng, profile, compression):
 
 
 @pytest.mark.parametrize("profile", ["ros2", "foxglove"])
-def test_jpeg_colour_is_close(tmp_path, rng, profile):
+def test_jpeg_color_is_close(tmp_path, rng, profile):
     colors, depths = smooth_frames(rng)
     path = tmp_path / "s.mcap"
     write(path, colors, depths, profile=profile, color_encoding="jpeg")

@@ -4,7 +4,7 @@ Per frame (or per region of interest the tracker passes):
 
 1. Classification and proposals: the colour image is converted to HSV, gated by the colour
    model's box and looked up in its hue–saturation table
-   (:mod:`synergrasp.capture.colour_model`) at full resolution; the mask is max-pooled (2× by
+   (:mod:`synergrasp.capture.color_model`) at full resolution; the mask is max-pooled (2× by
    default, so a marker seen edge-on, a line one pixel wide, survives) and
    ``cv2.connectedComponentsWithStats`` gives proposals (only a blue wall is dropped at once: a
    marker in front of a blue object merges with it).

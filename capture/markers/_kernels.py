@@ -6,7 +6,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from synergrasp.capture.colour_model import SAT_STEP
+from synergrasp.capture.color_model import SAT_STEP
 
 @numba.njit(cache=True, nogil=True)
 def _moment_kernel(lab, k, px, py, prob, sat):

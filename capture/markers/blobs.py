@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from synergrasp.capture.colour_model import ColourModel
+from synergrasp.capture.color_model import ColorModel
 from synergrasp.capture.markers._kernels import (
     _classify_kernel, _moment_kernel, _occluded_kernel, _suppress_kernel, _surface_depth_kernel, _weak_box_sums,
 )
@@ -27,7 +27,7 @@ class _Moments:
     length: np.ndarray
     aspect: np.ndarray
     fill: np.ndarray
-    colour: np.ndarray
+    color: np.ndarray
 
 
 def _moments(lab: np.ndarray, k: int, px: np.ndarray, py: np.ndarray, prob: np.ndarray, sat: np.ndarray) -> _Moments:
@@ -39,7 +39,7 @@ def _moments(lab: np.ndarray, k: int, px: np.ndarray, py: np.ndarray, prob: np.n
     for its own extent).
     """
     m = _moment_kernel(lab, k, px, py, prob, sat)
-    return _Moments(area=m[0], cx=m[1], cy=m[2], length=m[3], aspect=m[4], fill=m[5], colour=m[6])
+    return _Moments(area=m[0], cx=m[1], cy=m[2], length=m[3], aspect=m[4], fill=m[5], color=m[6])
 
 
 def _split_touching(lab: np.ndarray, k: int, px: np.ndarray, py: np.ndarray, candidates: np.ndarray,
@@ -98,7 +98,7 @@ def _split_chain(lab: np.ndarray, k: int, px: np.ndarray, py: np.ndarray, candid
     return lab, np.asarray(parent, dtype=np.intp)
 
 
-def _classify(hsv: np.ndarray, model: ColourModel, threshold: float
+def _classify(hsv: np.ndarray, model: ColorModel, threshold: float
               ) -> tuple[np.ndarray, np.ndarray, tuple[int, int, int, int]] | None:
     """uint8 mask (1 = marker colour), uint8 probability map (0–255) and the mask's bounding box
     (x, y, w, h) of an HSV image, or None when no pixel passes the threshold. Only pixels inside

@@ -5,7 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from synergrasp.capture.colour_model import ColourModel, colour_histogram
+from synergrasp.capture.color_model import ColorModel, color_histogram
 from synergrasp.capture.markers._kernels import _gather
 from synergrasp.capture.markers.blobs import (
     _classify, _components, _crowded_specks, _fill_holes, _grouped_surface_depth, _moments, _occluded_fraction,
@@ -33,7 +33,7 @@ class MarkerDetector:
             )
         if s.downsample < 1:
             raise DetectionError(f"downsample must be ≥ 1, got {s.downsample}")
-        self.model = ColourModel(s.colour)
+        self.model = ColorModel(s.color)
         self._focal = 0.5 * (float(intrinsics.fx) + float(intrinsics.fy))
         self._frames_seen = 0
         self._pending: list[tuple[np.ndarray, np.ndarray]] = []
@@ -65,7 +65,7 @@ class MarkerDetector:
         hsv = cv2.cvtColor(self._downsampled(color), cv2.COLOR_RGB2HSV)
         near_blue = cv2.dilate(cv2.inRange(hsv, self.model.gate_low, self.model.gate_high), np.ones((7, 7), np.uint8))
         keep = (near_blue == 0) & (hsv[..., 2] >= self.model.settings.min_value)
-        return colour_histogram(hsv[..., 0][keep], hsv[..., 1][keep])
+        return color_histogram(hsv[..., 0][keep], hsv[..., 1][keep])
 
     # ---------------------------------------------------------------------------------- detection
     def detect(self, color: np.ndarray, depth: np.ndarray | None,
@@ -91,11 +91,11 @@ class MarkerDetector:
         if s.adapt_rate <= 0 or s.adapt_every <= 0 or not self.model.learnt:
             return
         # the colours are collected and counted once per adaptation, not per frame
-        self._pending.append(blobs.marker_colours(s.adapt_min_score))
+        self._pending.append(blobs.marker_colors(s.adapt_min_score))
         self._frames_seen += 1
         if self._frames_seen % s.adapt_every == 0:
             hue, sat = zip(*self._pending)
-            self.model.adapt(colour_histogram(np.concatenate(hue), np.concatenate(sat)), s.adapt_rate)
+            self.model.adapt(color_histogram(np.concatenate(hue), np.concatenate(sat)), s.adapt_rate)
             self._pending = []
 
     def _check(self, color, depth) -> tuple[np.ndarray, np.ndarray | None]:
@@ -260,7 +260,7 @@ class MarkerDetector:
         surround = np.concatenate([
             _surround_mean(pmap, st, own_sum[o : o + len(st)], own_count[o : o + len(st)], s.strong_prob)
             for pmap, st, o in surrounds]) / 255.0
-        isolation = np.clip(1.0 - surround / np.maximum(mom.colour, 1e-6), 0.0, 1.0)
+        isolation = np.clip(1.0 - surround / np.maximum(mom.color, 1e-6), 0.0, 1.0)
         win, cut = layout.windows(bstats)
         z = self._surface_depth(lab, k, dvals)
 
@@ -290,7 +290,7 @@ class MarkerDetector:
             isolation, cut, win = isolation[parent], cut[parent], win[parent]
         return _BlobTable(
             u=mom.cx - layout.mx0[win] + layout.x0[win], v=mom.cy + layout.y0[win], z=z, area=mom.area,
-            length=mom.length, aspect=mom.aspect, fill=mom.fill, colour=mom.colour, isolation=isolation, cut=cut,
+            length=mom.length, aspect=mom.aspect, fill=mom.fill, color=mom.color, isolation=isolation, cut=cut,
             lab=lab, px=px, py=py, hue=hue, sat=sat,
             pixel_depth=np.full(len(px), np.nan) if dvals is None else dvals,
         )
@@ -359,12 +359,12 @@ class MarkerDetector:
         size_score = np.where(known, np.exp(-0.5 * (np.log(t.length / d_exp) / np.log(2.0)) ** 2), 0.75)
         small_blob = t.area < 12  # moments of a few pixels say little about shape
         shape_score = np.minimum(np.where(small_blob, np.maximum(t.fill, 0.8), t.fill), 1.0)
-        score = np.clip(t.colour * size_score * shape_score * t.isolation, 0.0, 1.0)
-        speck = (t.area >= s.speck_px) & (t.area < s.min_area_px) & (t.colour >= s.sliver_colour)
+        score = np.clip(t.color * size_score * shape_score * t.isolation, 0.0, 1.0)
+        speck = (t.area >= s.speck_px) & (t.area < s.min_area_px) & (t.color >= s.sliver_color)
         ok = (
             ~t.cut
             & (((t.area >= max(s.min_area_px, 1)) & (t.area >= a_lo)) | speck)
-            & ((t.area >= s.sliver_ratio * a_lo / s.area_ratio[0]) | (t.colour >= s.sliver_colour))
+            & ((t.area >= s.sliver_ratio * a_lo / s.area_ratio[0]) | (t.color >= s.sliver_color))
             & (t.area <= a_hi)
             & (small_blob | ((t.aspect <= s.max_aspect) & (t.fill >= s.min_fill)))
             & (t.length <= s.max_length_ratio * np.where(known, d_exp, d_near))

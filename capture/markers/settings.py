@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from synergrasp.capture.colour_model import ColourSettings
+from synergrasp.capture.color_model import ColorSettings
 
 
 @dataclass
@@ -17,9 +17,9 @@ class DetectorSettings:
     mask_prob: colour probability threshold of a marker pixel.
     area_ratio: accepted range of observed / expected area at the blob's depth (partial
         occlusion and obliquity shrink a marker; blur spreads it).
-    sliver_ratio, sliver_colour: blobs smaller than ``sliver_ratio`` × the expected area (a
+    sliver_ratio, sliver_color: blobs smaller than ``sliver_ratio`` × the expected area (a
         disc seen edge-on, a marker mostly hidden) must be clearly marker-coloured (mean colour
-        probability ≥ ``sliver_colour``): a few pixels of a near-blue surface are not enough.
+        probability ≥ ``sliver_color``): a few pixels of a near-blue surface are not enough.
     max_aspect: largest accepted ratio of the blob's principal axes (a disc seen at 80° from its
         normal is a 1:6 ellipse; motion blur elongates too).
     max_length_ratio: largest accepted major-axis length / expected diameter (an oblique disc is
@@ -66,7 +66,7 @@ class DetectorSettings:
     mask_prob: float = 0.4
     area_ratio: tuple[float, float] = (0.04, 3.5)
     sliver_ratio: float = 0.15
-    sliver_colour: float = 0.8
+    sliver_color: float = 0.8
     max_aspect: float = 8.0
     max_length_ratio: float = 2.0
     split_length_ratio: float = 1.4
@@ -92,4 +92,4 @@ class DetectorSettings:
     adapt_rate: float = 0.02
     adapt_every: int = 10
     adapt_min_score: float = 0.7
-    colour: ColourSettings = field(default_factory=ColourSettings)
+    color: ColorSettings = field(default_factory=ColorSettings)

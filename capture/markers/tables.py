@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from synergrasp.capture.colour_model import colour_histogram
+from synergrasp.capture.color_model import color_histogram
 from synergrasp.errors import DetectionError
 
 
@@ -87,13 +87,13 @@ class _Blobs:
     pixel_sat: np.ndarray
     pixel_blob: np.ndarray
 
-    def marker_colours(self, min_score: float) -> tuple[np.ndarray, np.ndarray]:
+    def marker_colors(self, min_score: float) -> tuple[np.ndarray, np.ndarray]:
         """Hue and saturation (n,) of the pixels of blobs scoring at least ``min_score``."""
         good = self.score[self.pixel_blob] >= min_score if self.pixel_blob.size else np.zeros(0, bool)
         return self.pixel_hue[good], self.pixel_sat[good]
 
     def marker_histogram(self, min_score: float) -> np.ndarray:
-        return colour_histogram(*self.marker_colours(min_score))
+        return color_histogram(*self.marker_colors(min_score))
 
 
 def _empty_blobs() -> _Blobs:
@@ -144,7 +144,7 @@ class _BlobTable:
     length: np.ndarray
     aspect: np.ndarray
     fill: np.ndarray
-    colour: np.ndarray
+    color: np.ndarray
     isolation: np.ndarray
     cut: np.ndarray
     lab: np.ndarray
@@ -154,7 +154,7 @@ class _BlobTable:
     sat: np.ndarray
     pixel_depth: np.ndarray
 
-    BLOB_FIELDS = ("u", "v", "z", "area", "length", "aspect", "fill", "colour", "isolation", "cut")
+    BLOB_FIELDS = ("u", "v", "z", "area", "length", "aspect", "fill", "color", "isolation", "cut")
     PIXEL_FIELDS = ("px", "py", "hue", "sat", "pixel_depth")
 
     @classmethod

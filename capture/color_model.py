@@ -2,10 +2,10 @@
 
 Colours are OpenCV HSV of 8-bit RGB: hue 0–179 (2° a unit), saturation and value 0–255. The model
 is a lookup table ``lut[hue, sat // SAT_STEP]`` in [0, 1]: how much a pixel of that colour looks
-like a marker. It starts from a broad blue prior; :meth:`ColourModel.fit` combines it with the
+like a marker. It starts from a broad blue prior; :meth:`ColorModel.fit` combines it with the
 likelihood ratio of the markers' own colours (pixels of blobs accepted under the prior, in the
 session's opening frames) against the background's colours (pixels far from anything bluish), so
-the session's camera and lighting decide what "blue" is. :meth:`ColourModel.adapt` blends in the
+the session's camera and lighting decide what "blue" is. :meth:`ColorModel.adapt` blends in the
 colours of later confident detections slowly, which follows a gradual change of lighting.
 
 Value (brightness) is not modelled, only gated (very dark pixels have no reliable hue): a marker
@@ -25,7 +25,7 @@ SAT_BINS = 256 // SAT_STEP
 
 
 @dataclass
-class ColourSettings:
+class ColorSettings:
     """Prior and learning parameters (OpenCV HSV units).
 
     prior_hue: centre of the blue prior (112 ≈ 224°: blue paper under daylight or LED light).
@@ -58,7 +58,7 @@ class ColourSettings:
     floor: float = 0.05
 
 
-def blue_prior(settings: ColourSettings) -> np.ndarray:
+def blue_prior(settings: ColorSettings) -> np.ndarray:
     """The default model: (HUE_BINS, SAT_BINS) probabilities, a flat-topped blue hue band × a
     saturation logistic."""
     hue = np.arange(HUE_BINS, dtype=float)
@@ -70,7 +70,7 @@ def blue_prior(settings: ColourSettings) -> np.ndarray:
     return p_hue[:, None] * p_sat[None, :]
 
 
-def colour_histogram(hue: np.ndarray, sat: np.ndarray) -> np.ndarray:
+def color_histogram(hue: np.ndarray, sat: np.ndarray) -> np.ndarray:
     """Counts of (hue, sat) pairs: uint8 arrays of any equal shape -> (HUE_BINS, SAT_BINS) float."""
     index = hue.astype(np.intp).ravel() * SAT_BINS + (sat.ravel() // SAT_STEP).astype(np.intp)
     return np.bincount(index, minlength=HUE_BINS * SAT_BINS).astype(float).reshape(HUE_BINS, SAT_BINS)
@@ -86,13 +86,13 @@ def _blur(hist: np.ndarray, sigma: tuple[float, float]) -> np.ndarray:
     return blurred[pad:-pad].astype(float)
 
 
-def background_density(bg: np.ndarray, settings: ColourSettings) -> np.ndarray:
+def background_density(bg: np.ndarray, settings: ColorSettings) -> np.ndarray:
     """The blurred, normalised background density from its counts (HUE_BINS, SAT_BINS)."""
     b = _blur(bg, settings.bg_sigma)
     return b / max(b.sum(), 1e-12)
 
 
-def marker_probability(fg: np.ndarray, bg_density: np.ndarray, prior: np.ndarray, settings: ColourSettings) -> np.ndarray:
+def marker_probability(fg: np.ndarray, bg_density: np.ndarray, prior: np.ndarray, settings: ColorSettings) -> np.ndarray:
     """Marker probability per colour from marker counts, the background density and the prior.
 
     All arrays (HUE_BINS, SAT_BINS). The learnt shape L = f / (f + floor·max f), f the blurred
@@ -111,11 +111,11 @@ def marker_probability(fg: np.ndarray, bg_density: np.ndarray, prior: np.ndarray
     return np.maximum(prior, learnt) * ratio
 
 
-class ColourModel:
+class ColorModel:
     """The current marker-colour lookup table and the counts it was made from."""
 
-    def __init__(self, settings: ColourSettings | None = None):
-        self.settings = settings or ColourSettings()
+    def __init__(self, settings: ColorSettings | None = None):
+        self.settings = settings or ColorSettings()
         self.fg: np.ndarray | None = None
         self.bg: np.ndarray | None = None
         self.prior = blue_prior(self.settings)
