@@ -62,6 +62,7 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None,
     from synergrasp.estimation.handmodel import JOINT_NAMES
     from synergrasp.synthesis.objects import catalogue_scene
     from synergrasp.synthesis.plan import load_plan, save_plan
+    from synergrasp.synthesis.annealing import AnnealSettings
     from synergrasp.synthesis.planner import PlannerSettings, plan as synthesize
 
     s = settings or DemoSettings()
@@ -124,9 +125,9 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None,
         # the planner's warnings are kept in each plan ("warnings") and the summary
         warnings.simplefilter("ignore")
         # Load the compiled annealing kernels before timing anything (they are cached after the first run).
-        synthesize(catalogue_scene(s.synthesis_objects[0]), fit.synergies, PlannerSettings(iterations=5, seed=s.seed))
+        synthesize(catalogue_scene(s.synthesis_objects[0]), fit.synergies, PlannerSettings(seed=s.seed, anneal=AnnealSettings(iterations=5)))
         for name in s.synthesis_objects:
-            planner = PlannerSettings(iterations=s.iterations, seed=s.seed)
+            planner = PlannerSettings(seed=s.seed, anneal=AnnealSettings(iterations=s.iterations))
             if s.execute and s.verify:
                 from synergrasp.robot.execute import ExecuteSettings
                 from synergrasp.robot.verify import VerifySettings, verified_plan

@@ -177,7 +177,7 @@ def task_settings(settings: GenerateSettings) -> dict:
     from synergrasp.robot.execute import ExecuteSettings
     from synergrasp.synthesis.planner import PlannerSettings
 
-    planner = {k: v for k, v in asdict(PlannerSettings(iterations=settings.iterations)).items() if k != "seed"}
+    planner = {k: v for k, v in PlannerSettings.flat(iterations=settings.iterations).record().items() if k != "seed"}
     return {"planner": planner, "execute": asdict(ExecuteSettings()) if settings.execute else None}
 
 
@@ -212,7 +212,7 @@ def plan_task(obj: ObjectSpec, synergies: dict, seed: int, iterations: int, exec
     with threadpool_limits(limits=1, user_api="blas"), warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the plan carries its warnings
         scene = _scene(obj)
-        result = plan(scene, usable_synergies(Synergies.from_dict(synergies)), PlannerSettings(iterations=iterations, seed=seed))
+        result = plan(scene, usable_synergies(Synergies.from_dict(synergies)), PlannerSettings.flat(iterations=iterations, seed=seed))
         t1 = time.perf_counter()
         report = None
         if execute:

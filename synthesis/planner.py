@@ -44,9 +44,17 @@ DEFAULT_SYNERGIES = Path(__file__).resolve().parent / "data" / "default_synergie
 RESTART_SEED_STEP = 7919
 
 
+#: The annealing's and the final choice's settings a plan file records, flat beside the planner's own.
+ANNEAL_FIELDS = ("iterations", "temperature", "max_redraws", "keep", "min_separation")
+SELECTION_FIELDS = ("max_closings", "max_epsilon", "opposition_angle")
+#: The plan file's ``settings`` record (docs/formats.md), in the file's order.
+RECORD_FIELDS = ("iterations", "seed", "bounds", "distance_m", "temperature", "alpha", "fixed_wrist", "wrist_rpy_start",
+                 "chains", "max_redraws", "tolerance", "friction", "density_kg_m3", "restarts", "keep", "min_separation",
+                 "max_closings", "max_epsilon", "opposition_angle", "robot_base_world", "mount")
+
+
 @dataclass(frozen=True)
 class PlannerSettings:
-    iterations: int = 1000
     seed: int = 0
     bounds: str = "reconstructed"                 # reconstructed | paper (Table I literally) | wide (bounds.py)
     # Case 1 hand–object distance along X (bounds.py); None: Table I's whole x interval. None by
@@ -58,27 +66,36 @@ class PlannerSettings:
     # cylinder 4). Force closure of the planner's own closing favours 4 cm (bench synth, 20 seeds
     # each: 0.85 of the plans against 0.125), but it predicts a lift poorly (selection.py).
     distance_m: float | None = None
-    temperature: str = "eq5"                      # eq5 | 100 | vector
     alpha: float = 0.05                           # m, eq. 2
     fixed_wrist: tuple[float, ...] | None = None  # (x, y, z, roll, pitch, yaw) world, m / rad
     wrist_rpy_start: tuple[float, float, float] | None = None  # None: the synergies' (Table II)
     chains: int = 0                               # 0: one compiled chain; n > 0: n chains batched with numpy
-    max_redraws: int = 5
     tolerance: float = 0.001                      # m of interpenetration allowed
     # ε's Coulomb coefficient: conservative for rubber pads on plastic (0.5–1.0); the simulation uses
     # 1.0, and force closure at 0.5 implies it at 1.0
     friction: float = 0.5
     density_kg_m3: float = DEFAULT_DENSITY_KG_M3  # the object's, for its simulated mass (stored in the plan)
     restarts: int = 9                             # chains annealed after the first when no choice holds
-    keep: int = 16                                # best distinct states the chain keeps for the final choice
-    min_separation: float = 0.05                  # "distinct": this fraction of some free variable's range apart
-    # the final choice (selection.py): states closed at most (1: the best Q, no choice), ε evaluations
-    # at most, and the angle (rad) the thumb's contact normal must make with another contact's
-    max_closings: int = SelectionSettings.max_closings
-    max_epsilon: int = SelectionSettings.max_epsilon
-    opposition_angle: float = SelectionSettings.opposition_angle
     robot_base_world: dict = field(default_factory=default_robot_base)
     mount: list = field(default_factory=lambda: default_mount().tolist())   # hand on flange (4, 4)
+    # each chain (iterations, temperature, redraws, the best distinct states it keeps) and the final
+    # choice among those states (selection.py)
+    anneal: AnnealSettings = field(default_factory=AnnealSettings)
+    selection: SelectionSettings = field(default_factory=SelectionSettings)
+
+    @classmethod
+    def flat(cls, **values) -> PlannerSettings:
+        """Settings from flat names, as the CLI and a plan's record spell them (``iterations=300``
+        goes to ``anneal``, ``max_closings=1`` to ``selection``)."""
+        anneal = {k: values.pop(k) for k in ANNEAL_FIELDS if k in values}
+        selection = {k: values.pop(k) for k in SELECTION_FIELDS if k in values}
+        return cls(**values, anneal=AnnealSettings(**anneal), selection=SelectionSettings(**selection))
+
+    def record(self) -> dict:
+        """The plan file's flat ``settings`` record of these settings (RECORD_FIELDS, in order)."""
+        own = asdict(self)
+        merged = own | own.pop("anneal") | own.pop("selection")
+        return {k: merged[k] for k in RECORD_FIELDS}
 
 
 def load_synergies(path: str | Path | None = None) -> Synergies:
@@ -123,11 +140,6 @@ def build_problem(scene: Scene, synergies: Synergies, settings: PlannerSettings,
     return problem, notes
 
 
-def anneal_settings(settings: PlannerSettings) -> AnnealSettings:
-    return AnnealSettings(iterations=settings.iterations, temperature=settings.temperature, max_redraws=settings.max_redraws,
-                          keep=settings.keep, min_separation=settings.min_separation)
-
-
 def _joints(q: np.ndarray) -> dict:
     return {n: float(v) for n, v in zip(JOINT_NAMES, q)}
 
@@ -156,10 +168,7 @@ def candidates(scene: Scene, synergies: Synergies, settings: PlannerSettings | N
     problem, notes = build_problem(scene, synergies, settings, hand)
     for note in notes:
         warnings.warn(note, stacklevel=2)
-    a_set = anneal_settings(settings)
     closing = ClosingSettings(collision=CollisionSettings(settings.tolerance))
-    choice = SelectionSettings(max_closings=settings.max_closings, max_epsilon=settings.max_epsilon,
-                               opposition_angle=settings.opposition_angle)
     field = getattr(scene.target, "field", None)      # a mesh's distance field: built (or read) when it was loaded
     spent = {"anneal_ms": 0.0, "anneal_cpu_ms": 0.0, "closing_ms": 0.0, "epsilon_ms": 0.0, "closing_cpu_ms": 0.0,
              "epsilon_cpu_ms": 0.0, "closings": 0, "epsilon_evaluations": 0,
@@ -171,13 +180,13 @@ def candidates(scene: Scene, synergies: Synergies, settings: PlannerSettings | N
         t0, c0 = time.perf_counter(), time.thread_time()
         seed = settings.seed + RESTART_SEED_STEP * k
         if settings.chains > 0:
-            result = anneal_batched(problem, a_set, chains=settings.chains, seed=seed)
+            result = anneal_batched(problem, settings.anneal, chains=settings.chains, seed=seed)
         else:
-            result = anneal(problem, a_set, seed=seed)
+            result = anneal(problem, settings.anneal, seed=seed)
         spent["anneal_ms"] += 1e3 * (time.perf_counter() - t0)
         spent["anneal_cpu_ms"] += 1e3 * (time.thread_time() - c0)
         before = dict(spent)
-        for sel in holding(hand, scene, synergies, result.kept_x, closing, EpsilonSettings(settings.friction), choice):
+        for sel in holding(hand, scene, synergies, result.kept_x, closing, EpsilonSettings(settings.friction), settings.selection):
             for key in ("closing_ms", "epsilon_ms", "closing_cpu_ms", "epsilon_cpu_ms", "closings", "epsilon_evaluations"):
                 spent[key] = before[key] + getattr(sel, key)
             if sel.holds:
@@ -226,7 +235,7 @@ def _grasp_plan(problem: Problem, settings: PlannerSettings, hand: HandModel, sy
         epsilon=eps,
         grasp_type=grasp_type(closed.contacts, post),
         settings={
-            **{k: v for k, v in asdict(settings).items() if k not in ("fixed_wrist", "wrist_rpy_start")},
+            **{k: v for k, v in settings.record().items() if k not in ("fixed_wrist", "wrist_rpy_start")},
             "fixed_wrist": None if settings.fixed_wrist is None else list(map(float, settings.fixed_wrist)),
             "wrist_rpy_start": problem.x0[WRIST_RPY].tolist(),
             "bounds_used": problem.bounds.to_dict(),

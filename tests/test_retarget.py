@@ -133,7 +133,7 @@ def test_self_colliding_set_gives_the_one_line_reason():
     region = map_free_region(syn)
     assert region.fraction == 1.0 and "thumb" in region.describe()
     with pytest.raises(SynthesisError) as err:
-        plan(catalogue_scene("ball"), syn, PlannerSettings(iterations=20, restarts=0))
+        plan(catalogue_scene("ball"), syn, PlannerSettings.flat(iterations=20, restarts=0))
     message = str(err.value)
     assert "\n" not in message and "collides with itself at every amplitude pair" in message and "thumb–" in message
 
@@ -233,5 +233,5 @@ def test_a_set_from_each_source_gives_plans_for_ball_and_cylinder(tmp_path, refe
     for name, syn in sets.items():
         assert syn.self_collision_fraction is not None
         for obj in ("ball", "cylinder"):
-            p = plan(catalogue_scene(obj), syn, PlannerSettings(iterations=300, restarts=1, seed=1))
+            p = plan(catalogue_scene(obj), syn, PlannerSettings.flat(iterations=300, restarts=1, seed=1))
             assert p.collision_free, (name, obj)

@@ -65,7 +65,7 @@ def test_verified_plan_keeps_the_first_candidate_that_lifts_in_every_run():
 
 def test_verified_plan_that_never_lifts_says_so_and_keeps_a_candidate():
     syn, scene = load_synergies(), catalogue_scene("ball")
-    p = verified_plan(scene, syn, PlannerSettings(seed=4, iterations=200),
+    p = verified_plan(scene, syn, PlannerSettings.flat(seed=4, iterations=200),
                       VerifySettings(runs=2, max_candidates=3, per_chain=1, execute=_limp(), workers=2))
     v = p.verification
     assert not v.passed and v.lifted_runs == 0 and v.candidates_tried == 3 and v.chains_annealed == 3

@@ -38,7 +38,7 @@ SYN = load_synergies(TEMPLATES)
 def _plan(name, **kw):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return plan(catalogue_scene(name), SYN, PlannerSettings(**kw))
+        return plan(catalogue_scene(name), SYN, PlannerSettings.flat(**kw))
 
 
 def test_table_one_as_reconstructed():
@@ -394,7 +394,7 @@ def test_the_final_choice_prefers_a_grasp_that_holds():
     for seed in range(3):
         p = _plan("ball", seed=seed, iterations=400)
         sel = p.selection
-        assert sel["closings"] <= sel["chains"] * PlannerSettings().max_closings and sel["rank"] < PlannerSettings().max_closings
+        assert sel["closings"] <= sel["chains"] * PlannerSettings().selection.max_closings and sel["rank"] < PlannerSettings().selection.max_closings
         assert p.quality >= sel["best_q"] - 1e-12  # the choice may trade Q for a grasp that holds
         if sel["holds"]:
             held += 1
@@ -412,20 +412,20 @@ def test_no_grasp_that_holds_anneals_further_chains_then_keeps_the_best_q():
     # the object at the fingertips (Case 1, 5 cm) is no palm grasp, and nothing opposes by more than 180°
     settings = dict(seed=0, iterations=200, distance_m=0.05, opposition_angle=math.pi, restarts=2)
     with pytest.warns(UserWarning, match="holds"):
-        p = plan(catalogue_scene("ball"), SYN, PlannerSettings(**settings))
+        p = plan(catalogue_scene("ball"), SYN, PlannerSettings.flat(**settings))
     sel = p.selection
     assert sel["chains"] == 3 and not sel["holds"] and sel["kind"] == "none" and sel["rank"] == 0
     assert sel["chain_seed"] in (0, 7919, 2 * 7919)
     assert p.quality == pytest.approx(sel["best_q"]) and any("holds" in w for w in p.warnings)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        firsts = [plan(catalogue_scene("ball"), SYN, PlannerSettings(**{**settings, "seed": s, "restarts": 0})).quality
+        firsts = [plan(catalogue_scene("ball"), SYN, PlannerSettings.flat(**{**settings, "seed": s, "restarts": 0})).quality
                   for s in (0, 7919, 2 * 7919)]
     assert p.quality == pytest.approx(min(firsts))   # the best Q over the three chains
 
 
 def test_candidates_start_with_the_plan_then_every_holding_state_then_the_best_q():
-    settings = PlannerSettings(seed=1, iterations=300, restarts=1)
+    settings = PlannerSettings.flat(seed=1, iterations=300, restarts=1)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         first = plan(catalogue_scene("ball"), SYN, settings)

@@ -75,7 +75,7 @@ def run(quick: bool = False) -> dict:
     syn = load_synergies()
     warnings.simplefilter("ignore")
     warm = {}
-    _, warm["jit_warmup_ms"] = _cpu_ms(lambda: plan(catalogue_scene("ball"), syn, PlannerSettings(iterations=50)))
+    _, warm["jit_warmup_ms"] = _cpu_ms(lambda: plan(catalogue_scene("ball"), syn, PlannerSettings.flat(iterations=50)))
     rows = {k: [] for k in ("ms", "ms_chain", "wall_ms", "q", "ok", "fc", "eps_ms", "draws", "rank", "holds", "closings", "chains", "ok_best_q",
                             "q_best_q")}
     per_object = {}
@@ -103,7 +103,7 @@ def run(quick: bool = False) -> dict:
             obj["ok"].append(_success(p))
             obj["fc"].append(_force_closure(p))
             obj["palm"].append(sel["kind"] == "palm")
-            only = plan(scene, syn, PlannerSettings(seed=seed, max_closings=1, restarts=0))
+            only = plan(scene, syn, PlannerSettings.flat(seed=seed, max_closings=1, restarts=0))
             rows["ok_best_q"].append(_success(only))
             rows["q_best_q"].append(only.quality)
             obj["ok_best_q"].append(_success(only))

@@ -106,9 +106,9 @@ def synthesize(
     scene = load_scene(object_, _numbers(at, 3, "--at"))
     syn = load_synergies(synergies)
     distance_m = PlannerSettings.distance_m if distance is None else (None if distance.lower() == "none" else _numbers(distance, 1, "--distance")[0])
-    settings = PlannerSettings(iterations=iterations, seed=seed, bounds=bounds, temperature=temperature, distance_m=distance_m,
-                               fixed_wrist=_numbers(fixed_wrist, 6, "--fixed-wrist"), chains=chains,
-                               wrist_rpy_start=_numbers(start_rpy, 3, "--start-rpy"), density_kg_m3=density)
+    settings = PlannerSettings.flat(iterations=iterations, seed=seed, bounds=bounds, temperature=temperature, distance_m=distance_m,
+                                    fixed_wrist=_numbers(fixed_wrist, 6, "--fixed-wrist"), chains=chains,
+                                    wrist_rpy_start=_numbers(start_rpy, 3, "--start-rpy"), density_kg_m3=density)
     check_request(scene, settings)
     if verify:
         from synergrasp.robot.verify import VerifySettings, verified_plan

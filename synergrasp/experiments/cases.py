@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import fields
 from typing import Callable
 
 import numpy as np
@@ -72,12 +71,12 @@ class Runner:
     """Plans with the shipped (or given) synergies; one place that knows how the planner is called."""
 
     def __init__(self, synergies=None):
-        from synergrasp.synthesis.planner import PlannerSettings, load_synergies, plan
+        from synergrasp.synthesis.planner import RECORD_FIELDS, PlannerSettings, load_synergies, plan
 
         self.synergies = synergies if synergies is not None else load_synergies()
         self._plan = plan
-        self._settings = PlannerSettings
-        self.fields = {f.name for f in fields(PlannerSettings)}
+        self._settings = PlannerSettings.flat
+        self.fields = set(RECORD_FIELDS)
 
     def plan(self, scene, **settings) -> dict:
         """One plan; a single annealing chain like the paper's (no restarts) unless asked."""
