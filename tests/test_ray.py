@@ -3,19 +3,24 @@ tasks, and no Ray process left behind by a driver killed with SIGKILL. Loopback 
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import os
+import shutil
 import signal
+import socket
 import sqlite3
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import pandas as pd
 import pytest
 
+from synergrasp.cli import main
 from synergrasp.database.ingest import IngestSettings, ingest
 from synergrasp.executors import ExecutorSettings
 from synergrasp.generate import GenerateSettings, generate, resolve_objects, resolve_synergies
@@ -116,3 +121,50 @@ def test_a_killed_driver_leaves_no_ray_process(tmp_path):
     for pid in left:  # do not leave them to the next test
         os.kill(pid, signal.SIGKILL)
     assert not left, f"left behind: {left}"
+
+
+def _started_by(folder: Path) -> list[int]:
+    """Processes whose command line names ``folder`` (a cluster's own temp dir): its head's."""
+    found = []
+    for pid in _processes():
+        try:
+            if str(folder) in Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace"):
+                found.append(pid)
+        except OSError:
+            pass
+    return found
+
+
+@pytest.mark.slow
+def test_generate_joins_a_cluster_started_with_ray_start(tmp_path, monkeypatch):
+    """The README's cluster lines on loopback: a head from ``ray start --head`` and one more node
+    from ``ray start --address``; ``generate --ray HOST:PORT`` and ``--ray auto`` (RAY_ADDRESS) use them."""
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    temp = Path(tempfile.mkdtemp(prefix="sgray", dir="/tmp"))  # short: Ray's socket paths must stay < 108 chars
+    ray_cli = str(Path(sys.executable).with_name("ray"))
+    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
+    try:
+        subprocess.run([ray_cli, "start", "--head", f"--port={port}", "--num-cpus=1", "--disable-usage-stats",
+                        "--include-dashboard=false", f"--temp-dir={temp}"], env=env, check=True, timeout=120, capture_output=True)
+        address = (temp / "ray_current_cluster").read_text().strip()
+        subprocess.run([ray_cli, "start", f"--address={address}", "--num-cpus=1", "--disable-usage-stats"],
+                       env=env, check=True, timeout=120, capture_output=True)
+        db = tmp_path / "g.sqlite"
+        flags = ["--db", str(db), "--no-execute", "--iterations", "200", "--json"]
+        assert main(["generate", "--objects", "ball", "--seeds", "2", "--ray", address, *flags]) == 0
+        monkeypatch.setenv("RAY_ADDRESS", address)
+        assert main(["generate", "--objects", "ball,cylinder", "--seeds", "2", "--ray", "auto", *flags]) == 0
+        table = _table(db, "SELECT object, seed, status, provenance FROM plans ORDER BY object, seed")
+        assert list(zip(table["object"], table["seed"], table["status"])) == [
+            ("ball", 0, "done"), ("ball", 1, "done"), ("cylinder", 0, "done"), ("cylinder", 1, "done")]
+        assert {json.loads(p)["executor"] for p in table["provenance"]} == {"ray"}
+    finally:
+        for sig in (signal.SIGTERM, signal.SIGKILL):  # this cluster's processes only, never `ray stop`
+            for pid in _started_by(temp):
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, sig)
+            time.sleep(2)
+        shutil.rmtree(temp, ignore_errors=True)
+    assert not _started_by(temp)
