@@ -433,7 +433,7 @@ def generate_session(spec: SessionSpec, out_dir, settings: GeneratorSettings | N
     with SessionWriter(mcap, k, metadata=metadata, **options) as session, _Background(session.write) as write:
         for i in range(n):
             earlier = prims_b[i] if moving[i] else None
-            color, depth, visible[i] = renderer.render(prims[i], uv[i], drawn[i], earlier)
+            color, depth, visible[i] = renderer.render(prims[i], drawn[i], earlier)
             out_color, out_depth = apply_sensor(color, depth, sensor, fields, gain[i], k.fx, rng,
                                                 *pool[i % len(pool)])
             write(settings.start_stamp_ns + int(round(i * period_ns)), out_color, out_depth)

@@ -4,7 +4,8 @@
 Hand — :func:`draw_hand`, numba, per frame, only inside each primitive's screen bounding box:
 capsules (bones, palm edges, forearm), triangles (palm faces) and one-sided discs (the paper
 markers), z-buffered against the static scene. Every pixel also records which marker, if any, is its
-front surface; a marker is visible when its centre pixel shows it or enough of its disc does.
+front surface; a marker is visible when the hand and the scene leave its centre pixel or enough of
+its disc open (another marker over it does not hide it).
 
 :class:`FrameRenderer` puts the two together per frame: the hand's shadow on the table
 (:func:`cast_hand_shadows`, a ray to the light from each table pixel near it) and, when asked,
@@ -49,13 +50,18 @@ def _shade(r, g, b, nx, ny, nz, light, ambient):
 
 @njit(cache=True, nogil=True)
 def draw_hand(color, depth, ident, caps, radii, cap_rgb, tris, tri_rgb, discs, disc_n, disc_r, disc_rgb, disc_on,
-              fx, fy, cx, cy, light, ambient):
+              fx, fy, cx, cy, light, ambient, under, open_px, open_centre):
     """Rasterise the hand into colour (H, W, 3) uint8, depth (H, W) float32 m and ident (H, W) int8.
 
     caps (K, 2, 3) m camera frame, radii (K,), cap_rgb (K, 3) 0–255; tris (T, 3, 3), tri_rgb (T, 3);
     discs (M, 3) centres, disc_n (M, 3) unit normals, disc_r radius m, disc_rgb (3,), disc_on (M,) bool.
     light (3,) unit direction towards the light in the camera frame. Skin pixels get ident SKIN_ID,
     marker m's pixels get m.
+
+    What hides a marker is the hand or the scene, not another marker lying over it: under (H, W)
+    float32 is scratch for the depth without markers, and per disc open_px (M,) int64 ← the pixels
+    where the disc lies in front of hand and scene, open_centre (M,) bool ← whether its centre
+    pixel (the rounded projection of its centre) is one of them.
     """
     h, w = depth.shape
     for k in range(caps.shape[0]):
@@ -157,6 +163,13 @@ def draw_hand(color, depth, ident, caps, radii, cap_rgb, tris, tri_rgb, discs, d
                 cr, cg, cb = _shade(tri_rgb[k, 0], tri_rgb[k, 1], tri_rgb[k, 2], s * nx, s * ny, s * nz, light, ambient)
                 color[v, u, 0], color[v, u, 1], color[v, u, 2] = cr, cg, cb
                 ident[v, u] = SKIN_ID
+    open_px[:] = 0
+    open_centre[:] = False
+    for m in range(discs.shape[0]):  # the depth of hand and scene, before any marker covers it
+        qx, qy, qz = discs[m, 0], discs[m, 1], discs[m, 2]
+        u0, u1, v0, v1 = _bbox(qx - disc_r, qx + disc_r, qy - disc_r, qy + disc_r, qz - disc_r, qz + disc_r,
+                               fx, fy, cx, cy, w, h)
+        under[v0 : v1 + 1, u0 : u1 + 1] = depth[v0 : v1 + 1, u0 : u1 + 1]
     for m in range(discs.shape[0]):
         if not disc_on[m]:
             continue
@@ -167,6 +180,7 @@ def draw_hand(color, depth, ident, caps, radii, cap_rgb, tris, tri_rgb, discs, d
         r = disc_r
         u0, u1, v0, v1 = _bbox(qx - r, qx + r, qy - r, qy + r, qz - r, qz + r, fx, fy, cx, cy, w, h)
         num = nx * qx + ny * qy + nz * qz
+        uc, vc = np.rint(cx + fx * qx / qz), np.rint(cy + fy * qy / qz)
         cr, cg, cb = _shade(disc_rgb[0], disc_rgb[1], disc_rgb[2], nx, ny, nz, light, ambient)
         for v in range(v0, v1 + 1):
             dy = (v - cy) / fy
@@ -177,7 +191,12 @@ def draw_hand(color, depth, ident, caps, radii, cap_rgb, tris, tri_rgb, discs, d
                     continue
                 t = num / den
                 ex, ey, ez = t * dx - qx, t * dy - qy, t - qz
-                if ex * ex + ey * ey + ez * ez > r * r or t <= 0.0 or t >= depth[v, u]:
+                if ex * ex + ey * ey + ez * ez > r * r or t <= 0.0 or t >= under[v, u]:
+                    continue
+                open_px[m] += 1
+                if u == uc and v == vc:
+                    open_centre[m] = True
+                if t >= depth[v, u]:
                     continue
                 depth[v, u] = t
                 color[v, u, 0], color[v, u, 1], color[v, u, 2] = cr, cg, cb
@@ -292,26 +311,18 @@ VISIBLE_FRACTION = 0.4
 MIN_SHOWN_PX = 4
 
 
-def marker_visibility(idents: list[np.ndarray], uv: np.ndarray, expected_px: np.ndarray | None = None) -> np.ndarray:
-    """(21,) bool: marker m is visible when the pixel nearest its projected centre shows it, or
-    when at least VISIBLE_FRACTION of the pixels its unoccluded disc would cover (and MIN_SHOWN_PX)
-    show it — in every one of ``idents`` (the instants of a blurred exposure).
+def marker_visibility(open_centre: list[np.ndarray], open_px: list[np.ndarray], expected_px: np.ndarray) -> np.ndarray:
+    """(21,) bool: marker m is visible when nothing of the hand or the scene hides the pixel
+    nearest its projected centre, or at least VISIBLE_FRACTION of the pixels its unoccluded disc
+    would cover (and MIN_SHOWN_PX) — in every one of the instants of a blurred exposure. Another
+    marker lying over it does not hide it: the detector must tell the two apart.
 
-    idents: (H, W) int8 arrays from :func:`draw_hand`; uv: (21, 2) projected marker centres (px);
-    expected_px: (21,) the unoccluded disc's area in pixels (None: the centre rule alone).
+    open_centre, open_px: per instant, (21,) from :func:`draw_hand`; expected_px: (21,) the
+    unoccluded disc's area in pixels.
     """
-    h, w = idents[0].shape
-    px = np.rint(uv).astype(int)
-    inside = (px[:, 0] >= 0) & (px[:, 0] < w) & (px[:, 1] >= 0) & (px[:, 1] < h)
-    idx = np.nonzero(inside)[0]
-    vis = np.zeros(len(uv), bool)
-    vis[idx] = np.all([ident[px[idx, 1], px[idx, 0]] == idx for ident in idents], axis=0)
-    if expected_px is not None:
-        ident = idents[0]
-        same = np.all([other == ident for other in idents[1:]], axis=0) if len(idents) > 1 else True
-        shown = np.bincount(ident[same & (ident >= 0) & (ident < len(uv))].astype(np.intp), minlength=len(uv))
-        vis |= shown >= np.maximum(VISIBLE_FRACTION * expected_px, MIN_SHOWN_PX)
-    return vis
+    centre = np.all(open_centre, axis=0)
+    shown = np.min(open_px, axis=0)
+    return centre | (shown >= np.maximum(VISIBLE_FRACTION * expected_px, MIN_SHOWN_PX))
 
 
 def disc_area_px(centres: np.ndarray, normals: np.ndarray, radius: float, fx: float, fy: float) -> np.ndarray:
@@ -345,9 +356,13 @@ class FrameRenderer:
         self.marker_rgb, self.marker_radius = np.asarray(marker_rgb, float), float(marker_radius)
         self._buffers = [(np.empty_like(static_color), np.empty_like(static_depth), np.empty(static_depth.shape, np.int8))
                          for _ in range(2)]
+        self._under = np.empty_like(static_depth)
 
     def _draw(self, which: int, prim, drawn: np.ndarray, box=None):
+        """Colour, depth, ident buffers of the hand over the scene, and per marker the pixels and
+        whether the centre pixel that hand and scene leave open (see :func:`draw_hand`)."""
         color, depth, ident = self._buffers[which]
+        open_px, open_centre = np.zeros(len(drawn), np.int64), np.zeros(len(drawn), np.bool_)
         if box is None:
             np.copyto(color, self.static_color)
             np.copyto(depth, self.static_depth)
@@ -356,28 +371,29 @@ class FrameRenderer:
             color[box], depth[box], ident[box] = self.static_color[box], self.static_depth[box], NO_SURFACE
         draw_hand(color, depth, ident, prim.capsules, prim.radii, self.skin_rgb, prim.triangles, self.palm_rgb,
                   prim.markers, prim.normals, self.marker_radius, self.marker_rgb, drawn,
-                  self.fx, self.fy, self.cx, self.cy, self.light, self.ambient)
-        return color, depth, ident
+                  self.fx, self.fy, self.cx, self.cy, self.light, self.ambient, self._under, open_px, open_centre)
+        return color, depth, ident, open_px, open_centre
 
-    def render(self, prim, uv: np.ndarray, drawn: np.ndarray, earlier=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def render(self, prim, drawn: np.ndarray, earlier=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Colour (H, W, 3) uint8, depth (H, W) float32 (inf: nothing) and marker visibility (21,).
 
-        prim: the hand's skin this frame (camera frame); uv (21, 2) its projected markers; drawn
+        prim: the hand's skin this frame (camera frame); drawn
         (21,) which markers are painted. earlier: the skin at the exposure's start for motion blur
         — the colour is then the mean of both instants (depth stays sharp), and a marker is visible
         when it shows at both (see :func:`marker_visibility`).
         The buffers are reused by the next call.
         """
-        color, depth, ident = self._draw(0, prim, drawn)
+        color, depth, ident, open_px, open_centre = self._draw(0, prim, drawn)
         area = disc_area_px(prim.markers, prim.normals, self.marker_radius, self.fx, self.fy)
-        idents = [ident]
+        centres, pixels = [open_centre], [open_px]
         if earlier is not None:
             h, w = depth.shape
             box = hand_box(np.stack([prim.capsules, earlier.capsules]), prim.radii, self.fx, self.fy, self.cx, self.cy, w, h)
-            other, _, ident_b = self._draw(1, earlier, drawn, box)
+            other, _, _, open_b, centre_b = self._draw(1, earlier, drawn, box)
             blend_half(color, other, box[0].start, box[0].stop, box[1].start, box[1].stop)
-            idents.append(ident_b)
-        visible = marker_visibility(idents, uv, area) & drawn
+            centres.append(centre_b)
+            pixels.append(open_b)
+        visible = marker_visibility(centres, pixels, area) & drawn
         if self.table_xy is not None:
             self._shadow(color, ident, prim)
         return color, depth, visible

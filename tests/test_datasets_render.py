@@ -56,13 +56,14 @@ def test_hand_capsules_occlude_markers_and_cast_shadows():
                              np.zeros((0, 3)), [30, 70, 220], 0.006, table_xy, DOWN)
     # camera frame: a bar 0.3 m below the camera; marker 0 on top of it, marker 1 under it (hidden)
     caps = [[[-0.1, 0.0, 0.3], [0.1, 0.0, 0.3]], [[0.3, 0.3, 0.5], [0.3, 0.3, 0.5]]]
-    markers = [[0.0, 0.0, 0.3 - 0.011], [0.0, 0.0, 0.3 + 0.011], [0.0, 0.0, 0.3]]
-    normals = [[0, 0, -1.0], [0, 0, -1.0], [0, 0, 1.0]]
+    # marker 3 lies over marker 0's centre, 2 mm nearer: a marker over a marker does not hide it
+    markers = [[0.0, 0.0, 0.3 - 0.011], [0.0, 0.0, 0.3 + 0.011], [0.0, 0.0, 0.3], [0.004, 0.0, 0.3 - 0.013]]
+    normals = [[0, 0, -1.0], [0, 0, -1.0], [0, 0, 1.0], [0, 0, -1.0]]
     prim = Prim(caps, [0.01, 0.001], markers, normals)
-    uv = np.stack([F * np.array(markers)[:, 0] / np.array(markers)[:, 2] + CX,
-                   F * np.array(markers)[:, 1] / np.array(markers)[:, 2] + CY], 1)
-    out, d, visible = renderer.render(prim, uv, np.ones(3, bool))
-    assert visible.tolist() == [True, False, False]  # behind the bar; facing away
+    out, d, visible = renderer.render(prim, np.ones(4, bool))
+    assert visible.tolist() == [True, False, False, True]  # behind the bar; facing away
+    assert d[int(CY), int(CX)] == pytest.approx(0.287, abs=1e-3)  # marker 3 in front
+    out, d, visible = renderer.render(Prim(caps, [0.01, 0.001], markers[:3], normals[:3]), np.ones(3, bool))
     assert d[int(CY), int(CX)] == pytest.approx(0.289, abs=1e-3)
     assert out[int(CY), int(CX), 2] > out[int(CY), int(CX), 0] + 50  # the blue marker
     assert d[int(CY), int(CX + F * 0.05 / 0.3)] < 0.31  # the bar itself

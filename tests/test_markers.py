@@ -396,3 +396,36 @@ def test_speck_of_an_almost_hidden_marker_alone_is_kept_beside_a_marker_is_not(l
     near = np.linalg.norm(dets.uv - [u, v], axis=1) < d
     assert near.sum() == 1
     assert np.linalg.norm(dets.uv[near][0] - [u, v]) < 1.0
+
+
+@pytest.mark.parametrize("overlap", [0.3, 0.45])
+def test_overlapping_markers_are_detected_as_two(learnt, overlap):
+    """Two discs overlapping by ``overlap`` of a diameter (a fingertip over its DIP): one blob
+    without a neck, longer than any one marker; cut in two, each centroid within 1.5 px."""
+    z = 0.7
+    d = INTR.fx * DIAMETER / z
+    angle = 0.6
+    step = (1.0 - overlap) * d * np.array([np.cos(angle), np.sin(angle)])
+    truth = np.array([[300.0, 240.0, z], [300.0 + step[0], 240.0 + step[1], z], [380.0, 300.0, z]])
+    color, depth = make_frame(truth, seed=33)
+    dets = copy.deepcopy(learnt).detect(color, depth)
+    idx = match(dets, truth, tol=1.5)
+    assert (idx >= 0).all() and len(set(idx)) == 3 and len(dets) == 3
+
+
+def test_marker_size_is_learnt_from_clear_detections():
+    """Markers smaller than the setting: their size comes from the session's own detections, and
+    two of them overlapping are told from one large disc."""
+    det = MarkerDetector(INTR, DetectorSettings(marker_diameter_m=0.016, adapt_rate=0.0))
+    frames = [make_frame(marker_grid(seed=s), seed=40 + s) for s in range(4)]
+    det.learn([c for c, _ in frames])
+    for color, depth in frames:
+        det.detect(color, depth)
+    # as the detector measures a disc's length: its anti-aliased rim adds about a pixel
+    assert det.marker_diameter_m == pytest.approx(DIAMETER + 0.7 / INTR.fx, rel=0.06)
+    z = 0.7
+    d = INTR.fx * DIAMETER / z
+    truth = np.array([[300.0, 240.0, z], [300.0 + 0.6 * d, 240.0, z]])
+    dets = det.detect(*make_frame(truth, seed=44))
+    idx = match(dets, truth, tol=1.5)
+    assert (idx >= 0).all() and len(set(idx)) == 2 and len(dets) == 2

@@ -13,7 +13,9 @@ Per frame (or per region of interest the tracker passes):
    again, so markers merged at the coarse scale separate. Blobs too big for a marker at their
    depth that span depth gaps (a hand in front of a blue object, a finger in front of another)
    are split into their depth layers; blobs made of touching discs (fingers together) are split
-   at the necks of their distance transform; thin streaks longer than any one disc (partly
+   at the necks of their distance transform; blobs without a neck but longer than any one disc
+   (markers overlapping by up to half a diameter) are cut in two across their major axis, the
+   diameter being the session's own, measured from its clear detections; thin streaks longer than any one disc (partly
    hidden markers end to end along a finger's edge) are cut into their discs. Every blob gets a
    sub-pixel centroid (weighted by colour probability × saturation, so mixed edge pixels count
    partly), its area, its second moments (length, aspect, fill) and its depth: a robust middle

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections import deque
+
 import cv2
 import numpy as np
 
@@ -37,6 +39,15 @@ class MarkerDetector:
         self._focal = 0.5 * (float(intrinsics.fx) + float(intrinsics.fy))
         self._frames_seen = 0
         self._pending: list[tuple[np.ndarray, np.ndarray]] = []
+        self._sizes: deque = deque(maxlen=20 * s.size_samples)  # m, recent clear detections' diameters
+
+    @property
+    def marker_diameter_m(self) -> float:
+        """The markers' diameter (m): the session's own once ``size_samples`` clear detections
+        with depth measured it, ``settings.marker_diameter_m`` until then."""
+        if len(self._sizes) < self.settings.size_samples:
+            return self.settings.marker_diameter_m
+        return float(np.median(self._sizes))
 
     # ----------------------------------------------------------------------------------- learning
     def learn(self, colors: list[np.ndarray]) -> None:
@@ -84,6 +95,8 @@ class MarkerDetector:
         uv = blobs.uv + np.array([u0, v0], dtype=float)
         xyz = np.asarray(self.intrinsics.backproject(uv, blobs.depth), dtype=float).reshape(-1, 3)
         self._adapt(blobs)
+        clear = np.isfinite(blobs.depth) & (blobs.score >= self.settings.size_min_score)
+        self._sizes.extend(blobs.length[clear] * blobs.depth[clear] / self._focal)
         return Detections(uv=uv, depth_m=blobs.depth, xyz=xyz, area_px=blobs.area, score=blobs.score)
 
     def _adapt(self, blobs: _Blobs) -> None:
@@ -288,6 +301,20 @@ class MarkerDetector:
             mom = _moments(lab, k, px, py, prob, sat)
             z = self._surface_depth(lab, k, dvals)
             isolation, cut, win = isolation[parent], cut[parent], win[parent]
+            d_blob = self._expected_diameter(np.where(np.isfinite(z), z, np.inf))
+        # overlapping markers: one blob longer than any disc, without a neck; measured on its clearly
+        # marker-coloured pixels, as motion blur stretches a disc by a half-coloured fringe
+        d_own = d_blob * (self.marker_diameter_m / s.marker_diameter_m)
+        strong = prob >= s.strong_prob
+        core = _moments(lab[strong], k, px[strong], py[strong], prob[strong], sat[strong])
+        pairs = np.nonzero(~cut & (core.length > s.pair_length_ratio * d_own) & (mom.length <= s.max_length_ratio * d_own)
+                           & (core.length / core.aspect >= s.pair_width_ratio * d_own))[0]
+        if len(pairs):
+            lab, parent = _split_chain(lab, k, px, py, pairs, np.full(len(pairs), 2))
+            k = len(parent)
+            mom = _moments(lab, k, px, py, prob, sat)
+            z = self._surface_depth(lab, k, dvals)
+            isolation, cut, win = isolation[parent], cut[parent], win[parent]
         return _BlobTable(
             u=mom.cx - layout.mx0[win] + layout.x0[win], v=mom.cy + layout.y0[win], z=z, area=mom.area,
             length=mom.length, aspect=mom.aspect, fill=mom.fill, color=mom.color, isolation=isolation, cut=cut,
@@ -382,6 +409,7 @@ class MarkerDetector:
             uv=np.stack([t.u[keep], t.v[keep]], axis=1),
             depth=z[keep],
             area=t.area[keep].astype(np.int64),
+            length=t.length[keep],
             score=score[keep],
             pixel_hue=t.hue[on],
             pixel_sat=t.sat[on],

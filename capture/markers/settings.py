@@ -32,6 +32,17 @@ class DetectorSettings:
         ``sliver_width_ratio`` × it are cut into round(length / diameter) equal pieces along their
         major axis: a disc seen obliquely is never longer than its diameter, and a blurred disc is
         as wide as the disc, so such a streak is several partly hidden markers end to end.
+    pair_length_ratio, pair_width_ratio: a blob longer than ``pair_length_ratio`` × the marker's
+        diameter at its depth and at least ``pair_width_ratio`` × it wide is two overlapping
+        markers (a fingertip over its DIP, neighbouring fingers crossing), cut in two across its
+        major axis: a disc, however oblique, is never longer than its diameter, and overlapping
+        discs have no neck to split at. The diameter is the session's own (see ``size_samples``).
+        1.4: discs overlapping by up to half a diameter; a closer pair stays one detection, as a
+        disc stretched by motion blur is as long (measured on the generator's blurred markers).
+    size_samples, size_min_score: once this many detections scoring at least ``size_min_score``
+        have depth, the marker's diameter is the median of their length × depth / focal length
+        (a disc's major axis is its diameter at any obliquity), not ``marker_diameter_m``: markers
+        come in several sizes, and only the true one tells a pair from one disc.
     min_fill: smallest accepted area / area of the moment-equivalent ellipse (rings, L shapes and
         fragments score low; a filled disc or ellipse scores 1).
     min_area_px: smaller blobs are noise.
@@ -74,6 +85,10 @@ class DetectorSettings:
     chain_length_ratio: float = 1.6
     sliver_width_ratio: float = 0.7
     max_chain: float = 3.0
+    pair_length_ratio: float = 1.4
+    pair_width_ratio: float = 0.6
+    size_samples: int = 30
+    size_min_score: float = 0.8
     min_fill: float = 0.55
     min_area_px: int = 3
     speck_px: int = 2

@@ -82,6 +82,7 @@ class _Blobs:
     uv: np.ndarray
     depth: np.ndarray
     area: np.ndarray
+    length: np.ndarray
     score: np.ndarray
     pixel_hue: np.ndarray
     pixel_sat: np.ndarray
@@ -99,7 +100,7 @@ class _Blobs:
 def _empty_blobs() -> _Blobs:
     z = np.zeros(0)
     zi = np.zeros(0, np.intp)
-    return _Blobs(np.zeros((0, 2)), z, np.zeros(0, np.int64), z, np.zeros(0, np.uint8), np.zeros(0, np.uint8), zi)
+    return _Blobs(np.zeros((0, 2)), z, np.zeros(0, np.int64), z, z, np.zeros(0, np.uint8), np.zeros(0, np.uint8), zi)
 
 
 @dataclass

@@ -5,8 +5,8 @@ read back with the session reader, and every frame is detected with a detector w
 was learnt from the session's first frames. A detection is a true positive when it lies within
 4 px of a visible marker's projected true position (one-to-one, Hungarian matching per frame).
 The 3-D error is that of matched detections with depth, for markers 0.6–1.0 m from the camera.
-The generator calls a marker visible when its centre pixel shows it or at least 40 % of its
-projected disc does; a smaller sliver of a hidden marker often shows and is detected, at the
+The generator calls a marker visible when hand and scene (not another marker: overlapping pairs
+count) leave its centre pixel or at least 40 % of its projected disc open; a smaller sliver of a hidden marker often shows and is detected, at the
 centroid of its visible part. Those detections count as false positives in ``precision``;
 ``precision_any_marker`` counts them as true (matched to the hidden marker, one-to-one), so the
 two bound the detector's real precision.
