@@ -50,7 +50,7 @@ def _shade(r, g, b, nx, ny, nz, light, ambient):
 
 @njit(cache=True, nogil=True)
 def draw_hand(color, depth, ident, caps, radii, cap_rgb, tris, tri_rgb, discs, disc_n, disc_r, disc_rgb, disc_on,
-              fx, fy, cx, cy, light, ambient, under, open_px, open_centre):
+              fx, fy, cx, cy, light, ambient, under, centre_px, open_px, open_centre):
     """Rasterise the hand into colour (H, W, 3) uint8, depth (H, W) float32 m and ident (H, W) int8.
 
     caps (K, 2, 3) m camera frame, radii (K,), cap_rgb (K, 3) 0–255; tris (T, 3, 3), tri_rgb (T, 3);
@@ -60,8 +60,8 @@ def draw_hand(color, depth, ident, caps, radii, cap_rgb, tris, tri_rgb, discs, d
 
     What hides a marker is the hand or the scene, not another marker lying over it: under (H, W)
     float32 is scratch for the depth without markers, and per disc open_px (M,) int64 ← the pixels
-    where the disc lies in front of hand and scene, open_centre (M,) bool ← whether its centre
-    pixel (the rounded projection of its centre) is one of them.
+    where the disc lies in front of hand and scene, open_centre (M,) bool ← whether its pixel
+    centre_px (M, 2) int64 (u, v) is one of them.
     """
     h, w = depth.shape
     for k in range(caps.shape[0]):
@@ -180,7 +180,7 @@ def draw_hand(color, depth, ident, caps, radii, cap_rgb, tris, tri_rgb, discs, d
         r = disc_r
         u0, u1, v0, v1 = _bbox(qx - r, qx + r, qy - r, qy + r, qz - r, qz + r, fx, fy, cx, cy, w, h)
         num = nx * qx + ny * qy + nz * qz
-        uc, vc = np.rint(cx + fx * qx / qz), np.rint(cy + fy * qy / qz)
+        uc, vc = centre_px[m, 0], centre_px[m, 1]
         cr, cg, cb = _shade(disc_rgb[0], disc_rgb[1], disc_rgb[2], nx, ny, nz, light, ambient)
         for v in range(v0, v1 + 1):
             dy = (v - cy) / fy
@@ -311,18 +311,31 @@ VISIBLE_FRACTION = 0.4
 MIN_SHOWN_PX = 4
 
 
-def marker_visibility(open_centre: list[np.ndarray], open_px: list[np.ndarray], expected_px: np.ndarray) -> np.ndarray:
-    """(21,) bool: marker m is visible when nothing of the hand or the scene hides the pixel
-    nearest its projected centre, or at least VISIBLE_FRACTION of the pixels its unoccluded disc
-    would cover (and MIN_SHOWN_PX) — in every one of the instants of a blurred exposure. Another
-    marker lying over it does not hide it: the detector must tell the two apart.
+def marker_visibility(idents: list[np.ndarray], centre_px: np.ndarray, open_centre: list[np.ndarray],
+                      open_px: list[np.ndarray], expected_px: np.ndarray) -> np.ndarray:
+    """(21,) bool: marker m is visible when, in every one of ``idents`` (the instants of a blurred
+    exposure), its centre pixel shows a marker that neither the hand nor the scene hides it
+    under, or at least VISIBLE_FRACTION of the pixels its unoccluded disc would cover (and
+    MIN_SHOWN_PX) show it. Another marker lying over it does not hide it (the detector must tell
+    the two apart); with motion blur, the pixels it shows must show it at both instants.
 
-    open_centre, open_px: per instant, (21,) from :func:`draw_hand`; expected_px: (21,) the
-    unoccluded disc's area in pixels.
+    idents: (H, W) int8 arrays from :func:`draw_hand`; centre_px: (21, 2) int (u, v) of the
+    projected centres; open_centre, open_px: per instant, (21,) from :func:`draw_hand`;
+    expected_px: (21,) the unoccluded disc's area in pixels.
     """
-    centre = np.all(open_centre, axis=0)
-    shown = np.min(open_px, axis=0)
-    return centre | (shown >= np.maximum(VISIBLE_FRACTION * expected_px, MIN_SHOWN_PX))
+    n = len(centre_px)
+    h, w = idents[0].shape
+    u, v = centre_px[:, 0], centre_px[:, 1]
+    inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    at = [ident[np.clip(v, 0, h - 1), np.clip(u, 0, w - 1)] for ident in idents]
+    centre = inside & np.all(open_centre, axis=0) & np.all([(a >= 0) & (a < n) for a in at], axis=0)
+    need = np.maximum(VISIBLE_FRACTION * expected_px, MIN_SHOWN_PX)
+    if len(idents) == 1:
+        return centre | (open_px[0] >= need)
+    ident = idents[0]
+    same = np.all([other == ident for other in idents[1:]], axis=0)
+    shown = np.bincount(ident[same & (ident >= 0) & (ident < n)].astype(np.intp), minlength=n)
+    return centre | (shown >= need)
 
 
 def disc_area_px(centres: np.ndarray, normals: np.ndarray, radius: float, fx: float, fy: float) -> np.ndarray:
@@ -358,9 +371,9 @@ class FrameRenderer:
                          for _ in range(2)]
         self._under = np.empty_like(static_depth)
 
-    def _draw(self, which: int, prim, drawn: np.ndarray, box=None):
+    def _draw(self, which: int, prim, drawn: np.ndarray, centre_px: np.ndarray, box=None):
         """Colour, depth, ident buffers of the hand over the scene, and per marker the pixels and
-        whether the centre pixel that hand and scene leave open (see :func:`draw_hand`)."""
+        whether the pixel centre_px (21, 2) that hand and scene leave open (see :func:`draw_hand`)."""
         color, depth, ident = self._buffers[which]
         open_px, open_centre = np.zeros(len(drawn), np.int64), np.zeros(len(drawn), np.bool_)
         if box is None:
@@ -371,7 +384,7 @@ class FrameRenderer:
             color[box], depth[box], ident[box] = self.static_color[box], self.static_depth[box], NO_SURFACE
         draw_hand(color, depth, ident, prim.capsules, prim.radii, self.skin_rgb, prim.triangles, self.palm_rgb,
                   prim.markers, prim.normals, self.marker_radius, self.marker_rgb, drawn,
-                  self.fx, self.fy, self.cx, self.cy, self.light, self.ambient, self._under, open_px, open_centre)
+                  self.fx, self.fy, self.cx, self.cy, self.light, self.ambient, self._under, centre_px, open_px, open_centre)
         return color, depth, ident, open_px, open_centre
 
     def render(self, prim, drawn: np.ndarray, earlier=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -383,17 +396,22 @@ class FrameRenderer:
         when it shows at both (see :func:`marker_visibility`).
         The buffers are reused by the next call.
         """
-        color, depth, ident, open_px, open_centre = self._draw(0, prim, drawn)
+        # the pixel of each marker's centre at the exposure's end: the marker must show there at both instants
+        z = np.maximum(prim.markers[:, 2], 1e-9)
+        centre_px = np.rint(np.stack([self.fx * prim.markers[:, 0] / z + self.cx,
+                                      self.fy * prim.markers[:, 1] / z + self.cy], axis=1)).astype(np.int64)
+        color, depth, ident, open_px, open_centre = self._draw(0, prim, drawn, centre_px)
         area = disc_area_px(prim.markers, prim.normals, self.marker_radius, self.fx, self.fy)
-        centres, pixels = [open_centre], [open_px]
+        idents, centres, pixels = [ident], [open_centre], [open_px]
         if earlier is not None:
             h, w = depth.shape
             box = hand_box(np.stack([prim.capsules, earlier.capsules]), prim.radii, self.fx, self.fy, self.cx, self.cy, w, h)
-            other, _, _, open_b, centre_b = self._draw(1, earlier, drawn, box)
+            other, _, ident_b, open_b, centre_b = self._draw(1, earlier, drawn, centre_px, box)
             blend_half(color, other, box[0].start, box[0].stop, box[1].start, box[1].stop)
+            idents.append(ident_b)
             centres.append(centre_b)
             pixels.append(open_b)
-        visible = marker_visibility(centres, pixels, area) & drawn
+        visible = marker_visibility(idents, centre_px, centres, pixels, area) & drawn
         if self.table_xy is not None:
             self._shadow(color, ident, prim)
         return color, depth, visible
