@@ -26,7 +26,7 @@ from scipy.spatial.transform import Rotation
 
 from synergrasp.errors import RobotError
 from synergrasp.robot.arm import ArmModel, load_arm
-from synergrasp.hardware import P_TO_HAND, HandDatasheet, load_hand
+from synergrasp.hardware import P_TO_HAND, PAD_FRICTION, HandDatasheet, load_hand
 from synergrasp.robot.hand import FINGERS, modified_dh
 from synergrasp.robot.hand import JOINT_NAMES as HAND_JOINTS
 
@@ -45,7 +45,7 @@ class SceneSettings:
     ls_iterations: int = 10
     object_density: float = 300.0      # kg/m³: a hollow plastic or light wooden object
     impratio: float = 10.0             # frictional/normal impedance ratio: stiff friction for grasps
-    friction: float = 1.0              # sliding friction of the rubber finger pads on the object
+    friction: float = PAD_FRICTION     # sliding friction of the rubber finger pads on the object
     torsional_friction: float = 0.005  # m: a soft finger pad's contact patch resists twisting
     rolling_friction: float = 0.0002   # m: and rolling (condim 6 on the object)
     finger_radius: float = 0.010       # m, synthesis's capsule radius (the links are ≈ 20 mm wide)
@@ -199,9 +199,7 @@ def _mesh_parts(obj: dict, s: SceneSettings) -> tuple[str, list[str], float]:
     sha = hashlib.sha256(data).hexdigest()
     parts = convex_parts(sha, mesh.mesh.vertices, mesh.mesh.faces)
     hull_volume = sum(trimesh.Trimesh(v, f).convex_hull.volume for v, f in parts)
-    # the mesh's own volume: its field's inside nodes (defined for meshes with holes too)
-    volume = float((mesh.field.values < 0).sum()) * mesh.field.spacing ** 3
-    density = s.object_density * volume / hull_volume
+    density = s.object_density * mesh.volume / hull_volume   # the mesh's own volume, holes too
     assets = "".join(f'<mesh name="object_part{k}" vertex="{_fmt(v)}" face="{" ".join(str(int(i)) for i in f.ravel())}"/>'
                      for k, (v, f) in enumerate(parts))
     geoms = [f'type="mesh" mesh="object_part{k}" density="{density:.12g}"' for k in range(len(parts))]

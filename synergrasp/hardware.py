@@ -27,6 +27,9 @@ P_TO_HAND = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 #: The KUKA base in the world (m): far enough behind the object that the LWR's elbow limit (A4 ±120°)
 #: leaves the Table I wrist region reachable with ~28° of joint margin (measured by the robot stage).
 ROBOT_BASE_XYZ = (-0.80, -0.10, 0.0)
+#: Coulomb coefficient of the hand's rubber finger pads and palm on the object: the simulation's contact
+#: friction and the hold predictor's (synthesis/hold.py), so both stages read the same fact.
+PAD_FRICTION = 1.0
 
 
 def datasheet():

@@ -43,8 +43,12 @@ x_d = x_c − r − l_palm − d (the wrist where that gap is exactly d), replac
 y, z and the orientations stay as the mode gives them. The paper's 3, 5 and 8 cm give bands that do
 not overlap. ``distance=None`` is the mode's interval as it is.
 
-An empty interval is an error naming the variable (e.g. a small object lying low leaves
-z_top < h_hand/2).
+The z interval's two rules can disagree for an object lower than half a palm width (the 5 cm
+cube: z_top = 0.0500 m < h_hand/2 = 0.0501 m). "Not into the table" is the physical one (at zero
+orientation a lower wrist puts the palm's edge below the table top), "not above the object" a
+search range, so the interval becomes the point h_hand/2: the wrist at the
+lowest height that keeps the palm off the table; the other variables stay free. Any other empty
+interval is an error naming the variable.
 """
 
 from __future__ import annotations
@@ -115,6 +119,7 @@ def table_one(target: Solid, l_hand: float, h_hand: float, amplitude_limits: np.
             raise SynthesisError(f"a hand–object distance of {distance:g} m puts the wrist at x = {x_d:.3f} m, beyond "
                                  f"Table I's x interval [{pos[0][0]:.3f}, {pos[0][1]:.3f}] m: at most {farthest:.3f} m")
         pos[0] = (x_d - DISTANCE_BAND, x_d + DISTANCE_BAND)
+    pos[2] = (pos[2][0], max(pos[2]))     # an object lower than h_hand/2: z is the point h_hand/2 (docstring)
     lower = np.array([limits[0, 0], limits[1, 0]] + [p[0] for p in pos] + [a[0] for a in ang])
     upper = np.array([limits[0, 1], limits[1, 1]] + [p[1] for p in pos] + [a[1] for a in ang])
     for name, lo, hi in zip(VARIABLES, lower, upper):

@@ -30,16 +30,23 @@ class EpsilonSettings:
     cone_edges: int = 8
 
 
-def contact_wrenches(points, normals, centre, settings: EpsilonSettings = EpsilonSettings()) -> np.ndarray:
-    """Cone-edge wrenches (C·m, 6) of contacts at points (C, 3) with outward object normals (C, 3)."""
-    points, normals = np.atleast_2d(points).astype(float), np.atleast_2d(normals).astype(float)
+def cone_edges(normals, friction: float, edges: int) -> np.ndarray:
+    """Edges (C, E, 3) of the linearised Coulomb cones of contacts with outward object normals (C, 3):
+    the inward unit normal plus ``friction`` times E unit tangents evenly spread (unit normal force each)."""
+    normals = np.atleast_2d(normals).astype(float)
     inward = -normals / np.linalg.norm(normals, axis=-1, keepdims=True)
     helper = np.where(np.abs(inward[:, :1]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
     t1 = np.cross(inward, helper)
     t1 /= np.linalg.norm(t1, axis=-1, keepdims=True)
     t2 = np.cross(inward, t1)
-    ang = 2 * np.pi * np.arange(settings.cone_edges) / settings.cone_edges
-    f = inward[:, None, :] + settings.friction * (np.cos(ang)[None, :, None] * t1[:, None, :] + np.sin(ang)[None, :, None] * t2[:, None, :])
+    ang = 2 * np.pi * np.arange(edges) / edges
+    return inward[:, None, :] + friction * (np.cos(ang)[None, :, None] * t1[:, None, :] + np.sin(ang)[None, :, None] * t2[:, None, :])
+
+
+def contact_wrenches(points, normals, centre, settings: EpsilonSettings = EpsilonSettings()) -> np.ndarray:
+    """Cone-edge wrenches (C·m, 6) of contacts at points (C, 3) with outward object normals (C, 3)."""
+    points = np.atleast_2d(points).astype(float)
+    f = cone_edges(normals, settings.friction, settings.cone_edges)
     arm = points - np.asarray(centre, dtype=float)
     rho = max(float(np.linalg.norm(arm, axis=-1).max()), 1e-6)
     torque = np.cross(arm[:, None, :], f) / rho

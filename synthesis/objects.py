@@ -78,6 +78,16 @@ class Solid:
         """Highest z of the solid (m)."""
         raise NotImplementedError
 
+    @property
+    def volume(self) -> float:
+        """The solid's volume (m³)."""
+        raise NotImplementedError
+
+    @property
+    def mass_centre(self) -> np.ndarray:
+        """Its centre of mass (3,) m at uniform density: ``centre`` for the symmetric solids."""
+        return self.centre
+
     def at(self, centre) -> "Solid":
         """The same solid with its centre moved to ``centre`` (3,) m."""
         raise NotImplementedError
@@ -118,6 +128,10 @@ class Sphere(Solid):
     @property
     def top(self):
         return float(self.centre[2] + self.radius_m)
+
+    @property
+    def volume(self):
+        return float(4.0 / 3.0 * np.pi * self.radius_m ** 3)
 
     def at(self, centre):
         return Sphere(self.radius_m, centre)
@@ -176,6 +190,10 @@ class Cylinder(Solid):
     def top(self):
         return float(self.centre[2] + self.height / 2)
 
+    @property
+    def volume(self):
+        return float(np.pi * self.radius_m ** 2 * self.height)
+
     def at(self, centre):
         return Cylinder(self.radius_m, self.height, centre)
 
@@ -228,6 +246,10 @@ class Box(Solid):
     @property
     def top(self):
         return float(self.centre[2] + self.size[2] / 2)
+
+    @property
+    def volume(self):
+        return float(np.prod(self.size))
 
     def at(self, centre):
         return Box(self.size, centre)
@@ -285,6 +307,17 @@ class Mesh(Solid):
     @property
     def top(self):
         return float(self.mesh.bounds[1, 2])
+
+    @property
+    def volume(self):
+        """The field's inside nodes × spacing³: defined for meshes with holes too."""
+        return float((self.field.values < 0).sum()) * self.field.spacing ** 3
+
+    @property
+    def mass_centre(self):
+        """The mean of the field's inside nodes (m)."""
+        inside = np.argwhere(self.field.values < 0)
+        return self.field.origin + self.field.spacing * inside.mean(axis=0)
 
     def at(self, centre):
         delta = np.asarray(centre, dtype=float).reshape(3) - self.centre

@@ -114,6 +114,9 @@ def _validate(plan: dict) -> None:
         raise FormatError("plan: verification must be an object")
     if plan.get("density_kg_m3") is not None:
         check_density(plan["density_kg_m3"], "plan: density_kg_m3")
+    margin = plan.get("hold_margin")
+    if margin is not None and (_numbers(margin, "hold_margin").ndim != 0 or not math.isfinite(margin) or margin < 0):
+        raise FormatError(f"plan: hold_margin must be a number ≥ 0 (object weights), got {margin!r}")
 
 
 @dataclass(frozen=True)
@@ -150,7 +153,8 @@ class Verification:
 
 
 #: Fields written only when set (a hand-built plan has none of them).
-_OPTIONAL = ("obstacles", "contacts", "grasp_type", "warnings", "timings", "verification", "density_kg_m3")
+_OPTIONAL = ("obstacles", "contacts", "grasp_type", "warnings", "timings", "verification", "density_kg_m3",
+             "hold_margin")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -182,6 +186,7 @@ class GraspPlan:
     warnings: tuple[str, ...] | None = None
     timings: dict | None = None
     density_kg_m3: float | None = None  # the object's, for its simulated mass (None: the simulation's default)
+    hold_margin: float | None = None    # object weights the closed grasp carries through the disturbance test (hold.py)
     verification: Verification | None = None
     extra: dict = field(default_factory=dict)
 

@@ -46,11 +46,11 @@ RESTART_SEED_STEP = 7919
 
 #: The annealing's and the final choice's settings a plan file records, flat beside the planner's own.
 ANNEAL_FIELDS = ("iterations", "temperature", "max_redraws", "keep", "min_separation")
-SELECTION_FIELDS = ("max_closings", "max_epsilon", "opposition_angle")
+SELECTION_FIELDS = ("max_closings", "max_epsilon", "opposition_angle", "rank")
 #: The plan file's ``settings`` record (docs/formats.md), in the file's order.
 RECORD_FIELDS = ("iterations", "seed", "bounds", "distance_m", "temperature", "alpha", "fixed_wrist", "wrist_rpy_start",
                  "chains", "max_redraws", "tolerance", "friction", "density_kg_m3", "restarts", "keep", "min_separation",
-                 "max_closings", "max_epsilon", "opposition_angle", "robot_base_world", "mount")
+                 "max_closings", "max_epsilon", "opposition_angle", "rank", "robot_base_world", "mount")
 
 
 @dataclass(frozen=True)
@@ -152,14 +152,16 @@ def wrist_in_robot_base(xyz, rpy, robot_base_world: dict) -> dict:
 
 
 def candidates(scene: Scene, synergies: Synergies, settings: PlannerSettings | None = None,
-               hand: HandModel | None = None) -> Iterator[GraspPlan]:
+               hand: HandModel | None = None, every: bool = False) -> Iterator[GraspPlan]:
     """Grasp plans (not yet written) for every state whose grasp holds, best choice first.
 
     Chain after chain (the first, then up to ``restarts`` more, each annealed only when the states of
     those before are used up), each chain's holding states in the order of the final choice
     (selection.py); last, when ``restarts`` chains are used up, the best-Q state over all chains with
     a warning that none held. :func:`plan` is the first of them; a consumer that checks each
-    candidate further (a lift in simulation, robot/verify.py) takes the next.
+    candidate further (a lift in simulation, robot/verify.py) takes the next. ``every``: the first
+    chain's closed states only, all of them in the final choice's order, holding or not (a study of
+    the choice itself, bench synth).
     """
     settings = settings or PlannerSettings()
     check_density(settings.density_kg_m3)
@@ -169,9 +171,10 @@ def candidates(scene: Scene, synergies: Synergies, settings: PlannerSettings | N
     for note in notes:
         warnings.warn(note, stacklevel=2)
     closing = ClosingSettings(collision=CollisionSettings(settings.tolerance))
+    mass = scene.target.volume * settings.density_kg_m3
     field = getattr(scene.target, "field", None)      # a mesh's distance field: built (or read) when it was loaded
     spent = {"anneal_ms": 0.0, "anneal_cpu_ms": 0.0, "closing_ms": 0.0, "epsilon_ms": 0.0, "closing_cpu_ms": 0.0,
-             "epsilon_cpu_ms": 0.0, "closings": 0, "epsilon_evaluations": 0,
+             "epsilon_cpu_ms": 0.0, "hold_ms": 0.0, "hold_cpu_ms": 0.0, "closings": 0, "epsilon_evaluations": 0,
              "field_ms": 1e3 * field.build_s if field is not None else 0.0,
              "field_cpu_ms": 1e3 * field.build_cpu_s if field is not None else 0.0,
              "started": started, "started_cpu": started_cpu}
@@ -186,14 +189,19 @@ def candidates(scene: Scene, synergies: Synergies, settings: PlannerSettings | N
         spent["anneal_ms"] += 1e3 * (time.perf_counter() - t0)
         spent["anneal_cpu_ms"] += 1e3 * (time.thread_time() - c0)
         before = dict(spent)
-        for sel in holding(hand, scene, synergies, result.kept_x, closing, EpsilonSettings(settings.friction), settings.selection):
-            for key in ("closing_ms", "epsilon_ms", "closing_cpu_ms", "epsilon_cpu_ms", "closings", "epsilon_evaluations"):
+        for sel in holding(hand, scene, synergies, result.kept_x, closing, EpsilonSettings(settings.friction),
+                           settings.selection, mass):
+            for key in ("closing_ms", "epsilon_ms", "closing_cpu_ms", "epsilon_cpu_ms", "hold_ms", "hold_cpu_ms",
+                        "closings", "epsilon_evaluations"):
                 spent[key] = before[key] + getattr(sel, key)
-            if sel.holds:
+            if sel.holds or every:
                 yield _grasp_plan(problem, settings, hand, synergies, scene, result, sel, seed, k + 1, spent, notes)
             else:
                 fallbacks.append((result, sel, seed))
-    result, sel, seed = min(fallbacks, key=lambda f: f[0].q)
+        if every:
+            return
+    # rules: one fallback per chain, its best Q; hold: every state that does not hold, the best margin wins
+    result, sel, seed = min(fallbacks, key=lambda f: (f[0].q,) if settings.selection.rank == "rules" else (-f[1].margin, f[0].q))
     notes = notes + [f"none of the best distinct states of {len(fallbacks)} chains closed to a grasp that holds (a palm "
                      f"grasp, or ≥ 3 contacts with the thumb opposing and ε > 0): kept the best Q (ε = {sel.epsilon:.3g})"]
     warnings.warn(notes[-1], stacklevel=2)
@@ -245,7 +253,8 @@ def _grasp_plan(problem: Problem, settings: PlannerSettings, hand: HandModel, sy
             "collision_draws": result.collision_draws,  # colliding neighbours drawn and redrawn (collision checks only)
             "accepted_moves": result.accepted,
             # the success-aware final choice (selection.py): rank 0 is the chain's best Q
-            "selection": {"rank": sel.index, "holds": sel.holds, "kind": sel.kind, "best_q": result.q, "kept": len(result.kept_q),
+            "selection": {"rank": sel.index, "holds": sel.holds, "kind": sel.kind, "margin": sel.margin,
+                          "best_q": result.q, "kept": len(result.kept_q),
                           "closings": spent["closings"], "epsilon_evaluations": spent["epsilon_evaluations"],
                           "chains": chains, "chain_seed": chain_seed},
             "synergies_source": synergies.source,
@@ -256,20 +265,20 @@ def _grasp_plan(problem: Problem, settings: PlannerSettings, hand: HandModel, sy
         # closing covers every state closed while choosing (and the cheap filter), epsilon every ε computed
         timings=_timings(spent),
         density_kg_m3=float(settings.density_kg_m3),
+        hold_margin=sel.margin,
     )
 
 
 def _timings(spent: dict) -> dict:
     """The plan's timings (ms): each phase's wall clock and this thread's CPU time; ``setup_ms`` is
     the rest of the wall time since planning began (bounds, start, bookkeeping), so ``field_ms`` (a
-    mesh's distance field, built or read from the cache) + anneal + closing + ε + setup = ``total_ms``."""
-    out = {k: spent[k] for k in ("field_ms", "anneal_ms", "closing_ms", "epsilon_ms", "field_cpu_ms", "anneal_cpu_ms",
-                                 "closing_cpu_ms", "epsilon_cpu_ms")}
+    mesh's distance field, built or read from the cache) + anneal + closing + ε + hold + setup = ``total_ms``."""
+    phases = ("anneal", "closing", "epsilon", "hold")
+    out = {f"{k}{c}_ms": spent[f"{k}{c}_ms"] for c in ("", "_cpu") for k in ("field",) + phases}
     wall = 1e3 * (time.perf_counter() - spent["started"])
     cpu = 1e3 * (time.thread_time() - spent["started_cpu"])
-    out["setup_ms"] = max(wall - out["anneal_ms"] - out["closing_ms"] - out["epsilon_ms"], 0.0)
-    out["setup_cpu_ms"] = max(cpu - out["anneal_cpu_ms"] - out["closing_cpu_ms"] - out["epsilon_cpu_ms"], 0.0)
-    out["total_ms"] = out["field_ms"] + out["anneal_ms"] + out["closing_ms"] + out["epsilon_ms"] + out["setup_ms"]
-    out["total_cpu_ms"] = (out["field_cpu_ms"] + out["anneal_cpu_ms"] + out["closing_cpu_ms"] + out["epsilon_cpu_ms"]
-                           + out["setup_cpu_ms"])
+    out["setup_ms"] = max(wall - sum(out[f"{k}_ms"] for k in phases), 0.0)
+    out["setup_cpu_ms"] = max(cpu - sum(out[f"{k}_cpu_ms"] for k in phases), 0.0)
+    out["total_ms"] = sum(out[f"{k}_ms"] for k in ("field",) + phases + ("setup",))
+    out["total_cpu_ms"] = sum(out[f"{k}_cpu_ms"] for k in ("field",) + phases + ("setup",))
     return out

@@ -22,6 +22,13 @@ holds is chosen, a palm grasp before a fingertip grasp:
 
 When none holds, the best-Q state is kept and the plan says so in a warning (the planner then
 anneals another chain, planner.py).
+
+That is ``rank="rules"``. ``rank="hold"`` ranks by physics instead: every kept state (at most
+``max_closings``) is closed and its hold margin computed (hold.py: the multiple of the object's weight
+that contact forces within the joint torques and friction cones carry through the disturbance test's
+six pushes; one LP for all the states); the states whose margin reaches ``HoldSettings.required``
+hold, best margin first (equal margins, e.g. at the cap, in Q order); then the rest in the same
+order, marked as not holding. Under either rank each chosen state's margin is reported.
 """
 
 from __future__ import annotations
@@ -34,13 +41,18 @@ from itertools import islice
 
 import numpy as np
 
+from synergrasp.errors import SynthesisError
 from synergrasp.synthesis.closing import ClosingResult, ClosingSettings, close_hand
 from synergrasp.synthesis.epsilon import EpsilonSettings, epsilon_quality
 from synergrasp.synthesis.hand import FINGERS, HandModel
+from synergrasp.synthesis.hold import HoldSettings, hold_case, hold_margins
 from synergrasp.synthesis.objects import Scene
 from synergrasp.synthesis.variables import AMPLITUDES, WRIST_RPY, WRIST_XYZ
 from synergrasp.rotations import rpy_to_matrix
 from synergrasp.synergies import Synergies
+
+
+RANKS = ("rules", "hold")
 
 
 @dataclass(frozen=True)
@@ -50,6 +62,11 @@ class SelectionSettings:
     min_contacts: int = 3
     opposition_angle: float = math.radians(120.0)  # thumb normal vs another contact's normal, more than this
     min_wrap_fingers: int = 2         # long fingers a palm grasp's medial/distal links must touch with
+    rank: str = "rules"               # rules (palm grasp, else force closure) | hold (the LP's margin, hold.py)
+
+    def __post_init__(self):
+        if self.rank not in RANKS:
+            raise SynthesisError(f"unknown final-choice rank {self.rank!r}; choose {' or '.join(RANKS)}")
 
 
 @dataclass
@@ -57,14 +74,17 @@ class Selection:
     index: int                  # row of the kept states chosen
     closed: ClosingResult       # its closed grasp
     epsilon: float
-    holds: bool                 # a palm grasp, or passed the filter and ε > 0
-    kind: str                   # "palm", "force closure" or "none"
+    holds: bool                 # rules: a palm grasp, or passed the filter and ε > 0; hold: margin ≥ required
+    kind: str                   # "palm", "force closure", "hold" or "none"
+    margin: float               # its hold margin (object weights, hold.py)
     closings: int               # states closed
     epsilon_evaluations: int
     closing_cpu_ms: float       # this thread's CPU time in closing (and the filter)
     epsilon_cpu_ms: float       # and in ε
     closing_ms: float           # wall clock of the same
     epsilon_ms: float
+    hold_cpu_ms: float          # and in the hold margins' LP
+    hold_ms: float
 
 
 def thumb_opposes(contacts: list[dict], settings: SelectionSettings = SelectionSettings()) -> bool:
@@ -108,13 +128,15 @@ def _points_normals(closed: ClosingResult) -> tuple[np.ndarray, np.ndarray]:
 
 
 def holding(hand: HandModel, scene: Scene, synergies: Synergies, kept_x: np.ndarray, closing: ClosingSettings,
-            epsilon: EpsilonSettings, settings: SelectionSettings = SelectionSettings()) -> Iterator[Selection]:
-    """The kept states kept_x (K, 8) (best Q first) whose grasps hold, in the order of the final choice:
-    the palm grasps in Q order, then those in force closure in Q order; last the best-Q state, marked
-    as not holding (``holds`` False). Lazy: a state is closed, and its ε computed, only when asked for,
-    so the first item costs what the choice of one state costs. The counters and clocks of each item
-    cover all the work done up to it."""
-    clock = {"closing": [0.0, 0.0], "epsilon": [0.0, 0.0]}
+            epsilon: EpsilonSettings, settings: SelectionSettings = SelectionSettings(), mass: float = 0.0,
+            hold: HoldSettings = HoldSettings()) -> Iterator[Selection]:
+    """The kept states kept_x (K, 8) (best Q first) in the order of the final choice (module docstring),
+    each marked as holding or not; ``mass`` (kg) the object's, for the hold margins. Rules: the palm
+    grasps in Q order, then those in force closure in Q order, last the best-Q state, not holding.
+    Hold: every state closed, by margin. Lazy where it can be: under the rules a state is closed, and
+    its ε computed, only when asked for, so the first item costs what the choice of one state costs.
+    The counters and clocks of each item cover all the work done up to it."""
+    clock = {"closing": [0.0, 0.0], "epsilon": [0.0, 0.0], "hold": [0.0, 0.0]}
     count = {"closings": 0, "epsilon": 0}
 
     def timed(key, fn):
@@ -133,9 +155,15 @@ def holding(hand: HandModel, scene: Scene, synergies: Synergies, kept_x: np.ndar
         count["epsilon"] += 1
         return timed("epsilon", lambda: epsilon_quality(*_points_normals(closed), scene.target.centre, epsilon))
 
-    def selection(i, closed, eps, holds, kind):
-        return Selection(i, closed, eps, holds, kind, count["closings"], count["epsilon"], 1e3 * clock["closing"][1],
-                         1e3 * clock["epsilon"][1], 1e3 * clock["closing"][0], 1e3 * clock["epsilon"][0])
+    def margins_of(rows):
+        cases = [hold_case(hand, closed_states[i].q, rpy_to_matrix(states[i][WRIST_RPY]), states[i][WRIST_XYZ],
+                           closed_states[i].contacts, mass, scene.target.mass_centre) for i in rows]
+        return timed("hold", lambda: hold_margins(cases, hold))
+
+    def selection(i, closed, eps, holds, kind, margin):
+        return Selection(i, closed, eps, holds, kind, float(margin), count["closings"], count["epsilon"],
+                         1e3 * clock["closing"][1], 1e3 * clock["epsilon"][1], 1e3 * clock["closing"][0],
+                         1e3 * clock["epsilon"][0], 1e3 * clock["hold"][1], 1e3 * clock["hold"][0])
 
     centre = np.asarray(scene.target.centre, dtype=float)
     states = kept_x[:max(1, settings.max_closings)]
@@ -145,6 +173,20 @@ def holding(hand: HandModel, scene: Scene, synergies: Synergies, kept_x: np.ndar
         if closed_states[i] is None:
             closed_states[i] = timed("closing", lambda: closed_at(states[i]))
         return closed_states[i]
+
+    if settings.rank == "hold":
+        for i in range(len(states)):
+            closed_state(i)
+        margins = margins_of(range(len(states)))
+        holds = margins >= hold.required
+        # holding states first, then by margin, equal margins in Q order (the row)
+        for i in sorted(range(len(states)), key=lambda i: (not holds[i], -margins[i], i)):
+            yield selection(i, closed_states[i], eps_of(closed_states[i]), bool(holds[i]),
+                            "hold" if holds[i] else "none", margins[i])
+        return
+
+    def margin_of(i):
+        return margins_of([i])[0]
 
     # a state whose object centre lies beyond the finger bases is no palm grasp whatever its
     # contacts: it is closed only if the force-closure pass below needs it
@@ -157,7 +199,7 @@ def holding(hand: HandModel, scene: Scene, synergies: Synergies, kept_x: np.ndar
         contacts = closed_state(i).contacts
         if timed("closing", lambda: palm_grasp(contacts, centre_in_hand, hand, settings)):
             palm.add(i)
-            yield selection(i, closed_states[i], eps_of(closed_states[i]), True, "palm")
+            yield selection(i, closed_states[i], eps_of(closed_states[i]), True, "palm", margin_of(i))
 
     def opposes(i):
         contacts = closed_state(i).contacts
@@ -166,6 +208,6 @@ def holding(hand: HandModel, scene: Scene, synergies: Synergies, kept_x: np.ndar
     for i in islice((i for i in range(len(states)) if i not in palm and opposes(i)), settings.max_epsilon):
         eps = eps_of(closed_states[i])
         if eps > 0:
-            yield selection(i, closed_states[i], eps, True, "force closure")
+            yield selection(i, closed_states[i], eps, True, "force closure", margin_of(i))
     closed_state(0)
-    yield selection(0, closed_states[0], eps_of(closed_states[0]), False, "none")
+    yield selection(0, closed_states[0], eps_of(closed_states[0]), False, "none", margin_of(0))

@@ -55,8 +55,13 @@ def test_table_one_as_reconstructed():
     # "not above the object": the object's top, z_c + r for the ball, the lid for the standing cylinder
     cylinder = catalogue_scene("cylinder").target
     assert table_one(cylinder, 0.2244, 0.10, [[-2, 2], [-1, 1]], "reconstructed").upper[4] == pytest.approx(0.22)
-    with pytest.raises(SynthesisError, match="empty for z"):
-        table_one(catalogue_scene("cube").target, 0.2244, 0.1002, [[-2, 2], [-2, 2]], "reconstructed")
+    # the 5 cm cube's top (0.0500 m) lies below h_hand/2 (0.0501 m): z is the point h_hand/2, the rest stays free
+    for mode in ("reconstructed", "paper"):
+        cube = table_one(catalogue_scene("cube").target, 0.2244, 0.1002, [[-2, 2], [-2, 2]], mode)
+        assert cube.lower[4] == cube.upper[4] == pytest.approx(0.0501)
+        assert np.all(cube.upper[[0, 1, 2, 3, 5, 6, 7]] > cube.lower[[0, 1, 2, 3, 5, 6, 7]])
+    cube_plan = _plan("cube", seed=0, iterations=200)
+    assert cube_plan.wrist_world["xyz"][2] == pytest.approx(HAND.h_hand / 2) and cube_plan.collision_free
     with pytest.raises(SynthesisError, match="unknown bounds"):
         table_one(ball, 0.2244, 0.1, [[-2, 2], [-2, 2]], "narrow")
 
@@ -287,7 +292,7 @@ def test_bad_input_is_clear(tmp_path):
     assert main(["synthesize", "--object", "ball", "--at", "0,0,-0.1", "-o", str(tmp_path / "p.json")]) == 1
     assert main(["synthesize", "--object", str(empty), "-o", str(tmp_path / "p.json")]) == 1
     assert main(["synthesize", "--object", "ball", "--synergies", str(path), "-o", str(tmp_path / "p.json")]) == 1
-    assert main(["synthesize", "--object", "cube", "-o", str(tmp_path / "p.json")]) == 1
+    assert main(["synthesize", "--object", "ball", "--distance", "1", "-o", str(tmp_path / "p.json")]) == 1   # beyond Table I
     assert not (tmp_path / "p.json").exists()
 
 

@@ -16,9 +16,11 @@ from synergrasp.errors import SynthesisError
 
 def _choice(sel: dict) -> str:
     held = {"palm": "holds: a palm grasp (object over the palm, fingers wrapping it)",
-            "force closure": "holds: ≥ 3 contacts, thumb opposing, ε > 0"}.get(sel["kind"], "none held: best Q kept")
+            "force closure": "holds: ≥ 3 contacts, thumb opposing, ε > 0",
+            "hold": "holds: its hold margin reaches the object's weight"}.get(sel["kind"], "none held: the best kept")
     return (f"state {sel['rank'] + 1} of {sel['kept']} kept by Q (best Q {sel['best_q']:.3f}) of the chain with seed "
-            f"{sel['chain_seed']} ({sel['chains']} annealed), {sel['closings']} closed; {held}")
+            f"{sel['chain_seed']} ({sel['chains']} annealed), {sel['closings']} closed; {held}"
+            + (f" (hold margin {sel['margin']:.2f} object weights)" if "margin" in sel else ""))
 
 
 def _verified(verification) -> str:
@@ -92,6 +94,9 @@ def synthesize(
     verify_runs: int = typer.Option(4, "--verify-runs", min=1, help="Simulated runs per candidate with --verify."),
     density: float = typer.Option(300.0, "--density", help="The object's density (kg/m³, > 0) for its simulated mass "
                                   "(volume × density); stored in the plan. Default: a hollow plastic or light wooden object."),
+    rank: str = typer.Option("rules", "--rank", help="The final choice's order: rules (a palm grasp, else force "
+                             "closure) or hold (the hold margin: contact forces within the joint torques and friction "
+                             "against gravity and the disturbance test's pushes, synthesis/hold.py)."),
     rrd: Path | None = typer.Option(None, "--rrd", help="Write a rerun recording of the grasp and the Q trace."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object (the plan's summary)."),
 ) -> None:
@@ -108,7 +113,7 @@ def synthesize(
     distance_m = PlannerSettings.distance_m if distance is None else (None if distance.lower() == "none" else _numbers(distance, 1, "--distance")[0])
     settings = PlannerSettings.flat(iterations=iterations, seed=seed, bounds=bounds, temperature=temperature, distance_m=distance_m,
                                     fixed_wrist=_numbers(fixed_wrist, 6, "--fixed-wrist"), chains=chains,
-                                    wrist_rpy_start=_numbers(start_rpy, 3, "--start-rpy"), density_kg_m3=density)
+                                    wrist_rpy_start=_numbers(start_rpy, 3, "--start-rpy"), density_kg_m3=density, rank=rank)
     check_request(scene, settings)
     if verify:
         from synergrasp.robot.verify import VerifySettings, verified_plan
@@ -139,6 +144,7 @@ def synthesize(
         "grasp_type": result.grasp_type,
         "holds": result.selection["holds"],
         "grasp_held_as": result.selection["kind"],
+        "hold_margin": result.hold_margin,
         "wrist_world": result.wrist_world,
         "timings": result.timings,
         "verification": result.verification.to_dict() if result.verification else None,
