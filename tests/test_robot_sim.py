@@ -250,7 +250,8 @@ def test_a_mesh_object_is_planned_executed_and_disturbance_tested(tmp_path, caps
     planned = load_plan(out)
     assert planned.object["kind"] == "mesh" and planned.object["sha256"] and planned.density_kg_m3 == 500.0
     t = planned.timings
-    assert t["total_ms"] == pytest.approx(t["field_ms"] + t["anneal_ms"] + t["closing_ms"] + t["epsilon_ms"] + t["setup_ms"])
+    assert t["total_ms"] == pytest.approx(t["field_ms"] + t["anneal_ms"] + t["closing_ms"] + t["epsilon_ms"] + t["hold_ms"]
+                                          + t["setup_ms"])
     assert main(["execute", str(out), "--sim", "kinematic", "--reach-s", "2"]) == 0
     path.write_bytes(path.read_bytes() + b" ")                 # the file changed since it was planned
     capsys.readouterr()
