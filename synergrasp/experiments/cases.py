@@ -68,12 +68,14 @@ def summarise(plan: dict, tolerance: float = 0.01) -> dict:
 
 
 class Runner:
-    """Plans with the shipped (or given) synergies; one place that knows how the planner is called."""
+    """Plans with the shipped (or given) synergies inside the given bounds (``PlannerSettings.bounds``);
+    one place that knows how the planner is called."""
 
-    def __init__(self, synergies=None):
+    def __init__(self, synergies=None, bounds: str = "reconstructed"):
         from synergrasp.synthesis.planner import RECORD_FIELDS, PlannerSettings, load_synergies, plan
 
         self.synergies = synergies if synergies is not None else load_synergies()
+        self.bounds = bounds
         self._plan = plan
         self._settings = PlannerSettings.flat
         self.fields = set(RECORD_FIELDS)
@@ -82,7 +84,11 @@ class Runner:
         """One plan; a single annealing chain like the paper's (no restarts) unless asked."""
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")   # the plan carries its warnings; the report shows them
-            return self._plan(scene, self.synergies, self._settings(**{"restarts": 0, **settings}))
+            return self._plan(scene, self.synergies, self.settings(**settings))
+
+    def settings(self, **settings):
+        """The planner's settings for one run: a single chain, the runner's bounds, then ``settings``."""
+        return self._settings(**{"restarts": 0, "bounds": self.bounds, **settings})
 
     def runs(self, name: str, seeds: list[int], tolerance: float, **settings) -> list[dict]:
         """One summary per seed; a run the planner refuses is ``{"seed", "error"}``."""
@@ -133,14 +139,14 @@ def case1_distance(s: ExperimentSettings, runner: Runner) -> dict:
         return {"runnable": False,
                 "reason": "PlannerSettings has no distance_m field (the hand-object distance of Case 1) in this build"}
     from synergrasp.synthesis.objects import catalogue_scene
-    from synergrasp.synthesis.planner import PlannerSettings, build_problem
+    from synergrasp.synthesis.planner import build_problem
 
     out = {"runnable": True, "objects": {}}
     for name in s.objects:
         groups = {}
         for d in s.distances_m:
             group = _group(runner.runs(name, s.run_seeds(), s.early_tolerance, iterations=s.iterations, distance_m=d))
-            b = build_problem(catalogue_scene(name), runner.synergies, PlannerSettings(distance_m=d))[0].bounds
+            b = build_problem(catalogue_scene(name), runner.synergies, runner.settings(distance_m=d))[0].bounds
             group["wrist_x_bounds_m"] = [float(b.lower[WRIST_XYZ][0]), float(b.upper[WRIST_XYZ][0])]
             groups[f"{d:.2f}"] = group
         medians = {k: g["quality"]["median"] for k, g in groups.items()}
@@ -150,16 +156,16 @@ def case1_distance(s: ExperimentSettings, runner: Runner) -> dict:
 
 
 def case2_bounds(s: ExperimentSettings, runner: Runner) -> dict:
-    """Case 2: the wide orientation bounds against Table I's; each with the angle bounds it used (deg)."""
+    """Case 2: the wide orientation bounds against the run's (Table I's); each with the angle bounds it used (deg)."""
     from synergrasp.synthesis.objects import catalogue_scene
-    from synergrasp.synthesis.planner import PlannerSettings, build_problem
+    from synergrasp.synthesis.planner import build_problem
 
     out = {"objects": {}}
     for name in s.objects:
         per = {}
-        for mode in ("reconstructed", "wide"):
+        for mode in (s.bounds, "wide"):
             group = _group(runner.runs(name, s.run_seeds(), s.early_tolerance, iterations=s.iterations, bounds=mode))
-            b = build_problem(catalogue_scene(name), runner.synergies, PlannerSettings(bounds=mode))[0].bounds
+            b = build_problem(catalogue_scene(name), runner.synergies, runner.settings(bounds=mode))[0].bounds
             group["angle_bounds_deg"] = np.degrees(np.stack([b.lower[WRIST_RPY], b.upper[WRIST_RPY]], axis=1)).tolist()
             per[mode] = group
         out["objects"][name] = per
@@ -181,7 +187,7 @@ def case4_start_orientation(s: ExperimentSettings, runner: Runner) -> dict:
     started at the given orientation (a colliding start keeps it and redraws amplitudes and position).
     """
     from synergrasp.synthesis.objects import catalogue_scene
-    from synergrasp.synthesis.planner import PlannerSettings, build_problem
+    from synergrasp.synthesis.planner import build_problem
 
     out = {"starts": {label: list(deg) for label, deg in START_ORIENTATIONS}, "objects": {}}
     for name in s.objects:
@@ -189,7 +195,7 @@ def case4_start_orientation(s: ExperimentSettings, runner: Runner) -> dict:
         per = {}
         for label, deg in START_ORIENTATIONS:
             rpy = tuple(math.radians(v) for v in deg)
-            problem, notes = build_problem(scene, runner.synergies, PlannerSettings(wrist_rpy_start=rpy))
+            problem, notes = build_problem(scene, runner.synergies, runner.settings(wrist_rpy_start=rpy))
             group = _group(runner.runs(name, s.run_seeds(), s.early_tolerance, iterations=s.iterations,
                                        wrist_rpy_start=rpy))
             group["start_used_deg"] = np.degrees(problem.x0[WRIST_RPY]).tolist()

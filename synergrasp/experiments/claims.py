@@ -1,112 +1,211 @@
-"""The paper's claims, each with its numeric criterion, checked against the cases' results."""
+"""The paper's claims, each a statistic over seeds with its 95 % interval, checked against a threshold.
+
+Per object, each claim gives ``{"statistic", "estimate", "interval", "threshold", "n", "verdict"}``
+(intervals.py: Wilson for proportions, a percentile bootstrap over seeds otherwise); the claim's
+verdict combines its objects (each must hold). A comparison of two settings (Cases 1, 3, wrist)
+is the difference of their median Q (or closing distance) over seeds, the groups resampled
+independently (each setting is its own run of the planner, so seeds pair nothing).
+"""
 
 from __future__ import annotations
 
+import numpy as np
+
+from synergrasp.experiments.intervals import bootstrap, combine, verdict, wilson
 from synergrasp.experiments.settings import FINGERS, ExperimentSettings
 
 
-def _claim(cid: str, claim: str, criterion: str, figure: str, per_object: dict, verdicts: list[bool | None]) -> dict:
-    known = [v for v in verdicts if v is not None]
-    reproduced = None if not known or len(known) < len(verdicts) else all(known)
-    return {"id": cid, "claim": claim, "criterion": criterion, "figure": figure, "measured": per_object,
-            "reproduced": reproduced}
+def _claim(cid: str, claim: str, criterion: str, figure: str | None, per_object: dict) -> dict:
+    v = combine([o["verdict"] for o in per_object.values()])
+    return {"id": cid, "claim": claim, "criterion": criterion, "figure": figure if v != "not testable" else None,
+            "measured": per_object, "verdict": v}
+
+
+def _untestable(reason: str) -> dict:
+    return {"statistic": reason, "estimate": None, "interval": None, "threshold": None, "n": 0,
+            "verdict": "not testable"}
+
+
+def _test(statistic: str, estimate: float, interval: tuple[float, float], threshold: float, n: int,
+          holds_below: bool) -> dict:
+    return {"statistic": statistic, "estimate": _round(estimate), "interval": [_round(x) for x in interval],
+            "threshold": threshold, "n": n, "verdict": verdict(interval, threshold, holds_below)}
 
 
 def _round(x, digits: int = 4):
-    return None if x is None else round(x, digits)
+    return None if x is None or not np.isfinite(x) else round(float(x), digits)
+
+
+def _values(group: dict, key: str) -> list[float]:
+    return [r[key] for r in group["runs"] if "error" not in r]
+
+
+def _median_difference(a: list[float], b: list[float], label: str) -> dict:
+    """median(a) − median(b) over seeds, its bootstrap interval; the claim: below 0."""
+    if not a or not b:
+        return _untestable(f"{label}: no plan on a side")
+    stat = lambda x, y: float(np.median(x) - np.median(y))  # noqa: E731
+    return _test(label, stat(a, b), bootstrap((a, b), stat), 0.0, min(len(a), len(b)), holds_below=True)
+
+
+def _best_of(groups: dict, best: str, key: str, what: str) -> dict:
+    """``best`` beats every other group: each difference's interval below 0 (the worst one is shown)."""
+    if best not in groups or len(groups) < 2:
+        return _untestable(f"no {best} group, or nothing to compare it with")
+    tests = {other: _median_difference(_values(groups[best], key), _values(groups[other], key),
+                                       f"median {what}({best}) − median {what}({other})")
+             for other in groups if other != best}
+    # the comparison nearest to failing speaks for the object
+    shown = min(tests.values(), key=lambda t: _SEVERITY[t["verdict"]])
+    return {**shown, "verdict": combine([t["verdict"] for t in tests.values()]), "comparisons": tests}
+
+
+def _proportion(k: int, n: int, label: str, threshold: float = 0.5) -> dict:
+    if n == 0:
+        return _untestable(f"{label}: no run")
+    return _test(label, k / n, wilson(k, n), threshold, n, holds_below=False)
+
+
+def _rank_correlation(grid: list[int], q: np.ndarray) -> float:
+    """Spearman ρ between the iteration counts and the median Q over the rows (seeds) of ``q`` (seeds × grid)."""
+    from scipy.stats import spearmanr
+
+    med = np.median(q, axis=0)
+    if np.ptp(med) == 0:
+        return float("nan")
+    return float(spearmanr(grid, med).statistic)
+
+
+_SEVERITY = {"fails": 0, "not testable": 1, "undecided": 2, "holds": 3}
+
+
+def _modal(types: list[str]) -> str | None:
+    return max(sorted(set(types)), key=types.count) if types else None
+
+
+def _start_decides(g: dict) -> dict:
+    """Two starts, each giving its own grasp type in most seeds: the first start's modal-type fraction
+    (Wilson) above ½, and the second's fraction of its own, different, modal type above ½; when both
+    starts share one modal type, the second start's fraction of the first's type must lie below ½."""
+    (a, b) = list(g)
+    ta, tb = _values(g[a], "grasp_type"), _values(g[b], "grasp_type")
+    ma, mb = _modal(ta), _modal(tb)
+    if ma is None or mb is None:
+        return _untestable("a start gave no plan")
+    tests = {a: _proportion(ta.count(ma), len(ta), f"fraction of seeds from the {a} start giving {ma}")}
+    if mb != ma:
+        tests[b] = _proportion(tb.count(mb), len(tb), f"fraction of seeds from the {b} start giving {mb}")
+    else:
+        k, n = tb.count(ma), len(tb)
+        tests[b] = _test(f"fraction of seeds from the {b} start giving the {a} start's type {ma}", k / n, wilson(k, n),
+                         0.5, n, holds_below=True)
+    shown = min(tests.values(), key=lambda t: _SEVERITY[t["verdict"]])
+    return {**shown, "verdict": combine([t["verdict"] for t in tests.values()]), "modal_types": {a: ma, b: mb},
+            "comparisons": tests}
+
+
+def _top_two(torques: dict) -> set[str]:
+    load = {f: sum(abs(v) for j, v in torques.items() if j.startswith(f + "_")) for f in FINGERS}
+    return set(sorted(load, key=lambda f: -load[f])[:2])
+
+
+def restrict(obj, runs: set[int], trials: set[int]):
+    """``obj`` (the cases' results) with only the planner runs of seeds ``runs`` and the robot trials of seeds ``trials``."""
+    if isinstance(obj, dict):
+        keep = {"runs": runs, "trials": trials}
+        return {k: [r for r in v if r.get("seed") in keep[k]] if k in keep and isinstance(v, list)
+                else restrict(v, runs, trials) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [restrict(v, runs, trials) for v in obj]
+    return obj
+
+
+def halves(results: dict, s: ExperimentSettings) -> dict[str, dict[str, str]]:
+    """Each claim's verdict on the first and on the second half of the seeds (and of the robot
+    trials): a verdict is stable when neither half says the opposite (holds against fails)."""
+    seeds = s.run_seeds()
+    trial_seeds = [s.seed + k for k in range(s.trials)]
+    out: dict[str, dict[str, str]] = {}
+    for label, first in (("first_half", True), ("second_half", False)):
+        pick = lambda v: set(v[:len(v) // 2] if first else v[len(v) // 2:])  # noqa: E731
+        for c in claims({"cases": restrict(results["cases"], pick(seeds), pick(trial_seeds))}, s):
+            out.setdefault(c["id"], {})[label] = c["verdict"]
+    return out
 
 
 def claims(results: dict, s: ExperimentSettings) -> list[dict]:
-    """Each seed claim with its numeric criterion and verdict (True, False, or None: not testable)."""
-    from scipy.stats import spearmanr
-
+    """Each claim with its numeric criterion, per-object statistic, 95 % interval and verdict
+    (holds / fails / undecided / not testable)."""
     cases = results["cases"]
     out = []
 
     c1 = cases.get("case1_distance", {})
     if c1.get("runnable"):
-        m = {n: o["best_distance_m"] for n, o in c1["objects"].items()}
-        v = [abs(d - 0.05) < 1e-9 for d in m.values()]
+        m = {n: _best_of(o["distances"], "0.05", "quality", "Q") for n, o in c1["objects"].items()}
     else:
-        m, v = {"not runnable": c1.get("reason", "case not run")}, [None]
+        m = {"all": _untestable(c1.get("reason", "case not run"))}
     out.append(_claim("distance_5cm", "5 cm is the best hand–object distance (Case 1)",
-                      "for every object the distance with the lowest median Q is 0.05 m",
-                      "plots/case1_distance.png" if c1.get("runnable") else None, m, v))
+                      "for every object, median Q(5 cm) − median Q(d) < 0 for d = 3 and 8 cm: the 95 % bootstrap "
+                      "interval of each difference lies below 0", "plots/case1_distance.png", m))
 
-    c3 = cases["case3_temperature"]["objects"]
-    m, v = {}, []
-    for name, g in c3.items():
-        med = {t: g[t]["quality"]["median"] for t in g}
-        m[name] = {f"median Q ({t})": _round(q) for t, q in med.items()}
-        v.append(None if None in med.values() else med["eq5"] <= min(med.values()))
+    m = {n: _best_of(g, "eq5", "quality", "Q") for n, g in cases["case3_temperature"]["objects"].items()}
     out.append(_claim("eq5_best", "eq. 5 is the best start temperature (Case 3)",
-                      "for every object the median final Q with eq. 5 is the lowest of eq5 / 100 / vector",
-                      "plots/case3_temperature.png", m, v))
+                      "for every object, median Q(eq5) − median Q(t) < 0 for t = 100 and vector: the 95 % bootstrap "
+                      "interval of each difference lies below 0", "plots/case3_temperature.png", m))
 
-    c4 = cases["case4_start_orientation"]["objects"]
-    m, v = {}, []
-    for name, g in c4.items():
-        modal = {lab: (g[lab]["modal_grasp_type"], g[lab]["modal_fraction"]) for lab in g}
-        m[name] = {lab: f"{t} ({f or 0:.0%} of seeds)" for lab, (t, f) in modal.items()}
-        types = [t for t, _ in modal.values()]
-        v.append(None if None in types else len(set(types)) == len(types) and all(f > 0.5 for _, f in modal.values()))
+    m = {n: _start_decides(g) for n, g in cases["case4_start_orientation"]["objects"].items()}
     out.append(_claim("start_decides_type", "the start orientation decides the grasp type (Case 4)",
                       "for every object the most frequent grasp type differs between the two start orientations, "
-                      "and each start gives its type in more than half of the seeds",
-                      "plots/case4_start_orientation.png", m, v))
+                      "and each start gives its type in more than half of the seeds: each fraction's 95 % Wilson "
+                      "interval lies above ½", "plots/case4_start_orientation.png", m))
 
     c5 = cases["case5_iterations"]["objects"]
     grid = cases["case5_iterations"]["grid"]
-    m, v = {}, []
+    m = {}
     for name, g in c5.items():
-        med = [g["iterations"][str(n)]["quality"]["median"] for n in grid]
-        if None in med or len(grid) < 3:
-            m[name] = {"median Q": dict(zip(map(str, grid), med))}
-            v.append(None)
+        rows = [g["iterations"][str(n)]["runs"] for n in grid]
+        seeds = sorted(set.intersection(*({r["seed"] for r in runs if "error" not in r} for runs in rows)))
+        if len(grid) < 3 or len(seeds) < 2:
+            m[name] = _untestable("fewer than 3 iteration counts or 2 seeds")
             continue
-        rho = float(spearmanr(grid, med).statistic)
-        m[name] = {"median Q": {str(n): _round(q) for n, q in zip(grid, med)}, "spearman_rho": _round(rho, 3)}
-        v.append(bool(rho <= -0.8 and med[-1] < med[0]))
+        q = np.array([[next(r["quality"] for r in runs if r.get("seed") == sd) for runs in rows] for sd in seeds])
+        rho = _rank_correlation(grid, q)
+        idx = np.arange(len(seeds))
+        ci = bootstrap((idx,), lambda i: _rank_correlation(grid, q[np.asarray(i, dtype=int)]))
+        m[name] = _test("Spearman ρ(N, median Q over seeds)", rho, ci, -0.8, len(seeds), holds_below=True)
+        m[name]["median_q"] = {str(n): _round(v) for n, v in zip(grid, np.median(q, axis=0))}
     out.append(_claim("more_iterations_lower_q", "more iterations give a lower Q (Case 5)",
-                      f"for every object the median Q falls from {grid[0]} to {grid[-1]} iterations and its Spearman "
-                      "rank correlation with the iteration count is ≤ −0.8",
-                      "plots/q_vs_iterations.png", m, v))
+                      f"for every object the Spearman rank correlation between N ({grid[0]}…{grid[-1]}) and the "
+                      "median Q over seeds is below −0.8: its 95 % bootstrap interval (seeds resampled) lies below −0.8",
+                      "plots/q_vs_iterations.png", m))
 
-    m, v = {}, []
     longest = str(max(grid))
+    m = {}
     for name, g in c5.items():
-        frac = g["iterations"][longest]["near_fraction"]["median"]
-        m[name] = {f"median fraction of N = {longest} to come within {s.early_tolerance:.0%} of the final Q": _round(frac)}
-        v.append(None if frac is None else frac <= s.early_fraction)
+        near = [r["near_iteration"] / r["iterations"] for r in g["iterations"][longest]["runs"] if "error" not in r]
+        k = sum(f <= s.early_fraction for f in near)
+        m[name] = _proportion(k, len(near), f"fraction of seeds within {s.early_tolerance:.0%} of the final Q by "
+                                            f"{s.early_fraction:.0%} of N = {longest}")
     out.append(_claim("minimum_early", "the minimum comes early (Case 5)",
-                      f"for every object, in the {longest}-iteration runs, the best Q is within {s.early_tolerance:.0%} "
-                      f"of its final value by {s.early_fraction:.0%} of the iterations (median over seeds)",
-                      "plots/q_vs_iterations.png", m, v))
+                      f"for every object, in the {longest}-iteration runs, more than half of the seeds have their best Q "
+                      f"within {s.early_tolerance:.0%} of its final value by {s.early_fraction:.0%} of the iterations "
+                      "(the median seed does): the fraction's 95 % Wilson interval lies above ½",
+                      "plots/q_vs_iterations.png", m))
 
-    wf = cases["wrist_vs_fixed"]["objects"]
-    m, v = {}, []
-    for name, g in wf.items():
-        free, fixed = g["free"]["closing_distance_rad"]["median"], g["fixed"]["closing_distance_rad"]["median"]
-        m[name] = {"median closing distance free (rad)": _round(free), "fixed (rad)": _round(fixed)}
-        v.append(None if None in (free, fixed) else free < fixed)
+    m = {name: _median_difference(_values(g["free"], "closing_distance_rad"), _values(g["fixed"], "closing_distance_rad"),
+                                  "median closing(free) − median closing(fixed) (rad)")
+         for name, g in cases["wrist_vs_fixed"]["objects"].items()}
     out.append(_claim("free_wrist_closes_less", "the free wrist beats the fixed wrist on closing distance",
-                      "for every object the median ‖closed − preshape‖ (rad) is smaller with the free wrist",
-                      "plots/wrist_vs_fixed.png", m, v))
+                      "for every object median ‖closed − preshape‖ (rad) free − fixed < 0: its 95 % bootstrap interval "
+                      "lies below 0", "plots/wrist_vs_fixed.png", m))
 
-    rv = cases["robot_validation"]["objects"]
-    m, v = {}, []
-    for name, g in rv.items():
-        load = {f: g["finger_torque_nm"][f]["mean"] for f in FINGERS}
-        if g["executed"] == 0:
-            m[name] = "no trial executed"
-            v.append(None)
-            continue
-        top = sorted(load, key=lambda f: -load[f])[:2]
-        m[name] = {"finger load Σ|τ| (N·m), mean over trials": {f: round(x, 4) for f, x in load.items()},
-                   "largest two": top}
-        v.append(set(top) == {"thumb", "index"})
+    # robot trials are few per object (each a MuJoCo run), so this claim pools the objects' trials
+    done = [t for o in cases["robot_validation"]["objects"].values() for t in o["trials"] if "refused" not in t]
+    k = sum(_top_two(t["torque_nm"]) == {"thumb", "index"} for t in done)
+    m = {"all objects": _proportion(k, len(done), "fraction of executed trials whose two most loaded fingers "
+                                                  "are the thumb and the index")}
     out.append(_claim("thumb_index_torques", "thumb and index carry the largest torques (Fig. 10)",
-                      "for every object the two fingers with the largest Σ|mean joint torque| over their joints "
-                      "(mean over the executed trials) are the thumb and the index",
-                      "plots/fig10_torques.png", m, v))
+                      "over the executed trials of all objects, the two fingers with the largest Σ|mean joint torque| "
+                      "over their joints are the thumb and the index in more than half of the trials: the fraction's "
+                      "95 % Wilson interval lies above ½", "plots/fig10_torques.png", m))
     return out

@@ -7,7 +7,7 @@ from dataclasses import asdict
 from typing import Callable, Iterable
 
 from synergrasp.experiments.cases import CASES, Runner
-from synergrasp.experiments.claims import claims
+from synergrasp.experiments.claims import claims, halves
 from synergrasp.experiments.settings import FORMAT, ExperimentSettings
 
 
@@ -15,10 +15,13 @@ def run_paper(settings: ExperimentSettings | None = None, synergies=None, cases:
               iterate: Callable[[list], Iterable] | None = None) -> dict:
     """Run the cases (all, or the named ones) and, when all ran, check the claims; the results dict.
 
+    Each claim carries its verdicts on each half of the seeds (``halves``) and ``stable``: no two of
+    the three verdicts (all seeds, each half) say holds and fails.
+
     ``iterate`` wraps the list of cases, e.g. in a progress bar.
     """
     s = settings or ExperimentSettings()
-    runner = Runner(synergies)
+    runner = Runner(synergies, s.bounds)
     runner.warm_up()
     chosen = [c for c in CASES if cases is None or c[0] in cases]
     results = {"format": FORMAT, "settings": asdict(s), "synergies_source": runner.synergies.source,
@@ -29,6 +32,10 @@ def run_paper(settings: ExperimentSettings | None = None, synergies=None, cases:
         results["timings"][f"{key}_s"] = time.perf_counter() - t0
     if cases is None:
         results["claims"] = claims(results, s)
+        split = halves(results, s)
+        for c in results["claims"]:
+            c["halves"] = split[c["id"]]
+            c["stable"] = not {"holds", "fails"} <= {c["verdict"], *split[c["id"]].values()}
     return results
 
 

@@ -46,7 +46,16 @@ def _table(header: list[str], rows: list[list[str]]) -> list[str]:
 
 
 def _verdict(c: dict) -> str:
-    return {True: "**reproduced**", False: "**not reproduced**", None: "**not testable**"}[c["reproduced"]]
+    return f"**{c['verdict']}**"
+
+
+def _interval(m: dict) -> str:
+    """One object's statistic: estimate [95 % interval] vs threshold (n)."""
+    if m["interval"] is None:
+        return m["statistic"]
+    lo, hi = m["interval"]
+    return (f"{m['statistic']}: {_fmt(m['estimate'])} [{_fmt(lo)}, {_fmt(hi)}] vs {m['threshold']:g} "
+            f"(n = {m['n']}) → {m['verdict']}")
 
 
 def render_markdown(results: dict) -> str:
@@ -58,7 +67,8 @@ def render_markdown(results: dict) -> str:
         "",
         f"Setting: {'reduced (--quick)' if s['quick'] else 'full'}; base seed {s['seed']}; {s['seeds']} seeds per "
         f"configuration ({s['seed']}…{s['seed'] + s['seeds'] - 1}); objects {', '.join(s['objects'])} "
-        f"(catalogue placement); {s['iterations']} annealing iterations outside Case 5. "
+        f"(catalogue placement); {s['iterations']} annealing iterations outside Case 5; bounds `{s['bounds']}` "
+        f"({'Table I literally' if s['bounds'] == 'paper' else 'the reconstructed reading, synthesis/bounds.py'}). "
         "Q is the paper's eq. 2 summed over the 11 contacts (lower is better). Tables give the median over seeds "
         "and, in brackets, the quartiles. Angles in degrees (roll, pitch, yaw); times are wall clock on a shared "
         "2-core machine (noisy).",
@@ -67,13 +77,23 @@ def render_markdown(results: dict) -> str:
         "## Claims",
         "",
     ]
-    lines += _table(["claim", "criterion", "measured", "verdict", "figure"],
-                    [[c["claim"], c["criterion"], _measured(c["measured"]), _verdict(c),
+    lines += _table(["claim", "criterion", "measured: estimate [95 % interval] vs threshold", "verdict",
+                     "halves of the seeds (first / second)", "figure"],
+                    [[c["claim"], c["criterion"], "; ".join(f"{name}: {_interval(m)}" for name, m in c["measured"].items()),
+                      _verdict(c), f"{c['halves']['first_half']} / {c['halves']['second_half']}"
+                      f"{'' if c['stable'] else ' (**unstable**)'}",
                       f"[{c['figure']}]({c['figure']})" if c["figure"] else "–"]
                      for c in results["claims"]])
-    verdicts = [c["reproduced"] for c in results["claims"]]
-    lines += ["", f"{verdicts.count(True)} of {len(verdicts)} claims reproduced, {verdicts.count(False)} not reproduced, "
-              f"{verdicts.count(None)} not testable in this build.", "",
+    verdicts = [c["verdict"] for c in results["claims"]]
+    lines += ["", f"Of {len(verdicts)} claims: {verdicts.count('holds')} hold, {verdicts.count('fails')} fail, "
+              f"{verdicts.count('undecided')} undecided, {verdicts.count('not testable')} not testable.", "",
+              "A verdict reads the claim's 95 % interval over seeds against its threshold: **holds** when the whole "
+              "interval lies on the claim's side, **fails** when it lies wholly on the other side, **undecided** when "
+              "it straddles the threshold (more seeds would decide it). Proportions: Wilson score interval; differences "
+              "of medians and rank correlations: percentile bootstrap over seeds (2000 resamples, fixed generator; below 8 seeds too narrow to trust, so undecided). "
+              "A claim over several objects holds when it holds for each and fails when it fails for one. The claims "
+              "are checked again on each half of the seeds (and of the robot trials): a verdict is **unstable** when "
+              "a half says the opposite (holds against fails).", "",
               "Method notes (where the paper is silent):", "",
               "- Case 5's criterion for \"early\" reads the Q trace (best Q so far after each iteration) of the longest "
               "runs; the annealing's cooling schedule is scaled to N, so each N is its own run, not a prefix of a longer one.",
@@ -103,7 +123,7 @@ def render_markdown(results: dict) -> str:
         lines += ["", "![Case 1](plots/case1_distance.png)", ""]
 
     lines += ["## Case 2: wide orientation bounds", "",
-              "Table I's bounds against the wide bounds (the paper's Case 2: φ −70°…65°, θ −15°…30°, ψ −90°…90°); "
+              f"The run's bounds (`{s['bounds']}`) against the wide bounds (the paper's Case 2: φ −70°…65°, θ −15°…30°, ψ −90°…90°); "
               "the angle bounds column shows what the planner's `bounds` setting actually used.", ""]
     rows = []
     for name, o in cases["case2_bounds"]["objects"].items():
@@ -207,14 +227,6 @@ def render_markdown(results: dict) -> str:
 
 def _pm(st: dict, scale: float = 1.0) -> str:
     return "–" if st["mean"] is None else f"{st['mean'] * scale:.3f} ± {st['sd'] * scale:.3f}"
-
-
-def _measured(m) -> str:
-    if isinstance(m, dict):
-        return "; ".join(f"{k}: {_measured(v)}" for k, v in m.items())
-    if isinstance(m, list):
-        return ", ".join(map(str, m))
-    return str(m)
 
 
 def write_report(out: str | Path, results: dict) -> dict:

@@ -8,6 +8,8 @@ FORMAT = "synergrasp.experiments/1"
 #: Table II's start wrist orientations (deg, roll pitch yaw as given by the paper).
 START_ORIENTATIONS = (("Santello database", (8.87, 30.0, 0.0)), ("motion analysis", (-0.48, -45.0, 0.0)))
 FINGERS = ("thumb", "index", "middle", "ring", "little")
+#: The bounds a run may use: Table I literally, or the reading every earlier figure was taken on (synthesis/bounds.py).
+BOUNDS = ("paper", "reconstructed")
 
 
 @dataclass(frozen=True)
@@ -15,7 +17,7 @@ class ExperimentSettings:
     """What the paper run does. Lengths in m, durations in s. Defaults: the full run."""
 
     seed: int = 0
-    seeds: int = 10                                  # runs per configuration (seed, seed+1, ...)
+    seeds: int = 20                                  # runs per configuration (seed, seed+1, ...): enough for stable intervals
     objects: tuple[str, ...] = ("ball", "cylinder")
     iterations: int = 1000                           # annealing iterations outside Case 5
     distances_m: tuple[float, ...] = (0.03, 0.05, 0.08)
@@ -27,17 +29,26 @@ class ExperimentSettings:
     placement_dx_m: tuple[float, float] = (-0.05, 0.0)    # offsets from the catalogue placement
     placement_dy_m: tuple[float, float] = (-0.05, 0.05)
     reach_duration_s: float = 20.0
+    bounds: str = "reconstructed"                    # the planner's bounds for every case (Case 2: against wide)
     quick: bool = False
 
-    @classmethod
-    def full(cls, seed: int = 0) -> "ExperimentSettings":
-        return cls(seed=seed)
+    def __post_init__(self):
+        from synergrasp.errors import SynergraspError
+
+        if self.bounds not in BOUNDS:
+            raise SynergraspError(f"experiments bounds must be one of {', '.join(BOUNDS)}, not {self.bounds!r}")
+        if self.seeds < 1 or self.trials < 1:
+            raise SynergraspError(f"experiments need at least 1 seed and 1 robot trial (got {self.seeds}, {self.trials})")
 
     @classmethod
-    def reduced(cls, seed: int = 0) -> "ExperimentSettings":
+    def full(cls, seed: int = 0, **changes) -> "ExperimentSettings":
+        return cls(seed=seed, **changes)
+
+    @classmethod
+    def reduced(cls, seed: int = 0, **changes) -> "ExperimentSettings":
         """The ``--quick`` setting: fewer seeds, a coarser iteration grid, two short robot trials."""
-        return cls(seed=seed, seeds=3, iteration_grid=(100, 300, 1000, 3000, 10000), trials=2,
-                   reach_duration_s=3.0, quick=True)
+        return cls(**{"seed": seed, "seeds": 3, "iteration_grid": (100, 300, 1000, 3000, 10000), "trials": 2,
+                      "reach_duration_s": 3.0, "quick": True, **changes})
 
     def run_seeds(self) -> list[int]:
         return [self.seed + i for i in range(self.seeds)]
