@@ -57,6 +57,9 @@ class Kernel(NamedTuple):
     solids: np.ndarray        # (n, 8) packed solids, the target first (objects.pack_solids)
     alpha: float              # eq. 2's α (m)
     tol: float                # interpenetration allowed (m)
+    free_map: np.ndarray      # (n1, n2) bool: the amplitude grid points where the hand is free of itself (freeregion.py)
+    free_lo: np.ndarray       # (2,) the grid's first (a1, a2), rad
+    free_cell: np.ndarray     # (2,) its spacing, rad
 
 
 # --- collisions: one candidate --------------------------------------------------------------------
@@ -348,19 +351,47 @@ def _ingber_step_nb(t, u):
 
 
 @njit(cache=True)
-def _neighbour_nb(x, lo, hi, free, gen_t, out):
+def open_cell_nb(a1, a2, free_map, free_lo, free_cell):
+    """False only where all four grid points of the map cell holding (a1, a2) self-collide (outside the map: True)."""
+    n1, n2 = free_map.shape
+    f1 = (a1 - free_lo[0]) / free_cell[0]
+    f2 = (a2 - free_lo[1]) / free_cell[1]
+    if not (0.0 <= f1 <= n1 - 1 and 0.0 <= f2 <= n2 - 1):
+        return True
+    i = min(int(math.floor(f1)), n1 - 2)
+    j = min(int(math.floor(f2)), n2 - 2)
+    return free_map[i, j] or free_map[i + 1, j] or free_map[i, j + 1] or free_map[i + 1, j + 1]
+
+
+@njit(cache=True)
+def _component_nb(x, lo, hi, i, gen_t):
+    """Ingber's draw of component i about x[i], redrawn while it leaves [lo, hi] (clipped after the last)."""
+    span = hi[i] - lo[i]
+    for _ in range(BOUND_REDRAWS):
+        v = x[i] + _ingber_step_nb(gen_t[i], np.random.random()) * span
+        if lo[i] <= v <= hi[i]:
+            return v
+    return min(max(v, lo[i]), hi[i])
+
+
+@njit(cache=True)
+def _neighbour_nb(x, lo, hi, free, gen_t, out, k):
+    """Ingber's neighbour of x in out, every free component inside [lo, hi], the amplitudes in the
+    set's free region: a pair in a cell that self-collides at all four corners is drawn again (at most
+    BOUND_REDRAWS times, then the current pair is kept); the exact collision test decides the rest."""
     for i in range(x.shape[0]):
-        out[i] = x[i]
-        if not free[i]:
-            continue
-        span = hi[i] - lo[i]
-        for _ in range(BOUND_REDRAWS):
-            v = x[i] + _ingber_step_nb(gen_t[i], np.random.random()) * span
-            if lo[i] <= v <= hi[i]:
-                out[i] = v
-                break
-        else:
-            out[i] = min(max(v, lo[i]), hi[i])
+        out[i] = _component_nb(x, lo, hi, i, gen_t) if free[i] else x[i]
+    if not (free[0] or free[1]):
+        return
+    for _ in range(BOUND_REDRAWS):
+        if open_cell_nb(out[0], out[1], k.free_map, k.free_lo, k.free_cell):
+            return
+        for i in range(2):
+            if free[i]:
+                out[i] = _component_nb(x, lo, hi, i, gen_t)
+    if not open_cell_nb(out[0], out[1], k.free_map, k.free_lo, k.free_cell):
+        out[0] = x[0]
+        out[1] = x[1]
 
 
 @njit(cache=True)
@@ -372,7 +403,7 @@ def _propose_nb(cur, lo, hi, free, gen_t0, decay, max_redraws, cand, k, q, R, se
     gen_t = gen_t0 * decay
     hits = 0
     for _ in range(max_redraws + 1):
-        _neighbour_nb(cur, lo, hi, free, gen_t, cand)
+        _neighbour_nb(cur, lo, hi, free, gen_t, cand, k)
         qn = _evaluate_nb(cand, k, q, R, seg, contacts, normals)
         if qn < np.inf:
             return qn, hits
@@ -382,33 +413,40 @@ def _propose_nb(cur, lo, hi, free, gen_t0, decay, max_redraws, cand, k, q, R, se
 
 
 @njit(cache=True)
+def _near_nb(x, y, lo, hi, free, min_sep):
+    """x and y within ``min_sep`` of each other: max over free variables of |Δ|/range."""
+    for d in range(x.shape[0]):
+        if free[d] and hi[d] > lo[d] and abs(x[d] - y[d]) > min_sep * (hi[d] - lo[d]):
+            return False
+    return True
+
+
+@njit(cache=True)
 def _remember_nb(kept_x, kept_q, x, qx, lo, hi, free, min_sep):
     """Keep x (Q qx) among the best distinct candidates kept_x (K, 8), kept_q (K,) (unsorted, +inf empty).
 
-    A candidate within ``min_sep`` of a kept one (max over free variables of |Δ|/range) replaces it
-    only when better; otherwise it replaces the worst kept one when better than that.
+    A kept candidate within ``min_sep`` of x that is at least as good rejects x; otherwise x takes the
+    place of every kept one within ``min_sep`` (all worse), or else of the worst kept one when better
+    than that. So the kept candidates stay pairwise more than ``min_sep`` apart.
     """
-    worst = 0
     for i in range(kept_q.shape[0]):
-        if kept_q[i] > kept_q[worst]:
-            worst = i
-    if qx >= kept_q[worst]:
-        return
-    for i in range(kept_q.shape[0]):
-        if kept_q[i] == np.inf:
-            continue
-        near = True
-        for d in range(x.shape[0]):
-            if free[d] and hi[d] > lo[d] and abs(x[d] - kept_x[i, d]) > min_sep * (hi[d] - lo[d]):
-                near = False
-                break
-        if near:
-            if qx < kept_q[i]:
-                kept_x[i] = x
-                kept_q[i] = qx
+        if kept_q[i] < np.inf and kept_q[i] <= qx and _near_nb(x, kept_x[i], lo, hi, free, min_sep):
             return
-    kept_x[worst] = x
-    kept_q[worst] = qx
+    slot = -1
+    for i in range(kept_q.shape[0]):
+        if kept_q[i] < np.inf and _near_nb(x, kept_x[i], lo, hi, free, min_sep):
+            kept_q[i] = np.inf
+            if slot < 0:
+                slot = i
+    if slot < 0:
+        slot = 0
+        for i in range(kept_q.shape[0]):
+            if kept_q[i] > kept_q[slot]:
+                slot = i
+        if qx >= kept_q[slot]:
+            return
+    kept_x[slot] = x
+    kept_q[slot] = qx
 
 
 @njit(cache=True)

@@ -13,7 +13,9 @@ Schedule (Ingber's very fast simulated re-annealing, VFSR):
   For N = 1000, D = 8, c = ln(1000)/1000^(1/8) ≈ 2.91;
 - neighbours from Ingber's generating distribution per variable, y = sgn(u−½)·t·((1+1/t)^|2u−1| − 1),
   scaled by the variable's range, with generating temperature t_k = t₀·exp(−c·k^(1/D)), t₀ = 1;
-  a component that leaves its bounds is redrawn, so every sample lies inside the bounds;
+  a component that leaves its bounds is redrawn, so every sample lies inside the bounds; an
+  amplitude pair in a cell of the set's self-collision map (freeregion.py) that collides at all four
+  corners is redrawn too, so neighbours are drawn from the free region;
 - a colliding neighbour is redrawn up to ``max_redraws`` times (GraspIt! does the same), each
   redraw with halved generating temperatures (beyond GraspIt!: near contact, where the optimum lies,
   shorter steps are the ones that stay free); if all draws collide the chain stays put. The chain
@@ -43,6 +45,7 @@ from synergrasp.synthesis._kernels import (
 )
 from synergrasp.synthesis.bounds import Bounds
 from synergrasp.synthesis.collisions import CollisionSettings, check
+from synergrasp.synthesis.freeregion import FreeRegion, free_region
 from synergrasp.synthesis.hand import HandModel
 from synergrasp.synthesis.objects import Scene, pack_solids
 from synergrasp.synthesis.quality import quality
@@ -94,6 +97,7 @@ class Problem:
         self.mean = np.ascontiguousarray(self.synergies.mean, dtype=float)
         self.eig = np.ascontiguousarray(self.synergies.eigengrasps[:2], dtype=float)
         self.packed = pack_solids(self.scene.solids())
+        self.region = free_region(self.synergies, self.hand, self.collision.tolerance)
         self.compiled = True    # every solid, a mesh too (its distance field), has a compiled signed distance
 
     def evaluate(self, X) -> tuple[np.ndarray, np.ndarray]:
@@ -116,7 +120,7 @@ class Problem:
         h = self.hand
         return Kernel(self.mean, self.eig, h.lower, h.upper, h.base_R, h.base_p, h.lengths, float(h.radius),
                       h.palm_contact, h.palm_centre, h.palm_half, h.palm_samples, self.packed, float(self.alpha),
-                      float(self.collision.tolerance))
+                      float(self.collision.tolerance), *self.region.kernel_arrays())
 
 
 @dataclass
@@ -172,10 +176,10 @@ def free_region_start(problem: Problem, settings: AnnealSettings, rng: np.random
     """The first collision-free draw with the amplitudes from the set's self-collision-free region
     (freeregion.py, mapped once per set) and the other free variables uniform; when there is none,
     a SynthesisError whose one line says what collides with what, where, and what to change."""
-    from synergrasp.synthesis.freeregion import describe_failure, free_region
+    from synergrasp.synthesis.freeregion import describe_failure
 
     lo, hi = problem.bounds.lower, problem.bounds.upper
-    region = free_region(problem.synergies, problem.hand, problem.collision.tolerance)
+    region = problem.region
     x = np.clip(problem.x0, lo, hi)
     batch = 200
     drawn = []
@@ -253,10 +257,11 @@ def _ingber_np(t: np.ndarray, u: np.ndarray) -> np.ndarray:
     return np.where(u < 0.5, -y, y)
 
 
-def _neighbours_np(X, lo, hi, free, gen_t, rng):
+def _components_np(X, lo, hi, todo, gen_t, rng):
+    """Ingber's draws about X (N, 8) of the components ``todo`` (N, 8) bool, redrawn while they leave [lo, hi]."""
     span = hi - lo
     out = X.copy()
-    todo = np.broadcast_to(free, X.shape).copy()
+    todo = todo.copy()
     for _ in range(BOUND_REDRAWS):
         if not todo.any():
             break
@@ -269,10 +274,30 @@ def _neighbours_np(X, lo, hi, free, gen_t, rng):
     return out
 
 
+def _neighbours_np(X, lo, hi, free, gen_t, rng, region: FreeRegion):
+    """The numpy twin of ``_neighbour_nb`` over the rows of X (N, 8): inside the bounds, the amplitudes
+    in ``region``'s open cells (redrawn, then the current pair kept)."""
+    out = _components_np(X, lo, hi, np.broadcast_to(free, X.shape), gen_t, rng)
+    if not free[:2].any():
+        return out
+    amplitudes = np.zeros(8, dtype=bool)
+    amplitudes[:2] = free[:2]
+    moved = np.flatnonzero(amplitudes)
+    for _ in range(BOUND_REDRAWS):
+        closed = np.flatnonzero(~region.open(out[:, :2]))
+        if not closed.size:
+            return out
+        drawn = _components_np(X[closed], lo, hi, np.broadcast_to(amplitudes, (closed.size, 8)), gen_t, rng)
+        out[np.ix_(closed, moved)] = drawn[:, moved]
+    closed = ~region.open(out[:, :2])
+    out[closed, :2] = X[closed, :2]
+    return out
+
+
 def _propose_np(problem: Problem, cur, gen_t, max_redraws, rng):
     """The numpy twin of :func:`_propose_batch_nb` (meshes)."""
     lo, hi = problem.bounds.lower, problem.bounds.upper
-    cand = _neighbours_np(cur, lo, hi, problem.free, gen_t, rng)
+    cand = _neighbours_np(cur, lo, hi, problem.free, gen_t, rng, problem.region)
     qn = np.full(cur.shape[0], np.inf)
     todo = np.ones(cur.shape[0], dtype=bool)
     hits = 0
@@ -281,7 +306,7 @@ def _propose_np(problem: Problem, cur, gen_t, max_redraws, rng):
         if idx.size == 0:
             break
         if redraw > 0:
-            cand[idx] = _neighbours_np(cur[idx], lo, hi, problem.free, gen_t * REDRAW_SHRINK**redraw, rng)
+            cand[idx] = _neighbours_np(cur[idx], lo, hi, problem.free, gen_t * REDRAW_SHRINK**redraw, rng, problem.region)
         qn[idx] = problem.costs(cand[idx])
         hit = ~np.isfinite(qn[idx])
         hits += int(hit.sum())

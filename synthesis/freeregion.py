@@ -14,8 +14,12 @@ tolerance (collisions.py's geometry, the hand frame), and keeps:
   box where it collides, worst first (what a warning or an error names).
 
 Starts are drawn from the free grid points (uniform within a cell around each), so a set whose box
-is mostly self-colliding still gives the annealing a start; colliding neighbours are redrawn as
-before (self-collision is part of every collision test), so the chain stays in the free region.
+is mostly self-colliding still gives the annealing a start. Neighbours are drawn in the free region
+too: an amplitude pair that falls in a cell whose four grid points all self-collide is drawn again
+before any collision test (:meth:`FreeRegion.open`, compiled as ``_kernels.open_cell_nb``), so a
+chain in a mostly self-colliding set does not spend its redraws, and their halved steps, on
+postures known to collide. Cells with a free corner pass to the exact collision test, which still
+decides (the search space is unchanged; only draws known to collide are skipped).
 """
 
 from __future__ import annotations
@@ -72,6 +76,21 @@ class FreeRegion:
         a = np.stack([self.a1[pts[:, 0]], self.a2[pts[:, 1]]], axis=1)
         inside = np.all((a >= np.asarray(lower) - self.cell / 2) & (a <= np.asarray(upper) + self.cell / 2), axis=1)
         return not bool(inside.any())
+
+    def open(self, a) -> np.ndarray:
+        """(N,) bool: the amplitude pairs a (N, 2) rad outside the map or in a cell with a free corner."""
+        a = np.atleast_2d(np.asarray(a, dtype=float))
+        n1, n2 = self.free.shape
+        f = (a - np.array([self.a1[0], self.a2[0]])) / self.cell
+        inside = np.all((f >= 0) & (f <= np.array([n1 - 1, n2 - 1])), axis=1)
+        i = np.clip(np.floor(f[:, 0]).astype(int), 0, n1 - 2)
+        j = np.clip(np.floor(f[:, 1]).astype(int), 0, n2 - 2)
+        corner = self.free[i, j] | self.free[i + 1, j] | self.free[i, j + 1] | self.free[i + 1, j + 1]
+        return ~inside | corner
+
+    def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(free map (n1, n2) bool, first grid point (2,), spacing (2,)): what the compiled neighbour reads."""
+        return np.ascontiguousarray(self.free), np.array([self.a1[0], self.a2[0]]), self.cell
 
     @property
     def cell(self) -> np.ndarray:

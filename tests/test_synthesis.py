@@ -11,7 +11,7 @@ import pytest
 from synergrasp.cli import main
 from synergrasp.errors import FormatError, SynthesisError
 from synergrasp.synergies import Synergies
-from synergrasp.synthesis._kernels import _propose_batch_nb
+from synergrasp.synthesis._kernels import _propose_batch_nb, open_cell_nb
 from synergrasp.synthesis.annealing import (
     AnnealSettings, _neighbours_np, anneal, anneal_batched, cooling_constant, start_temperature,
 )
@@ -109,7 +109,7 @@ def test_every_sample_respects_the_bounds(rng):
     lo, hi = problem.bounds.lower, problem.bounds.upper
     cur = rng.uniform(lo, hi, (300, 8))
     for decay in (1.0, 0.05, 1e-3):
-        cand = _neighbours_np(cur, lo, hi, problem.free, np.ones(8) * decay, rng)
+        cand = _neighbours_np(cur, lo, hi, problem.free, np.ones(8) * decay, rng, problem.region)
         assert problem.bounds.contains(cand).all()
         cand, q, _ = _propose_batch_nb(cur, lo, hi, problem.free, np.ones(8), decay, 3, problem.kernel())
         assert problem.bounds.contains(cand).all()
@@ -117,6 +117,27 @@ def test_every_sample_respects_the_bounds(rng):
     result = anneal(problem, AnnealSettings(iterations=300), seed=3)
     assert problem.bounds.contains(result.x)
     assert np.all(np.diff(result.trace) <= 0) and result.trace[-1] == result.q
+
+
+def test_neighbours_are_drawn_in_the_free_region(rng):
+    # the shipped set self-collides in ~45 % of its amplitude box: uniform draws land in cells that
+    # collide at all four corners, neighbours (numpy and compiled, hot and cold) never do
+    problem, _ = build_problem(catalogue_scene("cylinder"), SYN, PlannerSettings())
+    region, lo, hi = problem.region, problem.bounds.lower, problem.bounds.upper
+    uniform = rng.uniform(lo, hi, (2000, 8))
+    assert (~region.open(uniform[:, :2])).mean() > 0.2
+    cur = uniform[region.open(uniform[:, :2])][:400]
+    kernel = problem.kernel()
+    for decay in (1.0, 0.05, 1e-3):
+        cand = _neighbours_np(cur, lo, hi, problem.free, np.ones(8) * decay, rng, region)
+        assert region.open(cand[:, :2]).all() and problem.bounds.contains(cand).all()
+        cand, _, _ = _propose_batch_nb(cur, lo, hi, problem.free, np.ones(8), decay, 0, kernel)
+        assert region.open(cand[:, :2]).all() and problem.bounds.contains(cand).all()
+    # the compiled cell test is the numpy one
+    a = rng.uniform(lo[:2] - 0.3, hi[:2] + 0.3, (500, 2))
+    assert [open_cell_nb(x, y, *region.kernel_arrays()) for x, y in a] == region.open(a).tolist()
+    result = anneal(problem, AnnealSettings(iterations=300), seed=5)
+    assert np.isfinite(problem.costs(result.x)[0]) and problem.bounds.contains(result.x)
 
 
 def test_determinism():
