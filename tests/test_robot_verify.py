@@ -68,7 +68,8 @@ def test_verified_plan_that_never_lifts_says_so_and_keeps_a_candidate():
     p = verified_plan(scene, syn, PlannerSettings.flat(seed=4, iterations=200),
                       VerifySettings(runs=2, max_candidates=3, per_chain=1, execute=_limp(), workers=2))
     v = p.verification
-    assert not v.passed and v.lifted_runs == 0 and v.candidates_tried == 3 and v.chains_annealed == 3
+    # one candidate per chain: at least 3 chains (a chain may close no state to a holding grasp)
+    assert not v.passed and v.lifted_runs == 0 and v.candidates_tried == 3 and v.chains_annealed >= 3
     assert any("verification" in w for w in p.warnings)
     with pytest.raises(RobotError, match="at least one run"):
         verified_plan(scene, syn, PlannerSettings(seed=4), VerifySettings(runs=0))
