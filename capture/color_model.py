@@ -19,12 +19,15 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from synergrasp.checks import check_fields
+from synergrasp.errors import DetectionError
+
 HUE_BINS = 180
 SAT_STEP = 4
 SAT_BINS = 256 // SAT_STEP
 
 
-@dataclass
+@dataclass(frozen=True)
 class ColorSettings:
     """Prior and learning parameters (OpenCV HSV units).
 
@@ -56,6 +59,10 @@ class ColorSettings:
     bg_weight: float = 1.0
     prior_weight: float = 0.3
     floor: float = 0.05
+
+    def __post_init__(self):
+        check_fields(self, DetectionError, positive=("prior_hue_sigma", "prior_sat_width", "fg_sigma", "bg_sigma"), non_negative=("prior_hue", "prior_hue_flat", "prior_sat_mid", "bg_weight"),
+              fractions=("gate_prob", "prior_weight", "floor"), at_least={"min_value": 0})
 
 
 def blue_prior(settings: ColorSettings) -> np.ndarray:

@@ -36,13 +36,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from synergrasp.checks import check_fields
 from synergrasp.database.anatomy import checked, describe
 from synergrasp.database.mapping import CYBERGLOVE_23, layout_to_human
 from synergrasp.database.matfile import load_mat, only_variable
 from synergrasp.database.retarget import map_human
 from synergrasp.database.schema import ROBOT_COLUMNS, WRIST_TASK_COLUMNS
 from synergrasp.database.store import GraspDatabase, utc_now
-from synergrasp.errors import FormatError
+from synergrasp.errors import DatabaseError, FormatError
 from synergrasp.estimation.handmodel import JOINT_NAMES
 
 WEST_HOGAN_OBJECTS = ["scissors", "zip_tie", "screwdriver", "wire_harness_tied", "wire_harness_untied"]
@@ -61,6 +62,9 @@ class GloveSettings:
     speed_window_s: float = 0.2
     hold_speed: float = 0.3
     hold_s: float = 0.5
+
+    def __post_init__(self):
+        check_fields(self, DatabaseError, positive=("gap_s", "speed_window_s", "hold_speed", "hold_s"))
 
 
 @dataclass

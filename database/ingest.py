@@ -33,11 +33,12 @@ import uuid
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator
+from typing import Any, Callable, Iterable, Iterator, Literal
 
 import numpy as np
 import pandas as pd
 
+from synergrasp.checks import check_fields
 from synergrasp.database.retarget import map_human
 from synergrasp.database.schema import (
     ROBOT_COLUMNS,
@@ -46,7 +47,7 @@ from synergrasp.database.schema import (
     WRIST_TASK_COLUMNS,
 )
 from synergrasp.database.store import GraspDatabase, StoreSettings, utc_now
-from synergrasp.errors import SynergraspError
+from synergrasp.errors import DatabaseError, SynergraspError
 from synergrasp.estimation.handmodel import JOINT_NAMES
 from synergrasp.executors import ExecutorSettings, Task, drive, executor
 from synergrasp.raycluster import RaySettings
@@ -63,12 +64,15 @@ class IngestSettings:
     workers) or spawn."""
 
     workers: int = 1
-    mapping: str = "kinematic"                    # human → robot (retarget.py): kinematic or joint
+    mapping: Literal["kinematic", "joint"] = "kinematic"                    # human → robot (retarget.py): kinematic or joint
     ray: RaySettings | None = None
     max_retries: int = 2
-    start_method: str = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+    start_method: Literal["fork", "forkserver", "spawn"] = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
     store: StoreSettings = field(default_factory=StoreSettings)
     metadata: dict = field(default_factory=dict)  # subject/object/grasp_type/trial given for every session
+
+    def __post_init__(self):
+        check_fields(self, DatabaseError, at_least={"workers": 1, "max_retries": 0})
 
 
 #: The session metadata the database keys grasps by (DESIGN.md: the ``synergrasp.session`` record).

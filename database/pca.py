@@ -27,11 +27,13 @@ import contextlib
 import json
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import pandas as pd
 
 from synergrasp.atomic import atomic_path
+from synergrasp.checks import check_fields
 from synergrasp.database.mapping import ROBOT_JOINT_NAMES
 from synergrasp.database.schema import ROBOT_COLUMNS
 from synergrasp.database.store import GraspDatabase, utc_now
@@ -53,11 +55,14 @@ class SynergySettings:
     of it, or are ±default_limit (rad, the paper's) with fewer than ``min_grasps_for_limits`` grasps."""
 
     n_components: int = 2
-    space: str = "robot"
-    mapping: str = "kinematic"
+    space: Literal["robot", "human"] = "robot"
+    mapping: Literal["kinematic", "joint"] = "kinematic"
     default_limit: float = 2.0
     min_grasps_for_limits: int = 10
     limit_margin: float = 0.1
+
+    def __post_init__(self):
+        check_fields(self, DatabaseError, positive=("default_limit",), non_negative=("limit_margin",), at_least={"n_components": 1, "min_grasps_for_limits": 1})
 
 
 @dataclass

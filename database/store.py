@@ -24,6 +24,7 @@ from typing import Iterator
 import pandas as pd
 
 from synergrasp.atomic import json_default
+from synergrasp.checks import check_fields
 from synergrasp.database.schema import APPLICATION_ID, MIGRATIONS, SCHEMA_VERSION, TRAJECTORY_COLUMNS
 from synergrasp.errors import DatabaseError
 
@@ -44,6 +45,9 @@ class StoreSettings:
 
     busy_timeout_s: float = 30.0
     retry_s: float = 600.0
+
+    def __post_init__(self):
+        check_fields(self, DatabaseError, positive=("busy_timeout_s",), non_negative=("retry_s",))
 
 
 def utc_now() -> str:

@@ -32,6 +32,7 @@ from typing import Iterator
 
 import numpy as np
 
+from synergrasp.checks import check_fields
 from synergrasp.datasets.grasptypes import GRASP_TYPES, grasp_target
 from synergrasp.datasets.handskin import PART_FOREARM, HandSkin, skin
 from synergrasp.datasets.render import FrameRenderer
@@ -119,6 +120,13 @@ class GeneratorSettings:
     compression: str | None = None  # None: the writer's default
     skin: HandSkin = field(default_factory=HandSkin)
     sensor: SensorModel = field(default_factory=SensorModel)
+
+    def __post_init__(self):
+        check_fields(self, SynergraspError, positive=("fps", "fx", "fy", "calibration_s", "reach_s", "close_s", "hold_s", "camera_distance_m"),
+              non_negative=("reach_lift_m", "camera_roll_deg", "look_at_jitter_m", "object_jitter_m", "light_drift", "light_step",
+                            "white_balance", "hidden_finger_s", "exposure_s"),
+              fractions=("ambient",), intervals=("camera_distance_m", "camera_elevation_deg", "camera_azimuth_deg"),
+              at_least={"width": 1, "height": 1})
 
     @property
     def duration_s(self) -> float:

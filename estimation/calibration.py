@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from synergrasp.checks import check_fields
 from synergrasp.errors import TrackingError
 from synergrasp.estimation.assignment import assign
 from synergrasp.estimation.handmodel import (
@@ -55,6 +56,12 @@ class CalibrationSettings:
     seed: int = 0
     template_sigma_m: float = 0.005  # a marker taken from the template is off by about this
     table_fallback_m: float = 0.01   # height error of a table taken from the palm plane
+
+    def __post_init__(self):
+        check_fields(self, TrackingError, positive=("motion_threshold_m", "cluster_radius_m", "hand_neighbourhood_m", "hand_thickness_m", "table_tolerance_m",
+                        "table_max_tilt_deg", "template_sigma_m"),
+              non_negative=("table_fallback_m",), fractions=("min_presence",),
+              at_least={"min_frames": 1, "max_frames": self.min_frames, "motion_frames": 1, "ransac_iterations": 1})
 
 
 @dataclass

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from synergrasp.checks import check_fields
+from synergrasp.errors import TrackingError
 from synergrasp.rotations import matrix_to_rpy
 
 
@@ -26,6 +28,9 @@ class GraspSettings:
     smooth_s: float = 0.2        # moving-average window of the speeds
     min_hold_s: float = 0.3      # shortest run that counts as a hold
     window_s: float = 0.5        # the grasp window at the end of the hold
+
+    def __post_init__(self):
+        check_fields(self, TrackingError, positive=("joint_speed", "wrist_speed", "window_s"), non_negative=("smooth_s", "min_hold_s"))
 
 
 @dataclass

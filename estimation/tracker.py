@@ -28,6 +28,7 @@ from __future__ import annotations
 import functools
 from collections import deque
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numba
 import numpy as np
@@ -35,6 +36,7 @@ from scipy.optimize import least_squares
 
 from synergrasp.capture.camera import Intrinsics
 from synergrasp.capture.markers import DetectorSettings
+from synergrasp.checks import check_fields
 from synergrasp.errors import TrackingError
 from synergrasp.estimation.assignment import assign, gated_cost, mahalanobis_cost, unambiguous
 from synergrasp.estimation.calibration import Calibration, CalibrationSettings
@@ -65,7 +67,7 @@ class TrackerSettings:
     detector the pipeline runs. Process noise: spectral densities of white acceleration (constant
     velocity, per s³) or per-frame standard deviations (random walk)."""
 
-    process: str = "constant_velocity"   # or "random_walk"; chosen by measurement (bench track)
+    process: Literal["constant_velocity", "random_walk"] = "constant_velocity"   # or "random_walk"; chosen by measurement (bench track)
     accel_pos: float = 1.5        # m²/s³
     accel_rot: float = 15.0       # rad²/s³
     accel_joint: float = 30.0     # rad²/s³
@@ -121,6 +123,18 @@ class TrackerSettings:
     calibration: CalibrationSettings = field(default_factory=CalibrationSettings)
     grasp: GraspSettings = field(default_factory=GraspSettings)
     detector: DetectorSettings | None = None   # the marker detector's own defaults when None
+
+    def __post_init__(self):
+        check_fields(self, TrackingError, positive=("accel_pos", "accel_rot", "accel_joint", "rate_time_constant_s", "step_pos", "step_rot", "step_joint",
+                        "depth_sigma0", "depth_sigma_z0", "pixel_sigma", "model_sigma", "gate_3d", "gate_2d", "init_sigma_pos",
+                        "init_sigma_rot", "init_sigma_joint", "init_sigma_vel", "nis_limit", "residual_limit", "curl_prior", "curl_sigma",
+                        "flex_step", "pip_mcp_ratio", "coupling_sigma", "thumb_abd_sigma", "synergy_scale", "outlier_m",
+                        "max_sigma_pos", "max_sigma_rot", "max_sigma_joint", "max_sigma_rate", "reacquire_rms"),
+              non_negative=("depth_sigma_k", "near_margin_m", "free_space_band_m", "roi_margin_px", "ambiguity_nll",
+                            "calibration_roi_margin_px"),
+              fractions=("min_explained", "partial_area_ratio"),
+              at_least={"nis_window": 1, "min_markers": 1, "starve_frames": 1, "free_space_patch_px": 0, "free_space_markers": 0,
+                        "prior_after_frames": 0, "reacquire_min": 1})
 
 
 def pixel_box(uv: np.ndarray, margin: float, width: int, height: int) -> tuple[int, int, int, int] | None:
@@ -271,8 +285,6 @@ class HandTracker:
                  settings: TrackerSettings | None = None, initial_joints: np.ndarray | None = None,
                  prior: SynergyPrior | None = None):
         self.s = s = settings or TrackerSettings()
-        if s.process not in ("constant_velocity", "random_walk"):
-            raise TrackingError(f"unknown process model {s.process!r}; choose constant_velocity or random_walk")
         self.cv = s.process == "constant_velocity"
         self.geometry = calibration.geometry
         self.prior = prior or generic_prior()

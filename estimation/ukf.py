@@ -29,6 +29,9 @@ from typing import Callable
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
+from synergrasp.checks import check_fields
+from synergrasp.errors import TrackingError
+
 BatchFn = Callable[[np.ndarray], np.ndarray]
 
 
@@ -39,6 +42,9 @@ class SigmaSettings:
     alpha: float = 0.6
     beta: float = 2.0
     kappa: float = 0.0
+
+    def __post_init__(self):
+        check_fields(self, TrackingError, positive=("alpha",), non_negative=("beta",))
 
 
 class BatchSigmaPoints(MerweScaledSigmaPoints):

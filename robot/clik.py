@@ -22,6 +22,7 @@ import numba
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from synergrasp.checks import check_fields
 from synergrasp.errors import RobotError
 from synergrasp.robot.arm import JOINT_NAMES, ArmModel, dh_arrays, fk_jacobian_nb, load_arm
 from synergrasp.robot.trajectory import CartesianPath
@@ -43,6 +44,11 @@ class ClikSettings:
     singular_sigma: float = 5e-3           # refuse a path on which σ_min(J) drops below this
     limit_margin_rad: float = 0.0          # refuse within this margin of a position limit
     velocity_fraction: float = 1.0         # refuse joint speeds above this fraction of the limits
+
+    def __post_init__(self):
+        check_fields(self, RobotError, positive=("gain_position", "gain_orientation", "damping", "damping_max", "damping_sigma", "position_tolerance_m",
+                        "orientation_tolerance_rad", "singular_sigma", "velocity_fraction"),
+              non_negative=("nullspace_gain", "limit_margin_rad"), at_least={"settle_steps_max": 1})
 
 
 @dataclass

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from synergrasp.checks import check_fields
+from synergrasp.errors import RobotError
 from synergrasp.synthesis.distance_field import cache_dir
 
 DECOMPOSITION_VERSION = 1
@@ -29,6 +31,9 @@ class DecompositionSettings:
     resolution: int = 1000
     preprocess_resolution: int = 30
     mcts_iterations: int = 60
+
+    def __post_init__(self):
+        check_fields(self, RobotError, positive=("threshold",), at_least={"max_parts": 1, "resolution": 1, "preprocess_resolution": 1, "mcts_iterations": 1})
 
 
 def _path(sha256: str, s: DecompositionSettings) -> "os.PathLike":

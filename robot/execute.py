@@ -73,6 +73,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from synergrasp.checks import check_fields
 from synergrasp.errors import FormatError, RobotError
 from synergrasp.robot.arm import JOINT_NAMES as ARM_JOINTS, forward_kinematics, load_arm
 from synergrasp.robot.clik import ClikSettings, JointPath, plan_joint_path
@@ -133,6 +134,13 @@ class ExecuteSettings:
     hand: HandControlSettings = field(default_factory=HandControlSettings)
     scene: SceneSettings = field(default_factory=SceneSettings)
     arm_control: ArmControlSettings = field(default_factory=ArmControlSettings)
+
+    def __post_init__(self):
+        check_fields(self, RobotError, positive=("reach_duration_s", "rate_hz", "approach_duration_s", "lift_duration_s", "envelop_speed_m_s", "error_window_s",
+                        "hold_tolerance_m", "disturbance_move_m", "disturbance_turn_rad"),
+              non_negative=("settle_s", "approach_distance_m", "approach_clearance_m", "lift_height_m", "hold_s", "envelop_max_m",
+                            "envelop_settle_s", "table_clearance_m", "disturbance_s", "disturbance_force_weights"),
+              fractions=("lift_tolerance",))
 
 
 @dataclass

@@ -32,6 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from synergrasp.checks import check_fields
+from synergrasp.errors import RobotError
 from synergrasp.hardware import HandDatasheet, load_hand
 from synergrasp.robot.hand import FINGERS, JOINT_NAMES
 
@@ -52,6 +54,11 @@ class HandControlSettings:
     max_lead: tuple[float, float, float] = (0.0, 0.25, 0.25)  # rad the reference may lead the joint
     release_fraction: float = 0.5                          # resume below this fraction of the grip force
     closing_duration_s: float = 3.0                        # the closing phase
+
+    def __post_init__(self):
+        check_fields(self, RobotError, positive=("preshape_duration_s", "closing_speed", "grip_force_n", "grip_safety", "touch_force_n",
+                        "closing_duration_s"),
+              non_negative=("kp", "kd", "opening", "grip_force_min_n", "max_lead"), fractions=("release_fraction",))
 
 
 def grip_force(settings: HandControlSettings, object_mass_kg: float, friction: float) -> float:

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from synergrasp.checks import check_fields
 from synergrasp.errors import RobotError
 from synergrasp.robot.arm import ArmModel, load_arm
 from synergrasp.hardware import P_TO_HAND, PAD_FRICTION, HandDatasheet, load_hand
@@ -55,6 +56,11 @@ class SceneSettings:
     arm_damping: float = 0.5           # N·m·s/rad
     table_size: tuple[float, float] = (1.6, 1.2)   # m, centred under the object
     table_friction: float = 0.8
+
+    def __post_init__(self):
+        check_fields(self, RobotError, positive=("timestep", "object_density", "impratio", "friction", "finger_radius", "table_size", "table_friction"),
+              non_negative=("torsional_friction", "rolling_friction", "finger_armature", "finger_damping", "arm_armature", "arm_damping"),
+              at_least={"solver_iterations": 1, "ls_iterations": 1})
 
 
 def _fmt(values) -> str:

@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from synergrasp.checks import check_fields
+from synergrasp.errors import RobotError
 from synergrasp.hardware import load_hand
 from synergrasp.robot.hand import FINGERS, JOINT_NAMES as HAND_JOINTS
 from synergrasp.robot.hand_control import ClosingCommand, HandControlSettings, gains, pd_torque
@@ -29,6 +31,9 @@ class ArmControlSettings:
 
     kp: float = 900.0
     kd: float = 60.0
+
+    def __post_init__(self):
+        check_fields(self, RobotError, positive=("kp", "kd"))
 
 
 @dataclass

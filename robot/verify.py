@@ -41,6 +41,7 @@ from itertools import islice
 
 import numpy as np
 
+from synergrasp.checks import check_fields
 from synergrasp.errors import RobotError, SynergraspError
 from synergrasp.robot.execute import ExecuteSettings, execute
 from synergrasp.robot.mjcf import SIMULATED_KINDS
@@ -61,6 +62,9 @@ class VerifySettings:
     per_chain: int = 3
     workers: int = 0                  # processes executing candidates at once (0: the cores, at most 4)
     execute: ExecuteSettings = field(default_factory=ExecuteSettings)
+
+    def __post_init__(self):
+        check_fields(self, RobotError, non_negative=("position_m", "angle_rad"), at_least={"runs": 1, "max_candidates": 1, "per_chain": 1, "workers": 0})
 
 
 def describe(verification: Verification) -> str:
@@ -138,8 +142,6 @@ def verified_plan(scene: Scene, synergies: Synergies, planner: PlannerSettings |
     """
     planner = planner or PlannerSettings()
     settings = settings or VerifySettings()
-    if settings.runs < 1 or settings.max_candidates < 1 or settings.per_chain < 1:
-        raise RobotError("verification needs at least one run and one candidate (per chain)")
     if scene.target.kind not in SIMULATED_KINDS:
         raise RobotError(f"--verify: the simulation has no model of a {scene.target.kind} object "
                          f"({', '.join(SIMULATED_KINDS)} only)")

@@ -22,7 +22,8 @@ from typing import Callable
 import numpy as np
 
 from synergrasp.atomic import write_json
-from synergrasp.errors import DatabaseError
+from synergrasp.checks import check_fields
+from synergrasp.errors import DatabaseError, SynergraspError
 
 
 #: The file that marks a folder as the demo's own (its database may be replaced by the next run).
@@ -49,6 +50,9 @@ class DemoSettings:
     # check candidate plans in MuJoCo before one is kept (robot/verify.py; with execute only)
     verify: bool = True
     recording: bool = True
+
+    def __post_init__(self):
+        check_fields(self, SynergraspError, positive=("reach_duration_s",), at_least={"subjects": 1, "trials": 1, "workers": 1, "iterations": 1, "kept_sessions": 0})
 
 
 def run_demo(out: str | Path, settings: DemoSettings | None = None,

@@ -27,8 +27,9 @@ from collections import deque
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable, Iterator
+from typing import Any, Callable, Iterable, Iterator, Literal
 
+from synergrasp.checks import check_fields
 from synergrasp.errors import SynergraspError
 from synergrasp.lifetime import process_pool
 from synergrasp.raycluster import RaySettings
@@ -45,8 +46,11 @@ class ExecutorSettings:
     workers: int = 1
     ray: RaySettings | None = None
     max_retries: int = 2
-    start_method: str = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+    start_method: Literal["fork", "forkserver", "spawn"] = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
     preload: tuple[str, ...] = field(default=())
+
+    def __post_init__(self):
+        check_fields(self, SynergraspError, at_least={"workers": 1, "max_retries": 0})
 
 
 def import_modules(modules: tuple[str, ...]) -> None:

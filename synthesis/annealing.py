@@ -35,9 +35,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
+from synergrasp.checks import check_fields
 from synergrasp.errors import SynthesisError
 from synergrasp.synergies import Synergies
 from synergrasp.synthesis._kernels import (
@@ -50,13 +52,10 @@ from synergrasp.synthesis.hand import HandModel
 from synergrasp.synthesis.objects import Scene, pack_solids
 from synergrasp.synthesis.quality import quality
 
-TEMPERATURES = ("eq5", "100", "vector")
-
-
 @dataclass(frozen=True)
 class AnnealSettings:
     iterations: int = 1000
-    temperature: str = "eq5"         # eq5 | 100 | vector
+    temperature: Literal["eq5", "100", "vector"] = "eq5"
     final_ratio: float = 1e-3        # T_N / T_in
     cooling_c: float | None = None   # None: ln(1/final_ratio)/N^(1/D)
     dimension: int | None = None     # D; None: the number of free variables
@@ -66,6 +65,10 @@ class AnnealSettings:
     start_tries: int = 2000          # uniform draws to find a collision-free start
     keep: int = 16                   # best distinct collision-free candidates remembered
     min_separation: float = 0.05     # of each free variable's range (max norm): what "distinct" means
+
+    def __post_init__(self):
+        check_fields(self, SynthesisError, positive=("final_ratio", "cooling_c", "energy_scale", "fixed_t0"), non_negative=("min_separation",),
+              fractions=("final_ratio",), at_least={"iterations": 1, "dimension": 1, "max_redraws": 0, "start_tries": 1, "keep": 1})
 
 
 def start_temperature(q_start: float) -> float:
@@ -196,8 +199,6 @@ def free_region_start(problem: Problem, settings: AnnealSettings, rng: np.random
 
 
 def _temperatures(problem: Problem, settings: AnnealSettings, x0: np.ndarray, q0: float) -> tuple[float, np.ndarray]:
-    if settings.temperature not in TEMPERATURES:
-        raise SynthesisError(f"unknown start temperature {settings.temperature!r}; choose eq5, 100 or vector")
     if settings.fixed_t0 is not None:
         t_in = settings.fixed_t0
     elif settings.temperature == "100":

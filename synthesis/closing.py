@@ -23,6 +23,8 @@ import numpy as np
 
 from numba import njit
 
+from synergrasp.checks import check_fields
+from synergrasp.errors import SynthesisError
 from synergrasp.synthesis._kernels import link_other_clearance_nb, link_solid_clearance_nb, palm_clearances_nb
 from synergrasp.synthesis.collisions import CollisionSettings, check, segment_clearance
 from synergrasp.synthesis.hand import FINGERS, LINK_NAMES, HandModel, forward_nb
@@ -37,6 +39,9 @@ class ClosingSettings:
     bisections: int = 10              # refinement of a blocked step (step / 2**bisections ≈ 0.003°)
     oppose_thumb: bool = True         # first turn the thumb's abduction to face the object
     collision: CollisionSettings = field(default_factory=CollisionSettings)
+
+    def __post_init__(self):
+        check_fields(self, SynthesisError, positive=("contact_distance", "step"), at_least={"max_steps": 1, "bisections": 0})
 
 
 @dataclass

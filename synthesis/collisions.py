@@ -26,6 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from synergrasp.checks import check_fields
+from synergrasp.errors import SynthesisError
 from synergrasp.synthesis._kernels import GOLDEN, GOLDEN_STEPS, MESH_SEGMENT_STEP
 from synergrasp.synthesis.hand import HandModel, HandPose
 from synergrasp.synthesis.objects import Scene, Solid, Sphere
@@ -39,6 +41,9 @@ LINK_PAIRS = np.array([(i, j) for i in range(15) for j in range(i + 1, 15) if i 
 @dataclass(frozen=True)
 class CollisionSettings:
     tolerance: float = 0.001  # m of interpenetration allowed (contact slack)
+
+    def __post_init__(self):
+        check_fields(self, SynthesisError, non_negative=("tolerance",))
 
 
 # --- numpy, vectorised over candidates ---------------------------------------------------------

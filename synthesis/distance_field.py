@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from synergrasp.checks import check_fields
 from synergrasp.errors import SynthesisError
 from synergrasp.synthesis._field_kernels import propagate_nb, splat_band_nb
 
@@ -50,6 +51,9 @@ class FieldSettings:
     #                                  every corner of a cell the surface crosses)
     sweeps: int = 1                  # closest-point passes (forward and backward)
     max_nodes: int = 12_000_000      # a grid larger than this is refused (memory)
+
+    def __post_init__(self):
+        check_fields(self, SynthesisError, positive=("spacing_m", "band_cells"), non_negative=("margin_m",), at_least={"sweeps": 1, "max_nodes": 1})
 
 
 @dataclass(frozen=True, eq=False)

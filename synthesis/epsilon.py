@@ -21,6 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+from synergrasp.checks import check_fields
+from synergrasp.errors import SynthesisError
 from synergrasp.synthesis.hand import FINGERS, HandPose
 
 
@@ -28,6 +30,9 @@ from synergrasp.synthesis.hand import FINGERS, HandPose
 class EpsilonSettings:
     friction: float = 0.5
     cone_edges: int = 8
+
+    def __post_init__(self):
+        check_fields(self, SynthesisError, positive=("friction",), at_least={"cone_edges": 3})
 
 
 def cone_edges(normals, friction: float, edges: int) -> np.ndarray:

@@ -14,6 +14,7 @@ fixed-wrist mode is Ciocarlie & Allen's eigengrasp planner (only the amplitudes,
 from __future__ import annotations
 
 import time
+from typing import Literal
 import warnings
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
@@ -21,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from synergrasp.checks import check_fields
 from synergrasp.errors import SynthesisError
 from synergrasp.hardware import default_mount, default_robot_base
 from synergrasp.rotations import matrix_to_rpy, pose_matrix, rpy_to_matrix
@@ -56,7 +58,7 @@ RECORD_FIELDS = ("iterations", "seed", "bounds", "distance_m", "temperature", "a
 @dataclass(frozen=True)
 class PlannerSettings:
     seed: int = 0
-    bounds: str = "reconstructed"                 # reconstructed | paper (Table I literally) | wide (bounds.py)
+    bounds: Literal["reconstructed", "paper", "wide"] = "reconstructed"   # paper: Table I literally (bounds.py)
     # Case 1 hand–object distance along X (bounds.py); None: Table I's whole x interval. None by
     # measurement on the robot (the shipped synergies, the MuJoCo executor, seeds 1–10 of the ball and
     # the cylinder): 4 cm holds the objects at the fingertips, 16 cm along the fingers, where nothing
@@ -82,6 +84,9 @@ class PlannerSettings:
     # choice among those states (selection.py)
     anneal: AnnealSettings = field(default_factory=AnnealSettings)
     selection: SelectionSettings = field(default_factory=SelectionSettings)
+
+    def __post_init__(self):
+        check_fields(self, SynthesisError, positive=("alpha", "friction", "density_kg_m3"), non_negative=("distance_m", "tolerance"), at_least={"chains": 0, "restarts": 0})
 
     @classmethod
     def flat(cls, **values) -> PlannerSettings:

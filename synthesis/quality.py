@@ -13,12 +13,17 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from synergrasp.checks import check_fields
+from synergrasp.errors import SynthesisError
 from synergrasp.synthesis.objects import Solid, solid_sdf
 
 
 @dataclass(frozen=True)
 class QualitySettings:
     alpha: float = 0.05  # m, the distance that weighs as much as a normal at right angles
+
+    def __post_init__(self):
+        check_fields(self, SynthesisError, positive=("alpha",))
 
 
 def contact_terms(solid: Solid, contacts: np.ndarray, normals: np.ndarray, alpha: float) -> np.ndarray:

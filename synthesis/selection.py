@@ -41,6 +41,7 @@ from itertools import islice
 
 import numpy as np
 
+from synergrasp.checks import check_fields
 from synergrasp.errors import SynthesisError
 from synergrasp.synthesis.closing import ClosingResult, ClosingSettings, close_hand
 from synergrasp.synthesis.epsilon import EpsilonSettings, epsilon_quality
@@ -67,6 +68,7 @@ class SelectionSettings:
     def __post_init__(self):
         if self.rank not in RANKS:
             raise SynthesisError(f"unknown final-choice rank {self.rank!r}; choose {' or '.join(RANKS)}")
+        check_fields(self, SynthesisError, non_negative=("opposition_angle",), at_least={"max_closings": 1, "max_epsilon": 0, "min_contacts": 1, "min_wrap_fingers": 0})
 
 
 @dataclass

@@ -71,8 +71,8 @@ def test_verified_plan_that_never_lifts_says_so_and_keeps_a_candidate():
     # one candidate per chain: at least 3 chains (a chain may close no state to a holding grasp)
     assert not v.passed and v.lifted_runs == 0 and v.candidates_tried == 3 and v.chains_annealed >= 3
     assert any("verification" in w for w in p.warnings)
-    with pytest.raises(RobotError, match="at least one run"):
-        verified_plan(scene, syn, PlannerSettings(seed=4), VerifySettings(runs=0))
+    with pytest.raises(RobotError, match=r"VerifySettings\.runs must be a number ≥ 1, got 0"):
+        VerifySettings(runs=0)
 
 
 def test_verify_of_an_object_the_robot_cannot_reach_is_one_error_line(tmp_path, capsys):

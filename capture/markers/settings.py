@@ -5,9 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from synergrasp.capture.color_model import ColorSettings
+from synergrasp.checks import check_fields
+from synergrasp.errors import DetectionError
 
 
-@dataclass
+@dataclass(frozen=True)
 class DetectorSettings:
     """Parameters of the marker detector (lengths in m, image sizes in full-resolution px).
 
@@ -108,3 +110,11 @@ class DetectorSettings:
     adapt_every: int = 10
     adapt_min_score: float = 0.7
     color: ColorSettings = field(default_factory=ColorSettings)
+
+    def __post_init__(self):
+        check_fields(self, DetectionError, positive=("marker_diameter_m", "depth_range_m", "area_ratio", "max_aspect", "max_length_ratio", "split_length_ratio",
+                        "split_area_ratio", "chain_length_ratio", "sliver_width_ratio", "max_chain", "surface_band_m", "occlusion_band_m"),
+              non_negative=("sliver_ratio", "speck_clearance", "duplicate_px"), intervals=("depth_range_m", "area_ratio"),
+              fractions=("mask_prob", "sliver_color", "min_fill", "min_isolation", "strong_prob", "max_occluded", "min_score",
+                         "learn_min_score", "adapt_rate", "adapt_min_score"),
+              at_least={"downsample": 1, "min_area_px": 1, "speck_px": 1, "max_proposal_px": 1, "margin_px": 0, "ring_px": 0, "adapt_every": 0})

@@ -39,14 +39,13 @@ def track(
     from synergrasp.estimation.subject import SubjectCalibration
     from synergrasp.estimation.tracker import TrackerSettings
 
-    if process not in ("constant_velocity", "random_walk"):
-        raise TrackingError(f"--process must be constant_velocity or random_walk, got {process!r}")
+    settings = TrackerSettings(process=process)   # refuses an unknown process model
     if not session.is_file():
         raise TrackingError(f"{session}: no such session file")
     given = Intrinsics.from_string(intrinsics) if intrinsics else None
     subject = SubjectCalibration.load(calibration) if calibration is not None else None
     t0 = time.perf_counter()
-    result = process_session(session, TrackerSettings(process=process), color_topic=color_topic,
+    result = process_session(session, settings, color_topic=color_topic,
                              depth_topic=depth_topic, info_topic=info_topic, intrinsics=given,
                              keep_detections=rrd is not None, calibration=subject)
     elapsed = time.perf_counter() - t0

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from synergrasp.checks import check_fields
+from synergrasp.errors import SynergraspError
+
 FORMAT = "synergrasp.experiments/1"
 #: Table II's start wrist orientations (deg, roll pitch yaw as given by the paper).
 START_ORIENTATIONS = (("Santello database", (8.87, 30.0, 0.0)), ("motion analysis", (-0.48, -45.0, 0.0)))
@@ -33,12 +36,12 @@ class ExperimentSettings:
     quick: bool = False
 
     def __post_init__(self):
-        from synergrasp.errors import SynergraspError
-
         if self.bounds not in BOUNDS:
             raise SynergraspError(f"experiments bounds must be one of {', '.join(BOUNDS)}, not {self.bounds!r}")
         if self.seeds < 1 or self.trials < 1:
             raise SynergraspError(f"experiments need at least 1 seed and 1 robot trial (got {self.seeds}, {self.trials})")
+        check_fields(self, SynergraspError, non_negative=("early_tolerance",), positive=("reach_duration_s",),
+                     fractions=("early_fraction",), intervals=("placement_dx_m", "placement_dy_m"), at_least={"iterations": 1})
 
     @classmethod
     def full(cls, seed: int = 0, **changes) -> "ExperimentSettings":
