@@ -17,6 +17,7 @@ import pandas as pd
 import pytest
 
 from synergrasp.cli import main
+from synergrasp.database.plans_summary import miss_reason
 from synergrasp.database.schema import MIGRATIONS
 from synergrasp.database.store import GraspDatabase
 from synergrasp.errors import SynthesisError
@@ -124,6 +125,27 @@ def test_a_failure_is_recorded_kept_and_retried_on_request(tmp_path):
     assert retry.count("done") == 1 and retry.count("skipped") == 2
     table = rows(db)
     assert set(table["status"]) == {"done"} and list(table["attempts"]) == [1, 2, 1]
+
+
+def test_plans_summary_per_set_and_object(tmp_path, capsys):
+    flaky = functools.partial(flaky_task, str(tmp_path))
+    db = tmp_path / "g.sqlite"
+    (tmp_path / "fail-ball-1").write_text("")
+    generate(resolve_objects(["ball"]), resolve_synergies(None, db), db, GenerateSettings(seeds=3, **FAST), task=flaky)
+    assert main(["db", "plans", "--db", str(db), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    (g,) = out["groups"]
+    assert (g["object"], g["plans"], g["found"], g["executed"], g["held"], g["seeds"]) == ("ball", 3, 2, 0, None, [0, 1, 2])
+    assert g["misses"] == {"no plan: flag fail-ball-1 is set": 1} and 0 < g["median_plan_s"] <= g["max_plan_s"]
+    assert out["sources"][0]["plans"] == 3 and out["sources"][0]["objects"] == ["ball"]
+    # why an executed plan missed, from its report
+    axis = lambda name, ok: {"axis": name, "passed": ok}  # noqa: E731
+    assert miss_reason("done", None, {"lifted": False, "sim_ok": True}, None) == "not lifted"
+    assert miss_reason("done", None, {"lifted": True}, {"passed": False, "per_axis": [axis("+x", True), axis("-x", False)]}) \
+        == "disturbance failed at -x"
+    assert miss_reason("done", None, {"lifted": True}, {"passed": True, "per_axis": []}) is None
+    assert miss_reason("done", None, {"sim_ok": False, "sim_problem": "energy blow-up: 3 J"}, None) == "unphysical: energy blow-up"
+    assert main(["db", "plans", "--db", str(tmp_path / "none.sqlite")]) == 1
 
 
 def test_a_mesh_that_does_not_load_fails_alone(tmp_path, capsys):

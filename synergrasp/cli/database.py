@@ -205,6 +205,41 @@ def export_command(
         console.print(key_value_table(f"exported {db}", {k: str(v) for k, v in written.items()}))
 
 
+@db_app.command("plans")
+def plans_command(db: Path = DB_OPTION, json_out: bool = JSON_OPTION) -> None:
+    """The plans table (synergrasp generate) per synergy set x object: found, held, time per plan, why each miss missed."""
+    from rich.table import Table
+
+    from synergrasp.database.plans_summary import plans_summary, source_totals
+    from synergrasp.database.store import GraspDatabase
+
+    with GraspDatabase(db, create=False, read_only_ok=True) as store:
+        records = plans_summary(store)
+    if not records:
+        raise SynergraspError(f"{db}: the plans table is empty (synergrasp generate fills it)")
+    totals = source_totals(records)
+    if json_out:
+        emit_json({"groups": records, "sources": totals})
+        return
+
+    def held(r: dict) -> str:
+        return "–" if r["held"] is None else f"{r['held']}/{r['plans']} ({r['held_rate']:.0%})"
+
+    def misses(r: dict) -> str:
+        return "; ".join(f"{k} ×{n}" for k, n in r["misses"].items()) or "–"
+
+    table = Table(title=f"plans in {db}")
+    for column in ("synergies", "object", "found", "lifted", "held", "median s / plan", "misses"):
+        table.add_column(column, overflow="fold")
+    for r in records:
+        table.add_row(r["synergies"], r["object"], f"{r['found']}/{r['plans']}", f"{r['lifted']}/{r['plans']}", held(r),
+                      "–" if r["median_plan_s"] is None else f"{r['median_plan_s']:.2f}", misses(r))
+    for t in totals:
+        table.add_row(t["synergies"], "all", f"{t['found']}/{t['plans']}", f"{t['lifted']}/{t['plans']}", held(t), "",
+                      misses(t), style="bold")
+    console.print(table)
+
+
 @db_app.command("import-glove")
 def import_glove_command(
     file: Path = typer.Argument(..., help="West–Hogan X_R2G_SUBJECTbyOBJECT_raw.mat, or a CSV."),
