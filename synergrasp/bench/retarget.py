@@ -6,7 +6,9 @@ postures (the generator's ground truth: every grasp type × the catalogue's ball
 subjects of their own hand size × trials, with the subject's hand).
 
 - ``median_ms_per_posture``: wall time of the retargeting per posture (batches of each source,
-  the median over repeats), after JIT compilation;
+  the median over repeats), after JIT compilation, on one core (BLAS limited to one thread);
+  ``median_cpu_ms_per_posture``: the same runs' CPU time of this thread (what a loaded machine
+  does not inflate: the target's "on one core");
 - ``fingertip_error_m``: per source, the median distance of the robot fingertips from their targets
   (the human fingertips from their finger bases, mapped onto the robot's fingers: retarget.py);
 - ``pinch_kept``: of the human pinches (thumb and index tips ≤ 3 cm apart), the share whose robot
@@ -87,13 +89,17 @@ def _source_figures(human: np.ndarray, hands: list, mapping: str, repeats: int, 
     groups: dict[int, list[int]] = {}
     for i, g in enumerate(hands):
         groups.setdefault(id(g), []).append(i)
+    from threadpoolctl import threadpool_limits
+
     robot = np.empty((len(human), 15))
-    times = []
+    times, cpu = [], []
     for _ in range(repeats):
-        start = time.perf_counter()
-        for rows in groups.values():
-            robot[rows] = map_human(human[rows], mapping, hands[rows[0]], settings)
-        times.append(1e3 * (time.perf_counter() - start) / len(human))
+        with threadpool_limits(limits=1, user_api="blas"):
+            start, start_cpu = time.perf_counter(), time.thread_time()
+            for rows in groups.values():
+                robot[rows] = map_human(human[rows], mapping, hands[rows[0]], settings)
+            times.append(1e3 * (time.perf_counter() - start) / len(human))
+            cpu.append(1e3 * (time.thread_time() - start_cpu) / len(human))
     errors = np.concatenate([
         np.linalg.norm(robot_tips(robot[rows]) - human_targets(human[rows], hands[rows[0]]), axis=-1).ravel()
         for rows in groups.values()])
@@ -101,7 +107,7 @@ def _source_figures(human: np.ndarray, hands: list, mapping: str, repeats: int, 
     order = np.concatenate(list(groups.values()))
     gap = _distal_gap(robot[order])
     return {
-        "ms_per_posture": float(np.median(times)), "fingertip_error_m": float(np.median(errors)),
+        "ms_per_posture": float(np.median(times)), "cpu_ms_per_posture": float(np.median(cpu)), "fingertip_error_m": float(np.median(errors)),
         "fingertip_error_p90_m": float(np.percentile(errors, 90)), "pinches": int(pinch.sum()),
         "pinches_kept": int((gap[pinch] <= 0.01).sum()),
         "thumb_share_robot": _pca_thumb_share(robot, ROBOT_NAMES), "thumb_share_human": _pca_thumb_share(human, JOINT_NAMES),
@@ -131,6 +137,7 @@ def run(quick: bool = False) -> dict:
     ms = sum(s["ms_per_posture"] * s["postures"] for s in ours.values()) / total
     return {
         "median_ms_per_posture": ms,
+        "median_cpu_ms_per_posture": sum(s["cpu_ms_per_posture"] * s["postures"] for s in ours.values()) / total,
         "fingertip_error_m": {k: s["fingertip_error_m"] for k, s in ours.items()},
         "pinch_kept": kept / pinches if pinches else None,
         "pinches": pinches,
