@@ -25,7 +25,7 @@ info and no ``intrinsics``), each with a one-line message.
 from __future__ import annotations
 
 import dataclasses
-import warnings
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -39,6 +39,8 @@ from synergrasp.capture.mcapscan import Channel, McapFile, MessageRef
 from synergrasp.capture.pairing import frame_period_ns, pair_nearest
 from synergrasp.capture.writer import METADATA_NAME
 from synergrasp.errors import SessionError
+
+_log = logging.getLogger(__name__)
 
 #: Messages of a dynamic transform channel (``/tf``) read for the depth camera's transform.
 TF_MESSAGES_READ = 100
@@ -58,10 +60,13 @@ class Frame:
 
 
 def open_session(path, *, color_topic: str | None = None, depth_topic: str | None = None,
-                 info_topic: str | None = None, intrinsics: Intrinsics | None = None) -> "SessionReader":
-    """Open a session file; topics override the discovery, ``intrinsics`` replaces its camera info."""
+                 info_topic: str | None = None, intrinsics: Intrinsics | None = None,
+                 log_problems: bool = True) -> "SessionReader":
+    """Open a session file; topics override the discovery, ``intrinsics`` replaces its camera info.
+    Damage and lost frames are kept in the reader's ``problems`` and logged as warnings (not with
+    ``log_problems=False``, for a caller that reports ``problems`` itself)."""
     return SessionReader(path, color_topic=color_topic, depth_topic=depth_topic, info_topic=info_topic,
-                         intrinsics=intrinsics)
+                         intrinsics=intrinsics, log_problems=log_problems)
 
 
 def _ranges(values: list[int]) -> str:
@@ -90,8 +95,9 @@ class SessionReader:
     """
 
     def __init__(self, path, *, color_topic=None, depth_topic=None, info_topic=None, intrinsics=None,
-                 verify_crc: bool = True):
+                 verify_crc: bool = True, log_problems: bool = True):
         self._verify_crc = verify_crc  # False only to measure what the check costs (bench capture)
+        self._log_problems = log_problems  # False: the caller reports ``problems`` itself (session info)
         self.path = Path(path)
         self._file = McapFile(self.path)
         try:
@@ -99,6 +105,11 @@ class SessionReader:
         except BaseException:
             self._file.close()
             raise
+
+    def _warn(self, note: str) -> None:
+        """A problem that costs data or accuracy: kept in ``problems`` by the caller, logged as a warning."""
+        if self._log_problems:
+            _log.warning("%s: %s", self.path.name, note)
 
     def _open(self, color_topic, depth_topic, info_topic, intrinsics) -> None:
         self.problems: list[str] = []
@@ -153,13 +164,13 @@ class SessionReader:
         self.faults, self.truncated = scan.faults, scan.truncated
         for note in self._fault_notes(scan, color, depth, self._file.message_counts()):
             self.problems.append(note)
-            warnings.warn(f"{self.path.name}: {note}", stacklevel=4)
+            self._warn(note)
         if scan.truncated:
             if self.frame_count == 0:
                 raise SessionError(f"{self.path.name} is truncated ({scan.truncated}) and holds no complete frame")
             note = f"truncated: {scan.truncated}; {self.frame_count} frames before the cut are readable"
             self.problems.append(note)
-            warnings.warn(f"{self.path.name}: {note}", stacklevel=4)
+            self._warn(note)
         if self.frame_count == 0:
             raise SessionError(
                 f"{self.path.name} has no colour/depth pair ({color.messages} colour on {color.topic}, "
@@ -201,7 +212,7 @@ class SessionReader:
                     f"it cannot be registered to the colour image ({why}): read as if it were, 3-D positions are off "
                     f"by the two cameras' offset (record depth aligned to colour, e.g. realsense-ros align_depth.enable)")
             self.problems.append(note)
-            warnings.warn(f"{self.path.name}: {note}", stacklevel=5)
+            self._warn(note)
             return None
         offset = np.linalg.norm(color_from_depth[:3, 3]) * 1e3
         self.problems.append(f"depth {depth.topic} (frame {depth.frame_id!r}) registered to the colour image with "

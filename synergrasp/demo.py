@@ -14,7 +14,6 @@ A run replaces the database of an earlier run into the same folder, and refuses 
 from __future__ import annotations
 
 import time
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -124,26 +123,23 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None,
         store_synergies(db, fit, grasps["id"].astype(int).tolist(), synergies_path)
     lap("synergies_s")
 
-    plans, executions = {}, {}
-    with warnings.catch_warnings():
-        # the planner's warnings are kept in each plan ("warnings") and the summary
-        warnings.simplefilter("ignore")
-        # Load the compiled annealing kernels before timing anything (they are cached after the first run).
-        synthesize(catalogue_scene(s.synthesis_objects[0]), fit.synergies, PlannerSettings(seed=s.seed, anneal=AnnealSettings(iterations=5)))
-        for name in s.synthesis_objects:
-            planner = PlannerSettings(seed=s.seed, anneal=AnnealSettings(iterations=s.iterations))
-            if s.execute and s.verify:
-                from synergrasp.robot.execute import ExecuteSettings
-                from synergrasp.robot.verify import VerifySettings, verified_plan
+    plans, executions = {}, {}   # the planner's warnings are kept in each plan ("warnings") and the summary
+    # Load the compiled annealing kernels before timing anything (they are cached after the first run).
+    synthesize(catalogue_scene(s.synthesis_objects[0]), fit.synergies, PlannerSettings(seed=s.seed, anneal=AnnealSettings(iterations=5)))
+    for name in s.synthesis_objects:
+        planner = PlannerSettings(seed=s.seed, anneal=AnnealSettings(iterations=s.iterations))
+        if s.execute and s.verify:
+            from synergrasp.robot.execute import ExecuteSettings
+            from synergrasp.robot.verify import VerifySettings, verified_plan
 
-                step(f"synthesising a grasp of the {name}, checking candidates in MuJoCo")
-                plan = verified_plan(catalogue_scene(name), fit.synergies, planner,
-                                     VerifySettings(execute=ExecuteSettings(reach_duration_s=s.reach_duration_s)))
-            else:
-                step(f"synthesising a grasp of the {name}")
-                plan = synthesize(catalogue_scene(name), fit.synergies, planner)
-            save_plan(out / "plans" / f"{name}.json", plan)
-            plans[name] = load_plan(out / "plans" / f"{name}.json")  # what the robot reads is the file
+            step(f"synthesising a grasp of the {name}, checking candidates in MuJoCo")
+            plan = verified_plan(catalogue_scene(name), fit.synergies, planner,
+                                 VerifySettings(execute=ExecuteSettings(reach_duration_s=s.reach_duration_s)))
+        else:
+            step(f"synthesising a grasp of the {name}")
+            plan = synthesize(catalogue_scene(name), fit.synergies, planner)
+        save_plan(out / "plans" / f"{name}.json", plan)
+        plans[name] = load_plan(out / "plans" / f"{name}.json")  # what the robot reads is the file
     lap("synthesis_s")
 
     if s.execute:

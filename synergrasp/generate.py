@@ -32,7 +32,6 @@ import platform
 import socket
 import time
 import uuid
-import warnings
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Iterator
@@ -209,8 +208,7 @@ def plan_task(obj: ObjectSpec, synergies: dict, seed: int, iterations: int, exec
     from synergrasp.synthesis.planner import PlannerSettings, plan, usable_synergies
 
     t0 = time.perf_counter()
-    with threadpool_limits(limits=1, user_api="blas"), warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the plan carries its warnings
+    with threadpool_limits(limits=1, user_api="blas"):   # the plan carries its warnings
         scene = _scene(obj)
         result = plan(scene, usable_synergies(Synergies.from_dict(synergies)), PlannerSettings.flat(iterations=iterations, seed=seed))
         t1 = time.perf_counter()

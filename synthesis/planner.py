@@ -5,7 +5,7 @@ best distinct collision-free states, the best-Q one whose closed grasp holds (a 
 ≥ 3 contacts with the thumb opposing and ε > 0). When none of a chain's states holds, another
 chain is annealed from the same start with the next seed (``restarts`` at most; seed ``s + 7919·k``
 for the k-th), and the first chain whose choice holds gives the plan; if none does, the best-Q
-state over all chains is kept, with a warning in the plan.
+state over all chains is kept, with a warning in the plan (its ``warnings``, logged at INFO).
 
 The free-wrist mode is the paper's (eigengrasp amplitudes and wrist searched together); the
 fixed-wrist mode is Ciocarlie & Allen's eigengrasp planner (only the amplitudes, the wrist given).
@@ -13,12 +13,12 @@ fixed-wrist mode is Ciocarlie & Allen's eigengrasp planner (only the amplitudes,
 
 from __future__ import annotations
 
+import logging
 import time
-from typing import Literal
-import warnings
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
@@ -38,6 +38,8 @@ from synergrasp.synthesis.plan import DEFAULT_DENSITY_KG_M3, GraspPlan, check_de
 from synergrasp.synthesis.quality import quality
 from synergrasp.synthesis.variables import AMPLITUDES, N_VARIABLES, WRIST_RPY, WRIST_XYZ
 from synergrasp.synthesis.selection import SelectionSettings, holding
+
+_log = logging.getLogger(__name__)
 
 DEFAULT_SYNERGIES = Path(__file__).resolve().parent / "data" / "default_synergies.json"
 
@@ -174,7 +176,7 @@ def candidates(scene: Scene, synergies: Synergies, settings: PlannerSettings | N
     hand = hand or hand_model()
     problem, notes = build_problem(scene, synergies, settings, hand)
     for note in notes:
-        warnings.warn(note, stacklevel=2)
+        _log.info(note)
     closing = ClosingSettings(collision=CollisionSettings(settings.tolerance))
     mass = scene.target.volume * settings.density_kg_m3
     field = getattr(scene.target, "field", None)      # a mesh's distance field: built (or read) when it was loaded
@@ -209,7 +211,7 @@ def candidates(scene: Scene, synergies: Synergies, settings: PlannerSettings | N
     result, sel, seed = min(fallbacks, key=lambda f: (f[0].q,) if settings.selection.rank == "rules" else (-f[1].margin, f[0].q))
     notes = notes + [f"none of the best distinct states of {len(fallbacks)} chains closed to a grasp that holds (a palm "
                      f"grasp, or ≥ 3 contacts with the thumb opposing and ε > 0): kept the best Q (ε = {sel.epsilon:.3g})"]
-    warnings.warn(notes[-1], stacklevel=2)
+    _log.info(notes[-1])
     yield _grasp_plan(problem, settings, hand, synergies, scene, result, sel, seed, len(fallbacks), spent, notes)
 
 

@@ -1,7 +1,8 @@
 """Reading other people's sessions: channel discovery, topic flags, pairing, truncation, bad input, the CLI."""
 
 import json
-import warnings
+import logging
+import re
 
 import numpy as np
 import pytest
@@ -154,14 +155,15 @@ def test_pair_nearest_is_one_to_one_and_within_tolerance(color, depth, tol):
 
 
 @pytest.mark.parametrize("compression", ["none", "lz4"])
-def test_truncated_mid_chunk_gives_the_frames_before_the_cut(tmp_path, rng, compression):
+def test_truncated_mid_chunk_gives_the_frames_before_the_cut(tmp_path, rng, compression, caplog):
     path = tmp_path / "full.mcap"
     colors, depths = write_session(path, rng, n=12, compression=compression)  # one chunk: the cut is inside it
     data = path.read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: len(data) // 2])
-    with pytest.warns(UserWarning, match=r"truncated: .* frames before the cut"):
+    with caplog.at_level(logging.WARNING, logger="synergrasp"):
         s = open_session(cut)
+    assert re.search(r"cut\.mcap: truncated: .* frames before the cut", caplog.text)
     with s:
         assert 0 < s.frame_count < 12
         assert any(f"{s.frame_count} frames before the cut" in p for p in s.problems)
@@ -306,13 +308,12 @@ def test_session_info_json(tmp_path, rng, capsys):
     assert "frames" in capsys.readouterr().out
 
 
-def test_no_warning_for_a_complete_file(tmp_path, rng):
+def test_no_warning_for_a_complete_file(tmp_path, rng, caplog):
     path = tmp_path / "s.mcap"
     write_session(path, rng, n=2)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        with open_session(path) as s:
-            assert s.problems == []
+    with caplog.at_level(logging.DEBUG, logger="synergrasp"), open_session(path) as s:
+        assert s.problems == []
+    assert not caplog.records
 
 
 def test_ros_compressed_color_with_image_transport_format(tmp_path, rng):
@@ -355,7 +356,7 @@ def test_images_without_header_stamps_pair_by_log_time(tmp_path):
         assert [(f.stamp_ns, f.color[0, 0, 0]) for f in s.frames()] == [(i * PERIOD, i) for i in range(3)]
 
 
-def test_depth_in_another_frame_than_color_is_reported(tmp_path):
+def test_depth_in_another_frame_than_color_is_reported(tmp_path, caplog):
     path = tmp_path / "unregistered.mcap"
     messages = []
     for i in range(2):
@@ -364,6 +365,6 @@ def test_depth_in_another_frame_than_color_is_reported(tmp_path):
                      ("/c", ros2msg.IMAGE, i * PERIOD, image_msg(i * PERIOD)),      # frame "cam"
                      ("/d", ros2msg.IMAGE, i * PERIOD, depth)]
     write_raw(path, messages)
-    with pytest.warns(UserWarning, match="cannot be registered to the colour image .no camera info"):
-        with open_session(path) as s:
-            assert any("camera_depth_optical_frame" in p for p in s.problems) and s.frame_count == 2
+    with caplog.at_level(logging.WARNING, logger="synergrasp"), open_session(path) as s:
+        assert any("camera_depth_optical_frame" in p for p in s.problems) and s.frame_count == 2
+    assert "cannot be registered to the colour image (no camera info" in caplog.text

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+import re
 import struct
-import warnings
 
 import numpy as np
 import pytest
@@ -59,9 +59,10 @@ def damaged(tmp_path, source, change) -> tuple:
 
 
 def opened(path, match):
-    with pytest.warns(UserWarning, match=match) as record:
-        s = open_session(path)
-    lines = [str(w.message) for w in record if match.split()[0] in str(w.message)]
+    """The session and its problems naming ``match`` (each also logged as a warning)."""
+    s = open_session(path)
+    lines = [p for p in s.problems if match.split()[0] in p]
+    assert any(re.search(match, p) for p in s.problems), s.problems
     return s, lines
 
 
@@ -115,9 +116,8 @@ def test_a_huge_record_length_is_counted_and_named(tmp_path, sessions):
         struct.pack_into("<Q", data, second + 1, 1 << 40)
 
     path, _ = damaged(tmp_path, source, huge)
-    with pytest.warns(UserWarning) as record:
-        s = open_session(path)
-    text = [str(w.message) for w in record]
+    s = open_session(path)
+    text = s.problems
     with s:
         assert any("1099511627776 bytes" in t for t in text)
         assert any("missing from the sequence (frames" in t or "statistics (120): lost" in t for t in text)
@@ -145,10 +145,8 @@ def test_a_corrupt_chunk_length_is_corruption_not_truncation(tmp_path, sessions)
         struct.pack_into("<Q", data, offsets[0] + 1, 1 << 50)
 
     path, offsets = damaged(tmp_path, source, long)
-    with warnings.catch_warnings(record=True) as record:
-        warnings.simplefilter("always")
-        s = open_session(path)
-    text = " ".join(str(w.message) for w in record)
+    s = open_session(path)
+    text = " ".join(s.problems)
     with s:
         assert "corrupt record length" in text and f"byte {offsets[0]}" in text and "truncated" not in text
         assert s.frame_count == N  # read on by the chunk's own length

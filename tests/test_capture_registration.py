@@ -1,5 +1,7 @@
 """Depth registered to colour (capture/registration.py): transforms along a frame tree, the re-projection."""
 
+import logging
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -124,7 +126,7 @@ def _write(path, messages):
 
 
 @pytest.mark.parametrize("with_tf", [True, False])
-def test_a_session_with_the_depth_cameras_own_image_is_registered_through_tf_static(tmp_path, with_tf):
+def test_a_session_with_the_depth_cameras_own_image_is_registered_through_tf_static(tmp_path, with_tf, caplog):
     from synergrasp.capture import ros2msg
     from synergrasp.capture.session import open_session
 
@@ -153,8 +155,9 @@ def test_a_session_with_the_depth_cameras_own_image_is_registered_through_tf_sta
     path = tmp_path / "unaligned.mcap"
     _write(path, messages)
     if not with_tf:
-        with pytest.warns(UserWarning, match="no transform"), pytest.raises(SessionError, match="colour is 64x48 but depth is 80x60"):
+        with caplog.at_level(logging.WARNING, logger="synergrasp"), pytest.raises(SessionError, match="colour is 64x48 but depth is 80x60"):
             open_session(path)
+        assert "no transform" in caplog.text
         return
     with open_session(path) as s:
         assert s.intrinsics == K_COLOR and any("registered to the colour image" in p for p in s.problems)

@@ -118,17 +118,13 @@ def test_hold_settings_and_the_plan_field_are_checked():
 
 
 def test_the_hold_rank_orders_the_closed_states_by_margin():
-    import warnings
-
     from synergrasp.synthesis.planner import PlannerSettings, candidates, load_synergies, plan
     from synergrasp.synthesis.selection import SelectionSettings
 
     syn = load_synergies()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        every = list(candidates(catalogue_scene("ball"), syn, PlannerSettings.flat(seed=2, iterations=200, rank="hold"),
-                                every=True))
-        first = plan(catalogue_scene("ball"), syn, PlannerSettings.flat(seed=2, iterations=200, rank="hold"))
+    every = list(candidates(catalogue_scene("ball"), syn, PlannerSettings.flat(seed=2, iterations=200, rank="hold"),
+                            every=True))
+    first = plan(catalogue_scene("ball"), syn, PlannerSettings.flat(seed=2, iterations=200, rank="hold"))
     sels = [p.selection for p in every]
     assert len(every) == SelectionSettings().max_closings and len({s["rank"] for s in sels}) == len(sels)
     assert all(p.hold_margin == s["margin"] and s["holds"] == (s["margin"] >= 1.0) for p, s in zip(every, sels))

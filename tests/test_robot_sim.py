@@ -477,14 +477,10 @@ def test_the_hand_approaches_open_and_ends_at_the_plan_pose():
 def test_a_synthesised_palm_grasp_of_the_ball_is_lifted():
     """synergrasp synthesize's plan (the shipped synergies, its defaults) wraps the ball onto the palm,
     and the executor lifts it: physics, no hand-made placement."""
-    import warnings
-
     from synergrasp.synthesis.objects import catalogue_scene
     from synergrasp.synthesis.planner import PlannerSettings, load_synergies, plan
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        p = plan(catalogue_scene("ball"), load_synergies(), PlannerSettings(seed=4))
+    p = plan(catalogue_scene("ball"), load_synergies(), PlannerSettings(seed=4))
     assert p.selection["kind"] == "palm"
     report = execute(p, ExecuteSettings(**FAST))
     assert report.lifted is True and report.object_rise_m > 0.08

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import replace
 
 import numpy as np
@@ -27,9 +26,7 @@ def _limp() -> ExecuteSettings:
 
 @pytest.fixture(scope="module")
 def ball_plan():
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return plan(catalogue_scene("ball"), load_synergies(), PlannerSettings(seed=4))
+    return plan(catalogue_scene("ball"), load_synergies(), PlannerSettings(seed=4))
 
 
 def test_displaced_moves_the_wrist_and_keeps_the_frames_consistent(ball_plan):

@@ -2,7 +2,6 @@
 
 import json
 import math
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -36,9 +35,7 @@ SYN = load_synergies(TEMPLATES)
 
 
 def _plan(name, **kw):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return plan(catalogue_scene(name), SYN, PlannerSettings.flat(**kw))
+    return plan(catalogue_scene(name), SYN, PlannerSettings.flat(**kw))
 
 
 def test_table_one_as_reconstructed():
@@ -374,9 +371,7 @@ def test_shipped_default_synergies_plan_a_collision_free_grasp():
     syn = load_synergies()
     assert syn.source.get("kind") == "pca" and not syn.source.get("provisional", False)
     for name in ("ball", "cylinder"):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            p = plan(catalogue_scene(name), syn, PlannerSettings(seed=0))
+        p = plan(catalogue_scene(name), syn, PlannerSettings(seed=0))
         assert p.collision_free and len(p.closed_contacts) >= 1, name
         assert p.settings["synergies_source"]["kind"] == "pca"
 
@@ -437,25 +432,20 @@ def test_the_final_choice_prefers_a_grasp_that_holds():
 def test_no_grasp_that_holds_anneals_further_chains_then_keeps_the_best_q():
     # the object at the fingertips (Case 1, 5 cm) is no palm grasp, and nothing opposes by more than 180°
     settings = dict(seed=0, iterations=200, distance_m=0.05, opposition_angle=math.pi, restarts=2)
-    with pytest.warns(UserWarning, match="holds"):
-        p = plan(catalogue_scene("ball"), SYN, PlannerSettings.flat(**settings))
+    p = plan(catalogue_scene("ball"), SYN, PlannerSettings.flat(**settings))
     sel = p.selection
     assert sel["chains"] == 3 and not sel["holds"] and sel["kind"] == "none" and sel["rank"] == 0
     assert sel["chain_seed"] in (0, 7919, 2 * 7919)
     assert p.quality == pytest.approx(sel["best_q"]) and any("holds" in w for w in p.warnings)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        firsts = [plan(catalogue_scene("ball"), SYN, PlannerSettings.flat(**{**settings, "seed": s, "restarts": 0})).quality
-                  for s in (0, 7919, 2 * 7919)]
+    firsts = [plan(catalogue_scene("ball"), SYN, PlannerSettings.flat(**{**settings, "seed": s, "restarts": 0})).quality
+              for s in (0, 7919, 2 * 7919)]
     assert p.quality == pytest.approx(min(firsts))   # the best Q over the three chains
 
 
 def test_candidates_start_with_the_plan_then_every_holding_state_then_the_best_q():
     settings = PlannerSettings.flat(seed=1, iterations=300, restarts=1)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        first = plan(catalogue_scene("ball"), SYN, settings)
-        every = list(candidates(catalogue_scene("ball"), SYN, settings))
+    first = plan(catalogue_scene("ball"), SYN, settings)
+    every = list(candidates(catalogue_scene("ball"), SYN, settings))
     assert every[0].wrist_world == first.wrist_world and every[0].closed == first.closed
     sels = [p.selection for p in every]
     assert all(s["holds"] for s in sels[:-1]) and not sels[-1]["holds"] and sels[-1]["kind"] == "none"

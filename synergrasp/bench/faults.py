@@ -34,7 +34,6 @@ import subprocess
 import sys
 import tempfile
 import time
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -123,11 +122,9 @@ def _session_class(kind: str, sources: dict, folder: Path, tries: int, rng: rand
         path.write_bytes(bytes(data))
         out["tries"] += 1
         try:
-            with warnings.catch_warnings(record=True) as said:
-                warnings.simplefilter("always")
-                with open_session(path) as s:
-                    frames = sum(1 for _ in s.frames())
-                    named = bool(s.problems) or bool(said)
+            with open_session(path, log_problems=False) as s:
+                frames = sum(1 for _ in s.frames())
+                named = bool(s.problems)
             out["recovered"] += frames > 0
             out["clean"] += named
             # silent: frames lost, or damage (anything but a cut, which may miss the data) accepted unnamed

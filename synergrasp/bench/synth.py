@@ -37,7 +37,6 @@ judge it predicts poorly (selection.py), which is why the planner no longer requ
 from __future__ import annotations
 
 import time
-import warnings
 
 import numpy as np
 
@@ -73,7 +72,6 @@ def run(quick: bool = False) -> dict:
     seeds = range(4 if quick else 20)
     peer_seeds = range(3 if quick else 10)
     syn = load_synergies()
-    warnings.simplefilter("ignore")
     warm = {}
     _, warm["jit_warmup_ms"] = _cpu_ms(lambda: plan(catalogue_scene("ball"), syn, PlannerSettings.flat(iterations=50)))
     rows = {k: [] for k in ("ms", "ms_chain", "wall_ms", "q", "ok", "fc", "eps_ms", "draws", "rank", "holds", "closings", "chains", "ok_best_q",

@@ -2,11 +2,13 @@
 
 Bad input never shows a traceback: library errors (:class:`synergrasp.errors.SynergraspError`)
 and OS errors become one line on stderr and exit code 1; usage errors are one line too and exit 2.
+The library's logged warnings (what was skipped or lost) print as one ``warning: ...`` line each.
 """
 
 from __future__ import annotations
 
 import importlib
+import logging
 import pkgutil
 import sqlite3
 import sys
@@ -25,6 +27,20 @@ def _one_line_warning(message, category, filename, lineno, line=None) -> str:
     return f"warning: {str(message).splitlines()[0] if str(message) else category.__name__}\n"
 
 
+class _OneLine(logging.Handler):
+    """The library's logged warnings as one ``warning: ...`` line each on the current stderr."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        text = record.getMessage()
+        sys.stderr.write(f"warning: {text.splitlines()[0] if text else record.levelname}\n")
+
+
+def _log_warnings_in_one_line() -> None:
+    logger = logging.getLogger("synergrasp")
+    if not any(isinstance(h, _OneLine) for h in logger.handlers):
+        logger.addHandler(_OneLine(logging.WARNING))
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI. With ``argv`` given (tests), return the exit code; otherwise exit with it."""
     import warnings
@@ -32,6 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     from synergrasp.cli.common import err_console
 
     warnings.formatwarning = _one_line_warning
+    _log_warnings_in_one_line()
     from typer import Abort
     from typer._click.exceptions import ClickException
 

@@ -16,14 +16,14 @@ INFO_TOPIC = typer.Option(None, "--info-topic", help="Camera info / calibration 
 INTRINSICS = typer.Option(None, "--intrinsics", help="fx,fy,cx,cy in px, replacing the file's camera info.")
 
 
-def open_from_options(session: Path, color_topic, depth_topic, info_topic, intrinsics):
+def open_from_options(session: Path, color_topic, depth_topic, info_topic, intrinsics, log_problems: bool = True):
     """Open a session with the shared topic and intrinsics options (for every command that reads one)."""
     from synergrasp.capture.camera import Intrinsics
     from synergrasp.capture.session import open_session
 
     k = Intrinsics.from_string(intrinsics) if intrinsics else None
     return open_session(session, color_topic=color_topic, depth_topic=depth_topic, info_topic=info_topic,
-                        intrinsics=k)
+                        intrinsics=k, log_problems=log_problems)
 
 
 @session_app.command("info")
@@ -40,13 +40,10 @@ def info(
 
     Chunk CRCs are always verified; with --check the whole file is (like ``mcap doctor``) and any
     fault, truncation included, makes the exit code 1."""
-    import warnings
-
     from synergrasp.errors import SessionError
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # truncation and faults are reported under "problems"
-        reader = open_from_options(session, color_topic, depth_topic, info_topic, intrinsics)
+    # truncation and faults are reported under "problems"
+    reader = open_from_options(session, color_topic, depth_topic, info_topic, intrinsics, log_problems=False)
     with reader:
         faults = [f.text for f in reader.faults] + ([f"truncated: {reader.truncated}"] if reader.truncated else [])
         if check:

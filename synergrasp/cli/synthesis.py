@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import sys
-import warnings
 from contextlib import nullcontext
 from pathlib import Path
 
@@ -122,9 +121,7 @@ def synthesize(
         with console.status("checking candidate plans in MuJoCo (seconds to a minute)") if shown else nullcontext():
             result = verified_plan(scene, syn, settings, VerifySettings(runs=verify_runs))
     else:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            result = plan(scene, syn, settings)
+        result = plan(scene, syn, settings)
     for note in result.warnings:
         err_console.print(f"warning: {note}", style="yellow")
     if rrd is not None:

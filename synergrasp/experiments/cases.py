@@ -4,7 +4,6 @@ one function of the settings and a :class:`Runner` returning plain dicts (JSON-r
 from __future__ import annotations
 
 import math
-import warnings
 from typing import Callable
 
 import numpy as np
@@ -82,9 +81,7 @@ class Runner:
 
     def plan(self, scene, **settings) -> dict:
         """One plan; a single annealing chain like the paper's (no restarts) unless asked."""
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")   # the plan carries its warnings; the report shows them
-            return self._plan(scene, self.synergies, self.settings(**settings))
+        return self._plan(scene, self.synergies, self.settings(**settings))
 
     def settings(self, **settings):
         """The planner's settings for one run: a single chain, the runner's bounds, then ``settings``."""
