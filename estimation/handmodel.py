@@ -24,6 +24,7 @@ from functools import cached_property
 
 import numpy as np
 
+from synergrasp.estimation._kernels import pose_markers_nb
 from synergrasp.rotations import rpy_to_matrix
 
 JOINT_NAMES: list[str] = [
@@ -188,3 +189,16 @@ def markers_in_camera(state: np.ndarray, geometry: HandGeometry) -> np.ndarray:
 def clip_joints(joints: np.ndarray) -> np.ndarray:
     """Project joints (..., 17) rad into the anatomical ranges."""
     return np.clip(joints, JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1])
+
+
+def pose_markers(state: np.ndarray, reference: np.ndarray, geometry: HandGeometry) -> np.ndarray:
+    """Markers in the camera frame for states (..., ≥23) whose orientation is a rotation vector
+    about ``reference`` (3, 3). Returns (..., 21, 3) m.
+
+    The same kinematics as :func:`markers_in_hand` (tests hold them equal), compiled: the filter
+    calls it on every sigma point of every frame.
+    """
+    flat = np.ascontiguousarray(state.reshape(-1, state.shape[-1]), dtype=float)
+    out = np.empty((len(flat), N_MARKERS, 3))
+    pose_markers_nb(flat, np.ascontiguousarray(reference, dtype=float), *geometry.chains, out)
+    return out.reshape(state.shape[:-1] + (N_MARKERS, 3))

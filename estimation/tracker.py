@@ -30,7 +30,6 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Literal
 
-import numba
 import numpy as np
 from scipy.optimize import least_squares
 
@@ -40,18 +39,19 @@ from synergrasp.checks import check_fields
 from synergrasp.errors import TrackingError
 from synergrasp.estimation.assignment import assign, gated_cost, mahalanobis_cost, unambiguous
 from synergrasp.estimation.calibration import Calibration, CalibrationSettings
+from synergrasp.estimation.finger_refit import (
+    FINGER_JOINTS, LONG_MARKERS, FingerWatch, RefitSettings, on_two_limits, refit_finger,
+)
 from synergrasp.estimation.grasp import GraspSettings
 from synergrasp.estimation.synergy_prior import SynergyPrior, generic_prior
 from synergrasp.estimation.handmodel import (
     FINGER_MARKERS, JOINT_LIMITS, JOINT_STATES, LONG_FINGERS, N_JOINTS, N_MARKERS, N_STATE, ORIENTATION_STATES,
-    POSITION_STATES, STATE_INDEX, HandGeometry,
+    POSITION_STATES, STATE_INDEX, HandGeometry, pose_markers,
 )
-from synergrasp.estimation.ukf import BatchUKF, SigmaSettings, make_points
+from synergrasp.estimation.ukf import BatchUKF, SigmaSettings, make_points, weighted_cov, weighted_mean
 from synergrasp.rotations import rotvec_to_matrix
 
 STATUS = ("calibrating", "tracking", "lost")
-#: (4, 4) markers of each long finger (index first): MCP, PIP, DIP, tip.
-LONG_MARKERS = np.array([FINGER_MARKERS[f] for f in LONG_FINGERS])
 #: (4,) state indices of each long finger's MCP flexion, MCP abduction and PIP flexion.
 MCP_FLEX = np.array([STATE_INDEX[f"{f}_mcp_flex"] for f in LONG_FINGERS])
 MCP_ABD = np.array([STATE_INDEX[f"{f}_mcp_abd"] for f in LONG_FINGERS])
@@ -90,6 +90,7 @@ class TrackerSettings:
     nis_limit: float = 6.0        # mean NIS per measured dof that means divergence (≈1 when consistent)
     residual_limit: float = 0.012  # m, mean posterior marker residual over the window that means divergence
     min_markers: int = 4          # fewer assigned markers than this ...
+    min_markers_3d: int = 3       # ... or fewer assigned 3-D detections (2-D ones alone let the depth drift) ...
     min_explained: float = 0.6    # ... or fewer assigned than this fraction of the detections near the hand ...
     starve_frames: int = 3        # ... for this many frames means the filter lost the hand
     near_margin_m: float = 0.04   # detections this far beyond the hand's extent are not the hand's
@@ -120,6 +121,7 @@ class TrackerSettings:
     ambiguity_nll: float = 4.6    # a 2-D blob another marker explains 10× likelier (2 ln 10 in d² + ln det) is not used
     calibration_roi_margin_px: float = 60.0  # px around the first frame's detections while calibrating
     sigma: SigmaSettings = field(default_factory=SigmaSettings)
+    refit: RefitSettings = field(default_factory=RefitSettings)
     calibration: CalibrationSettings = field(default_factory=CalibrationSettings)
     grasp: GraspSettings = field(default_factory=GraspSettings)
     detector: DetectorSettings | None = None   # the marker detector's own defaults when None
@@ -149,91 +151,11 @@ def pixel_box(uv: np.ndarray, margin: float, width: int, height: int) -> tuple[i
     return box if box[2] > box[0] and box[3] > box[1] else None
 
 
-def pose_markers(state: np.ndarray, reference: np.ndarray, geometry: HandGeometry) -> np.ndarray:
-    """Markers in the camera frame for states (..., ≥23) whose orientation is a rotation vector
-    about ``reference`` (3, 3). Returns (..., 21, 3) m.
-
-    The same kinematics as :func:`~synergrasp.estimation.handmodel.markers_in_hand` (tests hold
-    them equal), compiled: the filter calls it on every sigma point of every frame.
-    """
-    flat = np.ascontiguousarray(state.reshape(-1, state.shape[-1]), dtype=float)
-    out = np.empty((len(flat), N_MARKERS, 3))
-    _pose_markers_kernel(flat, np.ascontiguousarray(reference, dtype=float), *geometry.chains, out)
-    return out.reshape(state.shape[:-1] + (N_MARKERS, 3))
-
-
-@numba.njit(cache=True)
-def _pose_markers_kernel(states, ref, base, splay, lengths, dip_ratio, out):
-    local = np.empty((N_MARKERS, 3))
-    e = np.empty((3, 3))
-    for s in range(states.shape[0]):
-        x = states[s]
-        wx, wy, wz = x[3], x[4], x[5]
-        th2 = wx * wx + wy * wy + wz * wz
-        th = np.sqrt(th2)
-        if th < 1e-8:
-            a, b = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
-        else:
-            a, b = np.sin(th) / th, (1.0 - np.cos(th)) / th2
-        # Rodrigues: exp([w]×) = I + a [w]× + b [w]×²
-        e[0, 0] = 1.0 - b * (wy * wy + wz * wz)
-        e[0, 1] = -a * wz + b * wx * wy
-        e[0, 2] = a * wy + b * wx * wz
-        e[1, 0] = a * wz + b * wx * wy
-        e[1, 1] = 1.0 - b * (wx * wx + wz * wz)
-        e[1, 2] = -a * wx + b * wy * wz
-        e[2, 0] = -a * wy + b * wx * wz
-        e[2, 1] = a * wx + b * wy * wz
-        e[2, 2] = 1.0 - b * (wx * wx + wy * wy)
-        rot = ref @ e
-        q = x[6:]
-        local[0, :] = 0.0
-        for f in range(5):
-            if f == 0:  # thumb: CMC (flex, abd), MCP (flex, abd), IP flex
-                ab0, ab1 = q[1], q[1] + q[3]
-                ab2 = ab1
-                fl0 = q[0]
-                fl1 = q[0] + q[2]
-                fl2 = fl1 + q[4]
-                first = 1
-            else:  # long finger: MCP flex, MCP abd, PIP flex; DIP follows PIP
-                j = 5 + 3 * (f - 1)
-                ab0 = ab1 = ab2 = q[j + 1]
-                fl0 = q[j]
-                fl1 = q[j] + q[j + 2]
-                fl2 = fl1 + q[j + 2] * dip_ratio[f - 1]
-                first = 1 + 4 * f
-            px, py, pz = base[f, 0], base[f, 1], base[f, 2]
-            local[first, 0], local[first, 1], local[first, 2] = px, py, pz
-            for k in range(3):
-                ab = ab0 if k == 0 else (ab1 if k == 1 else ab2)
-                fl = fl0 if k == 0 else (fl1 if k == 1 else fl2)
-                psi = splay[f] + ab
-                cf = np.cos(fl)
-                px += lengths[f, k] * np.cos(psi) * cf
-                py += lengths[f, k] * np.sin(fl)
-                pz += lengths[f, k] * np.sin(psi) * cf
-                local[first + 1 + k, 0], local[first + 1 + k, 1], local[first + 1 + k, 2] = px, py, pz
-        for m in range(N_MARKERS):
-            for i in range(3):
-                out[s, m, i] = rot[i, 0] * local[m, 0] + rot[i, 1] * local[m, 1] + rot[i, 2] * local[m, 2] + x[i]
-
-
 @functools.cache
 def _patch_offsets(r: int) -> np.ndarray:
     """(n², 2) pixel offsets of the square patch of half-size r."""
     g = np.arange(-r, r + 1)
     return np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
-
-
-def _weighted_mean(w: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """Σ_s w_s a_s: w (S,), a (S, ...) → (...) (a matrix product; tensordot's overhead is per frame)."""
-    return (w @ a.reshape(len(w), -1)).reshape(a.shape[1:])
-
-
-def _weighted_cov(w: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """Per-marker covariances Σ_s w_s d_s d_sᵀ: w (S,), d (S, M, k) → (M, k, k)."""
-    return np.matmul(d.transpose(1, 2, 0), (d * w[:, None, None]).transpose(1, 0, 2))
 
 
 def robust_fit(points: np.ndarray, guess: np.ndarray, reference: np.ndarray, geometry: HandGeometry,
@@ -322,6 +244,7 @@ class HandTracker:
         self._prior_markers: np.ndarray | None = None
         self._gone = np.zeros((4, 4), dtype=int)  # frames since each long finger's 4 markers were seen
         self._thumb_mcp_gone = 0  # frames since the thumb's MCP marker was seen whole
+        self._watch = FingerWatch(s.refit)
 
     # --- models -------------------------------------------------------------------------------
     def _fx(self, sigmas: np.ndarray, dt: float) -> np.ndarray:
@@ -430,7 +353,29 @@ class HandTracker:
             self.assignment[self.count, cols3] = np.flatnonzero(has3)[rows3]
             self.assignment[self.count, cols2] = np.flatnonzero(has2)[rows2]
         self._fold_orientation()
+        if s.refit.enabled:
+            self._refit_fingers(p3, rows3, cols3, post)
         self._finish_frame(len(rows3) + len(rows2), p3[rows3], post[cols3], nis, p3, post)
+
+    def _refit_fingers(self, p3: np.ndarray, rows3: np.ndarray, cols3: np.ndarray, post: np.ndarray) -> None:
+        """Long fingers whose labels may have locked wrong are fitted again from the detections no
+        other finger took (:mod:`~synergrasp.estimation.finger_refit`); a fit that explains more
+        of them, or as many off two joint limits, restarts its joints there."""
+        r, x = self.s.refit, self.ukf.x
+        for f in np.flatnonzero(self._watch.symptoms(x[:N_STATE], post, p3, rows3, cols3)):
+            self._watch.reset(f)
+            taken = np.zeros(len(p3), dtype=bool)
+            taken[rows3[~np.isin(cols3, LONG_MARKERS[f])]] = True
+            q, fit, own = refit_finger(lambda st: pose_markers(st, self.reference, self.geometry), x[:N_STATE], f,
+                                       p3[~taken], r)
+            new = x[:N_STATE].copy()
+            new[FINGER_JOINTS[f]] = q
+            freed = on_two_limits(x, r.limit_margin)[f] and not on_two_limits(new, r.limit_margin)[f]
+            if fit >= r.min_explained and (fit > own or (freed and fit == own)):
+                idx = np.concatenate([FINGER_JOINTS[f], FINGER_JOINTS[f] + N_STATE]) if self.cv else FINGER_JOINTS[f]
+                x[idx] = np.concatenate([q, np.zeros(len(idx) - 3)])
+                self.ukf.P[idx, :] = self.ukf.P[:, idx] = 0.0
+                self.ukf.P[idx, idx] = np.where(idx < N_STATE, self.s.init_sigma_joint, self.s.init_sigma_vel) ** 2
 
     def _associate(self, p3: np.ndarray, q2: np.ndarray, r3: np.ndarray, e2: np.ndarray) -> tuple[np.ndarray, ...]:
         """Gated Hungarian assignment of 3-D detections (N3, 3) with noise r3 (N3, 3, 3), then of
@@ -440,8 +385,8 @@ class HandTracker:
         wm, wc = self.ukf.Wm, self.ukf.Wc
         rows3 = cols3 = rows2 = cols2 = np.zeros(0, dtype=int)
         if len(p3):
-            mean3 = _weighted_mean(wm, H)
-            cov3 = _weighted_cov(wc, H - mean3)
+            mean3 = weighted_mean(wm, H)
+            cov3 = weighted_cov(wc, H - mean3)
             d2, logdet = mahalanobis_cost(mean3, cov3, p3, r3)
             rows3, cols3 = assign(gated_cost(d2, logdet, s.gate_3d), np.inf)
         if len(q2):
@@ -449,9 +394,9 @@ class HandTracker:
             taken[cols3] = True
             free = np.flatnonzero(~taken)
             U = self.intrinsics.project(H)
-            mean2 = _weighted_mean(wm, U)
-            cov2 = _weighted_cov(wc, U - mean2)
-            noise = self._noise_2d(mean3[:, 2] if len(p3) else _weighted_mean(wm, H[:, :, 2]))
+            mean2 = weighted_mean(wm, U)
+            cov2 = weighted_cov(wc, U - mean2)
+            noise = self._noise_2d(mean3[:, 2] if len(p3) else weighted_mean(wm, H[:, :, 2]))
             d2, logdet = mahalanobis_cost(mean2, cov2 + noise[:, None, None] * np.eye(2), q2, e2[:, None, None] * np.eye(2))
             rows2, c = assign(gated_cost(d2[:, free], logdet[:, free], s.gate_2d), np.inf)
             cols2 = free[c]
@@ -611,7 +556,7 @@ class HandTracker:
         if n2:
             hs[:, 3 * n3 : m - nc] = self.intrinsics.project(H[:, cols2]).reshape(n_sig, -1)
             idx = 3 * n3 + np.arange(2 * n2)
-            var = self._noise_2d(_weighted_mean(wm, H[:, cols2, 2])) + (0.0 if e2 is None else e2[rows2])
+            var = self._noise_2d(weighted_mean(wm, H[:, cols2, 2])) + (0.0 if e2 is None else e2[rows2])
             R[idx, idx] = np.repeat(var, 2)
         self.ukf.update(z, R=R, sigmas_h=hs)
         return self.ukf.nis / m
@@ -634,7 +579,9 @@ class HandTracker:
                       pred: np.ndarray) -> None:
         """Book-keeping after an update: residual, divergence watch, re-acquisition, the output row.
 
-        A frame is poor when fewer than ``min_markers`` markers were assigned or the assigned 3-D
+        A frame is poor when fewer than ``min_markers`` markers were assigned, fewer than
+        ``min_markers_3d`` of them in 3-D (pixels alone hold the hand's depth loosely: held by
+        five 2-D markers, a wrist drifted 15 cm along the optical axis), or the assigned 3-D
         detections are fewer than ``min_explained`` of those near the estimated hand (a filter
         locked onto a wrong configuration explains only part of the hand). ``starve_frames`` poor
         frames in a row, or a window whose mean NIS or residual is too high, mean divergence:
@@ -647,7 +594,7 @@ class HandTracker:
         if not np.isnan(nis):
             self._nis.append(nis)
             self._res.append(residual)
-        poor = assigned < s.min_markers or len(obs) < s.min_explained * self._near(cloud, pred)
+        poor = assigned < s.min_markers or len(obs) < s.min_markers_3d or len(obs) < s.min_explained * self._near(cloud, pred)
         self._starved = self._starved + 1 if poor else 0
         full = len(self._nis) == s.nis_window
         diverged = self._starved >= s.starve_frames or (

@@ -147,3 +147,13 @@ class BatchUKF(UnscentedKalmanFilter):
     def cross_variance(self, x, z, sigmas_f, sigmas_h):
         """Pxz = Σ Wc_i (χ_i − x)(ζ_i − z)ᵀ, vectorised. Returns (dim_x, dim_z)."""
         return ((sigmas_f - x) * self.Wc[:, None]).T @ (sigmas_h - z)
+
+
+def weighted_mean(w: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Σ_s w_s a_s: w (S,), a (S, ...) → (...) (a matrix product; tensordot's overhead is per frame)."""
+    return (w @ a.reshape(len(w), -1)).reshape(a.shape[1:])
+
+
+def weighted_cov(w: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Per-marker covariances Σ_s w_s d_s d_sᵀ: w (S,), d (S, M, k) → (M, k, k)."""
+    return np.matmul(d.transpose(1, 2, 0), (d * w[:, None, None]).transpose(1, 0, 2))

@@ -250,7 +250,7 @@ def test_a_hidden_finger_the_camera_sees_past_is_flexed_out_of_sight(rng):
 
 def test_compiled_pose_kinematics_match_the_hand_model(rng):
     from synergrasp.estimation.handmodel import JOINT_LIMITS, markers_in_camera
-    from synergrasp.estimation.tracker import pose_markers
+    from synergrasp.estimation.handmodel import pose_markers
     from synergrasp.rotations import matrix_to_rpy
 
     g = HandGeometry.reference().scaled(1.1)
@@ -261,3 +261,18 @@ def test_compiled_pose_kinematics_match_the_hand_model(rng):
     rot = ref @ Rotation.from_rotvec(states[:, 3:6]).as_matrix()
     expected = markers_in_camera(np.hstack([states[:, :3], matrix_to_rpy(rot), states[:, 6:]]), g)
     np.testing.assert_allclose(pose_markers(states, ref, g), expected, atol=1e-12)
+
+
+def test_a_hand_held_by_pixels_alone_is_lost_not_tracked(rng):
+    """Only 2-D detections (no depth) for a while: pixels hold the hand's depth loosely, so after
+    ``starve_frames`` such frames the tracker reports the hand lost instead of drifting on."""
+    g = HandGeometry.reference()
+    cal = calibrated(g, rng)
+    pos, rot, q = motion(n_cal=30, n_reach=20, n_hold=20)
+    dets = detections(true_markers(pos, rot, q, g), rng)
+    for k in range(50, 70):
+        uv, xyz, lab = dets[k]
+        dets[k] = (uv, np.full_like(xyz, np.nan), lab)
+    tracker = run(HandTracker(cal, CAM, 1 / 30, len(dets), TrackerSettings()), dets)
+    assert (tracker.status[cal.frame_end : 50] == TRACKING).all()
+    assert (tracker.status[53:70] == LOST).all()
