@@ -28,6 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from synergrasp.checks import check_fields
+from synergrasp.errors import TrackingError
 from synergrasp.estimation.handmodel import FINGER_MARKERS, JOINT_LIMITS, JOINT_STATES, LONG_FINGERS, STATE_INDEX
 
 #: (4, 3) state indices of each long finger's MCP flexion, MCP abduction and PIP flexion.
@@ -64,6 +66,10 @@ class RefitSettings:
     fine_step: float = 0.025
     explain_m: float = 0.006
     min_explained: int = 2
+
+    def __post_init__(self):
+        check_fields(self, TrackingError, positive=("residual_m", "near_m", "cap_m", "step", "fine_step", "explain_m"),
+                     non_negative=("limit_margin",), at_least={"frames": 1, "min_explained": 1})
 
 
 def on_two_limits(state: np.ndarray, margin: float) -> np.ndarray:

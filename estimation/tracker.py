@@ -135,7 +135,7 @@ class TrackerSettings:
               non_negative=("depth_sigma_k", "near_margin_m", "free_space_band_m", "roi_margin_px", "ambiguity_nll",
                             "calibration_roi_margin_px"),
               fractions=("min_explained", "partial_area_ratio"),
-              at_least={"nis_window": 1, "min_markers": 1, "starve_frames": 1, "free_space_patch_px": 0, "free_space_markers": 0,
+              at_least={"nis_window": 1, "min_markers": 1, "min_markers_3d": 0, "starve_frames": 1, "free_space_patch_px": 0, "free_space_markers": 0,
                         "prior_after_frames": 0, "reacquire_min": 1})
 
 

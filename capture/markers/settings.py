@@ -113,8 +113,10 @@ class DetectorSettings:
 
     def __post_init__(self):
         check_fields(self, DetectionError, positive=("marker_diameter_m", "depth_range_m", "area_ratio", "max_aspect", "max_length_ratio", "split_length_ratio",
-                        "split_area_ratio", "chain_length_ratio", "sliver_width_ratio", "max_chain", "surface_band_m", "occlusion_band_m"),
+                        "split_area_ratio", "chain_length_ratio", "sliver_width_ratio", "max_chain", "surface_band_m", "occlusion_band_m",
+                        "pair_length_ratio", "pair_width_ratio"),
               non_negative=("sliver_ratio", "speck_clearance", "duplicate_px"), intervals=("depth_range_m", "area_ratio"),
               fractions=("mask_prob", "sliver_color", "min_fill", "min_isolation", "strong_prob", "max_occluded", "min_score",
-                         "learn_min_score", "adapt_rate", "adapt_min_score"),
-              at_least={"downsample": 1, "min_area_px": 1, "speck_px": 1, "max_proposal_px": 1, "margin_px": 0, "ring_px": 0, "adapt_every": 0})
+                         "learn_min_score", "adapt_rate", "adapt_min_score", "size_min_score"),
+              at_least={"downsample": 1, "min_area_px": 1, "speck_px": 1, "max_proposal_px": 1, "margin_px": 0, "ring_px": 0, "adapt_every": 0,
+                        "size_samples": 1})
