@@ -127,8 +127,9 @@ def hold_case(hand: HandModel, q: np.ndarray, R: np.ndarray, t: np.ndarray, cont
 
 
 def _blocks(case: HoldCase, limits: np.ndarray, settings: HoldSettings):
-    """One grasp's LP pieces for its six load cases: (equality matrix over [k, λ], its right-hand side
-    (zeros), inequality matrix over λ, its bound), λ the six blocks of cone coefficients."""
+    """One grasp's LP pieces for its six load cases: the equality matrix over [k, λ] (right-hand side
+    zeros), the inequality matrix over λ (the torque limits) and its bound; λ the six blocks of cone
+    coefficients."""
     edges = cone_edges(case.normals, settings.friction, settings.cone_edges)      # (C, E, 3)
     forces = edges.reshape(-1, 3).T                                               # (3, n) N per unit λ
     arms = np.repeat(case.points - case.mass_centre, settings.cone_edges, axis=0)

@@ -135,3 +135,10 @@ def test_the_hold_rank_orders_the_closed_states_by_margin():
     assert t["total_ms"] == pytest.approx(sum(t[f"{k}_ms"] for k in ("field", "anneal", "closing", "epsilon", "hold", "setup")))
     with pytest.raises(SynthesisError, match="rank"):
         PlannerSettings.flat(rank="best")
+
+
+def test_bench_studies_are_named_per_stage():
+    from synergrasp.cli import main
+
+    assert main(["bench", "synth", "--study", "hold"]) == 1      # robot's study, not synth's
+    assert main(["bench", "robot", "--study", "broad"]) == 1     # track's

@@ -12,6 +12,11 @@
   (m·g along ±x, ±y, ±z for 1 s each, moving < 2 cm and turning < 15° in the hand); a run the
   physics sanity checks flag (``sim_ok`` false) counts as neither.
 
+``--study hold`` (bench/held.py) instead: the hold predictor's precision and recall against MuJoCo
+over every closed candidate (``hold_predictor``), and the planner's own choice executed from the
+reach's end (``held_rate``, ``lift_success_rate`` over the 7 catalogue objects × seeds 0–9,
+``held_rate_meshes`` over our mesh set), with each plan's wrist errors.
+
 Plans: synthesised by ``synergrasp synthesize --verify`` (ball and cylinder, seeds 1–5, executed with
 the robot base the plan carries; each plan's check in simulation under ``verification``) when the
 planner is installed, otherwise the robot stage's hand-built plans; ``plans_source`` says which.
@@ -106,7 +111,11 @@ def _evaluate(plans: list[tuple[str, dict]], settings) -> dict:
     }
 
 
-def run(quick: bool = False) -> dict:
+def run(quick: bool = False, study: str | None = None) -> dict:
+    if study == "hold":
+        from synergrasp.bench.held import study as held_study
+
+        return held_study(quick)
     from synergrasp.robot.arm import forward_kinematics
     from synergrasp.robot.clik import plan_joint_path
     from synergrasp.robot.execute import ExecuteSettings, plan_frames

@@ -27,6 +27,10 @@ and the same collision rules; for the peers a colliding candidate costs a fixed 
   not, 4 of them open): per mesh the distance field's build time and its largest error within 1 cm
   of the surface, the first plan on the unseen mesh (field included) and plans with it cached.
 
+- ``held_rate`` and ``lift_success_rate``: the planner's own choice executed in MuJoCo from the reach's
+  end (bench/held.py) over the 7 catalogue objects × seeds 0–9 (quick: ball and cylinder, seed 0):
+  held = lifted and through the disturbance test, as everywhere; details under ``held``.
+
 Success (``success_rate``, per object ``per_object``): the plan is collision-free and its final
 choice holds (selection.py: a palm grasp, or ≥ 3 contacts with the thumb opposing and ε > 0), what
 the planner itself predicts. ``force_closure_rate`` is the former, stricter figure: collision-free,
@@ -145,7 +149,12 @@ def run(quick: bool = False) -> dict:
     from synergrasp.bench.meshes import mesh_figures
 
     meshes = mesh_figures(quick)
+    from synergrasp.bench.held import CATALOGUE, held_figures
+
+    held = held_figures(("ball", "cylinder") if quick else CATALOGUE, range(1 if quick else 10))
     return {
+        "held_rate": held["held_rate"],
+        "lift_success_rate": held["lift_success_rate"],
         "median_ms_per_plan": float(np.median(rows["ms"])),
         "median_q": float(np.median(rows["q"])),
         "success_rate": float(np.mean(rows["ok"])),
@@ -160,7 +169,8 @@ def run(quick: bool = False) -> dict:
         "median_total_ms_per_plan": float(np.median(np.add(rows["ms"], rows["eps_ms"]))),
         # the final choice: how often a kept state held, which one (0: the best Q), states closed
         "force_closure_rate": float(np.mean(rows["fc"])),
-        "selection": {"held_rate": float(np.mean(rows["holds"])), "mean_rank": float(np.mean(rows["rank"])),
+        # the planner's own prediction that its choice holds (not a simulated hold: ``held_rate``)
+        "selection": {"predicted_hold_rate": float(np.mean(rows["holds"])), "mean_rank": float(np.mean(rows["rank"])),
                       "mean_closings": float(np.mean(rows["closings"])), "mean_chains": float(np.mean(rows["chains"]))},
         "best_q_only": {"success_rate": float(np.mean(rows["ok_best_q"])), "median_q": float(np.median(rows["q_best_q"]))},
         # besides its 1000 Q evaluations a chain draws this many colliding neighbours (collision check only)
@@ -180,5 +190,6 @@ def run(quick: bool = False) -> dict:
         "peer_seeds": len(peer_seeds),
         # our mesh set (bench/meshes.py): distance-field build and accuracy, plans with the field cached
         "mesh": meshes,
+        "held": {k: v for k, v in held.items() if k not in ("held_rate", "lift_success_rate")},
         **warm,
     }

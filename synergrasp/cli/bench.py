@@ -11,6 +11,8 @@ from synergrasp.cli.app import app
 from synergrasp.cli.common import console, emit_json, key_value_table
 from synergrasp.errors import SynergraspError
 
+#: The one study each stage that has one runs with ``--study``.
+STUDIES = {"track": "broad", "robot": "hold"}
 STAGES = ["capture", "detect", "track", "ingest", "synth", "robot", "retarget", "scale", "faults"]
 
 
@@ -19,13 +21,15 @@ def bench(
     stage: str = typer.Argument(..., help="One of: " + ", ".join(STAGES)),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object of figures."),
     quick: bool = typer.Option(False, "--quick", help="A reduced run (smaller data, fewer repeats)."),
-    study: str = typer.Option(None, "--study", help="track only: 'broad', on held-out hands, markers and cameras."),
+    study: str = typer.Option(None, "--study", help="track: 'broad', on held-out hands, markers and cameras; robot: "
+                              "'hold', the hold predictor and the planner's own choice held in simulation."),
 ) -> None:
     """Measure a stage on generated data and report its figures (docs/bench.md lists the keys)."""
     if stage not in STAGES:
         raise SynergraspError(f"unknown bench stage {stage!r}; choose one of {', '.join(STAGES)}")
-    if study is not None and stage != "track":
-        raise SynergraspError(f"--study is a track benchmark option, not one of bench {stage}")
+    if study is not None and STUDIES.get(stage) != study:
+        raise SynergraspError(f"--study {study} is not a study of bench {stage} (studies: "
+                              + ", ".join(f"{s} {n}" for s, n in STUDIES.items()) + ")")
     module = importlib.import_module(f"synergrasp.bench.{stage}")
     extra = {} if study is None else {"study": study}
     figures = {"stage": stage, **module.run(quick=quick, **extra), "cores": os.cpu_count()}
