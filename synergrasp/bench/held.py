@@ -17,8 +17,6 @@ plan count as not held.
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 
 #: The catalogue objects of the held-rate target (issue 15).
@@ -40,8 +38,7 @@ def _run(plan, settings) -> dict:
 
 
 def _cases(objects, seeds, mesh_folder, planning):
-    """(object, seed, plans) for each object and seed: ``planning(scene, synergies, PlannerSettings)``'s
-    plans, warnings silenced (a plan's warnings are in the plan)."""
+    """(object, seed, plans) for each object and seed: ``planning(scene, synergies, PlannerSettings, seed)``'s."""
     from synergrasp.synthesis.objects import load_scene
     from synergrasp.synthesis.planner import PlannerSettings, load_synergies
 
@@ -49,9 +46,7 @@ def _cases(objects, seeds, mesh_folder, planning):
     for name in objects:
         scene = load_scene(str(mesh_folder / f"{name}.stl") if mesh_folder is not None else name)
         for seed in seeds:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                yield name, seed, planning(scene, syn, PlannerSettings, seed)
+            yield name, seed, planning(scene, syn, PlannerSettings, seed)
 
 
 def held_figures(objects=CATALOGUE, seeds=range(10), rank: str = "hold", mesh_folder=None) -> dict:
