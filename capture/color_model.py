@@ -65,7 +65,7 @@ class ColorSettings:
               fractions=("gate_prob", "prior_weight", "floor"), at_least={"min_value": 0})
 
 
-def blue_prior(settings: ColorSettings) -> np.ndarray:
+def _blue_prior(settings: ColorSettings) -> np.ndarray:
     """The default model: (HUE_BINS, SAT_BINS) probabilities, a flat-topped blue hue band × a
     saturation logistic."""
     hue = np.arange(HUE_BINS, dtype=float)
@@ -93,13 +93,13 @@ def _blur(hist: np.ndarray, sigma: tuple[float, float]) -> np.ndarray:
     return blurred[pad:-pad].astype(float)
 
 
-def background_density(bg: np.ndarray, settings: ColorSettings) -> np.ndarray:
+def _background_density(bg: np.ndarray, settings: ColorSettings) -> np.ndarray:
     """The blurred, normalised background density from its counts (HUE_BINS, SAT_BINS)."""
     b = _blur(bg, settings.bg_sigma)
     return b / max(b.sum(), 1e-12)
 
 
-def marker_probability(fg: np.ndarray, bg_density: np.ndarray, prior: np.ndarray, settings: ColorSettings) -> np.ndarray:
+def _marker_probability(fg: np.ndarray, bg_density: np.ndarray, prior: np.ndarray, settings: ColorSettings) -> np.ndarray:
     """Marker probability per colour from marker counts, the background density and the prior.
 
     All arrays (HUE_BINS, SAT_BINS). The learnt shape L = f / (f + floor·max f), f the blurred
@@ -125,7 +125,7 @@ class ColorModel:
         self.settings = settings or ColorSettings()
         self.fg: np.ndarray | None = None
         self.bg: np.ndarray | None = None
-        self.prior = blue_prior(self.settings)
+        self.prior = _blue_prior(self.settings)
         self._set(self.prior)
 
     @property
@@ -151,11 +151,11 @@ class ColorModel:
                 np.array([hi_h, 255, 255], np.uint8))
 
     def fit(self, fg: np.ndarray, bg: np.ndarray) -> None:
-        """Learn from marker counts ``fg`` and background counts ``bg`` (see :func:`marker_probability`)."""
+        """Learn from marker counts ``fg`` and background counts ``bg`` (see :func:`_marker_probability`)."""
         self.fg = np.asarray(fg, dtype=float).copy()
         self.bg = np.asarray(bg, dtype=float).copy()
-        self._bg_density = background_density(self.bg, self.settings)
-        self._set(marker_probability(self.fg, self._bg_density, self.prior, self.settings))
+        self._bg_density = _background_density(self.bg, self.settings)
+        self._set(_marker_probability(self.fg, self._bg_density, self.prior, self.settings))
 
     def adapt(self, fg: np.ndarray, rate: float) -> None:
         """Blend new marker counts into the learnt ones: fg ← (1−rate)·fg + rate·new (both as
@@ -165,4 +165,4 @@ class ColorModel:
             return
         old = self.fg / max(self.fg.sum(), 1e-12)
         self.fg = (1.0 - rate) * old + rate * (fg / total)
-        self._set(marker_probability(self.fg, self._bg_density, self.prior, self.settings))
+        self._set(_marker_probability(self.fg, self._bg_density, self.prior, self.settings))

@@ -218,7 +218,7 @@ def _cholesky_solve_nb(A, b, x):
 
 
 @njit(cache=True)
-def solve_nb(q0, q_ref, tip_target, pair_target, w_tip, w_pair, reg, w_col, margin, lower, upper, base_R, base_p, lengths,
+def _solve_nb(q0, q_ref, tip_target, pair_target, w_tip, w_pair, reg, w_col, margin, lower, upper, base_R, base_p, lengths,
              radius, palm_contact, palm_centre, palm_half, max_iter, tol, out):
     """Retarget one posture: LM from q0 (15,) within [lower, upper]; the solution into out (15,). Returns the final cost.
 
@@ -292,6 +292,6 @@ def solve_many_nb(q_start, chain, tip_target, pair_target, w_tip, w_pair, reg, w
     q = np.empty(15)
     for n in range(tip_target.shape[0]):
         start = out[n - 1] if chain and n > 0 else q_start[n]
-        costs[n] = solve_nb(start, start, tip_target[n], pair_target[n], w_tip, w_pair[n], reg, w_col, margin, lower, upper,
+        costs[n] = _solve_nb(start, start, tip_target[n], pair_target[n], w_tip, w_pair[n], reg, w_col, margin, lower, upper,
                             base_R, base_p, lengths, radius, palm_contact, palm_centre, palm_half, max_iter, tol, q)
         out[n] = q

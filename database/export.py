@@ -57,7 +57,7 @@ PLAN_COLUMNS = ["id", "object", "object_kind", "object_path", "object_sha256", "
                 "execute_s", "finished_at"]
 
 
-def plans_table(db: GraspDatabase) -> pd.DataFrame:
+def _plans_table(db: GraspDatabase) -> pd.DataFrame:
     """The plans table flattened for a learning pipeline: one row per plan, one number per column.
 
     Beside the table's own columns (booleans as 0/1, null where not known): ``amplitude_0``,
@@ -90,9 +90,9 @@ def plans_table(db: GraspDatabase) -> pd.DataFrame:
 
 
 def export_plans(db: GraspDatabase, out: str | Path) -> Path:
-    """Write :func:`plans_table` to ``out`` (Parquet, or CSV for a .csv name), whole or not at all."""
+    """Write :func:`_plans_table` to ``out`` (Parquet, or CSV for a .csv name), whole or not at all."""
     out = Path(out)
-    table = plans_table(db)
+    table = _plans_table(db)
     if out.suffix.lower() == ".csv":
         with atomic_path(out) as tmp:
             table.to_csv(tmp, index=False)

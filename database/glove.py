@@ -82,7 +82,7 @@ class GloveGrasp:
     wrist_rpy: np.ndarray | None = None
 
 
-def split_repetitions(t: np.ndarray, gap_s: float) -> list[tuple[int, int]]:
+def _split_repetitions(t: np.ndarray, gap_s: float) -> list[tuple[int, int]]:
     """Sample ranges [start, stop) of the repetitions in concatenated time stamps t (n,) s."""
     t = np.asarray(t, dtype=float).reshape(-1)
     dt = np.diff(t)
@@ -146,7 +146,7 @@ def read_west_hogan(x_path: str | Path, t_path: str | Path | None = None, settin
             raise FormatError(f"{x_path}: cell ({s + 1}, {o + 1}) holds non-finite angles (NaN or inf)")
         x = x * WEST_HOGAN_SIGNS
         obj = WEST_HOGAN_OBJECTS[o] if o < len(WEST_HOGAN_OBJECTS) else f"object_{o + 1}"
-        for rep, (a, b) in enumerate(split_repetitions(t, settings.gap_s), start=1):
+        for rep, (a, b) in enumerate(_split_repetitions(t, settings.gap_s), start=1):
             posture, stability, i0, i1 = grasp_posture(t[a:b], x[a:b], settings)
             grasps.append(GloveGrasp(
                 subject=f"west-hogan-{s + 1}", object=obj, grasp_type=None, trial=str(rep),

@@ -81,7 +81,7 @@ METADATA_KEYS = ("subject", "object", "grasp_type", "trial")
 SIDECAR_SUFFIXES = (".meta.json", ".meta.yaml", ".meta.yml")
 
 
-def sidecar_path(path: str | Path) -> Path:
+def _sidecar_path(path: str | Path) -> Path:
     """The metadata sidecar of ``NAME.mcap``: the first of ``NAME.meta.json``, ``.meta.yaml``,
     ``.meta.yml`` that exists (``NAME.meta.json`` when none does)."""
     path = Path(path)
@@ -108,11 +108,11 @@ def _read_sidecar(side: Path) -> dict:
     return extra
 
 
-def session_metadata(path: str | Path, recorded: dict, given: dict) -> dict:
+def _session_metadata(path: str | Path, recorded: dict, given: dict) -> dict:
     """The recording's own metadata, overridden by a sidecar (``NAME.meta.json`` or ``NAME.meta.yaml``)
     beside it, overridden by what the command line gives (values as strings, like MCAP metadata)."""
     merged = dict(recorded or {})
-    side = sidecar_path(path)
+    side = _sidecar_path(path)
     if side.is_file():
         merged.update({k: str(v) for k, v in _read_sidecar(side).items() if v is not None})
     merged.update({k: str(v) for k, v in (given or {}).items() if v is not None})
@@ -265,7 +265,7 @@ class _Ingester:
             return SessionOutcome(path, "failed", sid, str(payload))
 
     def _write(self, cur, path: str, sid: int, result: Any) -> SessionOutcome:
-        metadata = session_metadata(path, getattr(result, "metadata", {}) or {}, self.metadata)
+        metadata = _session_metadata(path, getattr(result, "metadata", {}) or {}, self.metadata)
         subject_id = self.db.ensure(cur, "subjects", metadata.get("subject"))
         description = metadata.get("object_description")
         if isinstance(description, str):  # MCAP metadata values are strings: a JSON object here
@@ -290,7 +290,7 @@ class _Ingester:
         if geometry is not None:
             metadata["hand_length"] = geometry.hand_length
         if result.grasp is not None:
-            self.db.insert(cur, "grasps", grasp_row(
+            self.db.insert(cur, "grasps", _grasp_row(
                 result.grasp, self.mapping, geometry, source="session", session_id=sid, subject_id=subject_id, object_id=object_id,
                 grasp_type_id=grasp_type_id, trial=trial,
             ))
@@ -306,7 +306,7 @@ class _Ingester:
         notes = [] if grasps else ["no grasp instant found"]
         if not any(metadata.get(k) for k in METADATA_KEYS):
             notes.append(f"warning: no metadata ({', '.join(METADATA_KEYS)}): give --subject/--object/--grasp-type/"
-                         f"--trial or {sidecar_path(path).name}, or fix it with synergrasp db set-meta")
+                         f"--trial or {_sidecar_path(path).name}, or fix it with synergrasp db set-meta")
         return SessionOutcome(path, "done", sid, "; ".join(notes), frames=frames, grasps=grasps)
 
     @staticmethod
@@ -325,7 +325,7 @@ class _Ingester:
         return len(rows)
 
 
-def grasp_row(grasp: Any, mapping: str = "kinematic", geometry: Any = None, **columns) -> dict:
+def _grasp_row(grasp: Any, mapping: str = "kinematic", geometry: Any = None, **columns) -> dict:
     """A grasps-table row from a GraspInstant-like object (joints (17,), wrist_camera/wrist_task (6,)); its robot
     columns by ``mapping`` (retarget.py) with the subject's calibrated hand ``geometry`` (None: the default hand)."""
     joints = np.asarray(grasp.joints, dtype=float).reshape(17)

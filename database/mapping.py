@@ -120,7 +120,7 @@ def _human_to_robot_matrix() -> np.ndarray:
 HUMAN_TO_ROBOT: np.ndarray = _human_to_robot_matrix()
 
 
-def layout_to_human_matrix(layout: str) -> np.ndarray:
+def _layout_to_human_matrix(layout: str) -> np.ndarray:
     """The (17, n) selection matrix of an external layout; rows of unmeasured human joints are NaN."""
     names, source = LAYOUTS[layout]
     col = {name: i for i, name in enumerate(names)}
@@ -135,7 +135,7 @@ def layout_to_human_matrix(layout: str) -> np.ndarray:
 
 def layout_to_human(values: np.ndarray, layout: str) -> np.ndarray:
     """External joint vectors (..., n) rad → human postures (..., 17) rad, NaN where unmeasured."""
-    a = layout_to_human_matrix(layout)
+    a = _layout_to_human_matrix(layout)
     x = np.asarray(values, dtype=float)
     out = x @ np.nan_to_num(a).T
     out[..., np.isnan(a[:, 0])] = np.nan
@@ -151,7 +151,7 @@ def human_to_robot(human: np.ndarray) -> np.ndarray:
     return np.clip(robot, ROBOT_LIMITS[:, 0], ROBOT_LIMITS[:, 1])
 
 
-def layout_to_robot(values: np.ndarray, layout: str) -> np.ndarray:
+def _layout_to_robot(values: np.ndarray, layout: str) -> np.ndarray:
     """External joint vectors (..., n) rad → robot postures (..., 15) rad inside ROBOT_LIMITS."""
     return human_to_robot(layout_to_human(values, layout))
 
@@ -163,4 +163,4 @@ def human_direction_to_robot(direction: np.ndarray) -> np.ndarray:
 
 def layout_direction_to_human(direction: np.ndarray, layout: str) -> np.ndarray:
     """Directions (..., n) of an external layout → (..., 17); unmeasured joints 0 (no motion)."""
-    return np.asarray(direction, dtype=float) @ np.nan_to_num(layout_to_human_matrix(layout)).T
+    return np.asarray(direction, dtype=float) @ np.nan_to_num(_layout_to_human_matrix(layout)).T

@@ -150,7 +150,7 @@ def with_self_collision(synergies: Synergies) -> tuple[Synergies, list[str]]:
             f"({region.describe()} of it); synthesis starts only from the rest"]
 
 
-def select_postures(grasps: pd.DataFrame, space: str) -> tuple[np.ndarray, np.ndarray]:
+def _select_postures(grasps: pd.DataFrame, space: str) -> tuple[np.ndarray, np.ndarray]:
     """(postures (N, J), task-frame wrist rpy (M, 3) of the grasps that have one) from a grasps table."""
     if space not in SPACES:
         raise DatabaseError(f"unknown joint space {space!r}; use robot or human")
@@ -161,7 +161,7 @@ def select_postures(grasps: pd.DataFrame, space: str) -> tuple[np.ndarray, np.nd
     return postures, rpy[np.all(np.isfinite(rpy), axis=1)]
 
 
-def grasp_mappings(db: GraspDatabase, grasps: pd.DataFrame) -> tuple[list[str], list[float | None]]:
+def _grasp_mappings(db: GraspDatabase, grasps: pd.DataFrame) -> tuple[list[str], list[float | None]]:
     """(how each grasp's robot columns were mapped, its subject's hand length or None) from its session or import."""
     sessions = dict(db.conn.execute("SELECT id, metadata FROM sessions").fetchall())
     imports = dict(db.conn.execute("SELECT id, details FROM imports").fetchall())
@@ -184,7 +184,7 @@ def _remap(db: GraspDatabase, grasps: pd.DataFrame, postures: np.ndarray, mappin
 
     if mapping not in ("kinematic", "joint"):
         raise DatabaseError(f"unknown mapping {mapping!r}; use kinematic or joint")
-    mappings, lengths = grasp_mappings(db, grasps)
+    mappings, lengths = _grasp_mappings(db, grasps)
     human = grasps[JOINT_NAMES].to_numpy(dtype=float)
     out = postures.copy()
     redo = np.array([m != mapping for m in mappings])
@@ -203,7 +203,7 @@ def extract_synergies(
     if grasps.empty:
         described = ", ".join(f"{k}={'|'.join(v)}" for k, v in (where or {}).items()) or "no filter"
         raise DatabaseError(f"no grasps match the selection ({described}) in {db.path}")
-    postures, rpy = select_postures(grasps, settings.space)
+    postures, rpy = _select_postures(grasps, settings.space)
     remapped = 0
     if settings.space == "robot":
         postures, remapped = _remap(db, grasps, postures, settings.mapping)
@@ -224,7 +224,7 @@ def extract_synergies(
     return fit_synergies(postures, names, hand, rpy, settings, source), grasps
 
 
-def render_scree_plot(path: str | Path, explained_variance_ratio: np.ndarray, n_components: int, title: str = "") -> None:
+def _render_scree_plot(path: str | Path, explained_variance_ratio: np.ndarray, n_components: int, title: str = "") -> None:
     """Draw a scree plot PNG to ``path``: variance ratio per component (bars), cumulative (line)."""
     import matplotlib
 
@@ -271,7 +271,7 @@ def store_synergies(
         data = fit.synergies.to_dict()
         cur.execute("UPDATE synergy_sets SET data = ? WHERE id = ?", (json.dumps(data), set_id))
         tmp[0].write_text(json.dumps(data, indent=2, allow_nan=False) + "\n")
-        render_scree_plot(tmp[1], fit.explained_variance_ratio_all, fit.synergies.n_components,
+        _render_scree_plot(tmp[1], fit.explained_variance_ratio_all, fit.synergies.n_components,
                           f"synergy set {set_id}: {fit.synergies.source.get('grasps')} grasps, {fit.synergies.hand}")
         if graspit_xml:
             tmp[2].write_text(graspit_xml_text(fit.synergies))

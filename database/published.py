@@ -196,7 +196,7 @@ SAMPLES = 400
 SAMPLE_SEED = 0
 
 
-def human_postures(synergies: Synergies, n: int = SAMPLES, seed: int = SAMPLE_SEED) -> np.ndarray:
+def _human_postures(synergies: Synergies, n: int = SAMPLES, seed: int = SAMPLE_SEED) -> np.ndarray:
     """(n, 17) human postures (rad; unmeasured joints NaN) of a set: mean + Σ aᵢ eᵢ, a uniform in its amplitude box."""
     layout = HANDS[synergies.hand][1]
     lo, hi = synergies.amplitude_limits[:, 0], synergies.amplitude_limits[:, 1]
@@ -245,7 +245,7 @@ def to_robot(synergies: Synergies, mapping: str = "kinematic", clip: bool = Fals
         )
         robot, notes = with_self_collision(robot)
         return robot, {"out_of_limits": {}, "warnings": notes}
-    human, counts = checked(human_postures(synergies), clip)
+    human, counts = checked(_human_postures(synergies), clip)
     notes = [describe(counts, SAMPLES, clip)] if counts else []
     robot = map_human(human, "kinematic")
     k = min(synergies.n_components, len(ROBOT_JOINT_NAMES))

@@ -139,7 +139,7 @@ def thumb_finger_distances(human: np.ndarray, geometry: HandGeometry) -> np.ndar
     return np.linalg.norm(tips[..., 1:, :] - tips[..., :1, :], axis=-1)
 
 
-def pair_weights(distance: np.ndarray, settings: RetargetSettings) -> np.ndarray:
+def _pair_weights(distance: np.ndarray, settings: RetargetSettings) -> np.ndarray:
     """Weights (...) of thumb→finger vectors at human distances (m): pinch_weight for a pinch, then
     pair_weight falling linearly to 0 at ``pair_range`` (far pairs say little of opposition, and a
     thumb that cannot reach its own target must not drag the fingers after it)."""
@@ -170,7 +170,7 @@ def retarget(human: np.ndarray, geometry: HandGeometry | None = None, settings: 
     touch = 2 * hand.radius + settings.pinch_gap
     norm = np.maximum(np.linalg.norm(pair, axis=-1, keepdims=True), 1e-9)
     pair_target = np.ascontiguousarray(np.where(pinched[..., None], pair / norm * touch, pair))
-    w_pair = pair_weights(distance, settings)
+    w_pair = _pair_weights(distance, settings)
     q_start = np.ascontiguousarray(human_to_robot(h) if start is None else np.atleast_2d(np.asarray(start, dtype=float)))
     out, costs = _solve(q_start, chain, tip_target, pair_target, w_pair, settings)
     if not chain:

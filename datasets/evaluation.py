@@ -22,7 +22,7 @@ from synergrasp.datasets.truth import Truth, read_truth
 from synergrasp.estimation.handmodel import JOINT_NAMES, WRIST_NAMES
 
 
-def geodesic_angle(rpy_a: np.ndarray, rpy_b: np.ndarray) -> np.ndarray:
+def _geodesic_angle(rpy_a: np.ndarray, rpy_b: np.ndarray) -> np.ndarray:
     """Angle (rad) of the rotation between orientations (..., 3) rpy a and b."""
     a = Rotation.from_euler("xyz", np.asarray(rpy_a, float).reshape(-1, 3))
     b = Rotation.from_euler("xyz", np.asarray(rpy_b, float).reshape(-1, 3))
@@ -45,7 +45,7 @@ def compare_trajectory(trajectory: pd.DataFrame, truth: Truth | str, grasp_joint
     ok = status == "tracking"
     err = traj[JOINT_NAMES].to_numpy(float) - true[JOINT_NAMES].to_numpy(float)
     dpos = traj[WRIST_NAMES[:3]].to_numpy(float) - true[WRIST_NAMES[:3]].to_numpy(float)
-    drot = geodesic_angle(traj[WRIST_NAMES[3:]].to_numpy(float), true[WRIST_NAMES[3:]].to_numpy(float))
+    drot = _geodesic_angle(traj[WRIST_NAMES[3:]].to_numpy(float), true[WRIST_NAMES[3:]].to_numpy(float))
     row = {
         "frames": int(len(frames)),
         "tracking": int(ok.sum()),

@@ -165,13 +165,13 @@ def _session_rng(spec: SessionSpec) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(w) & 0xFFFFFFFF for w in words]))
 
 
-def min_jerk(x: np.ndarray) -> np.ndarray:
+def _min_jerk(x: np.ndarray) -> np.ndarray:
     """The minimum-jerk profile 10x³ − 15x⁴ + 6x⁵ of x clipped to [0, 1]."""
     x = np.clip(x, 0.0, 1.0)
     return x**3 * (10.0 - 15.0 * x + 6.0 * x * x)
 
 
-def camera_pose(settings: GeneratorSettings, rng: np.random.Generator, given: CameraPose | None = None) -> np.ndarray:
+def _camera_pose(settings: GeneratorSettings, rng: np.random.Generator, given: CameraPose | None = None) -> np.ndarray:
     """(4, 4) camera → task transform of a camera looking at the work area from above its −Y side
     (distance, elevation and azimuth from ``given`` when it is given; the same draws either way)."""
     look = np.asarray(settings.look_at) + rng.uniform(-1, 1, 3) * settings.look_at_jitter_m
@@ -267,7 +267,7 @@ class Motion:
 
         t = np.asarray(t, float)
         tau = np.clip((t - self.t_reach) / self.reach_s, 0.0, 1.0)
-        s = min_jerk(tau)
+        s = _min_jerk(tau)
         pos = self.start[:3, 3] + s[:, None] * (self.goal[:3, 3] - self.start[:3, 3])
         pos[:, 2] += self.lift_m * 16.0 * tau**2 * (1.0 - tau) ** 2
         slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([self.start[:3, :3], self.goal[:3, :3]])))
@@ -275,8 +275,8 @@ class Motion:
         poses[:, :3, :3] = slerp(s).as_matrix()
         poses[:, :3, 3] = pos
         # preshaping starts a little after the wrist and is done before it arrives
-        pre = self.rest + min_jerk((tau - 0.1) / 0.8)[:, None] * (self.preshape - self.rest)
-        close = min_jerk((t - self.t_reach - self.reach_s) / self.close_s)[:, None]
+        pre = self.rest + _min_jerk((tau - 0.1) / 0.8)[:, None] * (self.preshape - self.rest)
+        close = _min_jerk((t - self.t_reach - self.reach_s) / self.close_s)[:, None]
         return poses, pre + close * (self.posture - self.preshape)
 
 
@@ -388,7 +388,7 @@ def generate_session(spec: SessionSpec, out_dir, settings: GeneratorSettings | N
         room = _room((rig.table_front_m, rig.table_left_m))
     k = settings.intrinsics()
 
-    task_from_camera = camera_pose(settings, rng, None if rig is None else rig.camera)
+    task_from_camera = _camera_pose(settings, rng, None if rig is None else rig.camera)
     camera_from_task = np.linalg.inv(task_from_camera)
     object_xy = np.asarray(settings.object_at) + rng.uniform(-1, 1, 2) * settings.object_jitter_m
     base = catalogue_scene(spec.object)

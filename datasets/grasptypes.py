@@ -258,7 +258,7 @@ def grasp_target(
     scene = catalogue_scene(object_name)
     style = STYLES[grasp_type]
     if skin_dims is None:
-        skin_dims = HandSkin().scaled(hand_scale_of(geometry))
+        skin_dims = HandSkin().scaled(_hand_scale_of(geometry))
     from_above = scene.target.top < style.low_object_m
     rot = rpy_to_matrix(np.array(style.rpy_low if from_above else style.rpy))
     shift = np.zeros(3)
@@ -297,6 +297,6 @@ def _lowest_skin_point(posture: np.ndarray, geometry: HandGeometry, skin_dims: H
     return float(min(z.min(), prim.triangles[..., 2].min()))
 
 
-def hand_scale_of(geometry: HandGeometry) -> float:
+def _hand_scale_of(geometry: HandGeometry) -> float:
     """The hand's size relative to the reference hand (ratio of hand lengths)."""
     return geometry.hand_length / HandGeometry.reference().hand_length

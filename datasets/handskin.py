@@ -115,7 +115,7 @@ def _finger_psi(joints: np.ndarray, geometry: HandGeometry) -> np.ndarray:
     return np.stack(cols, axis=-1)
 
 
-def bone_normals(joints: np.ndarray, markers: np.ndarray, geometry: HandGeometry) -> np.ndarray:
+def _bone_normals(joints: np.ndarray, markers: np.ndarray, geometry: HandGeometry) -> np.ndarray:
     """Dorsal unit normals of the 15 finger bones, (..., 15, 3), hand frame.
 
     joints: (..., 17) rad; markers: (..., 21, 3) the model's markers for those joints.
@@ -128,7 +128,7 @@ def bone_normals(joints: np.ndarray, markers: np.ndarray, geometry: HandGeometry
     return np.cross(d, axis)
 
 
-def marker_normals(bone_n: np.ndarray) -> np.ndarray:
+def _marker_normals(bone_n: np.ndarray) -> np.ndarray:
     """Dorsal unit normals of the 21 markers from the bone normals (..., 15, 3) → (..., 21, 3).
 
     Palm markers face −Y; a joint marker faces between its two bones; a tip faces like its bone.
@@ -158,8 +158,8 @@ def _bones(q: np.ndarray, geometry: HandGeometry, skin_dims: HandSkin
     and the capsules lie under the markers as before.
     """
     m = markers_in_hand(q, geometry)
-    bn = bone_normals(q, m, geometry)
-    normals = marker_normals(bn)
+    bn = _bone_normals(q, m, geometry)
+    normals = _marker_normals(bn)
     h = skin_dims.marker_height
     centres, drawn, raise_by = m, m, 0.0
     if h is not None:

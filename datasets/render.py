@@ -8,7 +8,7 @@ front surface; a marker is visible when the hand and the scene leave its centre 
 its disc open (another marker over it does not hide it).
 
 :class:`FrameRenderer` puts the two together per frame: the hand's shadow on the table
-(:func:`cast_hand_shadows`, a ray to the light from each table pixel near it) and, when asked,
+(:func:`_cast_hand_shadows`, a ray to the light from each table pixel near it) and, when asked,
 motion blur (the colour is the mean of the hand at two instants of the exposure).
 
 Rays: pixel (u, v) has direction ((u − cx)/fx, (v − cy)/fy, 1) in the camera frame, so the ray
@@ -204,7 +204,7 @@ def draw_hand(color, depth, ident, caps, radii, cap_rgb, tris, tri_rgb, discs, d
 
 
 @njit(cache=True, nogil=True)
-def cast_hand_shadows(color, ident, table_xy, stamp, mark, caps, radii, boxes, tris, tri_boxes, light, factor):
+def _cast_hand_shadows(color, ident, table_xy, stamp, mark, caps, radii, boxes, tris, tri_boxes, light, factor):
     """Darken table pixels (by ``factor``) whose way to the light is blocked by a capsule or triangle.
 
     caps (K, 2, 3) task frame, radii (K,), boxes (K, 4) pixel boxes (v0, v1, u0, u1) of each
@@ -297,7 +297,7 @@ def hand_box(capsules: np.ndarray, radii: np.ndarray, fx: float, fy: float, cx: 
 
 
 @njit(cache=True, nogil=True)
-def blend_half(color, other, rows0, rows1, cols0, cols1):
+def _blend_half(color, other, rows0, rows1, cols0, cols1):
     """color ← (color + other) / 2 in the block [rows0:rows1, cols0:cols1] ((H, W, 3) uint8 both)."""
     for v in range(rows0, rows1):
         for u in range(cols0, cols1):
@@ -311,7 +311,7 @@ VISIBLE_FRACTION = 0.4
 MIN_SHOWN_PX = 4
 
 
-def marker_visibility(idents: list[np.ndarray], centre_px: np.ndarray, open_centre: list[np.ndarray],
+def _marker_visibility(idents: list[np.ndarray], centre_px: np.ndarray, open_centre: list[np.ndarray],
                       open_px: list[np.ndarray], expected_px: np.ndarray) -> np.ndarray:
     """(21,) bool: marker m is visible when, in every one of ``idents`` (the instants of a blurred
     exposure), its centre pixel shows a marker that neither the hand nor the scene hides it
@@ -338,7 +338,7 @@ def marker_visibility(idents: list[np.ndarray], centre_px: np.ndarray, open_cent
     return centre | (shown >= need)
 
 
-def disc_area_px(centres: np.ndarray, normals: np.ndarray, radius: float, fx: float, fy: float) -> np.ndarray:
+def _disc_area_px(centres: np.ndarray, normals: np.ndarray, radius: float, fx: float, fy: float) -> np.ndarray:
     """(M,) projected area (px) of discs of ``radius`` m at centres (M, 3) with normals (M, 3), camera
     frame: π·(f·r/z)²·|cos θ| for the angle θ between the normal and the line of sight."""
     dist = np.linalg.norm(centres, axis=1)
@@ -393,7 +393,7 @@ class FrameRenderer:
         prim: the hand's skin this frame (camera frame); drawn
         (21,) which markers are painted. earlier: the skin at the exposure's start for motion blur
         — the colour is then the mean of both instants (depth stays sharp), and a marker is visible
-        when it shows at both (see :func:`marker_visibility`).
+        when it shows at both (see :func:`_marker_visibility`).
         The buffers are reused by the next call.
         """
         # the pixel of each marker's centre at the exposure's end: the marker must show there at both instants
@@ -401,17 +401,17 @@ class FrameRenderer:
         centre_px = np.rint(np.stack([self.fx * prim.markers[:, 0] / z + self.cx,
                                       self.fy * prim.markers[:, 1] / z + self.cy], axis=1)).astype(np.int64)
         color, depth, ident, open_px, open_centre = self._draw(0, prim, drawn, centre_px)
-        area = disc_area_px(prim.markers, prim.normals, self.marker_radius, self.fx, self.fy)
+        area = _disc_area_px(prim.markers, prim.normals, self.marker_radius, self.fx, self.fy)
         idents, centres, pixels = [ident], [open_centre], [open_px]
         if earlier is not None:
             h, w = depth.shape
             box = hand_box(np.stack([prim.capsules, earlier.capsules]), prim.radii, self.fx, self.fy, self.cx, self.cy, w, h)
             other, _, ident_b, open_b, centre_b = self._draw(1, earlier, drawn, centre_px, box)
-            blend_half(color, other, box[0].start, box[0].stop, box[1].start, box[1].stop)
+            _blend_half(color, other, box[0].start, box[0].stop, box[1].start, box[1].stop)
             idents.append(ident_b)
             centres.append(centre_b)
             pixels.append(open_b)
-        visible = marker_visibility(idents, centre_px, centres, pixels, area) & drawn
+        visible = _marker_visibility(idents, centre_px, centres, pixels, area) & drawn
         if self.table_xy is not None:
             self._shadow(color, ident, prim)
         return color, depth, visible
@@ -425,7 +425,7 @@ class FrameRenderer:
         tris = prim.triangles @ rot.T + tr
         self._stamp += 1
         factor = self.ambient / (self.ambient + (1.0 - self.ambient) * light[2])
-        cast_hand_shadows(color, ident, self.table_xy, self._stamp, self._mark, caps, prim.radii,
+        _cast_hand_shadows(color, ident, self.table_xy, self._stamp, self._mark, caps, prim.radii,
                           self._shadow_boxes(caps, prim.radii, ident.shape), tris,
                           self._shadow_boxes(tris, np.zeros(len(tris)), ident.shape), light, factor)
 

@@ -3,13 +3,13 @@
 From unlabelled 3-D detections of the first frames, with no ground truth:
 
 1. the calibration window: it ends when the hand starts to move (:class:`MotionWatch`);
-2. the stable points of the window (:func:`consensus_points`): detections clustered across frames;
+2. the stable points of the window (:func:`_consensus_points`): detections clustered across frames;
 3. which point is which marker (:func:`label_markers`): a reference hand template, oriented by the
    geometry (palm plane normal away from the camera since the palm faces the table, fingers along
    the long axis, the wrist the end far from the fingertips, the thumb on +Z of a right hand), is
    fitted by a similarity ICP whose correspondences come from Hungarian assignment, so distractors
    stay unlabelled;
-4. the subject's geometry (:func:`fit_geometry`): the hand is flat and every marker rides on a joint
+4. the subject's geometry (:func:`_fit_geometry`): the hand is flat and every marker rides on a joint
    centre, so segment lengths are marker distances (averaged over the window's frames) and splay
    angles are directions in the palm plane; the wrist pose is the hand frame those markers define;
 5. the task frame (:func:`task_frame`): origin under the calibration wrist on the table, X forward
@@ -128,7 +128,7 @@ class MotionWatch:
         return False
 
 
-def consensus_points(clouds: list[np.ndarray], settings: CalibrationSettings | None = None) -> tuple[np.ndarray, np.ndarray]:
+def _consensus_points(clouds: list[np.ndarray], settings: CalibrationSettings | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Points that stay put over the calibration frames.
 
     clouds: per frame (N_i, 3) detections (camera, m). Returns (points (P, 3) cluster means,
@@ -165,7 +165,7 @@ def consensus_points(clouds: list[np.ndarray], settings: CalibrationSettings | N
     return points, per_frame
 
 
-def umeyama(src: np.ndarray, dst: np.ndarray, with_scale: bool = True) -> tuple[float, np.ndarray, np.ndarray]:
+def _umeyama(src: np.ndarray, dst: np.ndarray, with_scale: bool = True) -> tuple[float, np.ndarray, np.ndarray]:
     """Least-squares similarity dst ≈ s·R·src + t (Kabsch/Umeyama). src, dst: (K, 3). Returns (s, R, t)."""
     mu_s, mu_d = src.mean(axis=0), dst.mean(axis=0)
     a, b = src - mu_s, dst - mu_d
@@ -179,7 +179,7 @@ def umeyama(src: np.ndarray, dst: np.ndarray, with_scale: bool = True) -> tuple[
 
 def kabsch(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rigid dst ≈ R·src + t. src, dst: (K, 3), K ≥ 3. Returns (R (3, 3), t (3,))."""
-    _, rot, t = umeyama(src, dst, with_scale=False)
+    _, rot, t = _umeyama(src, dst, with_scale=False)
     return rot, t
 
 
@@ -199,7 +199,7 @@ def _template_fit(points: np.ndarray, template: np.ndarray, scale: float, rot: n
         if pairs == previous:  # the correspondences no longer change: converged
             break
         previous = pairs
-        scale, rot, t = umeyama(template[cols], points[rows])
+        scale, rot, t = _umeyama(template[cols], points[rows])
     pred = scale * template @ rot.T + t
     res = ((points[rows] - pred[cols]) ** 2).sum(axis=1)
     miss = N_MARKERS - len(rows)
@@ -262,7 +262,7 @@ def hand_frame(markers: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.column_stack([x, n, z]), origin
 
 
-def fit_geometry(per_frame: np.ndarray) -> tuple[HandGeometry, np.ndarray, np.ndarray, np.ndarray]:
+def _fit_geometry(per_frame: np.ndarray) -> tuple[HandGeometry, np.ndarray, np.ndarray, np.ndarray]:
     """The subject's hand from labelled calibration frames.
 
     per_frame: (F, 21, 3) camera frame, NaN where a marker was not seen. Segment lengths are the
@@ -363,7 +363,7 @@ _SEGMENT_JOINTS: dict[str, list[list[str]]] = {
 _MARKER_PARTS: dict[str, list[str]] = {"thumb": ["CMC", "MCP", "IP", "tip"], **{f: ["MCP", "PIP", "DIP", "tip"] for f in LONG_FINGERS}}
 
 
-def unseen_marker_fallback(marker: int, geometry: HandGeometry, sigma_m: float) -> Fallback:
+def _unseen_marker_fallback(marker: int, geometry: HandGeometry, sigma_m: float) -> Fallback:
     """The consequence of taking ``marker`` from the template: the joints turning the segments it
     ends or starts are uncertain by about atan(σ / the shorter of those segments)."""
     if marker == 0:
@@ -392,7 +392,7 @@ def calibrate(clouds: list[np.ndarray], depth_points: np.ndarray | None = None,
     s = settings or CalibrationSettings()
     if len(clouds) < 1:
         raise TrackingError("no frames to calibrate from")
-    points, per_cluster = consensus_points(clouds, s)
+    points, per_cluster = _consensus_points(clouds, s)
     labels, fitted = label_markers(points, s)
     fallbacks: list[Fallback] = []
     per_frame = np.full((len(clouds), N_MARKERS, 3), np.nan)
@@ -401,8 +401,8 @@ def calibrate(clouds: list[np.ndarray], depth_points: np.ndarray | None = None,
     missing = np.flatnonzero(~seen)
     per_frame[:, missing] = fitted[missing]
     if geometry is None:
-        geometry, rot, origin, mean = fit_geometry(per_frame)
-        fallbacks += [unseen_marker_fallback(int(m), geometry, s.template_sigma_m) for m in missing]
+        geometry, rot, origin, mean = _fit_geometry(per_frame)
+        fallbacks += [_unseen_marker_fallback(int(m), geometry, s.template_sigma_m) for m in missing]
     else:
         mean = np.nanmean(per_frame, axis=0)
         if missing.size and np.isin(missing, PALM_MARKERS).any():

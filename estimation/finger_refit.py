@@ -80,7 +80,7 @@ def on_two_limits(state: np.ndarray, margin: float) -> np.ndarray:
     return ((q <= lim[..., 0] + margin) | (q >= lim[..., 1] - margin)).sum(axis=1) >= 2
 
 
-def nearest_distance(markers: np.ndarray, points: np.ndarray) -> np.ndarray:
+def _nearest_distance(markers: np.ndarray, points: np.ndarray) -> np.ndarray:
     """(K, n) distance (m) of each of markers (K, n, 3) to the nearest of points (N, 3); inf without points."""
     if not len(points):
         return np.full(markers.shape[:2], np.inf)
@@ -90,7 +90,7 @@ def nearest_distance(markers: np.ndarray, points: np.ndarray) -> np.ndarray:
 def chamfer_cost(markers: np.ndarray, points: np.ndarray, cap: float) -> np.ndarray:
     """Σ over markers of min(distance to the nearest point, cap)²: markers (K, n, 3), points
     (N, 3) m. Returns (K,) m²."""
-    return (np.minimum(nearest_distance(markers, points), cap) ** 2).sum(axis=1)
+    return (np.minimum(_nearest_distance(markers, points), cap) ** 2).sum(axis=1)
 
 
 def _grid(centre: np.ndarray, half: np.ndarray, step: float, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -121,7 +121,7 @@ def refit_finger(markers_of: Callable[[np.ndarray], np.ndarray], state: np.ndarr
     fine = _grid(coarse[int(np.argmin(chamfer_cost(distal(coarse), points, s.cap_m)))], np.full(3, s.step),
                  s.fine_step, lo, hi)
     best = fine[int(np.argmin(chamfer_cost(distal(fine), points, s.cap_m)))]
-    explained = (nearest_distance(distal(np.stack([best, state[idx]])), points) < s.explain_m).sum(axis=1)
+    explained = (_nearest_distance(distal(np.stack([best, state[idx]])), points) < s.explain_m).sum(axis=1)
     return best, int(explained[0]), int(explained[1])
 
 

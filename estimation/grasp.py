@@ -58,7 +58,7 @@ def _smooth(x: np.ndarray, n: int) -> np.ndarray:
     return np.convolve(pad, kernel, mode="valid")
 
 
-def speeds(t: np.ndarray, joints: np.ndarray, position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _speeds(t: np.ndarray, joints: np.ndarray, position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """RMS joint speed (F,) rad/s and wrist speed (F,) m/s by central differences.
 
     t: (F,) s; joints: (F, 17) rad; position: (F, 3) m.
@@ -86,7 +86,7 @@ def extract_grasp(t: np.ndarray, joints: np.ndarray, position: np.ndarray, rotat
         return None
     dt = float(np.median(np.diff(t)))
     k = max(1, int(round(s.smooth_s / dt)))
-    jspeed, wspeed = speeds(t, joints, position)
+    jspeed, wspeed = _speeds(t, joints, position)
     still = usable & (_smooth(jspeed, k) < s.joint_speed) & (_smooth(wspeed, k) < s.wrist_speed)
     # the last run of still frames long enough to be a hold
     idx = np.flatnonzero(still)

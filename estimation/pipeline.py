@@ -26,7 +26,7 @@ from synergrasp.estimation.subject import SubjectCalibration
 from synergrasp.estimation.tracker import STATUS, TRACKING, HandTracker, TrackerSettings, pixel_box
 from synergrasp.rotations import matrix_to_rpy
 
-__all__ = ["CalibratedProcessor", "GraspInstant", "ProcessedSession", "TRAJECTORY_COLUMNS", "process_session", "trajectory_frame"]
+__all__ = ["CalibratedProcessor", "GraspInstant", "ProcessedSession", "TRAJECTORY_COLUMNS", "process_session", "_trajectory_frame"]
 
 TRAJECTORY_COLUMNS: list[str] = ["frame", "t"] + WRIST_NAMES + JOINT_NAMES + ["markers_detected", "residual_m", "status"]
 
@@ -51,7 +51,7 @@ class ProcessedSession:
     subject: SubjectCalibration | None = None  # what ``track --save-calibration`` writes
 
 
-def trajectory_frame(tracker: HandTracker, frames: np.ndarray, t: np.ndarray) -> pd.DataFrame:
+def _trajectory_frame(tracker: HandTracker, frames: np.ndarray, t: np.ndarray) -> pd.DataFrame:
     """The trajectory table (docs/formats.md) from a tracker's arrays (first ``len(frames)`` rows)."""
     n = len(frames)
     rpy = matrix_to_rpy(tracker.rotation[:n]) if n else np.zeros((0, 3))
@@ -221,7 +221,7 @@ def _process(path, s: TrackerSettings, color_topic, depth_topic, info_topic, int
             calibration, tracker = start_tracking(count)
         metadata = dict(reader.metadata)
         problems = list(reader.problems) + list(calibration.problems)
-    traj = trajectory_frame(tracker, index[:count], times[:count])
+    traj = _trajectory_frame(tracker, index[:count], times[:count])
     used = SubjectCalibration(calibration.geometry, tuple(calibration.fallbacks), Path(path).name)
     traj.attrs["synergrasp.calibration"] = used.to_dict()
     usable = tracker.status[:count] == TRACKING

@@ -10,7 +10,7 @@ Mahalanobis + Hungarian identity assignment of the detections → update with on
 (3-D detections: camera-frame positions with depth noise growing with z²; 2-D-only detections:
 their pixels through the camera's projection, lens model included) → joint-range projection → divergence watch on the
 normalised innovation. A diverged or starved filter is marked ``lost`` and re-acquired by a robust
-least-squares fit (:func:`robust_fit`) instead of drifting.
+least-squares fit (:func:`_robust_fit`) instead of drifting.
 
 What the camera cannot see is not invented: a joint whose markers are hidden keeps its estimate
 (the rates of the constant-velocity model decay with ``rate_time_constant_s``, and its variance is
@@ -158,7 +158,7 @@ def _patch_offsets(r: int) -> np.ndarray:
     return np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
 
 
-def robust_fit(points: np.ndarray, guess: np.ndarray, reference: np.ndarray, geometry: HandGeometry,
+def _robust_fit(points: np.ndarray, guess: np.ndarray, reference: np.ndarray, geometry: HandGeometry,
                rounds: int = 4) -> tuple[np.ndarray, np.ndarray, int, float]:
     """Re-acquisition: fit the 23-state to unlabelled 3-D points by alternating nearest-marker
     Hungarian assignment and a robust (soft-L1) bounded least squares on the assigned pairs.
@@ -632,7 +632,7 @@ class HandTracker:
             shifted[POSITION_STATES] += np.median(near, axis=0) - centre
             guesses.append((shifted, good_ref))
         for gx, gref in guesses:
-            x, ref, count, rms = robust_fit(cloud, gx, gref, self.geometry)
+            x, ref, count, rms = _robust_fit(cloud, gx, gref, self.geometry)
             if not (count >= s.reacquire_min and rms < s.reacquire_rms):
                 continue
             if count < s.min_explained * self._near(cloud, pose_markers(x, ref, self.geometry)):

@@ -5,7 +5,7 @@ sigma point in Python and builds the cross covariance in a Python loop. With a f
 per call that costs ~12 ms a frame; here ``fx`` and ``hx`` take the whole ``(n_sigma, dim_x)``
 array and return ``(n_sigma, ·)`` in one vectorised call. Everything else is filterpy's own: the
 sigma points and weights of :class:`~filterpy.kalman.MerweScaledSigmaPoints`, the
-unscented transform (:func:`weighted_transform` computes filterpy's formula without its dense
+unscented transform (:func:`_weighted_transform` computes filterpy's formula without its dense
 weight matrix), the prior/posterior bookkeeping (including 2.0's
 re-drawing of ``sigmas_f`` from the prior after ``predict``, which the tracker reuses for gating).
 
@@ -67,7 +67,7 @@ def make_points(dim_x: int, settings: SigmaSettings | None = None) -> BatchSigma
     return BatchSigmaPoints(dim_x, alpha=s.alpha, beta=s.beta, kappa=s.kappa)
 
 
-def weighted_transform(sigmas, Wm, Wc, noise_cov=None, mean_fn=None, residual_fn=None):
+def _weighted_transform(sigmas, Wm, Wc, noise_cov=None, mean_fn=None, residual_fn=None):
     """filterpy's :func:`~filterpy.kalman.unscented_transform` for plain (additive) states without
     building the (n_sigma, n_sigma) diagonal weight matrix. sigmas: (n_sigma, n). Returns (x, P)."""
     x = Wm @ sigmas
@@ -76,7 +76,7 @@ def weighted_transform(sigmas, Wm, Wc, noise_cov=None, mean_fn=None, residual_fn
     return x, (P if noise_cov is None else P + noise_cov)
 
 
-def nearest_spd(P: np.ndarray, floor: float = 1e-12) -> np.ndarray:
+def _nearest_spd(P: np.ndarray, floor: float = 1e-12) -> np.ndarray:
     """The symmetric matrix nearest to P with eigenvalues ≥ ``floor`` (P: (n, n))."""
     sym = 0.5 * (P + P.T)
     w, v = np.linalg.eigh(sym)
@@ -102,14 +102,14 @@ class BatchUKF(UnscentedKalmanFilter):
         try:
             sigmas = self.points_fn.sigma_points(self.x, self.P)
         except np.linalg.LinAlgError:
-            self.P = nearest_spd(self.P, 1e-10)
+            self.P = _nearest_spd(self.P, 1e-10)
             sigmas = self.points_fn.sigma_points(self.x, self.P)
         self.sigmas_f = fx(sigmas, dt, **fx_args)
 
     def predict(self, dt=None, UT=None, fx=None, **fx_args):
-        """filterpy's predict (with :func:`weighted_transform` as its unscented transform); then variances beyond ``variance_cap`` are scaled back (P ← D P D with
+        """filterpy's predict (with :func:`_weighted_transform` as its unscented transform); then variances beyond ``variance_cap`` are scaled back (P ← D P D with
         D diagonal, which keeps P positive definite) and the prior sigma points redrawn."""
-        super().predict(dt=dt, UT=UT or weighted_transform, fx=fx, **fx_args)
+        super().predict(dt=dt, UT=UT or _weighted_transform, fx=fx, **fx_args)
         self.P = 0.5 * (self.P + self.P.T)
         if self.variance_cap is not None:
             d = np.sqrt(np.minimum(1.0, self.variance_cap / np.diag(self.P)))
@@ -126,7 +126,7 @@ class BatchUKF(UnscentedKalmanFilter):
             self.nis = 0.0
             return
         self.sigmas_h = hx(self.sigmas_f, **hx_args) if sigmas_h is None else sigmas_h
-        zp, self.S = (UT or weighted_transform)(self.sigmas_h, self.Wm, self.Wc, R)
+        zp, self.S = (UT or _weighted_transform)(self.sigmas_h, self.Wm, self.Wc, R)
         Pxz = self.cross_variance(self.x, zp, self.sigmas_f, self.sigmas_h)
         self.y = z - zp
         # one solve with S for the gain and the innovation, instead of inverting S
@@ -139,7 +139,7 @@ class BatchUKF(UnscentedKalmanFilter):
         try:
             np.linalg.cholesky(self.P)
         except np.linalg.LinAlgError:
-            self.P = nearest_spd(self.P, 1e-10)
+            self.P = _nearest_spd(self.P, 1e-10)
         self.z = z
         self.x_post, self.P_post = self.x.copy(), self.P.copy()
         self._log_likelihood = self._likelihood = self._mahalanobis = None

@@ -195,7 +195,7 @@ def _clik_loop(q0, pos, quat, vel, omega, dt, dh, tool, gains, centre, inv_range
     return q_out[:k], dq_out[:k], sig[:k], ep[:k], eo[:k]
 
 
-def invert_path(q0: np.ndarray, path: CartesianPath, tool: np.ndarray, settings: ClikSettings | None = None,
+def _invert_path(q0: np.ndarray, path: CartesianPath, tool: np.ndarray, settings: ClikSettings | None = None,
                 arm: ArmModel | None = None) -> JointPath:
     """Track ``path`` (poses of the tool frame in the base frame) from joints ``q0`` (7,) rad.
 
@@ -218,7 +218,7 @@ def invert_path(q0: np.ndarray, path: CartesianPath, tool: np.ndarray, settings:
     return JointPath(t=t, q=q, dq=dq, sigma_min=sig, position_error=ep, orientation_error=eo)
 
 
-def check_reach(goal_tool: np.ndarray, tool: np.ndarray, arm: ArmModel | None = None) -> None:
+def _check_reach(goal_tool: np.ndarray, tool: np.ndarray, arm: ArmModel | None = None) -> None:
     """Refuse a goal (4, 4) tool pose in the base frame whose wrist centre the arm cannot reach.
 
     The LWR's wrist centre (A5/A6 axes) lies ``d7`` behind the flange; its distance from the shoulder
@@ -280,8 +280,8 @@ def plan_joint_path(q0: np.ndarray, path: CartesianPath, tool: np.ndarray, setti
     goal = np.eye(4)
     goal[:3, :3] = Rotation.from_quat(path.quaternion[-1]).as_matrix()
     goal[:3, 3] = path.position[-1]
-    check_reach(goal, tool, arm)
-    result = invert_path(q0, path, tool, settings, arm)
+    _check_reach(goal, tool, arm)
+    result = _invert_path(q0, path, tool, settings, arm)
     check_joint_path(result, settings, arm, what)
     if (result.final_position_error > settings.position_tolerance_m
             or result.final_orientation_error > settings.orientation_tolerance_rad):

@@ -13,7 +13,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 
-def sample_times(duration: float, rate_hz: float) -> np.ndarray:
+def _sample_times(duration: float, rate_hz: float) -> np.ndarray:
     """(N,) s from 0 to ``duration`` inclusive at ``rate_hz``; N = round(duration·rate) + 1 ≥ 2."""
     if not (duration > 0 and rate_hz > 0):
         raise ValueError(f"duration and rate must be positive, got {duration} s, {rate_hz} Hz")
@@ -58,7 +58,7 @@ def minimum_jerk_pose_path(start: np.ndarray, goal: np.ndarray, duration: float,
 
     With R(s) = R₀·Exp(s·r), r = Log(R₀ᵀR₁), the angular velocity is ṡ·R₀·r (constant axis).
     """
-    t = sample_times(duration, rate_hz)
+    t = _sample_times(duration, rate_hz)
     s, ds, _ = minimum_jerk(t, duration)
     p0, p1 = start[:3, 3], goal[:3, 3]
     r0 = Rotation.from_matrix(start[:3, :3])
@@ -83,7 +83,7 @@ def cubic_joint_path(q0: np.ndarray, q1: np.ndarray, duration: float, rate_hz: f
 
     q0, q1: (J,) rad. Returns t (N,), q (N, J) rad, dq (N, J) rad/s.
     """
-    t = sample_times(duration, rate_hz)
+    t = _sample_times(duration, rate_hz)
     tau = t / duration
     q0, q1 = np.asarray(q0, dtype=float), np.asarray(q1, dtype=float)
     h = 3 * tau**2 - 2 * tau**3

@@ -16,7 +16,7 @@ from typing import Any, Iterator
 from synergrasp.lifetime import pid_alive
 
 
-def remove_stale(target: Path) -> list[Path]:
+def _remove_stale(target: Path) -> list[Path]:
     """Remove the temporary files of ``target`` that a killed writer left (``.NAME.PID.xxxx.tmp``
     whose PID is no longer alive); returns them. A live writer's file is left alone."""
     removed = []
@@ -39,7 +39,7 @@ def atomic_path(target: str | os.PathLike) -> Iterator[Path]:
     """
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
-    remove_stale(target)
+    _remove_stale(target)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.{os.getpid()}.", suffix=".tmp", dir=target.parent)
     os.close(fd)
     # mkstemp makes the file owner-only; give it the mode a plain open() would have.

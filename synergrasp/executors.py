@@ -53,7 +53,7 @@ class ExecutorSettings:
         check_fields(self, SynergraspError, at_least={"workers": 1, "max_retries": 0})
 
 
-def import_modules(modules: tuple[str, ...]) -> None:
+def _import_modules(modules: tuple[str, ...]) -> None:
     """Worker side: import ``modules`` (a worker's warm-up, so its first task does not pay for it)."""
     import importlib
 
@@ -61,7 +61,7 @@ def import_modules(modules: tuple[str, ...]) -> None:
         importlib.import_module(module)
 
 
-def run_task(fn: Callable, *args) -> tuple[str, Any]:
+def _run_task(fn: Callable, *args) -> tuple[str, Any]:
     """Worker side: ``fn(*args)``; every failure comes back as a one-line message, never raised."""
     try:
         return "ok", fn(*args)
@@ -87,14 +87,14 @@ class Executor:
 
     def warm(self, modules: tuple[str, ...]) -> None:
         """Start the workers and import ``modules`` in each (this process has them already)."""
-        import_modules(modules)
+        _import_modules(modules)
 
     def submit(self, token: Any, fn: Callable, *args) -> None:
         self._queue.append((token, fn, args))
 
     def next_done(self) -> tuple[Any, str, Any]:
         token, fn, args = self._queue.popleft()
-        return (token, *run_task(fn, *args))
+        return (token, *_run_task(fn, *args))
 
     def __len__(self) -> int:
         return len(self._queue)
@@ -117,14 +117,14 @@ class LocalPool(Executor):
         self._done: deque = deque()
 
     def warm(self, modules):
-        wait([self._pool.submit(import_modules, modules) for _ in range(self.settings.workers)])
+        wait([self._pool.submit(_import_modules, modules) for _ in range(self.settings.workers)])
 
     def _new_pool(self) -> ProcessPoolExecutor:
         # workers (and their forkserver) die with this process, even under SIGKILL
         return process_pool(self.settings.workers, self.settings.start_method, self.settings.preload)
 
     def submit(self, token, fn, *args, tries: int = 0) -> None:
-        self._inflight[self._pool.submit(run_task, fn, *args)] = (token, fn, args, tries)
+        self._inflight[self._pool.submit(_run_task, fn, *args)] = (token, fn, args, tries)
 
     def _collect(self, future, entry, retry: list) -> None:
         token, fn, args, tries = entry
@@ -178,7 +178,7 @@ class RayPool(Executor):
         super().__init__()
         self.slots = 2 * cpus
         self.settings = settings
-        self._remote = ray.remote(num_cpus=1, max_retries=settings.max_retries, retry_exceptions=False)(run_task)
+        self._remote = ray.remote(num_cpus=1, max_retries=settings.max_retries, retry_exceptions=False)(_run_task)
         self._refs: dict = {}
 
     def share(self, value):
@@ -191,7 +191,7 @@ class RayPool(Executor):
 
         # one import task per CPU: each holds its CPU for the seconds the imports take, so every
         # worker is started and warm
-        ray.get([ray.remote(num_cpus=1)(import_modules).remote(modules) for _ in range(self.slots // 2)])
+        ray.get([ray.remote(num_cpus=1)(_import_modules).remote(modules) for _ in range(self.slots // 2)])
 
     def submit(self, token, fn, *args) -> None:
         self._refs[self._remote.remote(fn, *args)] = token

@@ -171,7 +171,7 @@ def resolve_synergies(items: list[str] | None, db_path: str | Path) -> list[Syne
     return list(specs.values())
 
 
-def task_settings(settings: GenerateSettings) -> dict:
+def _task_settings(settings: GenerateSettings) -> dict:
     """Every setting that shapes a row, but the seed (what the settings hash covers)."""
     from synergrasp.robot.execute import ExecuteSettings
     from synergrasp.synthesis.planner import PlannerSettings
@@ -236,7 +236,7 @@ class _Generator:
     def __init__(self, db: GraspDatabase, settings: GenerateSettings, executor_name: str):
         self.db, self.settings = db, settings
         self.owner = f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:12]}"
-        self.record = task_settings(settings)
+        self.record = _task_settings(settings)
         self.hash = settings_hash(self.record)
         self.provenance = {"synergrasp": synergrasp.__version__, "python": platform.python_version(),
                            "executor": executor_name, "driver": self.owner}

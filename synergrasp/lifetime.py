@@ -14,7 +14,7 @@ ever sees EOF. Two mechanisms, both armed in every worker:
   fallback off Linux and when the owner forked from a thread that has since ended.
 
 Use :func:`process_pool` for a ``ProcessPoolExecutor`` whose workers die with this process, or call
-:func:`die_with` at the start of any worker (a Ray actor, a hand-made ``multiprocessing.Process``).
+:func:`_die_with` at the start of any worker (a Ray actor, a hand-made ``multiprocessing.Process``).
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ _POLL_S = 0.5
 _armed: set[int] = set()
 
 
-def parent_death_signal(sig: int = signal.SIGKILL) -> bool:
+def _parent_death_signal(sig: int = signal.SIGKILL) -> bool:
     """Ask the kernel to send ``sig`` to this process when its parent dies (Linux); False elsewhere."""
     if not sys.platform.startswith("linux"):
         return False
@@ -76,7 +76,7 @@ def _watch(owner: int, parent: int) -> None:
     os.kill(os.getpid(), signal.SIGKILL)
 
 
-def die_with(owner: int | None = None) -> None:
+def _die_with(owner: int | None = None) -> None:
     """Arm both mechanisms in this process for ``owner`` (default: the parent). Idempotent.
 
     The parent-death signal covers the direct parent; the watchdog covers ``owner``, which may be a
@@ -86,7 +86,7 @@ def die_with(owner: int | None = None) -> None:
     if os.getpid() in _armed:
         return
     _armed.add(os.getpid())
-    parent_death_signal()
+    _parent_death_signal()
     if os.getppid() != parent or not pid_alive(owner):  # died while we were arming
         os.kill(os.getpid(), signal.SIGKILL)
     threading.Thread(target=_watch, args=(owner, parent), name="die-with-owner", daemon=True).start()
@@ -96,7 +96,7 @@ def _arm_forkserver() -> None:
     """Run on import in a forkserver started by :func:`process_pool`: its parent is the owner."""
     owner = os.environ.get(OWNER_ENV)
     if owner and owner == str(os.getppid()):
-        die_with(int(owner))
+        _die_with(int(owner))
 
 
 _arm_forkserver()
@@ -110,4 +110,4 @@ def process_pool(workers: int, start_method: str, preload: Iterable[str] = ()) -
     if start_method == "forkserver":
         os.environ[OWNER_ENV] = str(os.getpid())  # read by the forkserver when it imports this module
         context.set_forkserver_preload([__name__, *(m for m in preload if m and m != "__main__")])
-    return ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=die_with, initargs=(os.getpid(),))
+    return ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_die_with, initargs=(os.getpid(),))

@@ -65,7 +65,7 @@ def _no_usage_stats() -> None:
     os.environ["RAY_USAGE_STATS_ENABLED"] = "0"
 
 
-def head_address(address: str) -> tuple[str, int]:
+def _head_address(address: str) -> tuple[str, int]:
     """(host, port) of the head that ``address`` (auto or HOST:PORT) names."""
     if address == "auto":
         address = os.environ.get("RAY_ADDRESS", "")
@@ -120,7 +120,7 @@ def connect(settings: RaySettings) -> Iterator[Cluster]:
             ray.init(address="local", num_cpus=settings.num_cpus or os.cpu_count(), include_dashboard=False,
                      log_to_driver=False, logging_level=logging.ERROR)
         else:
-            host, port = head_address(settings.address)
+            host, port = _head_address(settings.address)
             _reachable(host, port, settings.connect_timeout_s)
             _probe(settings.address, settings.connect_timeout_s)
             import ray

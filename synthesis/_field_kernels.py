@@ -22,7 +22,7 @@ FIELD_HEADER = 12
 
 
 @njit(cache=True)
-def closest_on_triangle_nb(px, py, pz, a, b, c):
+def _closest_on_triangle_nb(px, py, pz, a, b, c):
     """The point of triangle (a, b, c) (3,) each nearest p: (x, y, z)."""
     abx, aby, abz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
     acx, acy, acz = c[0] - a[0], c[1] - a[1], c[2] - a[2]
@@ -82,7 +82,7 @@ def splat_band_nb(V, F, origin, h, dist, closest, band):
                 y = origin[1] + j * h
                 for k in range(lo[2], hi[2] + 1):
                     z = origin[2] + k * h
-                    cx, cy, cz = closest_on_triangle_nb(x, y, z, a, b, c)
+                    cx, cy, cz = _closest_on_triangle_nb(x, y, z, a, b, c)
                     dd = math.sqrt((x - cx) ** 2 + (y - cy) ** 2 + (z - cz) ** 2)
                     if dd < dist[i, j, k]:
                         dist[i, j, k] = dd

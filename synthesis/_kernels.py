@@ -66,7 +66,7 @@ class Kernel(NamedTuple):
 
 
 @njit(cache=True)
-def segment_clearance_nb(s, ax, ay, az, bx, by, bz):
+def _segment_clearance_nb(s, ax, ay, az, bx, by, bz):
     """min over the segment of the packed solid's signed distance: a golden-section search for a
     convex solid; for a mesh, samples every ``MESH_SEGMENT_STEP`` and the search about the least."""
     dx, dy, dz = bx - ax, by - ay, bz - az
@@ -102,7 +102,7 @@ def segment_clearance_nb(s, ax, ay, az, bx, by, bz):
 
 
 @njit(cache=True)
-def box_sdf_nb(px, py, pz, centre, half):
+def _box_sdf_nb(px, py, pz, centre, half):
     qx = abs(px - centre[0]) - half[0]
     qy = abs(py - centre[1]) - half[1]
     qz = abs(pz - centre[2]) - half[2]
@@ -111,26 +111,26 @@ def box_sdf_nb(px, py, pz, centre, half):
 
 
 @njit(cache=True)
-def box_segment_clearance_nb(ax, ay, az, bx, by, bz, centre, half):
+def _box_segment_clearance_nb(ax, ay, az, bx, by, bz, centre, half):
     dx, dy, dz = bx - ax, by - ay, bz - az
     lo, hi = 0.0, 1.0
     x1 = hi - GOLDEN * (hi - lo)
     x2 = lo + GOLDEN * (hi - lo)
-    f1 = box_sdf_nb(ax + x1 * dx, ay + x1 * dy, az + x1 * dz, centre, half)
-    f2 = box_sdf_nb(ax + x2 * dx, ay + x2 * dy, az + x2 * dz, centre, half)
+    f1 = _box_sdf_nb(ax + x1 * dx, ay + x1 * dy, az + x1 * dz, centre, half)
+    f2 = _box_sdf_nb(ax + x2 * dx, ay + x2 * dy, az + x2 * dz, centre, half)
     for _ in range(GOLDEN_STEPS):
         if f1 < f2:
             hi = x2
             x2, f2 = x1, f1
             x1 = hi - GOLDEN * (hi - lo)
-            f1 = box_sdf_nb(ax + x1 * dx, ay + x1 * dy, az + x1 * dz, centre, half)
+            f1 = _box_sdf_nb(ax + x1 * dx, ay + x1 * dy, az + x1 * dz, centre, half)
         else:
             lo = x1
             x1, f1 = x2, f2
             x2 = lo + GOLDEN * (hi - lo)
-            f2 = box_sdf_nb(ax + x2 * dx, ay + x2 * dy, az + x2 * dz, centre, half)
-    m = min(min(f1, f2), box_sdf_nb(ax, ay, az, centre, half))
-    return min(m, box_sdf_nb(bx, by, bz, centre, half))
+            f2 = _box_sdf_nb(ax + x2 * dx, ay + x2 * dy, az + x2 * dz, centre, half)
+    m = min(min(f1, f2), _box_sdf_nb(ax, ay, az, centre, half))
+    return min(m, _box_sdf_nb(bx, by, bz, centre, half))
 
 
 @njit(cache=True)
@@ -179,7 +179,7 @@ def link_solid_clearance_nb(seg, k, radius, solids):
         if reach > EXACT_WITHIN:
             best = min(best, reach)
         else:
-            best = min(best, segment_clearance_nb(sol, ax, ay, az, bx, by, bz) - radius)
+            best = min(best, _segment_clearance_nb(sol, ax, ay, az, bx, by, bz) - radius)
     return best
 
 
@@ -208,14 +208,14 @@ def _palm_link_clearance_nb(seg, k, R, t, radius, palm_centre, palm_half, cutoff
     bz = R[0, 2] * (seg[k, 1, 0] - t[0]) + R[1, 2] * (seg[k, 1, 1] - t[1]) + R[2, 2] * (seg[k, 1, 2] - t[2])
     half = 0.5 * math.sqrt((bx - ax) ** 2 + (by - ay) ** 2 + (bz - az) ** 2)
     # the box's sdf is 1-Lipschitz: its value at the midpoint bounds it along the whole segment
-    bound = box_sdf_nb(0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz), palm_centre, palm_half) - half - radius
+    bound = _box_sdf_nb(0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz), palm_centre, palm_half) - half - radius
     if bound > cutoff:
         return bound
-    return box_segment_clearance_nb(ax, ay, az, bx, by, bz, palm_centre, palm_half) - radius
+    return _box_segment_clearance_nb(ax, ay, az, bx, by, bz, palm_centre, palm_half) - radius
 
 
 @njit(cache=True)
-def checks_palm_nb(k):
+def _checks_palm_nb(k):
     """Whether link k is checked against the palm (the thumb's links, the long fingers' medial and distal)."""
     return k < 3 or k % 3 != 0
 
@@ -231,13 +231,13 @@ def link_other_clearance_nb(seg, k, R, t, radius, palm_centre, palm_half):
     for j in range(15):
         if j // 3 != fk:
             best = min(best, _pair_clearance_nb(seg, k, j, radius, EXACT_WITHIN))
-    if checks_palm_nb(k):
+    if _checks_palm_nb(k):
         best = min(best, _palm_link_clearance_nb(seg, k, R, t, radius, palm_centre, palm_half, EXACT_WITHIN))
     return best
 
 
 @njit(cache=True)
-def self_collides_nb(seg, R, t, radius, palm_centre, palm_half, tol):
+def _self_collides_nb(seg, R, t, radius, palm_centre, palm_half, tol):
     """Finger–finger or finger–palm interpenetration beyond ``tol`` (each pair tested once).
 
     Pairs whose bounding spheres (about the link midpoints) are apart are skipped without a
@@ -257,7 +257,7 @@ def self_collides_nb(seg, R, t, radius, palm_centre, palm_half, tol):
             d2 = (mid[i, 0] - mid[j, 0]) ** 2 + (mid[i, 1] - mid[j, 1]) ** 2 + (mid[i, 2] - mid[j, 2]) ** 2
             if d2 < reach * reach and segment_distance_nb(seg, i, j) - 2 * radius < lim:
                 return True
-        if checks_palm_nb(i) and _palm_link_clearance_nb(seg, i, R, t, radius, palm_centre, palm_half, 0.0) < lim:
+        if _checks_palm_nb(i) and _palm_link_clearance_nb(seg, i, R, t, radius, palm_centre, palm_half, 0.0) < lim:
             return True
     return False
 
@@ -286,7 +286,7 @@ def palm_clearances_nb(R, t, palm_centre, palm_half, palm_samples, solids):
         ly = R[0, 1] * (sol[1] - t[0]) + R[1, 1] * (sol[2] - t[1]) + R[2, 1] * (sol[3] - t[2])
         lz = R[0, 2] * (sol[1] - t[0]) + R[1, 2] * (sol[2] - t[1]) + R[2, 2] * (sol[3] - t[2])
         if int(sol[0]) == SPHERE:
-            best = min(best, box_sdf_nb(lx, ly, lz, palm_centre, palm_half) - sol[4])
+            best = min(best, _box_sdf_nb(lx, ly, lz, palm_centre, palm_half) - sol[4])
             continue
         cut = (sol[7] + EXACT_WITHIN) ** 2
         for m in range(palm_samples.shape[0]):
@@ -314,7 +314,7 @@ def collides_nb(seg, R, t, radius, palm_centre, palm_half, palm_samples, solids,
     pc, pz = palm_clearances_nb(R, t, palm_centre, palm_half, palm_samples, solids)
     if pz < lim or pc < lim:
         return True
-    return self_collides_nb(seg, R, t, radius, palm_centre, palm_half, tol)
+    return _self_collides_nb(seg, R, t, radius, palm_centre, palm_half, tol)
 
 
 # --- annealing: one candidate's evaluation and the sequential chain ------------------------------------

@@ -153,7 +153,7 @@ def _schedule(problem: Problem, settings: AnnealSettings) -> tuple[int, float]:
     return dim, c
 
 
-def collision_free_start(problem: Problem, settings: AnnealSettings, rng: np.random.Generator) -> tuple[np.ndarray, float]:
+def _collision_free_start(problem: Problem, settings: AnnealSettings, rng: np.random.Generator) -> tuple[np.ndarray, float]:
     """The start x0 clipped into the bounds; if it collides, the first collision-free uniform draw
     that keeps the start's wrist orientation (the paper's Table II start must keep its say), and only
     when none does, the first collision-free draw of every free variable."""
@@ -172,10 +172,10 @@ def collision_free_start(problem: Problem, settings: AnnealSettings, rng: np.ran
             ok = np.flatnonzero(np.isfinite(Q))
             if ok.size:
                 return X[ok[0]], float(Q[ok[0]])
-    return free_region_start(problem, settings, rng)
+    return _free_region_start(problem, settings, rng)
 
 
-def free_region_start(problem: Problem, settings: AnnealSettings, rng: np.random.Generator) -> tuple[np.ndarray, float]:
+def _free_region_start(problem: Problem, settings: AnnealSettings, rng: np.random.Generator) -> tuple[np.ndarray, float]:
     """The first collision-free draw with the amplitudes from the set's self-collision-free region
     (freeregion.py, mapped once per set) and the other free variables uniform; when there is none,
     a SynthesisError whose one line says what collides with what, where, and what to change."""
@@ -207,11 +207,11 @@ def _temperatures(problem: Problem, settings: AnnealSettings, x0: np.ndarray, q0
         t_in = start_temperature(q0)
     gen_t0 = np.ones(8)
     if settings.temperature == "vector":
-        gen_t0 = sensitivity_temperatures(problem, x0)
+        gen_t0 = _sensitivity_temperatures(problem, x0)
     return max(t_in, 1e-9), gen_t0
 
 
-def sensitivity_temperatures(problem: Problem, x0: np.ndarray, step: float = 0.01) -> np.ndarray:
+def _sensitivity_temperatures(problem: Problem, x0: np.ndarray, step: float = 0.01) -> np.ndarray:
     """Ingber's re-annealing rule at x0: t_i ∝ s_max/s_i (insensitive variables step wider), at most 1.
 
     s_i = |∂Q/∂x_i|·(range_i), by central differences of ``step`` of each range; colliding probes
@@ -240,7 +240,7 @@ def anneal(problem: Problem, settings: AnnealSettings = AnnealSettings(), seed: 
         return anneal_batched(problem, settings, chains=1, seed=seed)
     rng = np.random.default_rng(seed)
     dim, c = _schedule(problem, settings)
-    x0, q0 = collision_free_start(problem, settings, rng)
+    x0, q0 = _collision_free_start(problem, settings, rng)
     t_in, gen_t0 = _temperatures(problem, settings, x0, q0)
     best, best_q, trace, hits, accepted, kept_x, kept_q = _chain_nb(
         x0, q0, problem.bounds.lower, problem.bounds.upper, problem.free, int(settings.iterations), t_in, gen_t0,
@@ -325,7 +325,7 @@ def anneal_batched(problem: Problem, settings: AnnealSettings = AnnealSettings()
     """
     rng = np.random.default_rng(seed)
     dim, c = _schedule(problem, settings)
-    x0, q0 = collision_free_start(problem, settings, rng)
+    x0, q0 = _collision_free_start(problem, settings, rng)
     t_in, gen_t0 = _temperatures(problem, settings, x0, q0)
     lo, hi = problem.bounds.lower, problem.bounds.upper
     cur = np.repeat(x0[None, :], chains, 0)

@@ -49,7 +49,7 @@ class CollisionSettings:
 # --- numpy, vectorised over candidates ---------------------------------------------------------
 
 
-def golden_min(f, shape, lo=None, hi=None) -> np.ndarray:
+def _golden_min(f, shape, lo=None, hi=None) -> np.ndarray:
     """min over s ∈ [lo, hi] (default [0, 1]) of a convex f(s) for arrays of problems of ``shape``
     (golden-section search), and f at 0 and 1."""
     lo = np.zeros(shape) if lo is None else lo
@@ -77,10 +77,10 @@ def segment_clearance(solid: Solid, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         pts = a[..., None, :] + s[:, None] * (b - a)[..., None, :]
         d = solid.signed_distance(pts)
         arg = d.argmin(axis=-1)
-        refined = golden_min(lambda t: solid.signed_distance(a + t[..., None] * (b - a)), a.shape[:-1],
+        refined = _golden_min(lambda t: solid.signed_distance(a + t[..., None] * (b - a)), a.shape[:-1],
                              np.maximum(arg - 1, 0) / n, np.minimum(arg + 1, n) / n)
         return np.minimum(d.min(axis=-1), refined)
-    return golden_min(lambda s: solid.signed_distance(a + s[..., None] * (b - a)), a.shape[:-1])
+    return _golden_min(lambda s: solid.signed_distance(a + s[..., None] * (b - a)), a.shape[:-1])
 
 
 def segment_distance(p0, p1, q0, q1) -> np.ndarray:
@@ -100,14 +100,14 @@ def segment_distance(p0, p1, q0, q1) -> np.ndarray:
     return np.linalg.norm(diff, axis=-1)
 
 
-def box_sdf(points, centre, half) -> np.ndarray:
+def _box_sdf(points, centre, half) -> np.ndarray:
     """Signed distance (...,) of points (..., 3) to an axis-aligned box (centre, half extents)."""
     q = np.abs(points - centre) - half
     return np.linalg.norm(np.maximum(q, 0), axis=-1) + np.minimum(q.max(axis=-1), 0)
 
 
 def _box_segment_clearance(a, b, centre, half):
-    return golden_min(lambda s: box_sdf(a + s[..., None] * (b - a), centre, half), a.shape[:-1])
+    return _golden_min(lambda s: _box_sdf(a + s[..., None] * (b - a), centre, half), a.shape[:-1])
 
 
 @dataclass
@@ -141,7 +141,7 @@ def check(model: HandModel, pose: HandPose, scene: Scene, settings: CollisionSet
         link_solid = np.minimum(link_solid, segment_clearance(solid, a, b) - rho)
         if isinstance(solid, Sphere):
             local = np.einsum("nji,nj->ni", R, solid.centre - t)
-            palm_solid = np.minimum(palm_solid, box_sdf(local, model.palm_centre, model.palm_half) - solid.radius_m)
+            palm_solid = np.minimum(palm_solid, _box_sdf(local, model.palm_centre, model.palm_half) - solid.radius_m)
         else:
             palm_solid = np.minimum(palm_solid, solid.signed_distance(palm_world).min(-1))
     table = np.minimum(a[..., 2], b[..., 2]) - rho

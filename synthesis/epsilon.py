@@ -48,7 +48,7 @@ def cone_edges(normals, friction: float, edges: int) -> np.ndarray:
     return inward[:, None, :] + friction * (np.cos(ang)[None, :, None] * t1[:, None, :] + np.sin(ang)[None, :, None] * t2[:, None, :])
 
 
-def contact_wrenches(points, normals, centre, settings: EpsilonSettings = EpsilonSettings()) -> np.ndarray:
+def _contact_wrenches(points, normals, centre, settings: EpsilonSettings = EpsilonSettings()) -> np.ndarray:
     """Cone-edge wrenches (C·m, 6) of contacts at points (C, 3) with outward object normals (C, 3)."""
     points = np.atleast_2d(points).astype(float)
     f = cone_edges(normals, settings.friction, settings.cone_edges)
@@ -62,7 +62,7 @@ def epsilon_quality(points, normals, centre, settings: EpsilonSettings = Epsilon
     """Ferrari–Canny ε (≥ 0) of contacts at points (C, 3) with outward object normals (C, 3)."""
     if len(points) < 2:
         return 0.0
-    w = contact_wrenches(points, normals, centre, settings)
+    w = _contact_wrenches(points, normals, centre, settings)
     try:
         hull = ConvexHull(w)
     except (QhullError, ValueError):

@@ -26,7 +26,7 @@ class QualitySettings:
         check_fields(self, SynthesisError, positive=("alpha",))
 
 
-def contact_terms(solid: Solid, contacts: np.ndarray, normals: np.ndarray, alpha: float) -> np.ndarray:
+def _contact_terms(solid: Solid, contacts: np.ndarray, normals: np.ndarray, alpha: float) -> np.ndarray:
     """Per-contact terms (..., C) of eq. 2 for contacts and unit normals (..., C, 3) against ``solid``."""
     o = solid.closest_point(contacts) - contacts
     dist = np.linalg.norm(o, axis=-1)
@@ -36,7 +36,7 @@ def contact_terms(solid: Solid, contacts: np.ndarray, normals: np.ndarray, alpha
 
 def quality(solid: Solid, contacts: np.ndarray, normals: np.ndarray, alpha: float = QualitySettings.alpha) -> np.ndarray:
     """Q (...,) of eq. 2 summed over the contacts (..., C, 3)."""
-    return contact_terms(solid, contacts, normals, alpha).sum(axis=-1)
+    return _contact_terms(solid, contacts, normals, alpha).sum(axis=-1)
 
 
 @njit(cache=True)

@@ -103,7 +103,7 @@ def thumb_opposes(contacts: list[dict], settings: SelectionSettings = SelectionS
     return bool((thumb @ others.T).min() < math.cos(settings.opposition_angle))
 
 
-def finger_base_line(hand: HandModel) -> float:
+def _finger_base_line(hand: HandModel) -> float:
     """The line of the long fingers' bases: their mean X in the hand frame (m; 0.109 for the DLR/HIT II)."""
     return float(hand.base_p[1:, 0].mean())
 
@@ -115,7 +115,7 @@ def palm_grasp(contacts: list[dict], centre_in_hand: np.ndarray, hand: HandModel
     ``contacts``: closing's [{link, ...}]; ``centre_in_hand`` (3,) m: the object's centre in the hand
     frame.
     """
-    if not centre_in_hand[0] <= finger_base_line(hand):
+    if not centre_in_hand[0] <= _finger_base_line(hand):
         return False
     long = [c["link"].split("_") for c in contacts if c["link"].split("_")[0] in FINGERS[1:]]
     if any(part == "proximal" for _, part in long):
@@ -192,7 +192,7 @@ def holding(hand: HandModel, scene: Scene, synergies: Synergies, kept_x: np.ndar
 
     # a state whose object centre lies beyond the finger bases is no palm grasp whatever its
     # contacts: it is closed only if the force-closure pass below needs it
-    base_line = finger_base_line(hand)
+    base_line = _finger_base_line(hand)
     palm = set()
     for i, x in enumerate(states):
         centre_in_hand = rpy_to_matrix(x[WRIST_RPY]).T @ (centre - x[WRIST_XYZ])
