@@ -260,10 +260,10 @@ def _record(path: Path, session, plans: dict, executions: dict) -> None:
     """One rerun recording: one session's images, detections and skeleton; the plans; the robot."""
     from synergrasp.capture.session import open_session
     from synergrasp.estimation.pipeline import process_session
-    from synergrasp.estimation.visual import log_tracked_session
-    from synergrasp.robot.recording import log_execution
-    from synergrasp.synthesis.visual import log_plan
     from synergrasp.viz import recording
+    from synergrasp.viz.execution import log_execution
+    from synergrasp.viz.plan import log_plan
+    from synergrasp.viz.session import log_tracked_session
 
     # The database keeps trajectories, not detections: track this one session again to draw its blobs.
     result = process_session(session.mcap, keep_detections=True)

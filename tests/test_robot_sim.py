@@ -355,7 +355,7 @@ def test_cli_execute_writes_report_mcap_and_rrd(tmp_path, capsys):
 
 
 def test_log_execution_puts_every_entity_under_its_prefix(tmp_path):
-    from synergrasp.robot.recording import log_execution, record_execution
+    from synergrasp.viz.execution import log_execution, record_execution
     from synergrasp.viz import entity_paths, recording
 
     settings = ExecuteSettings(**FAST)

@@ -45,9 +45,10 @@ def detect(
         rec = None
         if rrd is not None:
             from synergrasp.viz import recording
+            from synergrasp.viz.session import log_camera, log_detections
 
             rec = stack.enter_context(recording(rrd, "synergrasp-detect"))
-            _log_camera(rec, reader.intrinsics)
+            log_camera(rec, reader.intrinsics)
         per_frame, indices, busy = [], [], 0.0
         for frame in progress(reader.frames(), total=reader.frame_count, description="detecting"):
             t0 = time.perf_counter()
@@ -56,7 +57,7 @@ def detect(
             per_frame.append(dets)
             indices.append(frame.index)
             if rec is not None:
-                _log_frame(rec, frame, dets)
+                log_detections(rec, frame, dets)
         table = detections_table(per_frame, indices)
         write_parquet(output, table)
 
@@ -84,26 +85,3 @@ def detect(
         "written": str(output) + (f", {rrd}" if rrd is not None else ""),
     }
     console.print(key_value_table(f"detect {session.name}", rows))
-
-
-def _log_camera(rec, intrinsics) -> None:
-    """The camera as a rerun pinhole at the root of the 3-D view (optical frame: x right, y down, z forward)."""
-    import rerun as rr
-
-    rec.log("camera", rr.Pinhole(image_from_camera=intrinsics.matrix(), width=intrinsics.width,
-                                 height=intrinsics.height, camera_xyz=rr.ViewCoordinates.RDF), static=True)
-
-
-def _log_frame(rec, frame, dets) -> None:
-    """Colour (JPEG), depth (mm), detections in the image and in 3-D for one frame."""
-    import rerun as rr
-
-    from synergrasp.viz import depth_image
-
-    rec.set_time("frame", sequence=int(frame.index))
-    rec.set_time("time", duration=float(frame.t))
-    rec.log("camera/color", rr.Image(frame.color).compress(jpeg_quality=85))
-    rec.log("camera/depth", depth_image(frame.depth))
-    rec.log("camera/detections", rr.Points2D(dets.uv, radii=2.0, colors=[255, 220, 0]))
-    ok = dets.has_depth
-    rec.log("detections", rr.Points3D(dets.xyz[ok], radii=0.004, colors=[255, 220, 0]))

@@ -54,7 +54,7 @@ def execute_command(
         if csv_path:
             write_csv(csv_path, result)
     if rrd_path:
-        from synergrasp.robot.recording import record_execution
+        from synergrasp.viz.execution import record_execution
 
         record_execution(rrd_path, result, plan)
     if report_path:  # last: a report on disk means its motion files are complete (the report is the unit)

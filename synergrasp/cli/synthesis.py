@@ -125,8 +125,8 @@ def synthesize(
     for note in result.warnings:
         err_console.print(f"warning: {note}", style="yellow")
     if rrd is not None:
-        from synergrasp.synthesis.visual import log_plan
         from synergrasp.viz import recording
+        from synergrasp.viz.plan import log_plan
 
         with recording(rrd, "synergrasp-synthesize") as rec:
             log_plan(rec, result)

@@ -99,8 +99,8 @@ def track(
 
 def _write_recording(path: Path, session: Path, result, color_topic, depth_topic, info_topic, given) -> None:
     from synergrasp.capture.session import open_session
-    from synergrasp.estimation.visual import log_tracked_session
     from synergrasp.viz import recording
+    from synergrasp.viz.session import log_tracked_session
 
     with open_session(session, color_topic=color_topic, depth_topic=depth_topic, info_topic=info_topic,
                       intrinsics=given) as reader, recording(path, "synergrasp-track") as rec:

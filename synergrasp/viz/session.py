@@ -1,4 +1,4 @@
-"""Rerun logging of a tracked session: colour and depth with the camera, detections, the skeleton.
+"""Rerun logging of a session: the camera, colour and depth, detections (``detect``) and the tracked skeleton (``track``).
 
 Entities sit under ``prefix``: ``camera`` (pinhole, RDF), ``camera/color`` (JPEG), ``camera/depth``
 (16-bit mm, every ``DEPTH_EVERY`` frames: a 4 s session stays near 12 MB instead of 150), ``camera/detections`` and ``camera/skeleton`` (2-D), ``detections``, ``hand/skeleton``,
@@ -11,11 +11,32 @@ from __future__ import annotations
 import numpy as np
 
 from synergrasp.estimation.handmodel import JOINT_NAMES, SKELETON_EDGES, WRIST_NAMES, markers_in_camera
-from synergrasp.viz import depth_image
+from synergrasp.viz.recording import depth_image
 
 STATUS_COLORS = {"calibrating": [80, 160, 255], "tracking": [40, 220, 90], "lost": [255, 60, 60]}
 #: Depth is logged every this many frames (6 Hz at 30 fps); colour, detections and skeleton every frame.
 DEPTH_EVERY = 5
+
+
+def log_camera(rec, intrinsics, entity: str = "camera") -> None:
+    """The camera as a rerun pinhole (optical frame: x right, y down, z forward), static."""
+    import rerun as rr
+
+    rec.log(entity, rr.Pinhole(image_from_camera=intrinsics.matrix(), width=intrinsics.width,
+                               height=intrinsics.height, camera_xyz=rr.ViewCoordinates.RDF), static=True)
+
+
+def log_detections(rec, frame, dets) -> None:
+    """One frame of ``detect``: colour (JPEG), depth (mm), the detections in the image and in 3-D."""
+    import rerun as rr
+
+    rec.set_time("frame", sequence=int(frame.index))
+    rec.set_time("time", duration=float(frame.t))
+    rec.log("camera/color", rr.Image(frame.color).compress(jpeg_quality=85))
+    rec.log("camera/depth", depth_image(frame.depth))
+    rec.log("camera/detections", rr.Points2D(dets.uv, radii=2.0, colors=[255, 220, 0]))
+    ok = dets.has_depth
+    rec.log("detections", rr.Points3D(dets.xyz[ok], radii=0.004, colors=[255, 220, 0]))
 
 
 def log_tracked_session(rec, reader, result, prefix: str = "", max_frames: int | None = None) -> None:
@@ -29,8 +50,7 @@ def log_tracked_session(rec, reader, result, prefix: str = "", max_frames: int |
     markers = markers_in_camera(traj[WRIST_NAMES + JOINT_NAMES].to_numpy(), result.calibration.geometry)
     edges = np.asarray(SKELETON_EDGES)
     k = reader.intrinsics
-    rec.log(path("camera"), rr.Pinhole(image_from_camera=k.matrix(), width=k.width, height=k.height,
-                                      camera_xyz=rr.ViewCoordinates.RDF), static=True)
+    log_camera(rec, k, path("camera"))
     stop = result.frames if max_frames is None else min(result.frames, max_frames)
     for row, frame in enumerate(reader.frames(0, stop)):
         rec.set_time("frame", sequence=int(frame.index))

@@ -1,4 +1,4 @@
-"""Rerun recordings (``--rrd FILE``): one place that opens, closes and reads them back.
+"""Rerun recordings (``--rrd FILE``): opening, closing and reading them back.
 
 A recording is written to a temporary name beside the target and renamed when it is closed
 (:func:`synergrasp.atomic.atomic_path`), so an interrupted command never leaves a half-written

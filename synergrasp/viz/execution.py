@@ -79,7 +79,7 @@ def log_execution(rec, execution, plan: GraspPlan, prefix: str = "robot", rate_h
 
 def record_execution(path, execution, plan: GraspPlan, prefix: str = "robot", rate_hz: float = 30.0) -> None:
     """Write one execution to the rerun ``.rrd`` file ``path`` (see :func:`log_execution`)."""
-    from synergrasp.viz import recording
+    from synergrasp.viz.recording import recording
 
     with recording(path) as rec:
         log_execution(rec, execution, plan, prefix, rate_hz)
