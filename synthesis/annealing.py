@@ -51,6 +51,7 @@ from synergrasp.synthesis.freeregion import FreeRegion, free_region
 from synergrasp.synthesis.hand import HandModel
 from synergrasp.synthesis.objects import Scene, pack_solids
 from synergrasp.synthesis.quality import quality
+from synergrasp.synthesis.variables import AMPLITUDES, N_VARIABLES, WRIST_RPY, WRIST_XYZ
 
 @dataclass(frozen=True)
 class AnnealSettings:
@@ -106,8 +107,8 @@ class Problem:
     def evaluate(self, X) -> tuple[np.ndarray, np.ndarray]:
         """(Q (N,), collides (N,)) of candidates X (N, 8), vectorised with numpy."""
         X = np.atleast_2d(np.asarray(X, dtype=float))
-        q = self.hand.clamp(self.mean + X[:, :2] @ self.eig)
-        pose = self.hand.forward(q, X[:, 2:5], X[:, 5:8])
+        q = self.hand.clamp(self.mean + X[:, AMPLITUDES] @ self.eig)
+        pose = self.hand.forward(q, X[:, WRIST_XYZ], X[:, WRIST_RPY])
         hit = check(self.hand, pose, self.scene, self.collision).collides
         return quality(self.scene.target, pose.contacts, pose.normals, self.alpha), hit
 
@@ -164,10 +165,10 @@ def _collision_free_start(problem: Problem, settings: AnnealSettings, rng: np.ra
         return x, q0
     batch = 200
     keep_orientation = problem.free.copy()
-    keep_orientation[5:8] = False
+    keep_orientation[WRIST_RPY] = False
     for redrawn in (keep_orientation, problem.free):
         for start in range(0, settings.start_tries, batch):
-            X = np.where(redrawn, rng.uniform(lo, hi, (batch, 8)), x)
+            X = np.where(redrawn, rng.uniform(lo, hi, (batch, N_VARIABLES)), x)
             Q = problem.costs(X)
             ok = np.flatnonzero(np.isfinite(Q))
             if ok.size:
@@ -186,10 +187,11 @@ def _free_region_start(problem: Problem, settings: AnnealSettings, rng: np.rando
     x = np.clip(problem.x0, lo, hi)
     batch = 200
     drawn = []
-    if problem.free[:2].any() and not region.empty_within(lo[:2], hi[:2]):
+    if problem.free[AMPLITUDES].any() and not region.empty_within(lo[AMPLITUDES], hi[AMPLITUDES]):
         for _ in range(0, settings.start_tries, batch):
-            X = np.where(problem.free, rng.uniform(lo, hi, (batch, 8)), x)
-            X[:, :2] = np.where(problem.free[:2], region.sample(rng, batch, lo[:2], hi[:2]), X[:, :2])
+            X = np.where(problem.free, rng.uniform(lo, hi, (batch, N_VARIABLES)), x)
+            X[:, AMPLITUDES] = np.where(problem.free[AMPLITUDES], region.sample(rng, batch, lo[AMPLITUDES], hi[AMPLITUDES]),
+                                        X[:, AMPLITUDES])
             Q = problem.costs(X)
             ok = np.flatnonzero(np.isfinite(Q))
             if ok.size:
@@ -279,19 +281,19 @@ def _neighbours_np(X, lo, hi, free, gen_t, rng, region: FreeRegion):
     """The numpy twin of ``_neighbour_nb`` over the rows of X (N, 8): inside the bounds, the amplitudes
     in ``region``'s open cells (redrawn, then the current pair kept)."""
     out = _components_np(X, lo, hi, np.broadcast_to(free, X.shape), gen_t, rng)
-    if not free[:2].any():
+    if not free[AMPLITUDES].any():
         return out
-    amplitudes = np.zeros(8, dtype=bool)
-    amplitudes[:2] = free[:2]
+    amplitudes = np.zeros(N_VARIABLES, dtype=bool)
+    amplitudes[AMPLITUDES] = free[AMPLITUDES]
     moved = np.flatnonzero(amplitudes)
     for _ in range(BOUND_REDRAWS):
-        closed = np.flatnonzero(~region.open(out[:, :2]))
+        closed = np.flatnonzero(~region.open(out[:, AMPLITUDES]))
         if not closed.size:
             return out
-        drawn = _components_np(X[closed], lo, hi, np.broadcast_to(amplitudes, (closed.size, 8)), gen_t, rng)
+        drawn = _components_np(X[closed], lo, hi, np.broadcast_to(amplitudes, (closed.size, N_VARIABLES)), gen_t, rng)
         out[np.ix_(closed, moved)] = drawn[:, moved]
-    closed = ~region.open(out[:, :2])
-    out[closed, :2] = X[closed, :2]
+    closed = ~region.open(out[:, AMPLITUDES])
+    out[closed, AMPLITUDES] = X[closed, AMPLITUDES]
     return out
 
 
