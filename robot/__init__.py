@@ -9,8 +9,9 @@ from synergrasp.robot.execute import ExecuteSettings, execute, plan_motion
 from synergrasp.robot.export import write_csv, write_mcap
 from synergrasp.robot.plans import handbuilt_plan
 from synergrasp.robot.report import ExecutionReport
+from synergrasp.robot.rollout import RolloutOutcome, RolloutSettings, rollout_executions
 from synergrasp.robot.verify import VerifySettings, verified_plan
 from synergrasp.synthesis.plan import Verification
 
-__all__ = ["ExecuteSettings", "ExecutionReport", "Verification", "VerifySettings", "execute", "handbuilt_plan",
-           "plan_motion", "verified_plan", "write_csv", "write_mcap"]
+__all__ = ["ExecuteSettings", "ExecutionReport", "RolloutOutcome", "RolloutSettings", "Verification", "VerifySettings",
+           "execute", "handbuilt_plan", "plan_motion", "rollout_executions", "verified_plan", "write_csv", "write_mcap"]

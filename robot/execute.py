@@ -374,6 +374,18 @@ def _kinematic(plan: GraspPlan, motion: MotionPlan, s: ExecuteSettings) -> Execu
     return _report(motion, motion.lift.q[-1], reached, zero, {}, False, timings, None, **extra)
 
 
+def lift_measures(object_closed, hand_closed, object_lifted, hand_lifted, object_end, hand_end) -> tuple[float, float, float]:
+    """(rise, slip, drift) m of a lift: the object's rise from the end of closing to the end of the
+    hold, how far it moved in the hand over that time, and over the hold alone. Object positions
+    (3,) m and hand poses (4, 4) in the world at the end of closing, of the lift and of the hold."""
+    def in_hand(obj, hand):
+        return hand[:3, :3].T @ (obj - hand[:3, 3])
+
+    rel_end = in_hand(object_end, hand_end)
+    return (float(object_end[2] - object_closed[2]), float(np.linalg.norm(rel_end - in_hand(object_closed, hand_closed))),
+            float(np.linalg.norm(rel_end - in_hand(object_lifted, hand_lifted))))
+
+
 def _simulate(plan: GraspPlan, motion: MotionPlan, s: ExecuteSettings) -> ExecutionReport:
     scene = s.scene
     if abs(scene.timestep * s.rate_hz - 1.0) > 1e-9:
@@ -429,12 +441,7 @@ def _simulate(plan: GraspPlan, motion: MotionPlan, s: ExecuteSettings) -> Execut
     hold_force = sim.hand_force_on_object()
     hold_loads = sim.contact_loads()
     hand_end = sim.hand_pose_world()
-    rise = float(object_end[2] - object_closed[2])
-    rel_closed = hand_closed[:3, :3].T @ (object_closed - hand_closed[:3, 3])
-    rel_end = hand_end[:3, :3].T @ (object_end - hand_end[:3, 3])
-    slip = float(np.linalg.norm(rel_end - rel_closed))
-    rel_lifted = hand_lifted[:3, :3].T @ (object_lifted - hand_lifted[:3, 3])
-    drift = float(np.linalg.norm(rel_end - rel_lifted))
+    rise, slip, drift = lift_measures(object_closed, hand_closed, object_lifted, hand_lifted, object_end, hand_end)
     lifted = (rise >= s.lift_tolerance * s.lift_height_m and drift <= s.hold_tolerance_m
               and bool(sim.touching_links()) and sim.problem is None)
     mass = float(sim.model.body_mass[sim.object_body])

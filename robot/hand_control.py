@@ -130,15 +130,22 @@ class ClosingCommand:
         """Advance by dt (s) given the measured joints q (15,) and the contact normal forces (5,) N
         on each finger's proximal and medial/distal links (from the object or anything else they
         press on). Returns (q_ref, dq_ref) (15,) each."""
+        q_ref, dq_ref = self.advance(dt, 1, q, force_proximal, force_distal)
+        return q_ref[0], dq_ref[0]
+
+    def advance(self, dt: float, steps: int, q: np.ndarray, force_proximal: np.ndarray, force_distal: np.ndarray):
+        """``steps`` updates of dt (s) each with the same measurements (a controller that samples the
+        joints and forces once per ``steps`` control steps): (q_ref, dq_ref), (steps, 15) each."""
         s = self.settings
         force = self.joint_forces(np.asarray(force_proximal), np.asarray(force_distal))
-        dq_ref = np.empty(len(JOINT_NAMES))
+        q_ref = np.empty((steps, len(JOINT_NAMES)))
+        dq_ref = np.empty((steps, len(JOINT_NAMES)))
         self.all_touched = _update_nb(
-            float(dt), np.asarray(q, dtype=float), force, self.tau, self.pressing, self.contact_posture, self.q_ref, dq_ref,
-            self.flex, self.hand.lower, self.hand.upper, self.start, self.rate, self.preshape, self.t_preshape,
-            s.closing_speed, self.grip_force_n, s.release_fraction, s.touch_force_n, self.max_lead,
+            float(dt), np.asarray(q, dtype=float), force, self.tau, self.pressing, self.contact_posture, self.q_ref,
+            q_ref, dq_ref, self.flex, self.hand.lower, self.hand.upper, self.start, self.rate, self.preshape,
+            self.t_preshape, s.closing_speed, self.grip_force_n, s.release_fraction, s.touch_force_n, self.max_lead,
             s.closing_duration_s, self.all_touched)
-        return self.q_ref.copy(), dq_ref
+        return q_ref, dq_ref
 
     @property
     def fingers_in_contact(self) -> list[str]:
@@ -147,40 +154,44 @@ class ClosingCommand:
 
 
 @njit(cache=True)
-def _update_nb(dt, q, force, tau, pressing, contact_posture, q_ref, dq_ref, flex, lower, upper, start, rate, preshape,
-               t_preshape, closing_speed, grip, release_fraction, touch_force, max_lead, closing_duration, all_touched):
-    """One step of :meth:`ClosingCommand.update`, compiled (the control loop calls it every
-    millisecond): updates tau, pressing, contact_posture, q_ref and dq_ref (15,) in place and returns
-    all_touched. force (15,) N per joint (:meth:`ClosingCommand.joint_forces`)."""
+def _update_nb(dt, q, force, tau, pressing, contact_posture, q_ref, q_ref_out, dq_ref_out, flex, lower, upper, start,
+               rate, preshape, t_preshape, closing_speed, grip, release_fraction, touch_force, max_lead,
+               closing_duration, all_touched):
+    """Steps of :meth:`ClosingCommand.advance`, compiled (the control loop calls it every
+    millisecond): updates tau, pressing, contact_posture and q_ref (15,) in place, writes each step's
+    q_ref and dq_ref into the rows of q_ref_out / dq_ref_out (steps, 15) and returns all_touched.
+    force (15,) N per joint (:meth:`ClosingCommand.joint_forces`)."""
     n = q.shape[0]
-    done_all = True
-    for f in range(n // 3):
-        finger_done = True
-        for j in range(3 * f, 3 * f + 3):
-            if flex[j] and force[j] > 0 and not np.isfinite(contact_posture[j]):
-                contact_posture[j] = q[j]
-            threshold = release_fraction * grip if pressing[j] else grip
-            pressing[j] = flex[j] and force[j] >= threshold
-            finger_done = finger_done and (force[j] >= touch_force or q_ref[j] >= upper[j] or q_ref[j] - q[j] >= max_lead[j]
-                                           or not flex[j])
-        done_all = done_all and finger_done
-    all_touched = all_touched or done_all or tau.max() > t_preshape + closing_duration / 2
-    for j in range(n):
-        at_limit = q_ref[j] >= upper[j]
-        stalled = q_ref[j] - q[j] >= max_lead[j]
-        waiting = force[j] >= touch_force and not all_touched
-        advancing = flex[j] and not pressing[j] and not at_limit and not stalled and not waiting
-        if advancing:
-            tau[j] = tau[j] + dt
-        if flex[j]:
-            before = min(tau[j], t_preshape)
-            beyond = max(tau[j] - t_preshape, 0.0) * closing_speed
-            value = start[j] + rate[j] * before + beyond
-        else:
-            value = preshape[j]
-        q_ref[j] = min(max(value, lower[j]), upper[j])
-        speed = rate[j] if tau[j] <= t_preshape else closing_speed
-        dq_ref[j] = speed if advancing and q_ref[j] < upper[j] else 0.0
+    for step in range(q_ref_out.shape[0]):
+        done_all = True
+        for f in range(n // 3):
+            finger_done = True
+            for j in range(3 * f, 3 * f + 3):
+                if flex[j] and force[j] > 0 and not np.isfinite(contact_posture[j]):
+                    contact_posture[j] = q[j]
+                threshold = release_fraction * grip if pressing[j] else grip
+                pressing[j] = flex[j] and force[j] >= threshold
+                finger_done = finger_done and (force[j] >= touch_force or q_ref[j] >= upper[j]
+                                               or q_ref[j] - q[j] >= max_lead[j] or not flex[j])
+            done_all = done_all and finger_done
+        all_touched = all_touched or done_all or tau.max() > t_preshape + closing_duration / 2
+        for j in range(n):
+            at_limit = q_ref[j] >= upper[j]
+            stalled = q_ref[j] - q[j] >= max_lead[j]
+            waiting = force[j] >= touch_force and not all_touched
+            advancing = flex[j] and not pressing[j] and not at_limit and not stalled and not waiting
+            if advancing:
+                tau[j] = tau[j] + dt
+            if flex[j]:
+                before = min(tau[j], t_preshape)
+                beyond = max(tau[j] - t_preshape, 0.0) * closing_speed
+                value = start[j] + rate[j] * before + beyond
+            else:
+                value = preshape[j]
+            q_ref[j] = min(max(value, lower[j]), upper[j])
+            speed = rate[j] if tau[j] <= t_preshape else closing_speed
+            q_ref_out[step, j] = q_ref[j]
+            dq_ref_out[step, j] = speed if advancing and q_ref[j] < upper[j] else 0.0
     return all_touched
 
 

@@ -249,11 +249,14 @@ def _object_xml(obj: dict, s: SceneSettings) -> tuple[str, str, str]:
 
 
 def build_mjcf(obj: dict, robot_base_world: np.ndarray, mount: np.ndarray, settings: SceneSettings | None = None,
-               arm: ArmModel | None = None, hand: HandDatasheet | None = None) -> str:
+               arm: ArmModel | None = None, hand: HandDatasheet | None = None, servo: bool = False) -> str:
     """The scene as MJCF text.
 
     obj: the plan's object dict (kind, radius/height/size, centre in the world, m);
     robot_base_world: (4, 4) the arm's base in the world; mount: (4, 4) hand frame in the flange frame.
+    servo: the actuators are PD servos that MuJoCo evaluates every step, force = ctrl − kp·q − kd·q̇
+    clamped to the same torque limits, their gains (biasprm[1:3] = −kp, −kd) set by the caller
+    (robot/rollout.py); otherwise torque motors (the executor computes the torques).
     """
     s = settings or SceneSettings()
     arm = arm or load_arm()
@@ -263,13 +266,14 @@ def build_mjcf(obj: dict, robot_base_world: np.ndarray, mount: np.ndarray, setti
     centre = np.asarray(obj["centre"], dtype=float)
     table_centre = [(centre[0] + robot_base_world[0, 3]) / 2, (centre[1] + robot_base_world[1, 3]) / 2, -0.02]
     arm_xml = _arm_xml(arm, s, _hand_xml(hand, mount, s))
-    motors = "".join(
-        f'<motor name="m_a{i + 1}" joint="a{i + 1}" ctrlrange="{-arm.effort_limit[i]} {arm.effort_limit[i]}"/>'
-        for i in range(7)
-    ) + "".join(
-        f'<motor name="m_{n}" joint="{n}" ctrlrange="{-hand.effort[k]} {hand.effort[k]}"/>'
-        for k, n in enumerate(HAND_JOINTS)
-    )
+    def actuator(name: str, joint: str, limit: float) -> str:
+        if servo:
+            return (f'<general name="{name}" joint="{joint}" ctrllimited="false" biastype="affine" gainprm="1" biasprm="0 -1 0" '
+                    f'forcerange="{-limit} {limit}"/>')
+        return f'<motor name="{name}" joint="{joint}" ctrlrange="{-limit} {limit}"/>'
+
+    motors = "".join(actuator(f"m_a{i + 1}", f"a{i + 1}", arm.effort_limit[i]) for i in range(7)) + "".join(
+        actuator(f"m_{n}", n, hand.effort[k]) for k, n in enumerate(HAND_JOINTS))
     couplings = "".join(
         f'<joint joint1="{f}_dip" joint2="{f}_pip" polycoef="0 1 0 0 0" solref="0.004 1"/>' for f in FINGERS
     )

@@ -78,13 +78,16 @@ class Simulation:
 
     def __init__(self, obj: dict, robot_base_world: np.ndarray, mount: np.ndarray, q_arm0: np.ndarray,
                  q_hand0: np.ndarray, scene: SceneSettings | None = None, arm_control: ArmControlSettings | None = None,
-                 hand_control: HandControlSettings | None = None, limits: PhysicsLimits | None = None):
+                 hand_control: HandControlSettings | None = None, limits: PhysicsLimits | None = None,
+                 model=None):
+        """``model``: an already compiled scene of the same plan (robot/rollout.py's servo scene),
+        else it is built from the object, base and mount."""
         import mujoco
 
         self._mj = mujoco
         self.scene = scene or SceneSettings()
-        self.xml = build_mjcf(obj, robot_base_world, mount, self.scene)
-        self.model = mujoco.MjModel.from_xml_string(self.xml)
+        self.model = model if model is not None else mujoco.MjModel.from_xml_string(
+            build_mjcf(obj, robot_base_world, mount, self.scene))
         self.data = mujoco.MjData(self.model)
         self.dt = float(self.model.opt.timestep)
         self.arm_control = arm_control or ArmControlSettings()

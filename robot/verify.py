@@ -12,29 +12,30 @@ enclosure over the palm); the simulation separates them directly.
 Each candidate (:func:`synergrasp.synthesis.planner.candidates`, best choice first) is executed
 ``runs`` times, once as planned and then with the wrist displaced at random by up to
 ``position_m`` along each axis and ``angle_rad`` about each (more than the reach's own tracking
-error, 0.4 mm / 0.1°, so a chosen grasp is not one that lifts only where it was planned). Each run
-is the executor's own (robot/execute.py) from where the reach ends (``skip_reach``: the arm is reset
-at the reach's last configuration; preshape, approach, closing, envelop, lift and hold are
-simulated as ``synergrasp execute`` simulates them). The first candidate that lifts the object in
-every run is chosen; the runs stop at a candidate's first failure, and after ``per_chain``
-candidates of one annealed chain the next chain is annealed (up to one chain per candidate). When
-none of ``max_candidates`` passes, the candidate that lifted in the most runs is kept, with a
-warning in the plan.
+error, 0.4 mm / 0.1°, so a chosen grasp is not one that holds only where it was planned). Each run
+is the executor's phases from where the reach ends (``skip_reach``: the arm is reset at the reach's
+last configuration; preshape, approach, closing, envelop, lift, hold and the disturbance test),
+all runs of ``batch`` candidates stepped together as parallel MuJoCo rollouts on ``workers``
+threads (robot/rollout.py: the executor's control laws as MuJoCo servos, its controllers sampled
+every 5 ms). The first candidate whose object is held in every run (lifted, then through the
+disturbance test) is chosen; a candidate's runs stop at its first run that fails, and after
+``per_chain`` candidates of one annealed chain the next chain is annealed (up to one chain per
+candidate). When none of ``max_candidates`` passes, the candidate held in the most runs (then
+lifted in the most) is kept, with a warning in the plan.
 
 The plan records the check under ``verification``. The physics does the judging: nothing is
-welded or written. The check filters marginal grasps; it does not make them robust: executed
-whole (reach included), verified plans lifted the ball 5 of 5 and the cylinder 18 of 19 (seeds
-1–20, the shipped synergies; one seed found no candidate that passed), the planner's choice alone
-the cylinder 8 of 20. A plan that verified can still fail on another simulator or on hardware.
+welded or written. The check filters marginal grasps; it does not make them robust: with the lift
+as the criterion (before the disturbance test was asked for), verified plans executed whole (reach
+included) lifted the ball 5 of 5 and the cylinder 18 of 19 (seeds 1–20, the shipped synergies;
+one seed found no candidate that passed), the planner's choice alone the cylinder 8 of 20. A plan
+that verified can still fail on another simulator or on hardware.
 """
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import time
 import warnings
-from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from itertools import islice
@@ -42,9 +43,10 @@ from itertools import islice
 import numpy as np
 
 from synergrasp.checks import check_fields
-from synergrasp.errors import RobotError, SynergraspError
-from synergrasp.robot.execute import ExecuteSettings, execute
+from synergrasp.errors import RobotError
+from synergrasp.robot.execute import ExecuteSettings
 from synergrasp.robot.mjcf import SIMULATED_KINDS
+from synergrasp.robot.rollout import RolloutOutcome, RolloutSettings, rollout_executions
 from synergrasp.synthesis.objects import Scene
 from synergrasp.synthesis.plan import GraspPlan, Verification
 from synergrasp.synthesis.planner import PlannerSettings, candidates, wrist_in_robot_base
@@ -58,21 +60,25 @@ class VerifySettings:
     angle_rad: float = np.radians(3.0)  # and rotation about each axis (rad)
     max_candidates: int = 30          # candidates executed at most
     # candidates executed per annealed chain at most: a chain's kept states lie in one basin, and
-    # when its best do not lift the rest seldom do; the next chain is annealed instead
+    # when its best do not hold the rest seldom do; the next chain is annealed instead
     per_chain: int = 3
-    workers: int = 0                  # processes executing candidates at once (0: the cores, at most 4)
+    workers: int = 0                  # rollout threads (0: the cores, at most 4)
+    batch: int = 1                    # candidates whose runs are rolled out together
+    period: int = 5                   # control steps between the controllers' readings (robot/rollout.py)
     execute: ExecuteSettings = field(default_factory=ExecuteSettings)
 
     def __post_init__(self):
-        check_fields(self, RobotError, non_negative=("position_m", "angle_rad"), at_least={"runs": 1, "max_candidates": 1, "per_chain": 1, "workers": 0})
+        check_fields(self, RobotError, non_negative=("position_m", "angle_rad"), at_least={"runs": 1, "max_candidates": 1, "per_chain": 1, "workers": 0,
+                                                                                     "batch": 1, "period": 1})
 
 
 def describe(verification: Verification) -> str:
     """One line for a plan's ``verification`` record."""
     v = verification
-    return (f"{'lifted' if v.passed else 'NOT lifted'} in {v.lifted_runs} of {v.runs} MuJoCo runs (wrist displaced "
-            f"±{v.position_m * 1e3:.0f} mm, ±{np.degrees(v.angle_rad):.0f}°); {v.candidates_tried} candidate(s) "
-            f"tried in {v.wall_s:.1f} s")
+    held = "" if v.held_runs is None else f"held in {v.held_runs} and "
+    return (f"{'passed' if v.passed else 'NOT passed'}: {held}lifted in {v.lifted_runs} of {v.runs} MuJoCo runs "
+            f"(wrist displaced ±{v.position_m * 1e3:.0f} mm, ±{np.degrees(v.angle_rad):.0f}°); "
+            f"{v.candidates_tried} candidate(s) tried in {v.wall_s:.1f} s")
 
 
 def displaced(plan: GraspPlan, offset: np.ndarray, rotation: np.ndarray) -> GraspPlan:
@@ -84,35 +90,43 @@ def displaced(plan: GraspPlan, offset: np.ndarray, rotation: np.ndarray) -> Gras
 
 
 @dataclass
-class LiftCheck:
-    """The runs of one candidate: each run's outcome up to the first that did not lift."""
+class HoldCheck:
+    """The runs of one candidate (each one's verdict; the runs stopped after its first failure are left out)."""
 
-    runs: list[bool]
+    outcomes: list[RolloutOutcome]
     refused: str = ""     # why the executor refused the plan as planned ("" if it did not)
 
     @property
     def lifted(self) -> int:
-        return int(sum(self.runs))
+        return sum(o.lifted for o in self.outcomes)
+
+    @property
+    def held(self) -> int:
+        return sum(o.held for o in self.outcomes)
 
 
-def lift_runs(plan: GraspPlan, settings: VerifySettings, rng: np.random.Generator) -> LiftCheck:
-    """Execute ``plan`` up to ``settings.runs`` times (as planned, then displaced); stop at the first
-    run that does not lift. A run the executor refuses counts as not lifted."""
-    exe = replace(settings.execute, skip_reach=True)
-    check = LiftCheck([])
-    for k in range(max(1, settings.runs)):
-        run = plan if k == 0 else displaced(plan, rng.uniform(-settings.position_m, settings.position_m, 3),
-                                            rng.uniform(-settings.angle_rad, settings.angle_rad, 3))
-        try:
-            lifted = execute(run, exe).lifted
-        except SynergraspError as exc:
-            lifted = False
-            if k == 0:
-                check.refused = str(exc)
-        check.runs.append(lifted)
-        if not lifted:
-            break
-    return check
+def run_plans(plan: GraspPlan, settings: VerifySettings, seed: list[int]) -> list[GraspPlan]:
+    """The candidate's ``runs`` executions: as planned, then displaced by draws of its own generator."""
+    rng = np.random.default_rng(seed)
+    return [plan] + [displaced(plan, rng.uniform(-settings.position_m, settings.position_m, 3),
+                               rng.uniform(-settings.angle_rad, settings.angle_rad, 3))
+                     for _ in range(max(1, settings.runs) - 1)]
+
+
+def hold_checks(plans: list[GraspPlan], settings: VerifySettings, seeds: list[list[int]], workers: int) -> list[HoldCheck]:
+    """Every run of ``plans`` rolled out together; a candidate's runs stop at its first failure."""
+    runs = [run_plans(p, settings, seed) for p, seed in zip(plans, seeds)]
+    flat = [r for rs in runs for r in rs]
+    group = [k for k, rs in enumerate(runs) for _ in rs]
+    outcomes = rollout_executions(flat, settings.execute, RolloutSettings(period=settings.period, threads=workers),
+                                  groups=group)
+    checks, i = [], 0
+    for rs in runs:
+        mine = outcomes[i:i + len(rs)]
+        i += len(rs)
+        done = [o for o in mine if not o.stopped]
+        checks.append(HoldCheck(done, mine[0].refused))
+    return checks
 
 
 def _to_try(scene: Scene, synergies: Synergies, planner: PlannerSettings, settings: VerifySettings) -> Iterator[GraspPlan]:
@@ -126,19 +140,13 @@ def _to_try(scene: Scene, synergies: Synergies, planner: PlannerSettings, settin
         yield plan
 
 
-def _job(plan: GraspPlan, settings: VerifySettings, seed: list[int]) -> LiftCheck:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return lift_runs(plan, settings, np.random.default_rng(seed))
-
-
 def verified_plan(scene: Scene, synergies: Synergies, planner: PlannerSettings | None = None,
                   settings: VerifySettings | None = None) -> GraspPlan:
-    """The first candidate plan of ``scene`` that lifts its object in every run (module docstring).
+    """The first candidate plan of ``scene`` that holds its object in every run (module docstring).
 
-    Candidates are executed ``workers`` at a time in forked processes, ahead of the one whose
-    result is awaited; each draws its displacements from its own generator (the planner's seed and
-    the candidate's place in the order), so the plan chosen does not depend on ``workers``.
+    Each candidate draws its displacements from its own generator (the planner's seed and the
+    candidate's place in the order) and each run is rolled out alone in its own data, so the plan
+    chosen depends neither on ``workers`` nor on ``batch``.
     """
     planner = planner or PlannerSettings()
     settings = settings or VerifySettings()
@@ -148,53 +156,41 @@ def verified_plan(scene: Scene, synergies: Synergies, planner: PlannerSettings |
     # enough chains that every candidate could come from a chain of its own
     planner = replace(planner, restarts=max(planner.restarts, settings.max_candidates - 1))
     workers = settings.workers if settings.workers > 0 else min(os.cpu_count() or 1, 4)
-    if "fork" not in multiprocessing.get_all_start_methods():
-        workers = 1        # the workers inherit the compiled kernels by forking
     t0 = time.perf_counter()
-    results: list[tuple[GraspPlan, LiftCheck]] = []
+    results: list[tuple[GraspPlan, HoldCheck]] = []
 
-    def passed(check: LiftCheck) -> bool:
-        return check.lifted == settings.runs
+    def passed(check: HoldCheck) -> bool:
+        return check.held == settings.runs
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         todo = enumerate(_to_try(scene, synergies, planner, settings))
-        if workers == 1:
-            for i, plan in todo:
-                results.append((plan, _job(plan, settings, [planner.seed, i])))
-                if passed(results[-1][1]):
-                    break
-        else:
-            with multiprocessing.get_context("fork").Pool(workers) as pool:   # leaving it ends the jobs still running
-                pending: deque = deque()
-
-                def submit() -> None:
-                    for i, plan in islice(todo, 1):
-                        pending.append((plan, pool.apply_async(_job, (plan, settings, [planner.seed, i]))))
-
-                for _ in range(workers):
-                    submit()
-                while pending:
-                    plan, job = pending.popleft()
-                    results.append((plan, job.get()))
-                    if passed(results[-1][1]):
-                        break
-                    submit()
+        while True:
+            batch = list(islice(todo, settings.batch))
+            if not batch:
+                break
+            checks = hold_checks([p for _, p in batch], settings, [[planner.seed, i] for i, _ in batch], workers)
+            results += [(p, c) for (_, p), c in zip(batch, checks)]
+            if any(passed(c) for c in checks):
+                results = results[:next(k for k, (_, c) in enumerate(results) if passed(c)) + 1]
+                break
     if all(check.refused for _, check in results):
         raise RobotError(f"--verify: the robot refused all {len(results)} candidate plans; the last: {results[-1][1].refused}")
-    plan, check = max(results, key=lambda r: r[1].lifted)      # the first of the most lifted (the passing one)
+    # the first of the most held, then the most lifted (the passing one)
+    plan, check = max(results, key=lambda r: (r[1].held, r[1].lifted))
     verification = Verification(
-        sim="mujoco", passed=passed(check), lifted_runs=check.lifted, runs=settings.runs,
+        sim="mujoco", passed=passed(check), lifted_runs=check.lifted, held_runs=check.held, runs=settings.runs,
         candidates_tried=len(results), chains_annealed=max(p.selection["chains"] for p, _ in results),
         position_m=settings.position_m, angle_rad=float(settings.angle_rad), workers=workers,
         wall_s=time.perf_counter() - t0,
         tried=tuple({"chain_seed": p.selection["chain_seed"], "rank": p.selection["rank"],
-                     "kind": p.selection["kind"], "quality": p.quality, "lifted_runs": c.lifted,
+                     "kind": p.selection["kind"], "quality": p.quality, "lifted_runs": c.lifted, "held_runs": c.held,
                      **({"refused": c.refused} if c.refused else {})}
                     for p, c in results),
     )
     notes = plan.warnings
     if not passed(check):
-        notes += (f"verification: none of {len(results)} candidate plans lifted the object in all "
-                  f"{settings.runs} simulated runs; kept the one that lifted in {check.lifted}",)
+        notes += (f"verification: none of {len(results)} candidate plans held the object in all "
+                  f"{settings.runs} simulated runs (lifted, then the disturbance test); kept the one held in "
+                  f"{check.held} (lifted in {check.lifted})",)
     return replace(plan, verification=verification, warnings=notes)

@@ -122,7 +122,9 @@ def _validate(plan: dict) -> None:
 @dataclass(frozen=True)
 class Verification:
     """A plan's check in simulation (robot/verify.py): the runs of the chosen candidate and of
-    every candidate tried (``tried``: chain_seed, rank, kind, quality, lifted_runs[, refused])."""
+    every candidate tried (``tried``: chain_seed, rank, kind, quality, lifted_runs, held_runs[,
+    refused]). ``passed``: held (lifted and through the disturbance test) in every run;
+    ``held_runs`` is None in plans verified before the check asked for the hold (lifted only)."""
 
     sim: str
     passed: bool
@@ -135,6 +137,7 @@ class Verification:
     workers: int
     wall_s: float
     tried: tuple[dict, ...] = ()
+    held_runs: int | None = None
 
     def to_dict(self) -> dict:
         return {f.name: getattr(self, f.name) for f in fields(self)} | {"tried": [dict(t) for t in self.tried]}
@@ -144,8 +147,8 @@ class Verification:
         if not isinstance(data, dict):
             raise FormatError("plan: verification must be an object")
         try:
-            return cls(**{f.name: data[f.name] for f in fields(cls) if f.name != "tried"},
-                       tried=tuple(dict(t) for t in data.get("tried", ())))
+            return cls(**{f.name: data[f.name] for f in fields(cls) if f.name not in ("tried", "held_runs")},
+                       tried=tuple(dict(t) for t in data.get("tried", ())), held_runs=data.get("held_runs"))
         except KeyError as exc:
             raise FormatError(f"plan: verification lacks {exc.args[0]!r}") from None
         except (TypeError, ValueError) as exc:

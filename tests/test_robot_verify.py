@@ -9,7 +9,8 @@ import pytest
 
 from synergrasp.errors import RobotError
 from synergrasp.robot.execute import ExecuteSettings, execute, plan_frames
-from synergrasp.robot.verify import VerifySettings, displaced, lift_runs, verified_plan
+from synergrasp.robot.plans import handbuilt_plans
+from synergrasp.robot.verify import VerifySettings, displaced, hold_checks, run_plans, verified_plan
 from synergrasp.rotations import pose_matrix
 from synergrasp.synthesis.objects import catalogue_scene
 from synergrasp.synthesis.planner import PlannerSettings, load_synergies, plan
@@ -40,22 +41,26 @@ def test_displaced_moves_the_wrist_and_keeps_the_frames_consistent(ball_plan):
     assert ball_plan.wrist_world["xyz"] != moved.wrist_world["xyz"]        # the original is left as it was
 
 
-def test_lift_runs_execute_each_run_and_stop_at_the_first_failure(ball_plan):
-    rng = np.random.default_rng(0)
-    assert lift_runs(ball_plan, VerifySettings(runs=2, execute=FAST), rng).runs == [True, True]
-    limp = lift_runs(ball_plan, VerifySettings(runs=3, execute=_limp()), rng)
-    assert limp.runs == [False] and limp.lifted == 0 and not limp.refused
+def test_hold_checks_roll_out_each_run_and_a_limp_hand_holds_nothing(ball_plan):
+    plans = run_plans(ball_plan, VerifySettings(runs=3), [4, 0])
+    assert plans[0] is ball_plan and len({str(p.wrist_world) for p in plans}) == 3   # as planned, then displaced
+    assert run_plans(ball_plan, VerifySettings(runs=3), [4, 0])[2].wrist_world == plans[2].wrist_world   # its own generator
+    handbuilt = dict(handbuilt_plans())["ball"]       # held in the executor (tests/test_robot_rollout.py)
+    held, = hold_checks([handbuilt], VerifySettings(runs=2, execute=FAST), [[4, 0]], workers=2)
+    assert held.held == held.lifted == 2 and len(held.outcomes) == 2 and not held.refused
+    limp, = hold_checks([ball_plan], VerifySettings(runs=3, execute=_limp()), [[4, 0]], workers=2)
+    assert limp.lifted == limp.held == 0 and 1 <= len(limp.outcomes) <= 3 and not limp.refused
 
 
-def test_verified_plan_keeps_the_first_candidate_that_lifts_in_every_run():
+def test_verified_plan_keeps_the_first_candidate_held_in_every_run():
     syn, scene = load_synergies(), catalogue_scene("ball")
     p = verified_plan(scene, syn, PlannerSettings(seed=4), VerifySettings(runs=2, execute=FAST, workers=2))
     v = p.verification
-    assert v.passed and v.lifted_runs == 2 and v.runs == 2 and v.candidates_tried == len(v.tried) >= 1
-    assert [t["lifted_runs"] for t in v.tried][-1] == 2 and all(t["lifted_runs"] < 2 for t in v.tried[:-1])
+    assert v.passed and v.held_runs == v.lifted_runs == 2 and v.runs == 2 and v.candidates_tried == len(v.tried) >= 1
+    assert [t["held_runs"] for t in v.tried][-1] == 2 and all(t["held_runs"] < 2 for t in v.tried[:-1])
     assert p.selection["holds"]
-    one = verified_plan(scene, syn, PlannerSettings(seed=4), VerifySettings(runs=2, execute=FAST, workers=1))
-    assert one.wrist_world == p.wrist_world and one.verification.tried == v.tried   # whatever the workers
+    one = verified_plan(scene, syn, PlannerSettings(seed=4), VerifySettings(runs=2, execute=FAST, workers=1, batch=2))
+    assert one.wrist_world == p.wrist_world and one.verification.tried == v.tried   # whatever the workers and batch
     report = execute(p, FAST)     # the whole execution, reach included
     assert report.lifted
 
@@ -66,7 +71,7 @@ def test_verified_plan_that_never_lifts_says_so_and_keeps_a_candidate():
                       VerifySettings(runs=2, max_candidates=3, per_chain=1, execute=_limp(), workers=2))
     v = p.verification
     # one candidate per chain: at least 3 chains (a chain may close no state to a holding grasp)
-    assert not v.passed and v.lifted_runs == 0 and v.candidates_tried == 3 and v.chains_annealed >= 3
+    assert not v.passed and v.lifted_runs == v.held_runs == 0 and v.candidates_tried == 3 and v.chains_annealed >= 3
     assert any("verification" in w for w in p.warnings)
     with pytest.raises(RobotError, match=r"VerifySettings\.runs must be a number ≥ 1, got 0"):
         VerifySettings(runs=0)
@@ -90,4 +95,4 @@ def test_cli_synthesize_verify_writes_the_check_into_the_plan(tmp_path, capsys):
     assert main(["synthesize", "--object", "ball", "--seed", "4", "-o", str(out), "--verify", "--verify-runs", "1", "--json"]) == 0
     summary = __import__("json").loads(capsys.readouterr().out)
     v = load_plan(out).verification
-    assert v.to_dict() == summary["verification"] and v.passed and v.runs == 1 and v.lifted_runs == 1
+    assert v.to_dict() == summary["verification"] and v.passed and v.runs == 1 and v.held_runs == v.lifted_runs == 1

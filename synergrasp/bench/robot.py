@@ -8,6 +8,9 @@
   ``realtime_factor_cpu`` and ``clik_plan_cpu_s`` are the same on this process's CPU time, which
   other jobs on a shared machine do not inflate;
 - ``lift_success_rate``: fraction of the plans whose object was lifted and held;
+- ``verify_median_s`` / ``verify_median_cpu_s``: median wall / CPU time (the process's, its rollout
+  threads included) of one ``synergrasp synthesize --verify`` (annealing, candidates, their
+  rollouts); ``verified_held``: how many of those plans passed their check (held in every run);
 - ``held_rate``: fraction of the plans whose object was lifted and then passed the disturbance test
   (m·g along ±x, ±y, ±z for 1 s each, moving < 2 cm and turning < 15° in the hand); a run the
   physics sanity checks flag (``sim_ok`` false) counts as neither.
@@ -42,26 +45,29 @@ from pathlib import Path
 import numpy as np
 
 
-def _synthesised_plans(quick: bool, verify: bool) -> tuple[list[tuple[str, dict]], str]:
-    """Plans from ``synergrasp synthesize [--verify]`` for the ball and the cylinder, or [] with the reason."""
+def _synthesised_plans(quick: bool, verify: bool) -> tuple[list[tuple[str, dict]], str, list[tuple[float, float]]]:
+    """Plans from ``synergrasp synthesize [--verify]`` for the ball and the cylinder, or [] with the
+    reason; and each synthesis's (wall s, CPU s of the process, its threads included)."""
     if importlib.util.find_spec("synergrasp.synthesis.planner") is None:
-        return [], "synergrasp.synthesis.planner is not installed"
+        return [], "synergrasp.synthesis.planner is not installed", []
     from synergrasp.cli import main
     from synergrasp.synthesis.plan import load_plan
 
-    out = []
+    out, times = [], []
     seeds = (1,) if quick else (1, 2, 3, 4, 5)
     with tempfile.TemporaryDirectory() as tmp:
         for name in ("ball", "cylinder"):
             for seed in seeds:
                 path = Path(tmp) / f"{name}_{seed}.json"
+                t0, c0 = time.perf_counter(), time.process_time()
                 with contextlib.redirect_stdout(io.StringIO()):   # its summary would spoil the bench's JSON
                     code = main(["synthesize", "--object", name, "--seed", str(seed), "-o", str(path)]
                                 + (["--verify"] if verify else []))
+                times.append((time.perf_counter() - t0, time.process_time() - c0))
                 if code != 0:
-                    return [], f"synergrasp synthesize --object {name} failed"
+                    return [], f"synergrasp synthesize --object {name} failed", []
                 out.append((f"{name} seed {seed}", load_plan(path)))
-    return out, ""
+    return out, "", times
 
 
 def _evaluate(plans: list[tuple[str, dict]], settings) -> dict:
@@ -126,8 +132,8 @@ def run(quick: bool = False, study: str | None = None) -> dict:
     handbuilt = handbuilt_plans()
     if quick:
         handbuilt = handbuilt[:1] + handbuilt[5:6]
-    synthesised, why = _synthesised_plans(quick, verify=True)
-    unverified, _ = _synthesised_plans(quick, verify=False)
+    synthesised, why, verify_times = _synthesised_plans(quick, verify=True)
+    unverified, _, _ = _synthesised_plans(quick, verify=False)
 
     # CLIK timing: the 20 s reach at 1 kHz to the hand-built ball plan, whatever the execution setting
     ref = ExecuteSettings()
@@ -157,6 +163,9 @@ def run(quick: bool = False, study: str | None = None) -> dict:
         "clik_plan_cpu_s": float(min(clik_cpu)),
         "reach_duration_s": settings.reach_duration_s,
         **{k: v for k, v in main_figures.items() if k not in keys},
+        "verify_median_s": float(np.median([w for w, _ in verify_times])) if verify_times else float("nan"),
+        "verify_median_cpu_s": float(np.median([c for _, c in verify_times])) if verify_times else float("nan"),
+        "verified_held": sum(bool(p.verification.passed) for _, p in synthesised),
         "verification": [{"plan": label, **p.verification.to_dict()} for label, p in synthesised],
         "unverified": _evaluate(unverified, settings) if unverified else {},
         "handbuilt": hand_figures if synthesised else {"plans": "the same as above"},

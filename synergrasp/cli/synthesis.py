@@ -88,8 +88,9 @@ def synthesize(
     fixed_wrist: str | None = typer.Option(None, "--fixed-wrist", help="x,y,z,roll,pitch,yaw (m, rad): search only the amplitudes."),
     start_rpy: str | None = typer.Option(None, "--start-rpy", help="Start wrist roll,pitch,yaw (rad; default: the synergies' Table II values)."),
     chains: int = typer.Option(0, "--chains", min=0, help="Run this many chains batched with numpy (0: one compiled chain)."),
-    verify: bool = typer.Option(False, "--verify", help="Execute candidate plans in MuJoCo (reach's end onwards) and keep the "
-                                "first that lifts the object in every run, as planned and with the wrist displaced."),
+    verify: bool = typer.Option(False, "--verify", help="Execute candidate plans in MuJoCo (reach's end onwards, parallel "
+                                "rollouts) and keep the first that holds the object in every run (lifted, then the "
+                                "disturbance test), as planned and with the wrist displaced."),
     verify_runs: int = typer.Option(4, "--verify-runs", min=1, help="Simulated runs per candidate with --verify."),
     density: float = typer.Option(300.0, "--density", help="The object's density (kg/m³, > 0) for its simulated mass "
                                   "(volume × density); stored in the plan. Default: a hollow plastic or light wooden object."),
