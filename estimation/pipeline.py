@@ -23,6 +23,7 @@ from synergrasp.estimation.calibration import Calibration, MotionWatch, calibrat
 from synergrasp.estimation.grasp import GraspInstant, extract_grasp
 from synergrasp.estimation.handmodel import JOINT_NAMES, WRIST_NAMES
 from synergrasp.estimation.subject import SubjectCalibration
+from synergrasp.estimation.synergy_prior import SynergyPrior
 from synergrasp.estimation.tracker import STATUS, TRACKING, HandTracker, TrackerSettings, pixel_box
 from synergrasp.rotations import matrix_to_rpy
 
@@ -117,10 +118,12 @@ def _calibrate(path, clouds: list[np.ndarray], table_points, settings: TrackerSe
 def process_session(path, settings: TrackerSettings | None = None, *, color_topic: str | None = None,
                     depth_topic: str | None = None, info_topic: str | None = None, intrinsics=None,
                     learn_frames: int = 5, keep_detections: bool = False,
-                    calibration: SubjectCalibration | None = None) -> ProcessedSession:
+                    calibration: SubjectCalibration | None = None,
+                    prior: SynergyPrior | None = None) -> ProcessedSession:
     """Decode, detect, track and extract the grasp of one session file (see the module docstring).
     ``calibration``: the subject's hand from an earlier session, instead of fitting it to this one's
-    opening posture. The trajectory's ``attrs["synergrasp.calibration"]`` (kept in its Parquet) is
+    opening posture. ``prior``: the synergy prior the tracker uses when ``settings.synergy_prior``
+    is on (None: the shipped generic one). The trajectory's ``attrs["synergrasp.calibration"]`` (kept in its Parquet) is
     the subject calibration used, fallbacks and their consequences included.
 
     Raises SessionError for an unreadable file, TrackingError when no hand can be calibrated.
@@ -133,11 +136,12 @@ def process_session(path, settings: TrackerSettings | None = None, *, color_topi
     # thread, 55 µs with two on a loaded two-core machine).
     with threadpool_limits(limits=1, user_api="blas"):
         return _process(path, s, color_topic, depth_topic, info_topic, intrinsics, learn_frames, keep_detections,
-                        calibration)
+                        calibration, prior)
 
 
 def _process(path, s: TrackerSettings, color_topic, depth_topic, info_topic, intrinsics, learn_frames: int,
-             keep_detections: bool, subject: SubjectCalibration | None) -> ProcessedSession:
+             keep_detections: bool, subject: SubjectCalibration | None,
+             prior: SynergyPrior | None) -> ProcessedSession:
     from synergrasp.capture.markers import MarkerDetector
     from synergrasp.capture.session import open_session
 
@@ -176,7 +180,7 @@ def _process(path, s: TrackerSettings, color_topic, depth_topic, info_topic, int
         def start_tracking(end: int) -> tuple[Calibration, HandTracker]:
             """Calibrate the hand on the first ``end`` pending frames, then track all of them."""
             calibration = _calibrate(path, [p[1] for p in pending[:end]], table_points, s, end, subject)
-            tracker = HandTracker(calibration, intr, 1.0 / reader.rate_hz, n, s)
+            tracker = HandTracker(calibration, intr, 1.0 / reader.rate_hz, n, s, prior=prior)
             for uv, xyz, sigma in pending:
                 tracker.step(uv, xyz, sigma)
             if keep_detections:

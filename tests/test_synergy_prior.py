@@ -71,3 +71,28 @@ def test_a_finger_hidden_for_a_second_follows_the_prior_and_returns(rng):
     assert gap_on < 0.5 * gap_off
     # seen again: back on the truth within 10 frames
     assert np.degrees(np.abs(on.joints[50:, ring] - q[50:, ring]).max()) < 3.0
+
+
+def test_track_takes_the_prior_from_a_grasp_database(tmp_path, capsys):
+    """``track --prior-db DB``: the prior of the database's grasps (here the West–Hogan glove
+    sample's); a database with too few grasps (a 3-grasp glove file) is one line and exit 1."""
+    import json
+    from pathlib import Path
+
+    from synergrasp.cli import main
+    from synergrasp.datasets.generator import GeneratorSettings, SessionSpec, generate_session
+
+    db, few = tmp_path / "g.sqlite", tmp_path / "few.sqlite"
+    data = Path(__file__).parent / "data"
+    assert main(["db", "import-glove", str(data / "X_R2G_SUBJECTbyOBJECT_raw.mat"), "--format", "west-hogan",
+                 "--db", str(db)]) == 0
+    assert main(["db", "import-glove", str(data / "glove.csv"), "--format", "csv", "--db", str(few)]) == 0
+    settings = GeneratorSettings(calibration_s=1.0, reach_s=0.3, close_s=0.2, hold_s=0.3)
+    gen = generate_session(SessionSpec(1, "ball", "power", 1, seed=3), tmp_path, settings)
+    capsys.readouterr()
+    assert main(["track", str(gen.mcap), "-o", str(tmp_path / "t.parquet"), "--prior-db", str(db), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["synergy_prior"].startswith(f"database {db}") and (tmp_path / "t.parquet").is_file()
+    assert main(["track", str(gen.mcap), "-o", str(tmp_path / "u.parquet"), "--prior-db", str(few)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error:") and "synergy prior needs" in err[0]

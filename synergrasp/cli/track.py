@@ -1,5 +1,5 @@
-"""``synergrasp track SESSION -o trajectory.parquet [--rrd FILE] [--calibration FILE] [--save-calibration FILE]``:
-the hand's wrist pose and 17 joints per frame."""
+"""``synergrasp track SESSION -o trajectory.parquet [--rrd FILE] [--calibration FILE] [--save-calibration FILE]
+[--prior-db DB]``: the hand's wrist pose and 17 joints per frame."""
 
 from __future__ import annotations
 
@@ -20,6 +20,7 @@ def track(
     process: str = typer.Option("constant_velocity", "--process", help="Process model: constant_velocity or random_walk."),
     calibration: Path = typer.Option(None, "--calibration", help="Reuse this subject's calibration (synergrasp.calibration/1 JSON)."),
     save_calibration: Path = typer.Option(None, "--save-calibration", help="Write the subject's calibration (JSON) for later sessions."),
+    prior_db: Path = typer.Option(None, "--prior-db", help="Hidden fingers follow the synergy prior of this grasp database's postures."),
     json_out: bool = typer.Option(False, "--json", help="Print one JSON object."),
     color_topic: str = COLOR_TOPIC,
     depth_topic: str = DEPTH_TOPIC,
@@ -39,7 +40,8 @@ def track(
     from synergrasp.estimation.subject import SubjectCalibration
     from synergrasp.estimation.tracker import TrackerSettings
 
-    settings = TrackerSettings(process=process)   # refuses an unknown process model
+    prior = _database_prior(prior_db) if prior_db is not None else None
+    settings = TrackerSettings(process=process, synergy_prior=prior is not None)   # refuses an unknown process model
     if not session.is_file():
         raise TrackingError(f"{session}: no such session file")
     given = Intrinsics.from_string(intrinsics) if intrinsics else None
@@ -47,7 +49,7 @@ def track(
     t0 = time.perf_counter()
     result = process_session(session, settings, color_topic=color_topic,
                              depth_topic=depth_topic, info_topic=info_topic, intrinsics=given,
-                             keep_detections=rrd is not None, calibration=subject)
+                             keep_detections=rrd is not None, calibration=subject, prior=prior)
     elapsed = time.perf_counter() - t0
     write_parquet(output, result.trajectory)
     if save_calibration is not None:
@@ -78,6 +80,7 @@ def track(
         "rrd": str(rrd) if rrd is not None else None,
         "calibration": str(calibration) if calibration is not None else None,
         "saved_calibration": str(save_calibration) if save_calibration is not None else None,
+        "synergy_prior": None if prior is None else prior.source,
     }
     if json_out:
         emit_json(summary)
@@ -105,3 +108,21 @@ def _write_recording(path: Path, session: Path, result, color_topic, depth_topic
     with open_session(session, color_topic=color_topic, depth_topic=depth_topic, info_topic=info_topic,
                       intrinsics=given) as reader, recording(path, "synergrasp-track") as rec:
         log_tracked_session(rec, reader, result)
+
+
+#: fewest grasps a database prior is built from (its 4 synergies and the rest's variance need more)
+MIN_PRIOR_GRASPS = 6
+
+
+def _database_prior(db: Path):
+    """The synergy prior of the human postures of a grasp database's grasps."""
+    from synergrasp.database.pca import select_postures
+    from synergrasp.database.store import GraspDatabase
+    from synergrasp.errors import DatabaseError
+    from synergrasp.estimation.synergy_prior import SynergyPrior
+
+    with GraspDatabase(db, create=False, read_only_ok=True) as store:
+        postures, _ = select_postures(store.grasps(), "human")
+    if len(postures) < MIN_PRIOR_GRASPS:
+        raise DatabaseError(f"{db}: {len(postures)} grasps, a synergy prior needs at least {MIN_PRIOR_GRASPS}")
+    return SynergyPrior.from_postures(postures, source=f"database {db} ({len(postures)} grasps)")
