@@ -231,6 +231,7 @@ class HandTracker:
         self._nis: deque = deque(maxlen=s.nis_window)
         self._res: deque = deque(maxlen=s.nis_window)
         self._starved = 0
+        self._fine = 0  # frames in a row neither poor nor without a measurement
         self.count = 0
         self.position = np.zeros((capacity, 3))
         self.rotation = np.zeros((capacity, 3, 3))
@@ -596,6 +597,7 @@ class HandTracker:
             self._res.append(residual)
         poor = assigned < s.min_markers or len(obs) < s.min_markers_3d or len(obs) < s.min_explained * self._near(cloud, pred)
         self._starved = self._starved + 1 if poor else 0
+        self._fine = 0 if poor or np.isnan(nis) else self._fine + 1
         full = len(self._nis) == s.nis_window
         diverged = self._starved >= s.starve_frames or (
             full and (sum(self._nis) / len(self._nis) > s.nis_limit or sum(self._res) / len(self._res) > s.residual_limit)
@@ -609,6 +611,8 @@ class HandTracker:
         self.detected[k] = assigned
         self.residual[k] = residual
         self.nis[k] = nis
+        if self.lost and not diverged and self._fine >= s.nis_window:
+            self.lost = False  # a filter starved for a while that explains the hand again a whole window long
         if self.lost:
             self._reacquire(cloud)
         elif self._starved == 0 and not np.isnan(nis):

@@ -265,10 +265,11 @@ def test_compiled_pose_kinematics_match_the_hand_model(rng):
 
 def test_a_hand_held_by_pixels_alone_is_lost_not_tracked(rng):
     """Only 2-D detections (no depth) for a while: pixels hold the hand's depth loosely, so after
-    ``starve_frames`` such frames the tracker reports the hand lost instead of drifting on."""
+    ``starve_frames`` such frames the tracker reports the hand lost instead of drifting on; with
+    depth back, a window of frames the filter explains resumes tracking."""
     g = HandGeometry.reference()
     cal = calibrated(g, rng)
-    pos, rot, q = motion(n_cal=30, n_reach=20, n_hold=20)
+    pos, rot, q = motion(n_cal=30, n_reach=20, n_hold=40)
     dets = detections(true_markers(pos, rot, q, g), rng)
     for k in range(50, 70):
         uv, xyz, lab = dets[k]
@@ -276,3 +277,4 @@ def test_a_hand_held_by_pixels_alone_is_lost_not_tracked(rng):
     tracker = run(HandTracker(cal, CAM, 1 / 30, len(dets), TrackerSettings()), dets)
     assert (tracker.status[cal.frame_end : 50] == TRACKING).all()
     assert (tracker.status[53:70] == LOST).all()
+    assert (tracker.status[80:] == TRACKING).all()
