@@ -150,7 +150,7 @@ def with_self_collision(synergies: Synergies) -> tuple[Synergies, list[str]]:
             f"({region.describe()} of it); synthesis starts only from the rest"]
 
 
-def _select_postures(grasps: pd.DataFrame, space: str) -> tuple[np.ndarray, np.ndarray]:
+def select_postures(grasps: pd.DataFrame, space: str) -> tuple[np.ndarray, np.ndarray]:
     """(postures (N, J), task-frame wrist rpy (M, 3) of the grasps that have one) from a grasps table."""
     if space not in SPACES:
         raise DatabaseError(f"unknown joint space {space!r}; use robot or human")
@@ -203,7 +203,7 @@ def extract_synergies(
     if grasps.empty:
         described = ", ".join(f"{k}={'|'.join(v)}" for k, v in (where or {}).items()) or "no filter"
         raise DatabaseError(f"no grasps match the selection ({described}) in {db.path}")
-    postures, rpy = _select_postures(grasps, settings.space)
+    postures, rpy = select_postures(grasps, settings.space)
     remapped = 0
     if settings.space == "robot":
         postures, remapped = _remap(db, grasps, postures, settings.mapping)
