@@ -10,7 +10,8 @@ Ray's usage statistics are switched off before Ray is imported: no outbound traf
 ``ray.init`` with an unreachable address does not fail: measured with Ray 2.61, it retries for
 minutes (and it rewrites 127.0.0.1 to the machine's own interface address); nor can it be bounded
 in a thread (it must run in the main thread). So the head's port is first tried with a plain TCP
-connect bounded by ``connect_timeout_s``, then joined from a child process given the same time;
+connect bounded by ``connect_timeout_s``, then joined from a child process given the same time
+once it has imported Ray;
 either failing is one :class:`~synergrasp.errors.ClusterError`, and only then does this process
 call ``ray.init``.
 """
@@ -20,9 +21,11 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import select
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -89,18 +92,34 @@ def _reachable(host: str, port: int, timeout_s: float) -> None:
                               f"gave up after {timeout_s:g} s)") from None
 
 
+#: Seconds the probe may take to start Python and import Ray, before its connect timeout starts: a
+#: loaded machine can take longer than the 10 s default just to import Ray, and that is no answer
+#: from the cluster.
+_IMPORT_ALLOWANCE_S = 120.0
+
+
 def _probe(address: str, timeout_s: float) -> None:
-    """Join the cluster at ``address`` from a child process given ``timeout_s``: ``ray.init`` cannot
-    be bounded in this process (it must run in the main thread, and blocks there in C++)."""
+    """Join the cluster at ``address`` from a child process given ``timeout_s`` once Ray is imported
+    there: ``ray.init`` cannot be bounded in this process (it must run in the main thread, and
+    blocks there in C++)."""
     code = ("import os, sys; os.environ['RAY_USAGE_STATS_ENABLED'] = '0'; import logging, ray; "
+            "print('imported', flush=True); "
             "ray.init(address=sys.argv[1], log_to_driver=False, logging_level=logging.ERROR); ray.shutdown()")
-    try:
-        done = subprocess.run([sys.executable, "-c", code, address], capture_output=True, text=True,
-                              timeout=timeout_s, env={**os.environ, "RAY_USAGE_STATS_ENABLED": "0"})
-    except subprocess.TimeoutExpired:
-        raise ClusterError(f"cannot join the Ray cluster at {address}: no answer within {timeout_s:g} s") from None
-    if done.returncode != 0:
-        lines = [ln for ln in done.stderr.strip().splitlines() if ln.strip()]
+    with tempfile.TemporaryFile("w+") as errors, subprocess.Popen(
+            [sys.executable, "-c", code, address], stdout=subprocess.PIPE, stderr=errors, text=True,
+            env={**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}) as child:
+        try:
+            if not select.select([child.stdout], [], [], _IMPORT_ALLOWANCE_S)[0]:
+                raise subprocess.TimeoutExpired(child.args, _IMPORT_ALLOWANCE_S)
+            child.stdout.readline()  # "imported", or "" when the import failed (its error follows)
+            child.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            child.kill()
+            child.wait()
+            raise ClusterError(f"cannot join the Ray cluster at {address}: no answer within {timeout_s:g} s") from None
+        errors.seek(0)
+        lines = [ln for ln in errors.read().strip().splitlines() if ln.strip()]
+    if child.returncode != 0:
         raise ClusterError(f"cannot join the Ray cluster at {address}: {lines[-1] if lines else 'ray.init failed'}")
 
 

@@ -152,7 +152,8 @@ def test_generate_joins_a_cluster_started_with_ray_start(tmp_path, monkeypatch):
         subprocess.run([ray_cli, "start", f"--address={address}", "--num-cpus=1", "--disable-usage-stats"],
                        env=env, check=True, timeout=120, capture_output=True)
         db = tmp_path / "g.sqlite"
-        flags = ["--db", str(db), "--no-execute", "--iterations", "200", "--json"]
+        # a loaded machine (this suite on 2 cores) may take longer than the default 10 s to join
+        flags = ["--db", str(db), "--no-execute", "--iterations", "200", "--json", "--connect-timeout", "90"]
         assert main(["generate", "--objects", "ball", "--seeds", "2", "--ray", address, *flags]) == 0
         monkeypatch.setenv("RAY_ADDRESS", address)
         assert main(["generate", "--objects", "ball,cylinder", "--seeds", "2", "--ray", "auto", *flags]) == 0
