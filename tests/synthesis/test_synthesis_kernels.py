@@ -16,7 +16,7 @@ from synergrasp.synthesis.quality import quality, quality_nb
 from synergrasp.rotations import rpy_to_matrix
 
 HAND = hand_model()
-TEMPLATES = Path(__file__).parent / "data" / "synergies_templates.json"
+TEMPLATES = Path(__file__).parents[1] / "data" / "synergies_templates.json"
 
 
 def test_hand_dimensions_from_the_model():

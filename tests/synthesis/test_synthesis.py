@@ -30,7 +30,7 @@ from synergrasp.rotations import rpy_to_matrix
 HAND = hand_model()
 #: The tests of mechanics plan with a fixed synergy set of hand-made DLR postures (the package's
 #: provisional default before the generated study), independent of the shipped default.
-TEMPLATES = Path(__file__).parent / "data" / "synergies_templates.json"
+TEMPLATES = Path(__file__).parents[1] / "data" / "synergies_templates.json"
 SYN = load_synergies(TEMPLATES)
 
 

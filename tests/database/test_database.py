@@ -31,7 +31,7 @@ from synergrasp.errors import DatabaseError, FormatError
 from synergrasp.estimation.handmodel import JOINT_LIMITS, JOINT_NAMES
 from synergrasp.synergies import Synergies
 
-DATA = Path(__file__).resolve().parent / "data"
+DATA = Path(__file__).resolve().parents[1] / "data"
 
 
 def run(args, capsys) -> dict:

@@ -83,7 +83,7 @@ def test_track_takes_the_prior_from_a_grasp_database(tmp_path, capsys):
     from synergrasp.datasets.generator import GeneratorSettings, SessionSpec, generate_session
 
     db, few = tmp_path / "g.sqlite", tmp_path / "few.sqlite"
-    data = Path(__file__).parent / "data"
+    data = Path(__file__).parents[1] / "data"
     assert main(["db", "import-glove", str(data / "X_R2G_SUBJECTbyOBJECT_raw.mat"), "--format", "west-hogan",
                  "--db", str(db)]) == 0
     assert main(["db", "import-glove", str(data / "glove.csv"), "--format", "csv", "--db", str(few)]) == 0

@@ -17,7 +17,7 @@ from synergrasp.estimation.tracker import TrackerSettings
 from synergrasp.robot import ExecuteSettings
 from synergrasp.synthesis import AnnealSettings, PlannerSettings, SelectionSettings
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 STAGES = ("capture", "estimation", "database", "synthesis", "robot", "datasets", "synergrasp")
 
 
