@@ -15,9 +15,9 @@ Each candidate (:func:`synergrasp.synthesis.planner.candidates`, best choice fir
 error, 0.4 mm / 0.1°, so a chosen grasp is not one that holds only where it was planned). Each run
 is the executor's phases from where the reach ends (``skip_reach``: the arm is reset at the reach's
 last configuration; preshape, approach, closing, envelop, lift, hold and the disturbance test),
-all runs of ``batch`` candidates stepped together as parallel MuJoCo rollouts on ``workers``
-threads (robot/rollout.py: the executor's control laws as MuJoCo servos, its controllers sampled
-every 5 ms). The first candidate whose object is held in every run (lifted, then through the
+stepped as parallel MuJoCo rollouts on ``workers`` threads (robot/rollout.py: the executor's
+control laws as MuJoCo servos, its controllers sampled every 5 ms): the runs as planned of
+``batch`` candidates together, then the displaced runs of those held. The first candidate whose object is held in every run (lifted, then through the
 disturbance test) is chosen; a candidate's runs stop at its first run that fails, and after
 ``per_chain`` candidates of one annealed chain the next chain is annealed (up to one chain per
 candidate). When none of ``max_candidates`` passes, the candidate held in the most runs (then
@@ -63,7 +63,7 @@ class VerifySettings:
     # when its best do not hold the rest seldom do; the next chain is annealed instead
     per_chain: int = 3
     workers: int = 0                  # rollout threads (0: the cores, at most 4)
-    batch: int = 1                    # candidates whose runs are rolled out together
+    batch: int = 2                    # candidates whose runs are rolled out together
     period: int = 5                   # control steps between the controllers' readings (robot/rollout.py)
     execute: ExecuteSettings = field(default_factory=ExecuteSettings)
 
@@ -114,19 +114,17 @@ def run_plans(plan: GraspPlan, settings: VerifySettings, seed: list[int]) -> lis
 
 
 def hold_checks(plans: list[GraspPlan], settings: VerifySettings, seeds: list[list[int]], workers: int) -> list[HoldCheck]:
-    """Every run of ``plans`` rolled out together; a candidate's runs stop at its first failure."""
+    """The runs of ``plans`` in two rounds of parallel rollouts: each one's run as planned, all
+    together; then the displaced runs of those that held, together, a candidate's stopping at its
+    first failure. Most candidates that fail fail as planned, so they cost one run, not ``runs``."""
     runs = [run_plans(p, settings, seed) for p, seed in zip(plans, seeds)]
-    flat = [r for rs in runs for r in rs]
-    group = [k for k, rs in enumerate(runs) for _ in rs]
-    outcomes = rollout_executions(flat, settings.execute, RolloutSettings(period=settings.period, threads=workers),
-                                  groups=group)
-    checks, i = [], 0
-    for rs in runs:
-        mine = outcomes[i:i + len(rs)]
-        i += len(rs)
-        done = [o for o in mine if not o.stopped]
-        checks.append(HoldCheck(done, mine[0].refused))
-    return checks
+    how = RolloutSettings(period=settings.period, threads=workers)
+    first = rollout_executions([r[0] for r in runs], settings.execute, how)
+    again = [k for k, o in enumerate(first) if o.held and len(runs[k]) > 1]
+    group = [k for k in again for _ in runs[k][1:]]
+    rest = rollout_executions([r for k in again for r in runs[k][1:]], settings.execute, how, groups=group) if again else []
+    return [HoldCheck([first[k]] + [o for o, g in zip(rest, group) if g == k and not o.stopped], first[k].refused)
+            for k in range(len(plans))]
 
 
 def _to_try(scene: Scene, synergies: Synergies, planner: PlannerSettings, settings: VerifySettings) -> Iterator[GraspPlan]:
