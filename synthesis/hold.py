@@ -11,6 +11,10 @@ The model (rigid hand and object, point contacts with Coulomb friction):
   the PIP 1:1 through a coupling, so by virtual work the PIP's motor carries τ_pip + τ_dip and the
   coupling τ_dip. The datasheet bounds each: |τ| ≤ 15 N·m (abduction), 1.15 (MCP), 0.6 (PIP motor),
   0.35 (the DIP coupling). The palm is carried by the arm: its forces are not bounded;
+- the palm the execution brings in: unless the closed palm already touches the object, the executor
+  advances the wrist along the palm's normal after closing until the palm touches (robot/execute.py's
+  envelop, at most ``envelop_m``), so such a grasp gets a palm contact where the palm's face first
+  meets the object on that path (``envelop_m`` 0: none);
 - the load cases are the disturbance test's (robot/execute.py): the object's weight m·g plus a push
   of m·g along +x, −x, +y, −y, +z, −z (world) at its centre of mass; m from the object's volume and
   the plan's density.
@@ -56,6 +60,7 @@ class HoldSettings:
     cone_edges: int = 8
     max_load: float = 10.0           # the margin's cap (object weights): a palm alone carries any load into it
     required: float = 1.0            # the test's push is m·g: a margin of at least this predicts a hold
+    envelop_m: float = 0.07          # the executor's palm advance after closing (robot ExecuteSettings.envelop_max_m)
 
     def __post_init__(self):
         if not (np.isfinite(self.friction) and self.friction > 0):
@@ -64,6 +69,8 @@ class HoldSettings:
             raise SynthesisError(f"hold: a friction cone needs at least 3 edges, got {self.cone_edges}")
         if not (np.isfinite(self.max_load) and self.max_load > 0 and 0 < self.required <= self.max_load):
             raise SynthesisError(f"hold: need 0 < required ({self.required}) ≤ max_load ({self.max_load})")
+        if not (np.isfinite(self.envelop_m) and self.envelop_m >= 0):
+            raise SynthesisError(f"hold: envelop_m must be ≥ 0 m, got {self.envelop_m}")
 
 
 @dataclass(frozen=True)
@@ -116,10 +123,33 @@ def torque_maps(hand: HandModel, q: np.ndarray, R: np.ndarray, t: np.ndarray, li
     return out
 
 
+def enveloped(hand: HandModel, target, R: np.ndarray, t: np.ndarray, contacts: list[dict],
+              envelop_m: float = HoldSettings.envelop_m, step: float = 0.001) -> list[dict]:
+    """``contacts`` with the palm contact the executor's envelop adds (module docstring): if no contact
+    is the palm's, the palm's face (its samples) moved along the palm's normal R[:, 1] in ``step``
+    (m) steps up to ``envelop_m``; the first sample inside the object gives a palm contact at the
+    object's surface point nearest it. ``target`` the object's solid; R (3, 3), t (3,) the hand's
+    placement."""
+    if envelop_m <= 0 or any(c["link"] == "palm" for c in contacts):
+        return contacts
+    face = hand.palm_samples[np.isclose(hand.palm_samples[:, 1], hand.palm_centre[1] + hand.palm_half[1])]
+    face = face @ R.T + t                                                         # (S, 3) world
+    travel = np.arange(0.0, envelop_m + step / 2, step)
+    path = face[None] + travel[:, None, None] * R[:, 1]                           # (T, S, 3)
+    inside = target.signed_distance(path) <= 0.0
+    if not inside.any():
+        return contacts
+    k = int(np.argmax(inside.any(axis=1)))                                        # the first step that touches
+    sample = path[k][inside[k]][0]
+    point = target.closest_point(sample[None])[0]
+    return contacts + [{"link": "palm", "point": point.tolist(), "normal": target.normal(point[None])[0].tolist()}]
+
+
 def hold_case(hand: HandModel, q: np.ndarray, R: np.ndarray, t: np.ndarray, contacts: list[dict], mass: float,
               mass_centre: np.ndarray) -> HoldCase:
-    """The LP's view of a closed grasp: closing's contacts [{link, point, normal}] at posture q (15,)
-    with the hand at R (3, 3), t (3,); the object's mass (kg) and centre of mass (3,) m."""
+    """The LP's view of a closed grasp: closing's contacts [{link, point, normal}] (the envelop's palm
+    contact added by :func:`enveloped` if wanted) at posture q (15,) with the hand at R (3, 3), t (3,);
+    the object's mass (kg) and centre of mass (3,) m."""
     points = np.array([c["point"] for c in contacts], dtype=float).reshape(-1, 3)
     normals = np.array([c["normal"] for c in contacts], dtype=float).reshape(-1, 3)
     maps = torque_maps(hand, q, R, t, [c["link"] for c in contacts], points)

@@ -46,7 +46,7 @@ from synergrasp.errors import SynthesisError
 from synergrasp.synthesis.closing import ClosingResult, ClosingSettings, close_hand
 from synergrasp.synthesis.epsilon import EpsilonSettings, epsilon_quality
 from synergrasp.synthesis.hand import FINGERS, HandModel
-from synergrasp.synthesis.hold import HoldSettings, hold_case, hold_margins
+from synergrasp.synthesis.hold import HoldSettings, enveloped, hold_case, hold_margins
 from synergrasp.synthesis.objects import Scene
 from synergrasp.synthesis.variables import AMPLITUDES, WRIST_RPY, WRIST_XYZ
 from synergrasp.rotations import rpy_to_matrix
@@ -158,8 +158,11 @@ def holding(hand: HandModel, scene: Scene, synergies: Synergies, kept_x: np.ndar
         return timed("epsilon", lambda: epsilon_quality(*_points_normals(closed), scene.target.centre, epsilon))
 
     def margins_of(rows):
-        cases = [hold_case(hand, closed_states[i].q, rpy_to_matrix(states[i][WRIST_RPY]), states[i][WRIST_XYZ],
-                           closed_states[i].contacts, mass, scene.target.mass_centre) for i in rows]
+        cases = []
+        for i in rows:
+            R, t = rpy_to_matrix(states[i][WRIST_RPY]), states[i][WRIST_XYZ]
+            contacts = enveloped(hand, scene.target, R, t, closed_states[i].contacts, hold.envelop_m)
+            cases.append(hold_case(hand, closed_states[i].q, R, t, contacts, mass, scene.target.mass_centre))
         return timed("hold", lambda: hold_margins(cases, hold))
 
     def selection(i, closed, eps, holds, kind, margin):

@@ -142,3 +142,21 @@ def test_bench_studies_are_named_per_stage():
 
     assert main(["bench", "synth", "--study", "hold"]) == 1      # robot's study, not synth's
     assert main(["bench", "robot", "--study", "broad"]) == 1     # track's
+
+
+def test_the_envelop_adds_the_palm_where_the_executor_brings_it():
+    from synergrasp.synthesis.hold import enveloped
+
+    ball = catalogue_scene("ball").target                    # r = 3 cm at (0, 0, 0.13)
+    R = np.eye(3)                                            # palm towards +Y
+    face_y = HAND.palm_centre[1] + HAND.palm_half[1]
+    t = np.array([-0.05, -0.03 - face_y - 0.02, 0.13])       # the palm's face 2 cm short of the ball
+    fingers = [{"link": "index_distal", "point": [0.0, 0.03, 0.13], "normal": [0.0, 1.0, 0.0]}]
+    out = enveloped(HAND, ball, R, t, fingers)
+    assert out[:1] == fingers and out[1]["link"] == "palm"
+    np.testing.assert_allclose(out[1]["point"], [0.0, -0.03, 0.13], atol=5e-3)    # near side (samples 1 cm apart)
+    assert out[1]["normal"][1] < -0.99                                            # facing the palm
+    assert enveloped(HAND, ball, R, t, fingers, envelop_m=0.0) == fingers          # no envelop
+    assert enveloped(HAND, ball, R, t - [0, 0.1, 0], fingers) == fingers            # 12 cm short: beyond it
+    with_palm = fingers + [{"link": "palm", "point": [0.0, -0.03, 0.13], "normal": [0.0, -1.0, 0.0]}]
+    assert enveloped(HAND, ball, R, t, with_palm) == with_palm                       # the palm already touches
