@@ -24,14 +24,21 @@ import numpy as np
 from synergrasp.database.store import GraspDatabase
 
 
+def _gist(text: str) -> str:
+    """A one-line reason's first clause (before its details: a colon, semicolon or bracket)."""
+    for mark in (":", ";", " ("):
+        text = text.split(mark)[0]
+    return text.strip()
+
+
 def miss_reason(status: str, error: str | None, execution: dict | None, disturbance: dict | None) -> str | None:
     """Why one row did not hold (None: it held, or was not executed)."""
     if status != "done":
-        return f"no plan: {(error or status).split(';')[0].split(':')[0].strip()}"
+        return f"no plan: {_gist(error or status)}"
     if execution is None:
         return None
     if execution.get("sim_ok") is False:
-        return f"unphysical: {(execution.get('sim_problem') or '').split(':')[0].strip()}"
+        return f"unphysical: {_gist(execution.get('sim_problem') or '')}"
     if not execution.get("lifted"):
         return "not lifted"
     if disturbance is None:

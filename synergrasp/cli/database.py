@@ -228,14 +228,17 @@ def plans_command(db: Path = DB_OPTION, json_out: bool = JSON_OPTION) -> None:
     def misses(r: dict) -> str:
         return "; ".join(f"{k} ×{n}" for k, n in r["misses"].items()) or "–"
 
+    def name(source: str) -> str:   # a synergies file by its name, a database set or the default as stored
+        return Path(source).stem if source.endswith(".json") else source
+
     table = Table(title=f"plans in {db}")
     for column in ("synergies", "object", "found", "lifted", "held", "median s / plan", "misses"):
         table.add_column(column, overflow="fold")
     for r in records:
-        table.add_row(r["synergies"], r["object"], f"{r['found']}/{r['plans']}", f"{r['lifted']}/{r['plans']}", held(r),
+        table.add_row(name(r["synergies"]), r["object"], f"{r['found']}/{r['plans']}", f"{r['lifted']}/{r['plans']}", held(r),
                       "–" if r["median_plan_s"] is None else f"{r['median_plan_s']:.2f}", misses(r))
     for t in totals:
-        table.add_row(t["synergies"], "all", f"{t['found']}/{t['plans']}", f"{t['lifted']}/{t['plans']}", held(t), "",
+        table.add_row(name(t["synergies"]), "all", f"{t['found']}/{t['plans']}", f"{t['lifted']}/{t['plans']}", held(t), "",
                       misses(t), style="bold")
     console.print(table)
 
