@@ -3,8 +3,9 @@ in the simulation, time per plan, and why each miss missed.
 
 A row of the plans table is one (object, synergy set, seed, settings). Per group:
 
-- ``plans``: rows; ``found``: rows with a plan (status done), the others failed with the planner's
-  or the robot's one-line reason;
+- ``plans``: rows; ``found``: rows with a plan (status done); ``pending``: rows still being
+  computed (status processing), neither found nor missed; the others failed with the planner's or
+  the robot's one-line reason;
 - ``executed``, ``lifted``, ``held``: of the found plans, run on the simulated robot, lifted, and
   lifted *and* through the disturbance test (``held``; null while a report has no disturbance
   record); ``held_rate`` is held / plans (a plan not found is not held);
@@ -57,9 +58,12 @@ def plans_summary(db: GraspDatabase) -> list[dict]:
     for row in table.itertuples(index=False):
         g = groups.setdefault((row.synergy_source, row.object), {
             "synergies": row.synergy_source, "object": row.object, "plans": 0, "found": 0, "executed": 0,
-            "lifted": 0, "held": 0, "held_known": 0, "plan_s": [], "misses": Counter(), "seeds": []})
+            "lifted": 0, "held": 0, "held_known": 0, "pending": 0, "plan_s": [], "misses": Counter(), "seeds": []})
         g["plans"] += 1
         g["seeds"].append(int(row.seed))
+        if row.status == "processing":
+            g["pending"] += 1
+            continue
         execution = json.loads(row.execution) if isinstance(row.execution, str) else None
         disturbance = json.loads(row.disturbance) if isinstance(row.disturbance, str) else None
         if row.status == "done":
@@ -89,9 +93,10 @@ def source_totals(records: list[dict]) -> list[dict]:
     totals: dict[str, dict] = {}
     for r in records:
         t = totals.setdefault(r["synergies"], {"synergies": r["synergies"], "objects": [], "plans": 0, "found": 0,
-                                               "executed": 0, "lifted": 0, "held": None, "misses": Counter()})
+                                               "executed": 0, "lifted": 0, "pending": 0, "held": None,
+                                               "misses": Counter()})
         t["objects"].append(r["object"])
-        for key in ("plans", "found", "executed", "lifted"):
+        for key in ("plans", "found", "executed", "lifted", "pending"):
             t[key] += r[key]
         if r["held"] is not None:
             t["held"] = (t["held"] or 0) + r["held"]

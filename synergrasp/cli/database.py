@@ -226,7 +226,8 @@ def plans_command(db: Path = DB_OPTION, json_out: bool = JSON_OPTION) -> None:
         return "–" if r["held"] is None else f"{r['held']}/{r['plans']} ({r['held_rate']:.0%})"
 
     def misses(r: dict) -> str:
-        return "; ".join(f"{k} ×{n}" for k, n in r["misses"].items()) or "–"
+        pending = [f"still being computed ×{r['pending']}"] if r["pending"] else []
+        return "; ".join([f"{k} ×{n}" for k, n in r["misses"].items()] + pending) or "–"
 
     def name(source: str) -> str:   # a synergies file by its name, a database set or the default as stored
         return Path(source).stem if source.endswith(".json") else source

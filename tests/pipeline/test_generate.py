@@ -137,6 +137,7 @@ def test_plans_summary_per_set_and_object(tmp_path, capsys):
     (g,) = out["groups"]
     assert (g["object"], g["plans"], g["found"], g["executed"], g["held"], g["seeds"]) == ("ball", 3, 2, 0, None, [0, 1, 2])
     assert g["misses"] == {"no plan: flag fail-ball-1 is set": 1} and 0 < g["median_plan_s"] <= g["max_plan_s"]
+    assert g["pending"] == 0
     assert out["sources"][0]["plans"] == 3 and out["sources"][0]["objects"] == ["ball"]
     # why an executed plan missed, from its report
     axis = lambda name, ok: {"axis": name, "passed": ok}  # noqa: E731
