@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import os
 import time
-import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from itertools import islice
@@ -160,18 +159,16 @@ def verified_plan(scene: Scene, synergies: Synergies, planner: PlannerSettings |
     def passed(check: HoldCheck) -> bool:
         return check.held == settings.runs
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        todo = enumerate(_to_try(scene, synergies, planner, settings))
-        while True:
-            batch = list(islice(todo, settings.batch))
-            if not batch:
-                break
-            checks = hold_checks([p for _, p in batch], settings, [[planner.seed, i] for i, _ in batch], workers)
-            results += [(p, c) for (_, p), c in zip(batch, checks)]
-            if any(passed(c) for c in checks):
-                results = results[:next(k for k, (_, c) in enumerate(results) if passed(c)) + 1]
-                break
+    todo = enumerate(_to_try(scene, synergies, planner, settings))
+    while True:
+        batch = list(islice(todo, settings.batch))
+        if not batch:
+            break
+        checks = hold_checks([p for _, p in batch], settings, [[planner.seed, i] for i, _ in batch], workers)
+        results += [(p, c) for (_, p), c in zip(batch, checks)]
+        if any(passed(c) for c in checks):
+            results = results[:next(k for k, (_, c) in enumerate(results) if passed(c)) + 1]
+            break
     if all(check.refused for _, check in results):
         raise RobotError(f"--verify: the robot refused all {len(results)} candidate plans; the last: {results[-1][1].refused}")
     # the first of the most held, then the most lifted (the passing one)

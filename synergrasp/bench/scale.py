@@ -150,6 +150,7 @@ def run(quick: bool = False) -> dict:
                        "no network or shared-file-system cost",
         },
         "load_average": {"before": [round(v, 2) for v in load_before], "after": [round(v, 2) for v in os.getloadavg()]},
-        "note": "measured on a machine shared with other jobs: rates are lower and noisier than on an idle one",
+        "note": ("other jobs loaded the machine (load average over half its cores): rates are lower and noisier than on an idle one"
+                 if max(load_before[0], os.getloadavg()[0]) > 0.5 * (os.cpu_count() or 1) else "the machine was otherwise idle"),
         "bench_s": time.perf_counter() - t0,
     }

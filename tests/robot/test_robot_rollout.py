@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import replace
 
 import numpy as np
@@ -36,10 +35,8 @@ def test_rollout_verdicts_agree_with_the_executor_on_known_grasps():
     rollouts, and the disturbance moves agree within a few millimetres."""
     plans = dict(handbuilt_plans())
     cases = [(plans["ball"], FROM_REACH_END), (plans["cylinder"], FROM_REACH_END), (plans["ball"], LIMP)]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        reports = [execute(p, s) for p, s in cases]
-        rolled = [rollout_executions([p], s, RolloutSettings(threads=2))[0] for p, s in cases]
+    reports = [execute(p, s) for p, s in cases]
+    rolled = [rollout_executions([p], s, RolloutSettings(threads=2))[0] for p, s in cases]
     assert [(r.lifted, r.held) for r in reports] == [(True, True), (True, False), (False, False)]
     assert [(o.lifted, o.held) for o in rolled] == [(r.lifted, r.held) for r in reports]
     for report, outcome in zip(reports, rolled):
@@ -54,8 +51,6 @@ def test_rollout_verdicts_agree_with_the_executor_on_known_grasps():
 def test_runs_of_a_group_stop_at_its_first_failure_and_refusals_are_named():
     plans = dict(handbuilt_plans())
     far = replace(plans["ball"], wrist_world={"xyz": [2.0, 0.0, 0.5], "rpy": [0.0, 0.0, 0.0]})
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        out = rollout_executions([plans["ball"], plans["ball"], far], LIMP, RolloutSettings(threads=2), groups=[0, 0, 1])
+    out = rollout_executions([plans["ball"], plans["ball"], far], LIMP, RolloutSettings(threads=2), groups=[0, 0, 1])
     assert not out[0].lifted and not out[1].lifted and not out[0].stopped
     assert out[2].refused and not out[2].lifted
