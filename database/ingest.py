@@ -75,7 +75,7 @@ class IngestSettings:
         check_fields(self, DatabaseError, at_least={"workers": 1, "max_retries": 0})
 
 
-#: The session metadata the database keys grasps by (DESIGN.md: the ``synergrasp.session`` record).
+#: The session metadata the database keys grasps by (docs/formats.md: the ``synergrasp.session`` record).
 METADATA_KEYS = ("subject", "object", "grasp_type", "trial")
 #: Sidecar names beside ``NAME.mcap``, in the order they are looked for (the first that exists is read).
 SIDECAR_SUFFIXES = (".meta.json", ".meta.yaml", ".meta.yml")

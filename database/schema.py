@@ -125,7 +125,7 @@ CREATE TABLE synergy_sets (
 # Version 2: the grasp set of ``synergrasp generate``, one row per (object, synergy set, seed,
 # settings). object_key is the catalogue name or "sha256:<mesh content hash>"; synergy_key the
 # sha256 of the set's canonical JSON (the same set from a file or from synergy_sets is one key);
-# settings_hash covers every planner and executor setting but the seed. The claim columns follow
+# settings_hash covers every planner and executor setting but the random seed. The claim columns follow
 # the sessions table's life (claimed → done | failed). JSON columns: plan (synergrasp.plan/1),
 # execution (synergrasp.execution/1), disturbance, timings, settings, provenance.
 _V2 = f"""

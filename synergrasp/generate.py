@@ -172,7 +172,7 @@ def resolve_synergies(items: list[str] | None, db_path: str | Path) -> list[Syne
 
 
 def _task_settings(settings: GenerateSettings) -> dict:
-    """Every setting that shapes a row, but the seed (what the settings hash covers)."""
+    """Every setting that shapes a row, but the random seed (what the settings hash covers)."""
     from synergrasp.robot.execute import ExecuteSettings
     from synergrasp.synthesis.planner import PlannerSettings
 
