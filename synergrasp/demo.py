@@ -31,7 +31,8 @@ DEMO_MARKER = ".synergrasp-demo"
 
 @dataclass(frozen=True)
 class DemoSettings:
-    """What the demo runs; the defaults finish in about three minutes on two cores."""
+    """What the demo runs; the defaults took 4 min 18 s on two idle cores from a fresh clone (the
+    3-minute target is missed: README)."""
 
     subjects: int = 2
     objects: tuple[str, ...] = ("ball", "cylinder", "box")
@@ -48,14 +49,10 @@ class DemoSettings:
     execute: bool = True
     # check candidate plans in MuJoCo before one is kept (robot/verify.py; with execute only)
     verify: bool = True
-    # candidates checked per object at most: where none of the first few holds, the rest seldom do,
-    # and `synthesize --verify` (30) is there for a thorough search
-    verify_candidates: int = 8
     recording: bool = True
 
     def __post_init__(self):
-        check_fields(self, SynergraspError, positive=("reach_duration_s",), at_least={"subjects": 1, "trials": 1, "workers": 1, "iterations": 1, "kept_sessions": 0,
-                                                                                       "verify_candidates": 1})
+        check_fields(self, SynergraspError, positive=("reach_duration_s",), at_least={"subjects": 1, "trials": 1, "workers": 1, "iterations": 1, "kept_sessions": 0})
 
 
 def run_demo(out: str | Path, settings: DemoSettings | None = None,
@@ -138,8 +135,7 @@ def run_demo(out: str | Path, settings: DemoSettings | None = None,
 
             step(f"synthesising a grasp of the {name}, checking candidates in MuJoCo")
             plan = verified_plan(catalogue_scene(name), fit.synergies, planner,
-                                 VerifySettings(max_candidates=s.verify_candidates,
-                                                execute=ExecuteSettings(reach_duration_s=s.reach_duration_s)))
+                                 VerifySettings(execute=ExecuteSettings(reach_duration_s=s.reach_duration_s)))
         else:
             step(f"synthesising a grasp of the {name}")
             plan = synthesize(catalogue_scene(name), fit.synergies, planner)
