@@ -165,6 +165,29 @@ def test_a_mesh_that_does_not_load_fails_alone(tmp_path, capsys):
     assert table.loc["broken", "object_sha256"] and table.loc["ball", "status"] == "done"
 
 
+
+def test_a_folder_of_meshes_gives_mesh_rows_keyed_by_content(tmp_path):
+    import trimesh
+
+    folder = tmp_path / "meshes"
+    folder.mkdir()
+    trimesh.creation.box(extents=(0.06, 0.06, 0.09)).export(folder / "block.stl")
+    trimesh.creation.cylinder(radius=0.03, height=0.1, sections=24).export(folder / "can.obj")
+    db = tmp_path / "g.sqlite"
+    objects = resolve_objects([str(folder)])
+    assert sorted(o.name for o in objects) == ["block", "can"]
+    report = generate(objects, resolve_synergies(None, db), db, GenerateSettings(seeds=1, **FAST))
+    assert report.count("done") == 2, [o.message for o in report.outcomes]
+    table = rows(db).set_index("object")
+    for name, file in (("block", "block.stl"), ("can", "can.obj")):
+        plan = json.loads(table.loc[name, "plan"])
+        assert plan["object"]["kind"] == "mesh" and plan["object"]["sha256"] == table.loc[name, "object_sha256"]
+        assert Path(table.loc[name, "object_path"]).name == file and plan["collision_free"]
+    # the same content under another name is the same object: nothing is computed again
+    (folder / "block.stl").rename(folder / "copy.stl")
+    again = generate(resolve_objects([str(folder / "copy.stl")]), resolve_synergies(None, db), db, GenerateSettings(seeds=1, **FAST))
+    assert again.count("skipped") == 1 and len(rows(db)) == 2
+
 def _closed_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
