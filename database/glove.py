@@ -123,15 +123,30 @@ def _cells(path: Path, names: tuple[str, ...]) -> np.ndarray:
     return cells
 
 
+#: The raw reach-to-grasp file of the West–Hogan data set, taken when a folder is given.
+WEST_HOGAN_RAW = "X_R2G_SUBJECTbyOBJECT_raw.mat"
+
+
+def west_hogan_files(path: str | Path, times: str | Path | None = None) -> tuple[Path, Path]:
+    """(angles file, time stamps file) of a West–Hogan import: ``path`` is the raw angles file or the
+    data set's folder (its ``X_R2G_SUBJECTbyOBJECT_raw.mat``); the time stamps are ``times`` or the
+    ``t_...`` file beside the angles."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / WEST_HOGAN_RAW
+        if not path.is_file():
+            raise FormatError(f"{path.parent}: no {WEST_HOGAN_RAW} in this folder (give the raw angles file)")
+    if times is None:
+        times = path.with_name("t_" + path.name[2:] if path.name.startswith("X_") else "t_" + path.name)
+        if not times.is_file():
+            raise FormatError(f"{path}: the time stamps file {times.name} is not beside it (give it with --times)")
+    return path, Path(times)
+
+
 def read_west_hogan(x_path: str | Path, t_path: str | Path | None = None, settings: GloveSettings | None = None) -> list[GloveGrasp]:
     """Every repetition's grasp from the West–Hogan raw reach-to-grasp files."""
     settings = settings or GloveSettings()
-    x_path = Path(x_path)
-    if t_path is None:
-        t_path = x_path.with_name("t_" + x_path.name[2:] if x_path.name.startswith("X_") else "t_" + x_path.name)
-        if not t_path.is_file():
-            raise FormatError(f"{x_path}: the time stamps file {t_path.name} is not beside it (give it with --times)")
-    t_path = Path(t_path)
+    x_path, t_path = west_hogan_files(x_path, t_path)
     xs = _cells(x_path, ("X_R2G_SUBJECTbyOBJECT",))
     ts = _cells(t_path, ("t_R2G_SUBJECTbyOBJECT",))
     if xs.shape != ts.shape:
@@ -227,8 +242,9 @@ def import_glove(
     """
     path = Path(path)
     if fmt == "west-hogan":
+        path, times = west_hogan_files(path, times)
         grasps = read_west_hogan(path, times, settings)
-        files = [path, Path(times) if times else None]
+        files = [path, times]
     elif fmt == "csv":
         grasps = read_glove_csv(path, settings)
         files = [path]

@@ -175,6 +175,23 @@ def test_west_hogan_import_recovers_each_repetitions_grasp(tmp_path, capsys):
     assert len(table) == 8 and table["thumb_mcp_abd"].isna().all()
 
 
+
+def test_west_hogan_import_takes_the_data_sets_folder(tmp_path, capsys):
+    """The data set as it is distributed: its folder names the raw reach-to-grasp file."""
+    import shutil
+
+    folder = tmp_path / "west_hogan"
+    folder.mkdir()
+    db = tmp_path / "g.sqlite"
+    assert "no X_R2G_SUBJECTbyOBJECT_raw.mat" in fail(["db", "import-glove", str(folder), "--format", "west-hogan",
+                                                        "--db", str(db)], capsys)
+    for name in ("X_R2G_SUBJECTbyOBJECT_raw.mat", "t_R2G_SUBJECTbyOBJECT_raw.mat"):
+        shutil.copy(DATA / name, folder / name)
+    assert run(["db", "import-glove", str(folder), "--format", "west-hogan", "--db", str(db)], capsys)["grasps"] == 8
+    # the same file given by name is the same import
+    assert run(["db", "import-glove", str(folder / "X_R2G_SUBJECTbyOBJECT_raw.mat"), "--format", "west-hogan",
+                "--db", str(db)], capsys)["skipped"]
+
 def test_csv_import_with_and_without_time(tmp_path, capsys):
     db = tmp_path / "g.sqlite"
     result = run(["db", "import-glove", str(DATA / "glove.csv"), "--format", "csv", "--db", str(db)], capsys)
