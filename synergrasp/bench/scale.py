@@ -112,6 +112,7 @@ def run(quick: bool = False) -> dict:
         s_two = _ingest(paths, folder / "s_two.sqlite", workers=2)
         s_ray = _ingest(paths, folder / "s_ray.sqlite", ray=ray)
     overhead = (on_ray["wall_s"] - two["wall_s"]) / two["wall_s"]
+    load_after = os.getloadavg()
     cores = 64
     by_cpu = cores * 60.0 / (task_s["one"] * (1.0 + max(overhead, 0.0)))
     by_driver = 60e3 / driver_ms
@@ -149,8 +150,8 @@ def run(quick: bool = False) -> dict:
                        "Ray's overhead as measured at 2 workers, one driver committing as measured; "
                        "no network or shared-file-system cost",
         },
-        "load_average": {"before": [round(v, 2) for v in load_before], "after": [round(v, 2) for v in os.getloadavg()]},
+        "load_average": {"before": [round(v, 2) for v in load_before], "after": [round(v, 2) for v in load_after]},
         "note": ("other jobs loaded the machine (load average over half its cores): rates are lower and noisier than on an idle one"
-                 if max(load_before[0], os.getloadavg()[0]) > 0.5 * (os.cpu_count() or 1) else "the machine was otherwise idle"),
+                 if max(load_before[0], load_after[0]) > 0.5 * (os.cpu_count() or 1) else "the machine was otherwise idle"),
         "bench_s": time.perf_counter() - t0,
     }
