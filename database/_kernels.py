@@ -8,7 +8,7 @@ The cost is the sum of squared residuals, all in metres except the regularisatio
 - ``√w_col · (margin − clearance)`` for every finger–finger link pair and finger–palm link whose
   clearance (surface to surface) is below ``margin``: the self-collision penalty.
 
-Fingertip Jacobians are analytic (hand.py's finger model: link k along cos φ_k u + sin φ_k v with
+Fingertip Jacobians are analytic (synergrasp/robot_hand/model.py's finger model: link k along cos φ_k u + sin φ_k v with
 φ_k = mcp + k·pip, u turned by the abduction); the few active collision terms are differentiated
 numerically. Steps are projected onto the joint limits.
 """
@@ -20,8 +20,7 @@ import math
 import numpy as np
 from numba import njit
 
-from synergrasp.synthesis._kernels import _pair_clearance_nb, _palm_link_clearance_nb, segment_distance_nb
-from synergrasp.synthesis.hand import forward_nb
+from synergrasp.robot_hand._kernels import forward_nb, pair_clearance_nb, palm_link_clearance_nb, segment_distance_nb
 
 #: Residual rows: 15 fingertip, 12 thumb→finger, 15 regularisation, then up to 90 link pairs + 11 palm links.
 N_FIXED = 42
@@ -74,8 +73,8 @@ def _row_clearance_nb(seg, m, radius, palm_centre, palm_half, cutoff):
     """Clearance (m) of row m at link segments seg (15, 2, 3), hand frame; a lower bound above ``cutoff``."""
     i, j = ROW_LINKS[m, 0], ROW_LINKS[m, 1]
     if j >= 0:
-        return _pair_clearance_nb(seg, i, j, radius, cutoff)
-    return _palm_link_clearance_nb(seg, i, EYE, ORIGIN, radius, palm_centre, palm_half, cutoff)
+        return pair_clearance_nb(seg, i, j, radius, cutoff)
+    return palm_link_clearance_nb(seg, i, EYE, ORIGIN, radius, palm_centre, palm_half, cutoff)
 
 
 @njit(cache=True)
@@ -122,7 +121,7 @@ def _residuals_nb(q, q_ref, tip_target, pair_target, w_tip, w_pair, reg, w_col, 
             reach = half[i] + half[j] + 2 * radius + 2 * margin
             c = 2 * margin if d2 >= reach * reach else segment_distance_nb(seg, i, j) - 2 * radius
         else:
-            c = _palm_link_clearance_nb(seg, i, EYE, ORIGIN, radius, palm_centre, palm_half, 2 * margin)
+            c = palm_link_clearance_nb(seg, i, EYE, ORIGIN, radius, palm_centre, palm_half, 2 * margin)
         r[N_FIXED + m] = sc * (margin - c) if c < margin else 0.0
         # rows within a margin beyond the wall are linearised too: a solve resting on the wall slides along it
         # instead of stepping through it (a hinge has no gradient where it is exactly 0)

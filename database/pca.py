@@ -17,7 +17,7 @@ its recorded hand length, glove data by the default hand).
 Validation: k components need at least k + 1 grasps whose postures span k directions (a 2-grasp
 selection gives one synergy, not two); a selection that does not is an error naming what it has.
 Fewer than ``min_grasps_for_limits`` grasps is a warning (the limits fall back to the paper's ±2).
-A robot set also gets its ``self_collision_fraction`` (synthesis/freeregion.py), with a warning
+A robot set also gets its ``self_collision_fraction`` (synergrasp/robot_hand/free_region.py), with a warning
 naming the parts when it exceeds a half.
 """
 
@@ -139,8 +139,8 @@ def fit_synergies(
 
 
 def with_self_collision(synergies: Synergies) -> tuple[Synergies, list[str]]:
-    """(the set with its self-collision fraction (synthesis/freeregion.py), the warning when that exceeds a half)."""
-    from synergrasp.synthesis.freeregion import WARN_FRACTION, map_free_region
+    """(the set with its self-collision fraction (synergrasp/robot_hand/free_region.py), the warning when that exceeds a half)."""
+    from synergrasp.robot_hand.free_region import WARN_FRACTION, map_free_region
 
     region = map_free_region(synergies)
     synergies = replace(synergies, self_collision_fraction=region.fraction)

@@ -80,7 +80,7 @@ def default_geometry(hand_length: float = DEFAULT_HAND_LENGTH) -> HandGeometry:
 
 @lru_cache(maxsize=1)
 def _robot():
-    from synergrasp.synthesis.hand import hand_model
+    from synergrasp.robot_hand.model import hand_model
 
     hand = hand_model()
     palm = hand.base_p[1:].mean(axis=0)

@@ -9,9 +9,10 @@ Gaussian (:meth:`SynergyPrior.conditional`); the tracker uses it as a pseudo-mea
 those joints stay unseen.
 
 The shipped generic prior (``data/synergy_prior.json``) comes from the project's own generated grasps
-(:func:`synergrasp.datasets.grasptypes.grasp_target`, every grasp type on every catalogue object,
-hands drawn from the tuning seeds, postures along each closing path), not from any recorded or
-published set: ``python -m synergrasp.estimation.synergy_prior`` rebuilds it.
+(every grasp type on every catalogue object, hands drawn from the tuning seeds, postures along each
+closing path), not from any recorded or published set. The generator builds it
+(:mod:`synergrasp.datasets.synergy_prior`; ``python -m synergrasp.datasets.synergy_prior`` rebuilds the
+file): estimation only reads it.
 """
 
 from __future__ import annotations
@@ -79,41 +80,3 @@ def generic_prior() -> SynergyPrior:
     """The shipped prior (see the module docstring)."""
     text = resources.files("synergrasp.estimation").joinpath("data/synergy_prior.json").read_text()
     return SynergyPrior.from_dict(json.loads(text))
-
-
-def generated_postures(hands: int = 6, steps: int = 4) -> np.ndarray:
-    """Postures (N, 17) of the project's generated grasps: every grasp type on every catalogue
-    object with ``hands`` hands of the tuning seeds, at ``steps`` points from the preshape to the
-    grasp (the closing a tracker sees)."""
-    from synergrasp.datasets.grasptypes import GRASP_TYPES, grasp_target
-    from synergrasp.datasets.handskin import HandSkin
-    from synergrasp.datasets.variation import TUNING_SEEDS, draw_hand
-    from synergrasp.synthesis.objects import CATALOGUE
-
-    out = []
-    for seed in TUNING_SEEDS[:hands]:
-        shape = draw_hand(seed)
-        geometry = shape.geometry()
-        skin_dims = HandSkin(marker_radius=0.5 * shape.marker_diameter_m).scaled(shape.scale)
-        rng = np.random.default_rng(seed)
-        for grasp in GRASP_TYPES:
-            for obj in CATALOGUE:
-                g = grasp_target(grasp, obj, geometry, skin_dims, rng)
-                for f in np.linspace(0.0, 1.0, steps):
-                    out.append(g.preshape + f * (g.posture - g.preshape))
-    return np.array(out)
-
-
-def main() -> None:
-    """Rebuild the shipped prior file (package data)."""
-    from pathlib import Path
-
-    prior = SynergyPrior.from_postures(generated_postures(), source="synergrasp generated grasps (tuning seeds)")
-    path = Path(__file__).with_name("data") / "synergy_prior.json"
-    path.parent.mkdir(exist_ok=True)
-    path.write_text(json.dumps(prior.to_dict()) + "\n")
-    print(f"wrote {path}")
-
-
-if __name__ == "__main__":
-    main()

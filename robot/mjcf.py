@@ -145,7 +145,7 @@ def _finger_xml(finger: str, hand: HandDatasheet, s: SceneSettings) -> str:
 def _hand_xml(hand: HandDatasheet, mount: np.ndarray, s: SceneSettings) -> str:
     """The hand body (the hand frame, on the flange by the mount): synthesis's palm box, then the
     fingers in the palm frame p."""
-    from synergrasp.synthesis.hand import hand_model
+    from synergrasp.robot_hand.model import hand_model
 
     palm = hand_model()
     fingers = "".join(_finger_xml(f, hand, s) for f in FINGERS)

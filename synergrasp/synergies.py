@@ -7,7 +7,7 @@ their task frames (the paper's Table II).
 ``explained_variance_ratio`` is null where the source gives no variance (a published set's
 columns, an all-zero EigenValue list), with ``explained_variance_note`` saying why;
 ``self_collision_fraction`` is the share of the first two amplitudes' box where the hand collides
-with itself (synthesis/freeregion.py), null when not computed. Readers accept files without them.
+with itself (synergrasp/robot_hand/free_region.py), null when not computed. Readers accept files without them.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Synthesis: robot-hand model, objects and their catalogue, quality, collisions, annealing, closing.
+"""Synthesis: objects and their catalogue, quality, collisions, annealing, closing (the hand: synergrasp.robot_hand).
 
 What a user imports::
 

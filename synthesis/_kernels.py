@@ -1,9 +1,11 @@
 """The compiled (numba) kernels of synthesis's collisions and annealing, one candidate at a time.
 
 Their numpy twins, vectorised over candidates, stay beside the geometry they compute
-(collisions.py, annealing.py); tests/test_synthesis_kernels.py checks that both agree. Every kernel's
+(collisions.py, annealing.py); tests/synthesis/test_synthesis_kernels.py checks that both agree. Every kernel's
 name ends in ``_nb``. The annealing kernels take the hand, synergies and scene arrays as one
 :class:`Kernel` (a NamedTuple, which numba reads field by field) instead of fifteen positional arrays.
+The hand's own kernels (forward kinematics, eq. 4, link vs link and link vs palm) are shared with the
+database's retargeting: synergrasp/robot_hand/_kernels.py.
 
 Collisions (the geometry is collisions.py's docstring): link vs solid by a golden-section search
 along the link's axis (convex solids), link vs link, link vs palm box, palm vs solids at the palm's
@@ -20,12 +22,13 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from synergrasp.synthesis.hand import forward_nb, posture_nb, rpy_matrix_nb
+from synergrasp.robot_hand._kernels import (
+    GOLDEN, GOLDEN_STEPS, box_sdf_nb, checks_palm_nb, forward_nb, pair_clearance_nb, palm_link_clearance_nb, posture_nb,
+    rpy_matrix_nb, self_collides_nb,
+)
 from synergrasp.synthesis.objects import MESH, SPHERE, solid_sdf
 from synergrasp.synthesis.quality import quality_nb
 
-GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
-GOLDEN_STEPS = 16
 #: Clearances skip a solid whose bounding sphere is farther than this (m) and report that lower
 #: bound instead: decisions near contact always see exact numbers.
 EXACT_WITHIN = 0.005
@@ -40,7 +43,7 @@ REDRAW_SHRINK = 0.5
 
 
 class Kernel(NamedTuple):
-    """What the annealing kernels read of one problem (hand.py's HandModel arrays, m and rad)."""
+    """What the annealing kernels read of one problem (synergrasp/robot_hand/model.py's HandModel arrays, m and rad)."""
 
     mean: np.ndarray          # (15,) the synergies' mean posture
     eig: np.ndarray           # (2, 15) the first two eigengrasps
@@ -57,7 +60,7 @@ class Kernel(NamedTuple):
     solids: np.ndarray        # (n, 8) packed solids, the target first (objects.pack_solids)
     alpha: float              # eq. 2's α (m)
     tol: float                # interpenetration allowed (m)
-    free_map: np.ndarray      # (n1, n2) bool: the amplitude grid points where the hand is free of itself (freeregion.py)
+    free_map: np.ndarray      # (n1, n2) bool: the amplitude grid points where the hand is free of itself (robot_hand/free_region.py)
     free_lo: np.ndarray       # (2,) the grid's first (a1, a2), rad
     free_cell: np.ndarray     # (2,) its spacing, rad
 
@@ -101,63 +104,7 @@ def _segment_clearance_nb(s, ax, ay, az, bx, by, bz):
     return min(m, solid_sdf(s, bx, by, bz)[0])
 
 
-@njit(cache=True)
-def _box_sdf_nb(px, py, pz, centre, half):
-    qx = abs(px - centre[0]) - half[0]
-    qy = abs(py - centre[1]) - half[1]
-    qz = abs(pz - centre[2]) - half[2]
-    ox, oy, oz = max(qx, 0.0), max(qy, 0.0), max(qz, 0.0)
-    return math.sqrt(ox * ox + oy * oy + oz * oz) + min(max(qx, max(qy, qz)), 0.0)
 
-
-@njit(cache=True)
-def _box_segment_clearance_nb(ax, ay, az, bx, by, bz, centre, half):
-    dx, dy, dz = bx - ax, by - ay, bz - az
-    lo, hi = 0.0, 1.0
-    x1 = hi - GOLDEN * (hi - lo)
-    x2 = lo + GOLDEN * (hi - lo)
-    f1 = _box_sdf_nb(ax + x1 * dx, ay + x1 * dy, az + x1 * dz, centre, half)
-    f2 = _box_sdf_nb(ax + x2 * dx, ay + x2 * dy, az + x2 * dz, centre, half)
-    for _ in range(GOLDEN_STEPS):
-        if f1 < f2:
-            hi = x2
-            x2, f2 = x1, f1
-            x1 = hi - GOLDEN * (hi - lo)
-            f1 = _box_sdf_nb(ax + x1 * dx, ay + x1 * dy, az + x1 * dz, centre, half)
-        else:
-            lo = x1
-            x1, f1 = x2, f2
-            x2 = lo + GOLDEN * (hi - lo)
-            f2 = _box_sdf_nb(ax + x2 * dx, ay + x2 * dy, az + x2 * dz, centre, half)
-    m = min(min(f1, f2), _box_sdf_nb(ax, ay, az, centre, half))
-    return min(m, _box_sdf_nb(bx, by, bz, centre, half))
-
-
-@njit(cache=True)
-def segment_distance_nb(seg, i, j):
-    """Shortest distance between link axes i and j of seg (15, 2, 3)."""
-    d1x, d1y, d1z = seg[i, 1, 0] - seg[i, 0, 0], seg[i, 1, 1] - seg[i, 0, 1], seg[i, 1, 2] - seg[i, 0, 2]
-    d2x, d2y, d2z = seg[j, 1, 0] - seg[j, 0, 0], seg[j, 1, 1] - seg[j, 0, 1], seg[j, 1, 2] - seg[j, 0, 2]
-    rx, ry, rz = seg[i, 0, 0] - seg[j, 0, 0], seg[i, 0, 1] - seg[j, 0, 1], seg[i, 0, 2] - seg[j, 0, 2]
-    a = d1x * d1x + d1y * d1y + d1z * d1z
-    e = d2x * d2x + d2y * d2y + d2z * d2z
-    f = d2x * rx + d2y * ry + d2z * rz
-    c = d1x * rx + d1y * ry + d1z * rz
-    b = d1x * d2x + d1y * d2y + d1z * d2z
-    denom = a * e - b * b
-    s = 0.0
-    if denom > 1e-18:
-        s = min(max((b * f - c * e) / denom, 0.0), 1.0)
-    t = (b * s + f) / max(e, 1e-18)
-    if t < 0:
-        s = min(max(-c / max(a, 1e-18), 0.0), 1.0)
-    elif t > 1:
-        s = min(max((b - c) / max(a, 1e-18), 0.0), 1.0)
-    t = min(max(t, 0.0), 1.0)
-    ex = rx + s * d1x - t * d2x
-    ey = ry + s * d1y - t * d2y
-    ez = rz + s * d1z - t * d2z
-    return math.sqrt(ex * ex + ey * ey + ez * ez)
 
 
 @njit(cache=True)
@@ -183,41 +130,7 @@ def link_solid_clearance_nb(seg, k, radius, solids):
     return best
 
 
-@njit(cache=True)
-def _pair_clearance_nb(seg, i, j, radius, cutoff):
-    """Clearance of links i and j, or a lower bound above ``cutoff`` (bounding spheres apart)."""
-    mx = 0.5 * (seg[i, 0, 0] + seg[i, 1, 0] - seg[j, 0, 0] - seg[j, 1, 0])
-    my = 0.5 * (seg[i, 0, 1] + seg[i, 1, 1] - seg[j, 0, 1] - seg[j, 1, 1])
-    mz = 0.5 * (seg[i, 0, 2] + seg[i, 1, 2] - seg[j, 0, 2] - seg[j, 1, 2])
-    li = math.sqrt((seg[i, 1, 0] - seg[i, 0, 0]) ** 2 + (seg[i, 1, 1] - seg[i, 0, 1]) ** 2 + (seg[i, 1, 2] - seg[i, 0, 2]) ** 2)
-    lj = math.sqrt((seg[j, 1, 0] - seg[j, 0, 0]) ** 2 + (seg[j, 1, 1] - seg[j, 0, 1]) ** 2 + (seg[j, 1, 2] - seg[j, 0, 2]) ** 2)
-    bound = math.sqrt(mx * mx + my * my + mz * mz) - 0.5 * (li + lj) - 2 * radius
-    if bound > cutoff:
-        return bound
-    return segment_distance_nb(seg, i, j) - 2 * radius
 
-
-@njit(cache=True)
-def _palm_link_clearance_nb(seg, k, R, t, radius, palm_centre, palm_half, cutoff):
-    """Clearance of link k against the palm box, or a lower bound above ``cutoff``."""
-    ax = R[0, 0] * (seg[k, 0, 0] - t[0]) + R[1, 0] * (seg[k, 0, 1] - t[1]) + R[2, 0] * (seg[k, 0, 2] - t[2])
-    ay = R[0, 1] * (seg[k, 0, 0] - t[0]) + R[1, 1] * (seg[k, 0, 1] - t[1]) + R[2, 1] * (seg[k, 0, 2] - t[2])
-    az = R[0, 2] * (seg[k, 0, 0] - t[0]) + R[1, 2] * (seg[k, 0, 1] - t[1]) + R[2, 2] * (seg[k, 0, 2] - t[2])
-    bx = R[0, 0] * (seg[k, 1, 0] - t[0]) + R[1, 0] * (seg[k, 1, 1] - t[1]) + R[2, 0] * (seg[k, 1, 2] - t[2])
-    by = R[0, 1] * (seg[k, 1, 0] - t[0]) + R[1, 1] * (seg[k, 1, 1] - t[1]) + R[2, 1] * (seg[k, 1, 2] - t[2])
-    bz = R[0, 2] * (seg[k, 1, 0] - t[0]) + R[1, 2] * (seg[k, 1, 1] - t[1]) + R[2, 2] * (seg[k, 1, 2] - t[2])
-    half = 0.5 * math.sqrt((bx - ax) ** 2 + (by - ay) ** 2 + (bz - az) ** 2)
-    # the box's sdf is 1-Lipschitz: its value at the midpoint bounds it along the whole segment
-    bound = _box_sdf_nb(0.5 * (ax + bx), 0.5 * (ay + by), 0.5 * (az + bz), palm_centre, palm_half) - half - radius
-    if bound > cutoff:
-        return bound
-    return _box_segment_clearance_nb(ax, ay, az, bx, by, bz, palm_centre, palm_half) - radius
-
-
-@njit(cache=True)
-def _checks_palm_nb(k):
-    """Whether link k is checked against the palm (the thumb's links, the long fingers' medial and distal)."""
-    return k < 3 or k % 3 != 0
 
 
 @njit(cache=True)
@@ -230,36 +143,11 @@ def link_other_clearance_nb(seg, k, R, t, radius, palm_centre, palm_half):
     fk = k // 3
     for j in range(15):
         if j // 3 != fk:
-            best = min(best, _pair_clearance_nb(seg, k, j, radius, EXACT_WITHIN))
-    if _checks_palm_nb(k):
-        best = min(best, _palm_link_clearance_nb(seg, k, R, t, radius, palm_centre, palm_half, EXACT_WITHIN))
+            best = min(best, pair_clearance_nb(seg, k, j, radius, EXACT_WITHIN))
+    if checks_palm_nb(k):
+        best = min(best, palm_link_clearance_nb(seg, k, R, t, radius, palm_centre, palm_half, EXACT_WITHIN))
     return best
 
-
-@njit(cache=True)
-def _self_collides_nb(seg, R, t, radius, palm_centre, palm_half, tol):
-    """Finger–finger or finger–palm interpenetration beyond ``tol`` (each pair tested once).
-
-    Pairs whose bounding spheres (about the link midpoints) are apart are skipped without a
-    segment–segment distance.
-    """
-    lim = -tol
-    mid = np.empty((15, 3))
-    half = np.empty(15)
-    for i in range(15):
-        for d in range(3):
-            mid[i, d] = 0.5 * (seg[i, 0, d] + seg[i, 1, d])
-        half[i] = 0.5 * math.sqrt((seg[i, 1, 0] - seg[i, 0, 0]) ** 2 + (seg[i, 1, 1] - seg[i, 0, 1]) ** 2
-                                  + (seg[i, 1, 2] - seg[i, 0, 2]) ** 2)
-    for i in range(15):
-        for j in range(3 * (i // 3 + 1), 15):
-            reach = half[i] + half[j] + 2 * radius
-            d2 = (mid[i, 0] - mid[j, 0]) ** 2 + (mid[i, 1] - mid[j, 1]) ** 2 + (mid[i, 2] - mid[j, 2]) ** 2
-            if d2 < reach * reach and segment_distance_nb(seg, i, j) - 2 * radius < lim:
-                return True
-        if _checks_palm_nb(i) and _palm_link_clearance_nb(seg, i, R, t, radius, palm_centre, palm_half, 0.0) < lim:
-            return True
-    return False
 
 
 @njit(cache=True)
@@ -286,7 +174,7 @@ def palm_clearances_nb(R, t, palm_centre, palm_half, palm_samples, solids):
         ly = R[0, 1] * (sol[1] - t[0]) + R[1, 1] * (sol[2] - t[1]) + R[2, 1] * (sol[3] - t[2])
         lz = R[0, 2] * (sol[1] - t[0]) + R[1, 2] * (sol[2] - t[1]) + R[2, 2] * (sol[3] - t[2])
         if int(sol[0]) == SPHERE:
-            best = min(best, _box_sdf_nb(lx, ly, lz, palm_centre, palm_half) - sol[4])
+            best = min(best, box_sdf_nb(lx, ly, lz, palm_centre, palm_half) - sol[4])
             continue
         cut = (sol[7] + EXACT_WITHIN) ** 2
         for m in range(palm_samples.shape[0]):
@@ -314,7 +202,7 @@ def collides_nb(seg, R, t, radius, palm_centre, palm_half, palm_samples, solids,
     pc, pz = palm_clearances_nb(R, t, palm_centre, palm_half, palm_samples, solids)
     if pz < lim or pc < lim:
         return True
-    return _self_collides_nb(seg, R, t, radius, palm_centre, palm_half, tol)
+    return self_collides_nb(seg, R, t, radius, palm_centre, palm_half, tol)
 
 
 # --- annealing: one candidate's evaluation and the sequential chain ------------------------------------

@@ -14,7 +14,7 @@ Schedule (Ingber's very fast simulated re-annealing, VFSR):
 - neighbours from Ingber's generating distribution per variable, y = sgn(u−½)·t·((1+1/t)^|2u−1| − 1),
   scaled by the variable's range, with generating temperature t_k = t₀·exp(−c·k^(1/D)), t₀ = 1;
   a component that leaves its bounds is redrawn, so every sample lies inside the bounds; an
-  amplitude pair in a cell of the set's self-collision map (freeregion.py) that collides at all four
+  amplitude pair in a cell of the set's self-collision map (synergrasp/robot_hand/free_region.py) that collides at all four
   corners is redrawn too, so neighbours are drawn from the free region;
 - a colliding neighbour is redrawn up to ``max_redraws`` times (GraspIt! does the same), each
   redraw with halved generating temperatures (beyond GraspIt!: near contact, where the optimum lies,
@@ -28,7 +28,7 @@ Schedule (Ingber's very fast simulated re-annealing, VFSR):
 The sequential chain is compiled (numba, _kernels.py) for analytic objects. :func:`anneal_batched` runs many
 chains at once with numpy (and serves meshes, whose signed distance is not compiled).
 :meth:`Problem.evaluate` is the fully vectorised numpy evaluation (meshes, tests); the compiled
-kernels agree with it (tests/test_synthesis_kernels.py).
+kernels agree with it (tests/synthesis/test_synthesis_kernels.py).
 """
 
 from __future__ import annotations
@@ -41,14 +41,14 @@ import numpy as np
 
 from synergrasp.checks import check_fields
 from synergrasp.errors import SynthesisError
+from synergrasp.robot_hand.free_region import FreeRegion, free_region
+from synergrasp.robot_hand.model import FINGERS, HandModel
 from synergrasp.synergies import Synergies
 from synergrasp.synthesis._kernels import (
     BOUND_REDRAWS, REDRAW_SHRINK, Kernel, _chain_nb, _propose_batch_nb, _seed_nb, evaluate_nb,
 )
 from synergrasp.synthesis.bounds import Bounds
 from synergrasp.synthesis.collisions import CollisionSettings, check
-from synergrasp.synthesis.freeregion import FreeRegion, free_region
-from synergrasp.synthesis.hand import HandModel
 from synergrasp.synthesis.objects import Scene, pack_solids
 from synergrasp.synthesis.quality import quality
 from synergrasp.synthesis.variables import AMPLITUDES, N_VARIABLES, WRIST_RPY, WRIST_XYZ
@@ -178,10 +178,8 @@ def _collision_free_start(problem: Problem, settings: AnnealSettings, rng: np.ra
 
 def _free_region_start(problem: Problem, settings: AnnealSettings, rng: np.random.Generator) -> tuple[np.ndarray, float]:
     """The first collision-free draw with the amplitudes from the set's self-collision-free region
-    (freeregion.py, mapped once per set) and the other free variables uniform; when there is none,
+    (synergrasp/robot_hand/free_region.py, mapped once per set) and the other free variables uniform; when there is none,
     a SynthesisError whose one line says what collides with what, where, and what to change."""
-    from synergrasp.synthesis.freeregion import describe_failure
-
     lo, hi = problem.bounds.lower, problem.bounds.upper
     region = problem.region
     x = np.clip(problem.x0, lo, hi)
@@ -197,7 +195,7 @@ def _free_region_start(problem: Problem, settings: AnnealSettings, rng: np.rando
             if ok.size:
                 return X[ok[0]], float(Q[ok[0]])
             drawn.append(X)
-    raise SynthesisError(describe_failure(problem, region, np.concatenate(drawn) if drawn else x[None], settings.start_tries))
+    raise SynthesisError(_describe_failure(problem, region, np.concatenate(drawn) if drawn else x[None], settings.start_tries))
 
 
 def _temperatures(problem: Problem, settings: AnnealSettings, x0: np.ndarray, q0: float) -> tuple[float, np.ndarray]:
@@ -358,3 +356,36 @@ def anneal_batched(problem: Problem, settings: AnnealSettings = AnnealSettings()
     order = np.argsort(best_q, kind="stable")
     return AnnealResult(best[i], float(best_q[i]), trace, q0, t_in, c, dim, hits, accepted, chain_q=best_q,
                         kept_x=best[order], kept_q=best_q[order])
+
+
+def _interval(lo: float, hi: float) -> str:
+    return f"[{lo:.2f}, {hi:.2f}]"
+
+
+def _describe_failure(problem, region: FreeRegion, X: np.ndarray, tries: int) -> str:
+    """The one line of a failed start: what the drawn candidates X (N, 8) collide with, and what to change."""
+    lo, hi = problem.bounds.lower, problem.bounds.upper
+    box = f"a1 ∈ {_interval(lo[0], hi[0])}, a2 ∈ {_interval(lo[1], hi[1])} rad"
+    if region.empty_within(lo[:2], hi[:2]):
+        return (f"no collision-free start: the hand collides with itself at every amplitude pair inside {box} "
+                f"({region.describe()} of the set's box), far from any object; map the set kinematically "
+                "(--mapping kinematic) or narrow its amplitude_limits to where the hand is free")
+    hand, scene, tol = problem.hand, problem.scene, problem.collision.tolerance
+    q = hand.clamp(problem.mean + X[:, :2] @ problem.eig)
+    pose = hand.forward(q, X[:, 2:5], X[:, 5:8])
+    report = check(hand, pose, scene, problem.collision)
+    seg = pose.segments
+    table = (seg[..., 2].min(axis=(-1, -2)) - hand.radius < -tol) | (report.palm_table < -tol)
+    solid_links = report.link_solid < -tol
+    solid = solid_links.any(axis=1) | (report.palm_solid < -tol)
+    itself = report.collides & ~solid & ~table
+    parts = [FINGERS[k] for k in range(5)] + ["palm"]
+    hits = np.concatenate([solid_links.reshape(-1, 5, 3).any(axis=2), (report.palm_solid < -tol)[:, None]], axis=1)
+    worst = [parts[k] for k in np.argsort(-hits.sum(axis=0))[:2] if hits[:, k].any()]
+    name = getattr(scene, "name", None) or scene.target.kind
+    return (f"no collision-free start in {tries} draws inside the bounds: the hand is free of itself in "
+            f"{100 * (1 - region.fraction):.0f} % of the set's amplitude box ({box}), but there every draw meets the "
+            f"{name} or its stand ({100 * solid.mean():.0f} %{', mostly the ' + ' and '.join(worst) if worst else ''}), "
+            f"the table ({100 * table.mean():.0f} %) or itself ({100 * itself.mean():.0f} %), with the wrist at "
+            f"x ∈ {_interval(lo[2], hi[2])}, y ∈ {_interval(lo[3], hi[3])}, z ∈ {_interval(lo[4], hi[4])} m; "
+            "widen the wrist's bounds (--bounds wide, --distance none), move the object (--at) or use a set that opens the hand more")

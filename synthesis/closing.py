@@ -25,9 +25,10 @@ from numba import njit
 
 from synergrasp.checks import check_fields
 from synergrasp.errors import SynthesisError
+from synergrasp.robot_hand._kernels import forward_nb
+from synergrasp.robot_hand.model import FINGERS, LINK_NAMES, HandModel
 from synergrasp.synthesis._kernels import link_other_clearance_nb, link_solid_clearance_nb, palm_clearances_nb
 from synergrasp.synthesis.collisions import CollisionSettings, check, segment_clearance
-from synergrasp.synthesis.hand import FINGERS, LINK_NAMES, HandModel, forward_nb
 from synergrasp.synthesis.objects import Scene, Solid, pack_solids, solid_sdf
 
 

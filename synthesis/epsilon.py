@@ -23,7 +23,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from synergrasp.checks import check_fields
 from synergrasp.errors import SynthesisError
-from synergrasp.synthesis.hand import FINGERS, HandPose
+from synergrasp.robot_hand.model import FINGERS, HandPose
 
 
 @dataclass(frozen=True)

@@ -43,8 +43,8 @@ from scipy.optimize import linprog
 
 from synergrasp.errors import SynthesisError
 from synergrasp.hardware import PAD_FRICTION, load_hand
+from synergrasp.robot_hand.model import FINGERS, HandModel
 from synergrasp.synthesis.epsilon import cone_edges
-from synergrasp.synthesis.hand import FINGERS, HandModel
 
 GRAVITY = 9.81   # m/s², MuJoCo's default, the simulation's
 #: The disturbance test's push directions (world), in its order.

@@ -25,14 +25,14 @@ import numpy as np
 from synergrasp.checks import check_fields
 from synergrasp.errors import SynthesisError
 from synergrasp.hardware import default_mount, default_robot_base
+from synergrasp.robot_hand.model import CONTACT_NAMES, JOINT_NAMES, HandModel, hand_model
 from synergrasp.rotations import matrix_to_rpy, pose_matrix, rpy_to_matrix
-from synergrasp.synergies import Synergies
+from synergrasp.synergies import ROBOT_HAND, Synergies
 from synergrasp.synthesis.annealing import AnnealSettings, Problem, anneal, anneal_batched
 from synergrasp.synthesis.bounds import Bounds, table_one
 from synergrasp.synthesis.closing import ClosingSettings
 from synergrasp.synthesis.collisions import CollisionSettings, check
 from synergrasp.synthesis.epsilon import EpsilonSettings, grasp_type
-from synergrasp.synthesis.hand import CONTACT_NAMES, JOINT_NAMES, HandModel, check_synergies, hand_model
 from synergrasp.synthesis.objects import Scene
 from synergrasp.synthesis.plan import DEFAULT_DENSITY_KG_M3, GraspPlan, check_density
 from synergrasp.synthesis.quality import quality
@@ -110,9 +110,17 @@ def load_synergies(path: str | Path | None = None) -> Synergies:
     return usable_synergies(Synergies.load(path or DEFAULT_SYNERGIES))
 
 
+def _check_synergies(synergies: Synergies) -> None:
+    """Raise :class:`SynthesisError` unless the synergies are for this hand, in its joint order."""
+    if synergies.hand != ROBOT_HAND:
+        raise SynthesisError(f"the synergies are for hand {synergies.hand!r}, not {ROBOT_HAND!r}")
+    if list(synergies.joint_names) != JOINT_NAMES:
+        raise SynthesisError(f"the synergies' joints do not match {ROBOT_HAND}'s 15 joints ({', '.join(JOINT_NAMES[:3])}, ...)")
+
+
 def usable_synergies(syn: Synergies) -> Synergies:
     """``syn`` when synthesis can use it (this hand's joints, at least two eigengrasps)."""
-    check_synergies(syn)
+    _check_synergies(syn)
     if syn.n_components < 2:
         raise SynthesisError("synthesis needs at least two eigengrasps")
     return syn
@@ -121,7 +129,7 @@ def usable_synergies(syn: Synergies) -> Synergies:
 def build_problem(scene: Scene, synergies: Synergies, settings: PlannerSettings, hand: HandModel | None = None) -> tuple[Problem, list[str]]:
     """The annealing problem and the warnings raised while setting it up."""
     hand = hand or hand_model()
-    check_synergies(synergies)
+    _check_synergies(synergies)
     notes: list[str] = []
     limits = synergies.amplitude_limits[:2]
     if settings.fixed_wrist is not None:

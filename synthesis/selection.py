@@ -43,14 +43,14 @@ import numpy as np
 
 from synergrasp.checks import check_fields
 from synergrasp.errors import SynthesisError
+from synergrasp.robot_hand.model import FINGERS, HandModel
+from synergrasp.rotations import rpy_to_matrix
+from synergrasp.synergies import Synergies
 from synergrasp.synthesis.closing import ClosingResult, ClosingSettings, close_hand
 from synergrasp.synthesis.epsilon import EpsilonSettings, epsilon_quality
-from synergrasp.synthesis.hand import FINGERS, HandModel
 from synergrasp.synthesis.hold import HoldSettings, enveloped, hold_case, hold_margins
 from synergrasp.synthesis.objects import Scene
 from synergrasp.synthesis.variables import AMPLITUDES, WRIST_RPY, WRIST_XYZ
-from synergrasp.rotations import rpy_to_matrix
-from synergrasp.synergies import Synergies
 
 
 RANKS = ("rules", "hold")

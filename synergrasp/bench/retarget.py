@@ -71,8 +71,8 @@ def _pca_thumb_share(x: np.ndarray, names: list[str]) -> float:
 
 
 def _distal_gap(q: np.ndarray) -> np.ndarray:
-    from synergrasp.synthesis.collisions import segment_distance
-    from synergrasp.synthesis.hand import forward_hand_frame, hand_model
+    from synergrasp.robot_hand.self_collision import segment_distance
+    from synergrasp.robot_hand.model import forward_hand_frame, hand_model
 
     hand = hand_model()
     seg = forward_hand_frame(hand, q).segments
@@ -81,10 +81,10 @@ def _distal_gap(q: np.ndarray) -> np.ndarray:
 
 def _source_figures(human: np.ndarray, hands: list, mapping: str, repeats: int, settings=None) -> dict:
     from synergrasp.database.retarget import human_targets, map_human, robot_tips, thumb_finger_distances
-    from synergrasp.synthesis.freeregion import self_clearances
-    from synergrasp.synthesis.hand import hand_model
+    from synergrasp.robot_hand.self_collision import self_clearances
+    from synergrasp.robot_hand.model import hand_model
     from synergrasp.estimation.handmodel import JOINT_NAMES
-    from synergrasp.synthesis.hand import JOINT_NAMES as ROBOT_NAMES
+    from synergrasp.robot_hand.model import JOINT_NAMES as ROBOT_NAMES
 
     groups: dict[int, list[int]] = {}
     for i, g in enumerate(hands):

@@ -47,7 +47,7 @@ def check_request(scene, settings) -> None:
 
     from synergrasp.robot.arm import load_arm
     from synergrasp.synthesis.bounds import table_one
-    from synergrasp.synthesis.hand import hand_model
+    from synergrasp.robot_hand.model import hand_model
 
     arm, hand = load_arm(), hand_model()
     shoulder = np.asarray(settings.robot_base_world["xyz"], float) + [0.0, 0.0, arm.shoulder_height]

@@ -39,7 +39,7 @@ def log_execution(rec, execution, plan: GraspPlan, prefix: str = "robot", rate_h
     import rerun as rr
 
     from synergrasp.robot.export import motion_samples
-    from synergrasp.synthesis.hand import forward_hand_frame, hand_model
+    from synergrasp.robot_hand.model import forward_hand_frame, hand_model
 
     p = prefix.strip("/")
     samples = motion_samples(execution)

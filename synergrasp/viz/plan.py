@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from synergrasp.synthesis.hand import JOINT_NAMES, hand_model
+from synergrasp.robot_hand.model import JOINT_NAMES, hand_model
 
 if TYPE_CHECKING:
     from synergrasp.synthesis.plan import GraspPlan

@@ -18,10 +18,10 @@ from synergrasp.database.retarget import (
 )
 from synergrasp.errors import DatabaseError, FormatError, SynthesisError
 from synergrasp.estimation.handmodel import JOINT_LIMITS, JOINT_NAMES
+from synergrasp.robot_hand.model import JOINT_NAMES as ROBOT_NAMES
+from synergrasp.robot_hand.model import forward_hand_frame, hand_model
+from synergrasp.robot_hand.self_collision import segment_distance
 from synergrasp.synergies import ROBOT_HAND, Synergies
-from synergrasp.synthesis.collisions import segment_distance
-from synergrasp.synthesis.hand import JOINT_NAMES as ROBOT_NAMES
-from synergrasp.synthesis.hand import forward_hand_frame, hand_model
 
 
 def _distal_gap(q: np.ndarray, finger: int = 1) -> np.ndarray:
@@ -81,7 +81,7 @@ def test_retargeting_is_continuous_along_a_smooth_trajectory():
 
 def test_compiled_fingertips_and_clearances_equal_numpy(rng):
     from synergrasp.database._kernels import N_CLEAR, clearances_nb
-    from synergrasp.synthesis.freeregion import self_clearances
+    from synergrasp.robot_hand.self_collision import self_clearances
 
     hand = hand_model()
     q = rng.uniform(hand.lower, hand.upper, (20, 15))
@@ -125,7 +125,7 @@ def _self_colliding_set() -> Synergies:
 
 
 def test_self_colliding_set_gives_the_one_line_reason():
-    from synergrasp.synthesis.freeregion import map_free_region
+    from synergrasp.robot_hand.free_region import map_free_region
     from synergrasp.synthesis.objects import catalogue_scene
     from synergrasp.synthesis.planner import PlannerSettings, plan
 

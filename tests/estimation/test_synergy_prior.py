@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from synergrasp.estimation.handmodel import JOINT_NAMES, HandGeometry
-from synergrasp.estimation.synergy_prior import SynergyPrior, generated_postures, generic_prior
+from synergrasp.datasets.synergy_prior import SOURCE, build_prior
+from synergrasp.estimation.synergy_prior import SynergyPrior, generic_prior
 from synergrasp.estimation.tracker import HandTracker, TrackerSettings
 from test_estimation import CAM, GRASP, calibrated, detections, motion, true_markers
 
@@ -36,10 +37,10 @@ def test_probabilistic_pca_keeps_the_postures_mean_and_their_variance_in_the_sub
 @pytest.mark.slow
 def test_the_shipped_prior_is_the_projects_own_generated_grasps():
     shipped = generic_prior()
-    rebuilt = SynergyPrior.from_postures(generated_postures())
+    rebuilt = build_prior()
     np.testing.assert_allclose(shipped.mean, rebuilt.mean, atol=1e-9)
     np.testing.assert_allclose(shipped.cov, rebuilt.cov, atol=1e-9)
-    assert "generated" in shipped.source
+    assert shipped.source == rebuilt.source == SOURCE
 
 
 def test_a_finger_hidden_for_a_second_follows_the_prior_and_returns(rng):

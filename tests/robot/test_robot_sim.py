@@ -35,7 +35,7 @@ def ball_execution():
 def test_mujoco_fingertips_match_synthesis_hand_model(rng):
     import mujoco
 
-    from synergrasp.synthesis.hand import forward_hand_frame, hand_model
+    from synergrasp.robot_hand.model import forward_hand_frame, hand_model
 
     hand = load_hand()
     obj = {"kind": "sphere", "radius": 0.03, "centre": [0.3, 0.3, 0.13]}

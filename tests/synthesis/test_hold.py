@@ -7,9 +7,9 @@ from synergrasp.errors import FormatError, SynthesisError
 from synergrasp.hardware import PAD_FRICTION, load_hand
 from synergrasp.robot.mjcf import SceneSettings
 from synergrasp.robot.plans import handbuilt_plan
+from synergrasp.robot_hand.model import JOINT_NAMES, hand_model
 from synergrasp.rotations import rpy_to_matrix
 from synergrasp.synthesis.closing import close_hand
-from synergrasp.synthesis.hand import JOINT_NAMES, hand_model
 from synergrasp.synthesis.hold import GRAVITY, HoldCase, HoldSettings, hold_case, hold_margins, torque_limits, torque_maps
 from synergrasp.synthesis.objects import catalogue_scene
 from synergrasp.synthesis.plan import GraspPlan

@@ -14,18 +14,18 @@ from synergrasp.synthesis._kernels import _propose_batch_nb, open_cell_nb
 from synergrasp.synthesis.annealing import (
     AnnealSettings, _neighbours_np, anneal, anneal_batched, cooling_constant, start_temperature,
 )
+from synergrasp.hardware import datasheet
+from synergrasp.robot_hand.model import JOINT_NAMES, hand_model
+from synergrasp.rotations import rpy_to_matrix
 from synergrasp.synthesis.bounds import table_one
 from synergrasp.synthesis.closing import close_hand, opposition_abduction
 from synergrasp.synthesis.collisions import check
 from synergrasp.synthesis.collisions import segment_clearance
 from synergrasp.synthesis.epsilon import epsilon_quality
-from synergrasp.hardware import datasheet
-from synergrasp.synthesis.hand import JOINT_NAMES, hand_model
 from synergrasp.synthesis.objects import Cylinder, Scene, Sphere, catalogue_scene, load_mesh
 from synergrasp.synthesis.plan import GraspPlan, load_plan
 from synergrasp.synthesis.planner import PlannerSettings, build_problem, candidates, load_synergies, plan
 from synergrasp.synthesis.selection import palm_grasp, thumb_opposes
-from synergrasp.rotations import rpy_to_matrix
 
 HAND = hand_model()
 #: The tests of mechanics plan with a fixed synergy set of hand-made DLR postures (the package's

@@ -5,15 +5,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from synergrasp.robot_hand._kernels import forward_nb, rpy_matrix_nb
+from synergrasp.robot_hand.model import CONTACT_NAMES, hand_model
+from synergrasp.rotations import rpy_to_matrix
 from synergrasp.synthesis._kernels import collides_nb, evaluate_nb, link_other_clearance_nb, link_solid_clearance_nb
 from synergrasp.synthesis.annealing import Problem
 from synergrasp.synthesis.bounds import table_one
 from synergrasp.synthesis.collisions import CollisionSettings, check, segment_clearance
-from synergrasp.synthesis.hand import CONTACT_NAMES, forward_nb, hand_model, rpy_matrix_nb
 from synergrasp.synthesis.objects import Cylinder, Sphere, catalogue_scene, pack_solids, solid_sdf
 from synergrasp.synthesis.planner import load_synergies
 from synergrasp.synthesis.quality import quality, quality_nb
-from synergrasp.rotations import rpy_to_matrix
 
 HAND = hand_model()
 TEMPLATES = Path(__file__).parents[1] / "data" / "synergies_templates.json"

@@ -1,11 +1,14 @@
 """Where in the amplitude plane the hand is free of itself: a grid map, once per synergy set.
 
+Shared: the database stores a set's ``self_collision_fraction``, synthesis draws starts and
+neighbours from the map.
+
 The planner searches the first two eigengrasp amplitudes (a₁, a₂) inside the set's amplitude limits.
 A set made elsewhere may put much of that box where the fingers pass through each other or the
 palm (the hand alone, far from anything). This module maps the box on a ``resolution`` ×
 ``resolution`` grid of postures (eq. 4, clamped into the joint limits; further eigengrasps at 0),
 checks every grid posture for finger–finger and finger–palm interpenetration beyond the collision
-tolerance (collisions.py's geometry, the hand frame), and keeps:
+tolerance (self_collision.py's geometry, the hand frame), and keeps:
 
 - ``free`` (n, n): which grid points are free (a₁ along the first axis);
 - ``fraction``: the share of the box that self-collides (the synergies file's
@@ -16,7 +19,7 @@ tolerance (collisions.py's geometry, the hand frame), and keeps:
 Starts are drawn from the free grid points (uniform within a cell around each), so a set whose box
 is mostly self-colliding still gives the annealing a start. Neighbours are drawn in the free region
 too: an amplitude pair that falls in a cell whose four grid points all self-collide is drawn again
-before any collision test (:meth:`FreeRegion.open`, compiled as ``_kernels.open_cell_nb``), so a
+before any collision test (:meth:`FreeRegion.open`, compiled as synthesis's ``_kernels.open_cell_nb``), so a
 chain in a mostly self-colliding set does not spend its redraws, and their halved steps, on
 postures known to collide. Cells with a free corner pass to the exact collision test, which still
 decides (the search space is unchanged; only draws known to collide are skipped).
@@ -28,9 +31,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from synergrasp.robot_hand.model import HandModel, hand_model
+from synergrasp.robot_hand.self_collision import part_names, self_clearances
 from synergrasp.synergies import Synergies
-from synergrasp.synthesis.collisions import LINK_PAIRS, PALM_LINKS, _box_segment_clearance, segment_distance
-from synergrasp.synthesis.hand import FINGERS, HandModel, forward_hand_frame, hand_model
 
 RESOLUTION = 41
 #: Above this share of the amplitude box self-colliding, a set is reported with a warning naming the parts.
@@ -102,22 +105,6 @@ class FreeRegion:
         return ", ".join(f"{name} {100 * share:.0f} %" for name, share in self.culprits[:top]) or "none"
 
 
-def _part_names() -> list[str]:
-    """Names of the self-collision tests: every finger pair, then every finger against the palm."""
-    pairs = [f"{FINGERS[i // 3]}–{FINGERS[j // 3]}" for i, j in LINK_PAIRS]
-    return pairs + [f"{FINGERS[k // 3]}–palm" for k in PALM_LINKS]
-
-
-def self_clearances(hand: HandModel, q: np.ndarray) -> np.ndarray:
-    """Clearances (N, 90 + 11) m of postures q (N, 15): link pairs of different fingers, then palm links (hand frame)."""
-    seg = forward_hand_frame(hand, np.atleast_2d(np.asarray(q, dtype=float))).segments
-    a, b = seg[:, :, 0], seg[:, :, 1]
-    i, j = LINK_PAIRS[:, 0], LINK_PAIRS[:, 1]
-    pair = segment_distance(a[:, i], b[:, i], a[:, j], b[:, j]) - 2 * hand.radius
-    palm = _box_segment_clearance(a[:, PALM_LINKS], b[:, PALM_LINKS], hand.palm_centre, hand.palm_half) - hand.radius
-    return np.concatenate([pair, palm], axis=1)
-
-
 def map_free_region(synergies: Synergies, hand: HandModel | None = None, limits: np.ndarray | None = None,
                     resolution: int = RESOLUTION, tolerance: float = 0.001) -> FreeRegion:
     """The self-collision map of the first two eigengrasps over ``limits`` (2, 2) rad (default: the set's)."""
@@ -130,7 +117,7 @@ def map_free_region(synergies: Synergies, hand: HandModel | None = None, limits:
     amplitudes[:, :2] = grid
     clear = self_clearances(hand, hand.posture(synergies, amplitudes))
     hit = clear < -tolerance
-    names = _part_names()
+    names = part_names()
     share: dict[str, float] = {}
     for name in dict.fromkeys(names):
         columns = [k for k, n in enumerate(names) if n == name]
@@ -151,38 +138,3 @@ def free_region(synergies: Synergies, hand: HandModel | None = None, tolerance: 
     if key not in _CACHE:
         _CACHE[key] = map_free_region(synergies, hand, tolerance=tolerance)
     return _CACHE[key]
-
-
-def _interval(lo: float, hi: float) -> str:
-    return f"[{lo:.2f}, {hi:.2f}]"
-
-
-def describe_failure(problem, region: FreeRegion, X: np.ndarray, tries: int) -> str:
-    """The one line of a failed start: what the drawn candidates X (N, 8) collide with, and what to change."""
-    from synergrasp.synthesis.collisions import check
-
-    lo, hi = problem.bounds.lower, problem.bounds.upper
-    box = f"a1 ∈ {_interval(lo[0], hi[0])}, a2 ∈ {_interval(lo[1], hi[1])} rad"
-    if region.empty_within(lo[:2], hi[:2]):
-        return (f"no collision-free start: the hand collides with itself at every amplitude pair inside {box} "
-                f"({region.describe()} of the set's box), far from any object; map the set kinematically "
-                "(--mapping kinematic) or narrow its amplitude_limits to where the hand is free")
-    hand, scene, tol = problem.hand, problem.scene, problem.collision.tolerance
-    q = hand.clamp(problem.mean + X[:, :2] @ problem.eig)
-    pose = hand.forward(q, X[:, 2:5], X[:, 5:8])
-    report = check(hand, pose, scene, problem.collision)
-    seg = pose.segments
-    table = (seg[..., 2].min(axis=(-1, -2)) - hand.radius < -tol) | (report.palm_table < -tol)
-    solid_links = report.link_solid < -tol
-    solid = solid_links.any(axis=1) | (report.palm_solid < -tol)
-    itself = report.collides & ~solid & ~table
-    parts = [FINGERS[k] for k in range(5)] + ["palm"]
-    hits = np.concatenate([solid_links.reshape(-1, 5, 3).any(axis=2), (report.palm_solid < -tol)[:, None]], axis=1)
-    worst = [parts[k] for k in np.argsort(-hits.sum(axis=0))[:2] if hits[:, k].any()]
-    name = getattr(scene, "name", None) or scene.target.kind
-    return (f"no collision-free start in {tries} draws inside the bounds: the hand is free of itself in "
-            f"{100 * (1 - region.fraction):.0f} % of the set's amplitude box ({box}), but there every draw meets the "
-            f"{name} or its stand ({100 * solid.mean():.0f} %{', mostly the ' + ' and '.join(worst) if worst else ''}), "
-            f"the table ({100 * table.mean():.0f} %) or itself ({100 * itself.mean():.0f} %), with the wrist at "
-            f"x ∈ {_interval(lo[2], hi[2])}, y ∈ {_interval(lo[3], hi[3])}, z ∈ {_interval(lo[4], hi[4])} m; "
-            "widen the wrist's bounds (--bounds wide, --distance none), move the object (--at) or use a set that opens the hand more")

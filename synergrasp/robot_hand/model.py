@@ -1,4 +1,7 @@
-"""The DLR/HIT Hand II: joints, forward kinematics, contact points and collision geometry.
+"""The DLR/HIT Hand II's model: joints, forward kinematics, contact points and collision geometry.
+
+Shared by the stages that need the robot hand (the database's retargeting, synthesis, the robot's
+scene); its compiled twins are in _kernels.py, its self-collision tests in self_collision.py.
 
 Kinematics come from the datasheet (:func:`synergrasp.hardware.load_hand`): five identical fingers whose
 DH rows (modified/Craig convention: ``Rx(alpha_{i-1}) Tx(a_{i-1}) Rz(theta_i + offset) Tz(d_i)``)
@@ -33,12 +36,10 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from numba import njit
 
-from synergrasp.errors import SynthesisError
 from synergrasp.hardware import HAND_FINGERS, HAND_JOINT_NAMES, P_TO_HAND, load_hand
 from synergrasp.rotations import rpy_to_matrix
-from synergrasp.synergies import ROBOT_HAND, Synergies
+from synergrasp.synergies import Synergies
 
 FINGERS = HAND_FINGERS
 JOINT_NAMES = list(HAND_JOINT_NAMES)
@@ -179,7 +180,7 @@ def _palm_samples(centre: np.ndarray, half: np.ndarray, spacing: float) -> np.nd
 
 @lru_cache(maxsize=1)
 def hand_model() -> HandModel:
-    """The DLR/HIT Hand II's model for synthesis, from its datasheet (:func:`synergrasp.hardware.load_hand`)."""
+    """The DLR/HIT Hand II's model, from its datasheet (:func:`synergrasp.hardware.load_hand`)."""
     data = load_hand()
     # plan within the controller's software limits (it clips mcp/pip to 5°), so the executed hand is the planned one
     lower, upper = data.lower.copy(), data.upper.copy()
@@ -199,77 +200,3 @@ def hand_model() -> HandModel:
         palm_samples=_palm_samples(centre, half, PALM_SAMPLE_SPACING),
         l_hand=data.l_hand, h_hand=h_hand,
     )
-
-
-def check_synergies(synergies: Synergies) -> None:
-    """Raise :class:`SynthesisError` unless the synergies are for this hand, in its joint order."""
-    if synergies.hand != ROBOT_HAND:
-        raise SynthesisError(f"the synergies are for hand {synergies.hand!r}, not {ROBOT_HAND!r}")
-    if list(synergies.joint_names) != JOINT_NAMES:
-        raise SynthesisError(f"the synergies' joints do not match {ROBOT_HAND}'s 15 joints ({', '.join(JOINT_NAMES[:3])}, ...)")
-
-
-# --- Compiled twins for one candidate (the annealing inner loop) ------------------------------------
-
-
-@njit(cache=True)
-def rpy_matrix_nb(r, p, y, out):
-    """R = Rz(y) Ry(p) Rx(r) into ``out`` (3, 3); the compiled twin of ``rotations.rpy_to_matrix``."""
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    out[0, 0] = cy * cp
-    out[0, 1] = cy * sp * sr - sy * cr
-    out[0, 2] = cy * sp * cr + sy * sr
-    out[1, 0] = sy * cp
-    out[1, 1] = sy * sp * sr + cy * cr
-    out[1, 2] = sy * sp * cr - cy * sr
-    out[2, 0] = -sp
-    out[2, 1] = cp * sr
-    out[2, 2] = cp * cr
-
-
-@njit(cache=True)
-def posture_nb(mean, eig, a, lower, upper, out):
-    """Eq. 4 clamped, for one amplitude vector a (K,) into out (15,)."""
-    for j in range(mean.shape[0]):
-        v = mean[j]
-        for k in range(a.shape[0]):
-            v += a[k] * eig[k, j]
-        out[j] = min(max(v, lower[j]), upper[j])
-
-
-@njit(cache=True)
-def forward_nb(q, R, t, base_R, base_p, lengths, radius, palm_contact, seg, contacts, normals):
-    """World link segments seg (15, 2, 3), contacts (11, 3) and normals (11, 3) of one candidate."""
-    loc = np.empty(3)
-    nrm = np.empty(3)
-    for f in range(5):
-        qa, mcp, pip = q[3 * f], q[3 * f + 1], q[3 * f + 2]
-        ca, sa = math.cos(qa), math.sin(qa)
-        px, py, pz = base_p[f, 0], base_p[f, 1], base_p[f, 2]
-        for k in range(3):
-            phi = mcp + k * pip
-            c, s = math.cos(phi), math.sin(phi)
-            for i in range(3):
-                u = ca * base_R[f, i, 0] + sa * base_R[f, i, 1]
-                v = base_R[f, i, 2]
-                loc[i] = c * u + s * v
-                nrm[i] = -s * u + c * v
-            L = lengths[k]
-            start = (px, py, pz)
-            qx, qy, qz = px + L * loc[0], py + L * loc[1], pz + L * loc[2]
-            link = 3 * f + k
-            for i in range(3):
-                seg[link, 0, i] = R[i, 0] * start[0] + R[i, 1] * start[1] + R[i, 2] * start[2] + t[i]
-                seg[link, 1, i] = R[i, 0] * qx + R[i, 1] * qy + R[i, 2] * qz + t[i]
-            if k != 1:
-                ci = 2 * f + (0 if k == 0 else 1)
-                mx = px + 0.5 * L * loc[0] + radius * nrm[0]
-                my = py + 0.5 * L * loc[1] + radius * nrm[1]
-                mz = pz + 0.5 * L * loc[2] + radius * nrm[2]
-                for i in range(3):
-                    contacts[ci, i] = R[i, 0] * mx + R[i, 1] * my + R[i, 2] * mz + t[i]
-                    normals[ci, i] = R[i, 0] * nrm[0] + R[i, 1] * nrm[1] + R[i, 2] * nrm[2]
-            px, py, pz = qx, qy, qz
-    for i in range(3):
-        contacts[10, i] = R[i, 0] * palm_contact[0] + R[i, 1] * palm_contact[1] + R[i, 2] * palm_contact[2] + t[i]
-        normals[10, i] = R[i, 1]
