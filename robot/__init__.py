@@ -7,6 +7,7 @@ What a user imports::
 
 from synergrasp.robot.execute import ExecuteSettings, execute, plan_motion
 from synergrasp.robot.export import write_csv, write_mcap
+from synergrasp.robot.hand_urdf import hand_urdf, write_hand_urdf
 from synergrasp.robot.plans import handbuilt_plan
 from synergrasp.robot.report import ExecutionReport
 from synergrasp.robot.rollout import RolloutOutcome, RolloutSettings, rollout_executions
@@ -14,4 +15,5 @@ from synergrasp.robot.verify import VerifySettings, verified_plan
 from synergrasp.synthesis.plan import Verification
 
 __all__ = ["ExecuteSettings", "ExecutionReport", "RolloutOutcome", "RolloutSettings", "Verification", "VerifySettings",
-           "execute", "handbuilt_plan", "plan_motion", "rollout_executions", "verified_plan", "write_csv", "write_mcap"]
+           "execute", "hand_urdf", "handbuilt_plan", "plan_motion", "rollout_executions", "verified_plan", "write_csv",
+           "write_hand_urdf", "write_mcap"]

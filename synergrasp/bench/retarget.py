@@ -19,8 +19,10 @@ subjects of their own hand size × trials, with the subject's hand).
   more than 1 mm; ``without_self_collision_penalty``: the error and that share with the penalty off
   (what keeping the hand free of itself costs in fingertip error);
 - ``joint_mapping``: the same figures for the old joint-by-joint mapping, for comparison;
-- ``peer``: dex-retargeting is not run (it needs a URDF of the hand, pinocchio and nlopt); its
-  published 13–23 ms per frame is given beside our figure.
+- ``peer``: dex-retargeting's DexPilot optimizer (bench/dex_peer.py, on the hand's URDF from
+  robot/hand_urdf.py) on the same postures in the same process, with the same fingertip targets and
+  warm starts, scored by the same figures; without it installed (the optional ``peers`` extra),
+  ``run: false`` and a note, and its published 13–23 ms per frame.
 """
 
 from __future__ import annotations
@@ -29,6 +31,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from synergrasp.hardware import HAND_FINGERS
 
 REFERENCE = Path(__file__).resolve().parents[2].parent / "shared" / "reference"
 PEER_MS_PER_FRAME = (13.0, 23.0)
@@ -79,41 +83,102 @@ def _distal_gap(q: np.ndarray) -> np.ndarray:
     return segment_distance(seg[:, 2, 0], seg[:, 2, 1], seg[:, 5, 0], seg[:, 5, 1]) - 2 * hand.radius
 
 
-def _source_figures(human: np.ndarray, hands: list, mapping: str, repeats: int, settings=None) -> dict:
-    from synergrasp.database.retarget import human_targets, map_human, robot_tips, thumb_finger_distances
-    from synergrasp.robot_hand.self_collision import self_clearances
-    from synergrasp.robot_hand.model import hand_model
-    from synergrasp.estimation.handmodel import JOINT_NAMES
-    from synergrasp.robot_hand.model import JOINT_NAMES as ROBOT_NAMES
-
+def _groups(hands: list) -> list[list[int]]:
+    """Rows sharing one hand geometry (the same object), in order of first appearance."""
     groups: dict[int, list[int]] = {}
     for i, g in enumerate(hands):
         groups.setdefault(id(g), []).append(i)
+    return list(groups.values())
+
+
+def _targets(human: np.ndarray, hands: list) -> np.ndarray:
+    """The fingertip targets (N, 5, 3) every solver is scored against (database/retarget.py's, each row's hand)."""
+    from synergrasp.database.retarget import human_targets
+
+    out = np.empty((len(human), 5, 3))
+    for rows in _groups(hands):
+        out[rows] = human_targets(human[rows], hands[rows[0]])
+    return out
+
+
+def _figures(human: np.ndarray, hands: list, robot: np.ndarray) -> dict:
+    """Accuracy figures of robot postures (N, 15) retargeted from human postures (N, 17) with their hands."""
+    from synergrasp.database.retarget import robot_tips, thumb_finger_distances
+    from synergrasp.estimation.handmodel import JOINT_NAMES
+    from synergrasp.robot_hand.self_collision import self_clearances
+    from synergrasp.robot_hand.model import JOINT_NAMES as ROBOT_NAMES
+    from synergrasp.robot_hand.model import hand_model
+
+    hand = hand_model()
+    errors = np.linalg.norm(robot_tips(robot) - _targets(human, hands), axis=-1)
+    pinch = np.empty(len(human), dtype=bool)
+    for rows in _groups(hands):
+        pinch[rows] = thumb_finger_distances(human[rows], hands[rows[0]])[:, 0] <= 0.03
+    gap = _distal_gap(robot)
+    clearance = self_clearances(hand, robot).min(axis=1)
+    return {
+        "fingertip_error_m": float(np.median(errors)), "fingertip_error_p90_m": float(np.percentile(errors, 90)),
+        "fingertip_error_per_finger_m": dict(zip(HAND_FINGERS, np.median(errors, axis=0).tolist())),
+        "pinches": int(pinch.sum()), "pinches_kept": int((gap[pinch] <= 0.01).sum()),
+        "thumb_share_robot": _pca_thumb_share(robot, ROBOT_NAMES), "thumb_share_human": _pca_thumb_share(human, JOINT_NAMES),
+        "self_colliding": float((clearance < -0.001).mean()),
+        "self_penetration_median_m": float(np.median(np.maximum(-clearance, 0.0))),
+        "within_limits": bool(np.all((robot >= hand.lower - 1e-9) & (robot <= hand.upper + 1e-9))),
+        "postures": int(len(human)),
+    }
+
+
+def _source_figures(human: np.ndarray, hands: list, mapping: str, repeats: int, settings=None) -> dict:
     from threadpoolctl import threadpool_limits
+
+    from synergrasp.database.retarget import map_human
 
     robot = np.empty((len(human), 15))
     times, cpu = [], []
     for _ in range(repeats):
         with threadpool_limits(limits=1, user_api="blas"):
             start, start_cpu = time.perf_counter(), time.thread_time()
-            for rows in groups.values():
+            for rows in _groups(hands):
                 robot[rows] = map_human(human[rows], mapping, hands[rows[0]], settings)
             times.append(1e3 * (time.perf_counter() - start) / len(human))
             cpu.append(1e3 * (time.thread_time() - start_cpu) / len(human))
-    errors = np.concatenate([
-        np.linalg.norm(robot_tips(robot[rows]) - human_targets(human[rows], hands[rows[0]]), axis=-1).ravel()
-        for rows in groups.values()])
-    pinch = np.concatenate([thumb_finger_distances(human[rows], hands[rows[0]])[:, 0] <= 0.03 for rows in groups.values()])
-    order = np.concatenate(list(groups.values()))
-    gap = _distal_gap(robot[order])
-    return {
-        "ms_per_posture": float(np.median(times)), "cpu_ms_per_posture": float(np.median(cpu)), "fingertip_error_m": float(np.median(errors)),
-        "fingertip_error_p90_m": float(np.percentile(errors, 90)), "pinches": int(pinch.sum()),
-        "pinches_kept": int((gap[pinch] <= 0.01).sum()),
-        "thumb_share_robot": _pca_thumb_share(robot, ROBOT_NAMES), "thumb_share_human": _pca_thumb_share(human, JOINT_NAMES),
-        "self_colliding": float((self_clearances(hand_model(), robot).min(axis=1) < -0.001).mean()),
-        "postures": int(len(human)),
-    }
+    return {"ms_per_posture": float(np.median(times)), "cpu_ms_per_posture": float(np.median(cpu)),
+            **_figures(human, hands, robot)}
+
+
+def _peer_figures(sources: dict) -> dict:
+    """dex-retargeting on the same postures, targets and warm starts (bench/dex_peer.py), or why it was not run."""
+    from synergrasp.bench import dex_peer
+
+    if not dex_peer.installed():
+        return {"name": dex_peer.NAME, "run": False, "note": "dex-retargeting not installed (pip install '.[peers]')",
+                "published_ms_per_frame": list(PEER_MS_PER_FRAME)}
+    from threadpoolctl import threadpool_limits
+
+    from synergrasp.database.mapping import human_to_robot
+
+    peer = dex_peer.DexPilotPeer()
+    per_source = {}
+    with threadpool_limits(limits=1, user_api="blas"):
+        human, hands = next(iter(sources.values()))
+        peer.retarget(_targets(human[:1], hands[:1]), human_to_robot(human[:1]))   # the first call's set-up, timed apart
+        for name, (human, hands) in sources.items():
+            robot, wall, cpu = peer.retarget(_targets(human, hands), human_to_robot(human))
+            per_source[name] = {"ms_per_posture": float(np.median(wall)), "cpu_ms_per_posture": float(np.median(cpu)),
+                                **_figures(human, hands, robot)}
+    total = sum(s["postures"] for s in per_source.values())
+    return {"name": dex_peer.NAME, "version": peer.version, "run": True,
+            "median_ms_per_posture": sum(s["ms_per_posture"] * s["postures"] for s in per_source.values()) / total,
+            "median_cpu_ms_per_posture": sum(s["cpu_ms_per_posture"] * s["postures"] for s in per_source.values()) / total,
+            "fingertip_error_m": {k: s["fingertip_error_m"] for k, s in per_source.items()},
+            "self_colliding": {k: s["self_colliding"] for k, s in per_source.items()},
+            "pinch_kept": _pinch_share(per_source), "per_source": per_source,
+            "published_ms_per_frame": list(PEER_MS_PER_FRAME)}
+
+
+def _pinch_share(per_source: dict) -> float | None:
+    pinches = sum(s["pinches"] for s in per_source.values())
+    return sum(s["pinches_kept"] for s in per_source.values()) / pinches if pinches else None
 
 
 def run(quick: bool = False) -> dict:
@@ -132,22 +197,20 @@ def run(quick: bool = False) -> dict:
     free = {name: _source_figures(h, g, "kinematic", 1, loose) for name, (h, g) in sources.items()}
     ours = figures["kinematic"]
     pinches = sum(s["pinches"] for s in ours.values())
-    kept = sum(s["pinches_kept"] for s in ours.values())
     total = sum(s["postures"] for s in ours.values())
     ms = sum(s["ms_per_posture"] * s["postures"] for s in ours.values()) / total
     return {
         "median_ms_per_posture": ms,
         "median_cpu_ms_per_posture": sum(s["cpu_ms_per_posture"] * s["postures"] for s in ours.values()) / total,
         "fingertip_error_m": {k: s["fingertip_error_m"] for k, s in ours.items()},
-        "pinch_kept": kept / pinches if pinches else None,
+        "pinch_kept": _pinch_share(ours),
         "pinches": pinches,
         "thumb_share_robot": {k: s["thumb_share_robot"] for k, s in ours.items()},
         "thumb_share_human": {k: s["thumb_share_human"] for k, s in ours.items()},
+        "self_colliding": {k: s["self_colliding"] for k, s in ours.items()},
         "per_source": ours,
         "joint_mapping": figures["joint"],
         "without_self_collision_penalty": {k: {"fingertip_error_m": v["fingertip_error_m"], "self_colliding": v["self_colliding"]}
                                            for k, v in free.items()},
-        "peer": {"name": "dex-retargeting", "run": False, "published_ms_per_frame": list(PEER_MS_PER_FRAME),
-                 "speedup_vs_published": [p / ms for p in PEER_MS_PER_FRAME] if ms else None,
-                 "why_not_run": "needs a URDF of the DLR/HIT Hand II, pinocchio and nlopt; not installed here"},
+        "peer": _peer_figures(sources),
     }
