@@ -18,7 +18,7 @@ COMPRESSED_IMAGE = "foxglove.CompressedImage"
 CAMERA_CALIBRATION = "foxglove.CameraCalibration"
 
 
-def message_class(name: str):
+def _message_class(name: str):
     from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
     from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
     from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
@@ -30,7 +30,7 @@ def schema_data(name: str) -> bytes:
     """The serialised FileDescriptorSet that is the MCAP schema of message ``name``."""
     from mcap_protobuf.schema import build_file_descriptor_set
 
-    return build_file_descriptor_set(message_class(name)).SerializeToString()
+    return build_file_descriptor_set(_message_class(name)).SerializeToString()
 
 
 def _varint(buf, pos: int) -> tuple[int, int]:
@@ -74,7 +74,7 @@ def _parse(name: str, buf):
     from google.protobuf.message import DecodeError
 
     try:
-        return message_class(name).FromString(bytes(buf))
+        return _message_class(name).FromString(bytes(buf))
     except DecodeError as exc:
         raise SessionError(f"cannot decode a {name} message: {exc}") from None
 
@@ -145,7 +145,7 @@ def decode_camera_calibration(buf) -> Intrinsics:
 
 
 def _timestamped(name: str, stamp_ns: int, frame_id: str, **fields):
-    msg = message_class(name)(frame_id=frame_id, **fields)
+    msg = _message_class(name)(frame_id=frame_id, **fields)
     sec, nanos = divmod(int(stamp_ns), 1_000_000_000)
     msg.timestamp.seconds, msg.timestamp.nanos = sec, nanos
     return msg.SerializeToString()

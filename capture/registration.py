@@ -25,7 +25,7 @@ from synergrasp.errors import SessionError
 TF_SCHEMAS = ("tf2_msgs/msg/TFMessage", "tf2_msgs/TFMessage")
 
 
-def transform_matrix(translation, quaternion_xyzw) -> np.ndarray:
+def _transform_matrix(translation, quaternion_xyzw) -> np.ndarray:
     """(4, 4) rigid transform from a translation (3,) m and a unit quaternion (x, y, z, w)."""
     from scipy.spatial.transform import Rotation
 
@@ -56,7 +56,7 @@ def decode_tf(data, schema_name: str, schema_text: bytes) -> list[tuple[str, str
     for t in msg.transforms:
         tr, rot = t.transform.translation, t.transform.rotation
         out.append((t.header.frame_id.lstrip("/"), t.child_frame_id.lstrip("/"),
-                    transform_matrix([tr.x, tr.y, tr.z], [rot.x, rot.y, rot.z, rot.w])))
+                    _transform_matrix([tr.x, tr.y, tr.z], [rot.x, rot.y, rot.z, rot.w])))
     return out
 
 

@@ -17,7 +17,7 @@ from synergrasp.estimation.handmodel import JOINT_LIMITS, JOINT_NAMES, clip_join
 SLACK = 1e-6
 
 
-def out_of_limits(human: np.ndarray) -> dict[str, dict]:
+def _out_of_limits(human: np.ndarray) -> dict[str, dict]:
     """{joint: {count, worst}} of postures (N, 17) rad outside the anatomical limits; worst = the farthest value (rad)."""
     h = np.atleast_2d(np.asarray(human, dtype=float))
     with np.errstate(invalid="ignore"):
@@ -46,5 +46,5 @@ def describe(counts: dict[str, dict], n: int, clipped: bool, top: int = 4) -> st
 def checked(human: np.ndarray, clip: bool) -> tuple[np.ndarray, dict[str, dict]]:
     """(the postures, clipped into the limits when ``clip`` (NaN kept), their out-of-limit counts before clipping)."""
     h = np.asarray(human, dtype=float)
-    counts = out_of_limits(h)
+    counts = _out_of_limits(h)
     return (clip_joints(h) if clip else h), counts

@@ -91,7 +91,7 @@ def _split_repetitions(t: np.ndarray, gap_s: float) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
 
 
-def grasp_posture(t: np.ndarray, x: np.ndarray, settings: GloveSettings) -> tuple[np.ndarray, float, int, int]:
+def _grasp_posture(t: np.ndarray, x: np.ndarray, settings: GloveSettings) -> tuple[np.ndarray, float, int, int]:
     """(posture (m,), stability rad/s, start, stop) of one recording: t (n,) s, x (n, m) rad."""
     t = np.asarray(t, dtype=float).reshape(-1)
     x = np.asarray(x, dtype=float)
@@ -127,7 +127,7 @@ def _cells(path: Path, names: tuple[str, ...]) -> np.ndarray:
 WEST_HOGAN_RAW = "X_R2G_SUBJECTbyOBJECT_raw.mat"
 
 
-def west_hogan_files(path: str | Path, times: str | Path | None = None) -> tuple[Path, Path]:
+def _west_hogan_files(path: str | Path, times: str | Path | None = None) -> tuple[Path, Path]:
     """(angles file, time stamps file) of a West–Hogan import: ``path`` is the raw angles file or the
     data set's folder (its ``X_R2G_SUBJECTbyOBJECT_raw.mat``); the time stamps are ``times`` or the
     ``t_...`` file beside the angles."""
@@ -146,7 +146,7 @@ def west_hogan_files(path: str | Path, times: str | Path | None = None) -> tuple
 def read_west_hogan(x_path: str | Path, t_path: str | Path | None = None, settings: GloveSettings | None = None) -> list[GloveGrasp]:
     """Every repetition's grasp from the West–Hogan raw reach-to-grasp files."""
     settings = settings or GloveSettings()
-    x_path, t_path = west_hogan_files(x_path, t_path)
+    x_path, t_path = _west_hogan_files(x_path, t_path)
     xs = _cells(x_path, ("X_R2G_SUBJECTbyOBJECT",))
     ts = _cells(t_path, ("t_R2G_SUBJECTbyOBJECT",))
     if xs.shape != ts.shape:
@@ -162,7 +162,7 @@ def read_west_hogan(x_path: str | Path, t_path: str | Path | None = None, settin
         x = x * WEST_HOGAN_SIGNS
         obj = WEST_HOGAN_OBJECTS[o] if o < len(WEST_HOGAN_OBJECTS) else f"object_{o + 1}"
         for rep, (a, b) in enumerate(_split_repetitions(t, settings.gap_s), start=1):
-            posture, stability, i0, i1 = grasp_posture(t[a:b], x[a:b], settings)
+            posture, stability, i0, i1 = _grasp_posture(t[a:b], x[a:b], settings)
             grasps.append(GloveGrasp(
                 subject=f"west-hogan-{s + 1}", object=obj, grasp_type=None, trial=str(rep),
                 human=layout_to_human(posture, "cyberglove_23"), stability=stability,
@@ -214,7 +214,7 @@ def read_glove_csv(path: str | Path, settings: GloveSettings | None = None) -> l
         if t is None:
             posture, stability, i0, i1 = values[rows[0]], 0.0, 0, 1
         else:
-            posture, stability, i0, i1 = grasp_posture(t[rows], values[rows], settings)
+            posture, stability, i0, i1 = _grasp_posture(t[rows], values[rows], settings)
         first = keys.iloc[rows[0]]
         human = posture if layout is None else layout_to_human(posture, layout)
         rpy = None if wrist is None else np.median(wrist[rows][i0:i1], axis=0)
@@ -242,7 +242,7 @@ def import_glove(
     """
     path = Path(path)
     if fmt == "west-hogan":
-        path, times = west_hogan_files(path, times)
+        path, times = _west_hogan_files(path, times)
         grasps = read_west_hogan(path, times, settings)
         files = [path, times]
     elif fmt == "csv":

@@ -32,7 +32,7 @@ def _gist(text: str) -> str:
     return text.strip()
 
 
-def miss_reason(status: str, error: str | None, execution: dict | None, disturbance: dict | None) -> str | None:
+def _miss_reason(status: str, error: str | None, execution: dict | None, disturbance: dict | None) -> str | None:
     """Why one row did not hold (None: it held, or was not executed)."""
     if status != "done":
         return f"no plan: {_gist(error or status)}"
@@ -73,7 +73,7 @@ def plans_summary(db: GraspDatabase) -> list[dict]:
             g["lifted"] += int(bool(row.lifted))
             g["held"] += int(row.held == 1)
             g["held_known"] += int(row.held == 1 or row.held == 0)
-        reason = miss_reason(row.status, row.error, execution, disturbance)
+        reason = _miss_reason(row.status, row.error, execution, disturbance)
         if reason:
             g["misses"][reason] += 1
     out = []

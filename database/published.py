@@ -205,7 +205,7 @@ def _human_postures(synergies: Synergies, n: int = SAMPLES, seed: int = SAMPLE_S
     return postures if layout is None else layout_to_human(postures, layout)
 
 
-def to_robot(synergies: Synergies, mapping: str = "kinematic", clip: bool = False) -> tuple[Synergies, dict]:
+def _to_robot(synergies: Synergies, mapping: str = "kinematic", clip: bool = False) -> tuple[Synergies, dict]:
     """(the set on the DLR/HIT Hand II, what was found on the way: ``out_of_limits``, ``warnings``).
 
     ``kinematic``: a published set has no postures, so :data:`SAMPLES` are drawn over its own
@@ -264,7 +264,7 @@ def import_synergies(db: GraspDatabase, paths: list[str | Path], fmt: str, mappi
                      out: str | Path | None = None) -> list[dict]:
     """Import published sets; one record per source ({name, import_id, synergy_sets, skipped, warnings, out_of_limits}).
 
-    Each set is stored in its own layout and on the DLR/HIT Hand II (:func:`to_robot` by ``mapping``);
+    Each set is stored in its own layout and on the DLR/HIT Hand II (:func:`_to_robot` by ``mapping``);
     ``out`` also writes the robot set as a synergies JSON (several sets: ``out``'s stem + ``.<name>``).
     Everything is read, checked and mapped before anything is stored or written.
     """
@@ -276,7 +276,7 @@ def import_synergies(db: GraspDatabase, paths: list[str | Path], fmt: str, mappi
         sets = [read_graspit_xml(p) for p in paths]
     else:
         raise FormatError(f"unknown synergy format {fmt!r}; use syngrasp or graspit")
-    mapped = [to_robot(native, mapping, clip) for native in sets]
+    mapped = [_to_robot(native, mapping, clip) for native in sets]
     records = []
     with db.transaction() as cur:
         for files, native, (robot, found) in zip(groups, sets, mapped):

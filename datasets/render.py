@@ -1,7 +1,7 @@
 """The hand of a synthetic session, rasterised per frame over the static scene
 (:mod:`synergrasp.datasets.scene`); the sensor's effects follow in :mod:`synergrasp.datasets.sensor`.
 
-Hand — :func:`draw_hand`, numba, per frame, only inside each primitive's screen bounding box:
+Hand — :func:`_draw_hand`, numba, per frame, only inside each primitive's screen bounding box:
 capsules (bones, palm edges, forearm), triangles (palm faces) and one-sided discs (the paper
 markers), z-buffered against the static scene. Every pixel also records which marker, if any, is its
 front surface; a marker is visible when the hand and the scene leave its centre pixel or enough of
@@ -49,7 +49,7 @@ def _shade(r, g, b, nx, ny, nz, light, ambient):
 
 
 @njit(cache=True, nogil=True)
-def draw_hand(color, depth, ident, caps, radii, cap_rgb, tris, tri_rgb, discs, disc_n, disc_r, disc_rgb, disc_on,
+def _draw_hand(color, depth, ident, caps, radii, cap_rgb, tris, tri_rgb, discs, disc_n, disc_r, disc_rgb, disc_on,
               fx, fy, cx, cy, light, ambient, under, centre_px, open_px, open_centre):
     """Rasterise the hand into colour (H, W, 3) uint8, depth (H, W) float32 m and ident (H, W) int8.
 
@@ -283,7 +283,7 @@ def _cast_hand_shadows(color, ident, table_xy, stamp, mark, caps, radii, boxes, 
                     color[v, u, c] = np.uint8(color[v, u, c] * factor)
 
 
-def hand_box(capsules: np.ndarray, radii: np.ndarray, fx: float, fy: float, cx: float, cy: float,
+def _hand_box(capsules: np.ndarray, radii: np.ndarray, fx: float, fy: float, cx: float, cy: float,
              width: int, height: int) -> tuple[slice, slice]:
     """Pixel rows and columns (slices) covering capsules (..., K, 2, 3) m of radii (K,) in front of the camera."""
     p = capsules.reshape(-1, 3)
@@ -319,8 +319,8 @@ def _marker_visibility(idents: list[np.ndarray], centre_px: np.ndarray, open_cen
     MIN_SHOWN_PX) show it. Another marker lying over it does not hide it (the detector must tell
     the two apart); with motion blur, the pixels it shows must show it at both instants.
 
-    idents: (H, W) int8 arrays from :func:`draw_hand`; centre_px: (21, 2) int (u, v) of the
-    projected centres; open_centre, open_px: per instant, (21,) from :func:`draw_hand`;
+    idents: (H, W) int8 arrays from :func:`_draw_hand`; centre_px: (21, 2) int (u, v) of the
+    projected centres; open_centre, open_px: per instant, (21,) from :func:`_draw_hand`;
     expected_px: (21,) the unoccluded disc's area in pixels.
     """
     n = len(centre_px)
@@ -373,7 +373,7 @@ class FrameRenderer:
 
     def _draw(self, which: int, prim, drawn: np.ndarray, centre_px: np.ndarray, box=None):
         """Colour, depth, ident buffers of the hand over the scene, and per marker the pixels and
-        whether the pixel centre_px (21, 2) that hand and scene leave open (see :func:`draw_hand`)."""
+        whether the pixel centre_px (21, 2) that hand and scene leave open (see :func:`_draw_hand`)."""
         color, depth, ident = self._buffers[which]
         open_px, open_centre = np.zeros(len(drawn), np.int64), np.zeros(len(drawn), np.bool_)
         if box is None:
@@ -382,7 +382,7 @@ class FrameRenderer:
             ident.fill(NO_SURFACE)
         else:
             color[box], depth[box], ident[box] = self.static_color[box], self.static_depth[box], NO_SURFACE
-        draw_hand(color, depth, ident, prim.capsules, prim.radii, self.skin_rgb, prim.triangles, self.palm_rgb,
+        _draw_hand(color, depth, ident, prim.capsules, prim.radii, self.skin_rgb, prim.triangles, self.palm_rgb,
                   prim.markers, prim.normals, self.marker_radius, self.marker_rgb, drawn,
                   self.fx, self.fy, self.cx, self.cy, self.light, self.ambient, self._under, centre_px, open_px, open_centre)
         return color, depth, ident, open_px, open_centre
@@ -405,7 +405,7 @@ class FrameRenderer:
         idents, centres, pixels = [ident], [open_centre], [open_px]
         if earlier is not None:
             h, w = depth.shape
-            box = hand_box(np.stack([prim.capsules, earlier.capsules]), prim.radii, self.fx, self.fy, self.cx, self.cy, w, h)
+            box = _hand_box(np.stack([prim.capsules, earlier.capsules]), prim.radii, self.fx, self.fy, self.cx, self.cy, w, h)
             other, _, ident_b, open_b, centre_b = self._draw(1, earlier, drawn, centre_px, box)
             _blend_half(color, other, box[0].start, box[0].stop, box[1].start, box[1].stop)
             idents.append(ident_b)

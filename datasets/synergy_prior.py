@@ -24,7 +24,7 @@ from synergrasp.synthesis.objects import CATALOGUE
 SOURCE = "synergrasp generated grasps (tuning seeds)"
 
 
-def generated_postures(hands: int = 6, steps: int = 4) -> np.ndarray:
+def _generated_postures(hands: int = 6, steps: int = 4) -> np.ndarray:
     """Postures (N, 17) rad of the project's generated grasps: every grasp type on every catalogue
     object with ``hands`` hands of the tuning seeds, at ``steps`` points from the preshape to the
     grasp (the closing a tracker sees)."""
@@ -43,8 +43,8 @@ def generated_postures(hands: int = 6, steps: int = 4) -> np.ndarray:
 
 
 def build_prior() -> SynergyPrior:
-    """The shipped prior: probabilistic PCA of :func:`generated_postures`."""
-    return SynergyPrior.from_postures(generated_postures(), source=SOURCE)
+    """The shipped prior: probabilistic PCA of :func:`_generated_postures`."""
+    return SynergyPrior.from_postures(_generated_postures(), source=SOURCE)
 
 
 def main() -> None:

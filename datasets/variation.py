@@ -126,14 +126,14 @@ def draw_hand(seed: int, v: Variation = Variation()) -> HandShape:
     )
 
 
-def draw_camera(seed: int, v: Variation = Variation(), tilt_deg: tuple[float, float] | None = None) -> CameraPose:
+def _draw_camera(seed: int, v: Variation = Variation(), tilt_deg: tuple[float, float] | None = None) -> CameraPose:
     """A camera pose drawn from ``seed`` (tilt within ``tilt_deg`` when given, else the full range)."""
     r = _rng(seed, 2)
     lo, hi = tilt_deg or v.camera_tilt_deg
     return CameraPose(float(r.uniform(lo, hi)), float(r.uniform(*v.camera_distance_m)), float(r.uniform(*v.camera_azimuth_deg)))
 
 
-def draw_rig(seed: int, hand: HandShape, camera: CameraPose, v: Variation = Variation()) -> Rig:
+def _draw_rig(seed: int, hand: HandShape, camera: CameraPose, v: Variation = Variation()) -> Rig:
     """A session's rig: the given hand and camera, a calibration posture and table edges from ``seed``."""
     r = _rng(seed, 3)
     q = np.zeros(len(JOINT_NAMES))
@@ -164,13 +164,13 @@ def broad_rigs(grasps: list[str], objects: list[str], hands: int = 3,
     if len(seeds) < need:
         raise SynergraspError(f"the broad study needs {need} seeds, got {len(seeds)}")
     shapes = [draw_hand(seeds[i]) for i in range(hands)]
-    poses = [draw_camera(seeds[hands + i], tilt_deg=CAMERA_CONDITIONS[c]) for i, c in enumerate(cams)]
+    poses = [_draw_camera(seeds[hands + i], tilt_deg=CAMERA_CONDITIONS[c]) for i, c in enumerate(cams)]
     out = []
     k = 0
     for grasp in grasps:
         for obj in objects:
             h, c = k % hands, (k + k // hands) % len(cams)
             seed = seeds[hands + len(cams) + k]
-            out.append((grasp, obj, f"hand_{h + 1}", cams[c], seed, draw_rig(seed, shapes[h], poses[c])))
+            out.append((grasp, obj, f"hand_{h + 1}", cams[c], seed, _draw_rig(seed, shapes[h], poses[c])))
             k += 1
     return out

@@ -4,7 +4,7 @@ From unlabelled 3-D detections of the first frames, with no ground truth:
 
 1. the calibration window: it ends when the hand starts to move (:class:`MotionWatch`);
 2. the stable points of the window (:func:`_consensus_points`): detections clustered across frames;
-3. which point is which marker (:func:`label_markers`): a reference hand template, oriented by the
+3. which point is which marker (:func:`_label_markers`): a reference hand template, oriented by the
    geometry (palm plane normal away from the camera since the palm faces the table, fingers along
    the long axis, the wrist the end far from the fingertips, the thumb on +Z of a right hand), is
    fitted by a similarity ICP whose correspondences come from Hungarian assignment, so distractors
@@ -12,8 +12,8 @@ From unlabelled 3-D detections of the first frames, with no ground truth:
 4. the subject's geometry (:func:`_fit_geometry`): the hand is flat and every marker rides on a joint
    centre, so segment lengths are marker distances (averaged over the window's frames) and splay
    angles are directions in the palm plane; the wrist pose is the hand frame those markers define;
-5. the task frame (:func:`task_frame`): origin under the calibration wrist on the table, X forward
-   along the hand, Z up; the table is a RANSAC plane of the depth image (:func:`fit_table_plane`),
+5. the task frame (:func:`_task_frame`): origin under the calibration wrist on the table, X forward
+   along the hand, Z up; the table is a RANSAC plane of the depth image (:func:`_fit_table_plane`),
    or the palm plane lowered by the hand's thickness when no depth supports it.
 
 What the calibration could not see it assumes, and says so: each assumption is a
@@ -177,7 +177,7 @@ def _umeyama(src: np.ndarray, dst: np.ndarray, with_scale: bool = True) -> tuple
     return scale, rot, mu_d - scale * rot @ mu_s
 
 
-def kabsch(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _kabsch(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rigid dst ≈ R·src + t. src, dst: (K, 3), K ≥ 3. Returns (R (3, 3), t (3,))."""
     _, rot, t = _umeyama(src, dst, with_scale=False)
     return rot, t
@@ -207,7 +207,7 @@ def _template_fit(points: np.ndarray, template: np.ndarray, scale: float, rot: n
     return scale, rot, t, rows, cols, cost
 
 
-def label_markers(points: np.ndarray, settings: CalibrationSettings | None = None) -> tuple[np.ndarray, np.ndarray]:
+def _label_markers(points: np.ndarray, settings: CalibrationSettings | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Which stable point is which marker, from geometry alone.
 
     points: (P, 3) camera frame, the hand flat and palm down (its normal away from the camera).
@@ -245,7 +245,7 @@ def label_markers(points: np.ndarray, settings: CalibrationSettings | None = Non
     return labels, scale * template @ rot.T + t
 
 
-def hand_frame(markers: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _hand_frame(markers: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The hand frame defined by flat-hand markers (21, 3): X wrist → middle MCP in the palm plane,
     Y the palm normal (sign: the thumb on +Z), origin the wrist marker. Returns (R (3, 3), origin (3,))."""
     origin = markers[0]
@@ -273,7 +273,7 @@ def _fit_geometry(per_frame: np.ndarray) -> tuple[HandGeometry, np.ndarray, np.n
     mean = np.nanmean(per_frame, axis=0)
     if not np.isfinite(mean).all():
         raise TrackingError("calibration did not see every marker")
-    rot, origin = hand_frame(mean)
+    rot, origin = _hand_frame(mean)
     local = (mean - origin) @ rot
     local[:, 1] = 0.0
 
@@ -300,7 +300,7 @@ def _fit_geometry(per_frame: np.ndarray) -> tuple[HandGeometry, np.ndarray, np.n
     return geometry, rot, origin, mean
 
 
-def fit_table_plane(points: np.ndarray, palm_rotation: np.ndarray, palm_origin: np.ndarray,
+def _fit_table_plane(points: np.ndarray, palm_rotation: np.ndarray, palm_origin: np.ndarray,
                     settings: CalibrationSettings | None = None) -> np.ndarray | None:
     """RANSAC plane of depth points (N, 3) under the flat hand, or None when none is convincing.
 
@@ -341,7 +341,7 @@ def fit_table_plane(points: np.ndarray, palm_rotation: np.ndarray, palm_origin: 
     return np.concatenate([n, [-n @ c]])
 
 
-def task_frame(rotation: np.ndarray, origin: np.ndarray, table: np.ndarray) -> np.ndarray:
+def _task_frame(rotation: np.ndarray, origin: np.ndarray, table: np.ndarray) -> np.ndarray:
     """T_task_camera (4, 4): origin under the calibration wrist on the table, Z up (the table normal),
     X the hand's X projected on the table, Y = Z × X."""
     up, d = table[:3], table[3]
@@ -393,7 +393,7 @@ def calibrate(clouds: list[np.ndarray], depth_points: np.ndarray | None = None,
     if len(clouds) < 1:
         raise TrackingError("no frames to calibrate from")
     points, per_cluster = _consensus_points(clouds, s)
-    labels, fitted = label_markers(points, s)
+    labels, fitted = _label_markers(points, s)
     fallbacks: list[Fallback] = []
     per_frame = np.full((len(clouds), N_MARKERS, 3), np.nan)
     seen = labels >= 0
@@ -410,8 +410,8 @@ def calibrate(clouds: list[np.ndarray], depth_points: np.ndarray | None = None,
             fallbacks.append(Fallback(f"palm markers {palm} unseen at calibration: the start pose uses the template's"))
     # the wrist pose the tracker starts from: the model's palm markers fitted (Kabsch) to the palm
     # markers averaged over the window (the hand is still while calibrating)
-    rot, origin = kabsch(markers_in_hand(np.zeros(17), geometry)[PALM_MARKERS], mean[PALM_MARKERS])
-    table = fit_table_plane(depth_points, rot, origin, s) if depth_points is not None else None
+    rot, origin = _kabsch(markers_in_hand(np.zeros(17), geometry)[PALM_MARKERS], mean[PALM_MARKERS])
+    table = _fit_table_plane(depth_points, rot, origin, s) if depth_points is not None else None
     if table is None:
         up = -rot[:, 1]
         low = mean[PALM_MARKERS].mean(axis=0) - s.hand_thickness_m * up
@@ -423,5 +423,5 @@ def calibrate(clouds: list[np.ndarray], depth_points: np.ndarray | None = None,
     return Calibration(
         geometry=geometry, rotation=rot, origin=origin, markers=mean,
         frame_end=len(clouds) if frame_end is None else frame_end,
-        task_frame=task_frame(rot, origin, table), table=table, fallbacks=fallbacks,
+        task_frame=_task_frame(rot, origin, table), table=table, fallbacks=fallbacks,
     )

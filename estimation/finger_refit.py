@@ -87,7 +87,7 @@ def _nearest_distance(markers: np.ndarray, points: np.ndarray) -> np.ndarray:
     return np.sqrt(((markers[:, :, None, :] - points[None, None]) ** 2).sum(axis=-1).min(axis=2))
 
 
-def chamfer_cost(markers: np.ndarray, points: np.ndarray, cap: float) -> np.ndarray:
+def _chamfer_cost(markers: np.ndarray, points: np.ndarray, cap: float) -> np.ndarray:
     """Σ over markers of min(distance to the nearest point, cap)²: markers (K, n, 3), points
     (N, 3) m. Returns (K,) m²."""
     return (np.minimum(_nearest_distance(markers, points), cap) ** 2).sum(axis=1)
@@ -118,9 +118,9 @@ def refit_finger(markers_of: Callable[[np.ndarray], np.ndarray], state: np.ndarr
         return markers_of(states)[:, DISTAL_MARKERS[finger]]
 
     coarse = _grid(0.5 * (lo + hi), 0.5 * (hi - lo), s.step, lo, hi)
-    fine = _grid(coarse[int(np.argmin(chamfer_cost(distal(coarse), points, s.cap_m)))], np.full(3, s.step),
+    fine = _grid(coarse[int(np.argmin(_chamfer_cost(distal(coarse), points, s.cap_m)))], np.full(3, s.step),
                  s.fine_step, lo, hi)
-    best = fine[int(np.argmin(chamfer_cost(distal(fine), points, s.cap_m)))]
+    best = fine[int(np.argmin(_chamfer_cost(distal(fine), points, s.cap_m)))]
     explained = (_nearest_distance(distal(np.stack([best, state[idx]])), points) < s.explain_m).sum(axis=1)
     return best, int(explained[0]), int(explained[1])
 

@@ -72,12 +72,12 @@ class AnnealSettings:
               fractions=("final_ratio",), at_least={"iterations": 1, "dimension": 1, "max_redraws": 0, "start_tries": 1, "keep": 1})
 
 
-def start_temperature(q_start: float) -> float:
+def _start_temperature(q_start: float) -> float:
     """Eq. 5: T_in = (Q_start/2 − Q_start)/ln(0.1/0.9)."""
     return (q_start / 2 - q_start) / math.log(0.1 / 0.9)
 
 
-def cooling_constant(iterations: int, dimension: int, final_ratio: float = 1e-3) -> float:
+def _cooling_constant(iterations: int, dimension: int, final_ratio: float = 1e-3) -> float:
     """c such that exp(−c·N^(1/D)) = final_ratio."""
     return math.log(1.0 / final_ratio) / iterations ** (1.0 / dimension)
 
@@ -150,7 +150,7 @@ def _schedule(problem: Problem, settings: AnnealSettings) -> tuple[int, float]:
     dim = settings.dimension or int(problem.free.sum())
     if dim < 1:
         raise SynthesisError("nothing to search: every variable is fixed")
-    c = settings.cooling_c if settings.cooling_c is not None else cooling_constant(settings.iterations, dim, settings.final_ratio)
+    c = settings.cooling_c if settings.cooling_c is not None else _cooling_constant(settings.iterations, dim, settings.final_ratio)
     return dim, c
 
 
@@ -204,7 +204,7 @@ def _temperatures(problem: Problem, settings: AnnealSettings, x0: np.ndarray, q0
     elif settings.temperature == "100":
         t_in = 100.0
     else:
-        t_in = start_temperature(q0)
+        t_in = _start_temperature(q0)
     gen_t0 = np.ones(8)
     if settings.temperature == "vector":
         gen_t0 = _sensitivity_temperatures(problem, x0)

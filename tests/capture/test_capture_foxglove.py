@@ -10,7 +10,7 @@ from synergrasp.errors import SessionError
 def test_raw_image_matches_protobuf_and_is_zero_copy(rng):
     data = rng.integers(0, 256, 4 * 3 * 3, dtype=np.uint8).tobytes()
     wire = bytearray(foxglove.encode_raw_image(7_000_000_123, "cam", 4, 3, "rgb8", 12, data))
-    ref = foxglove.message_class(foxglove.RAW_IMAGE).FromString(bytes(wire))
+    ref = foxglove._message_class(foxglove.RAW_IMAGE).FromString(bytes(wire))
     ours = foxglove.decode_raw_image(memoryview(wire))
     assert (ours.stamp_ns, ours.frame_id, ours.width, ours.height, ours.encoding, ours.step) == (
         ref.timestamp.ToNanoseconds(), ref.frame_id, ref.width, ref.height, ref.encoding, ref.step)
@@ -22,7 +22,7 @@ def test_raw_image_matches_protobuf_and_is_zero_copy(rng):
 def test_fields_in_any_order_and_unknown_fields():
     from google.protobuf.timestamp_pb2 import Timestamp
 
-    cls = foxglove.message_class(foxglove.RAW_IMAGE)
+    cls = foxglove._message_class(foxglove.RAW_IMAGE)
     body = cls(width=2, height=1, encoding="16UC1", step=4, data=b"\x01\x02\x03\x04").SerializeToString()
     stamp = Timestamp(seconds=-2, nanos=5).SerializeToString()
     unknown = bytes([15 << 3 | 0, 42])  # field 15, varint

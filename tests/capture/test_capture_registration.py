@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from synergrasp.capture.camera import Intrinsics
-from synergrasp.capture.registration import chain_transform, register_depth, transform_matrix
+from synergrasp.capture.registration import chain_transform, register_depth, _transform_matrix
 from synergrasp.errors import SessionError
 
 K_COLOR = Intrinsics(64, 48, 50.0, 50.0, 31.5, 23.5)
@@ -15,7 +15,7 @@ K_DEPTH = Intrinsics(80, 60, 60.0, 61.0, 39.0, 30.5)
 
 
 def _pose(rotvec_deg, t):
-    return transform_matrix(t, Rotation.from_rotvec(np.radians(rotvec_deg)).as_quat())
+    return _transform_matrix(t, Rotation.from_rotvec(np.radians(rotvec_deg)).as_quat())
 
 
 def test_chain_transform_walks_the_tree_both_ways():
@@ -56,7 +56,7 @@ def test_the_nearest_surface_wins_where_two_land_on_one_pixel():
     depth = np.full((48, 64), 1.0, np.float32)
     depth[20:28, 28:36] = 0.5                              # a near square in front of a far wall
     depth[0, 0] = np.nan
-    out = register_depth(depth, k, transform_matrix([0.02, 0.0, 0.0], [0, 0, 0, 1]), k)
+    out = register_depth(depth, k, _transform_matrix([0.02, 0.0, 0.0], [0, 0, 0, 1]), k)
     # 2 cm to the side moves the square 2 px (f 50 at 0.5 m), the wall 1 px: the square covers the wall
     assert out[24, 33] == pytest.approx(0.5) and out[24, 39] == pytest.approx(1.0)
     assert np.isnan(out[:, :1]).all()                      # nothing lands on the first column

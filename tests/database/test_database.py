@@ -24,7 +24,7 @@ from synergrasp.database.mapping import (
 )
 from synergrasp.database.matfile import load_mat
 from synergrasp.database.pca import fit_synergies, variance_accounted_for
-from synergrasp.database.published import graspit_xml_text, read_graspit_xml, read_syngrasp, to_robot
+from synergrasp.database.published import graspit_xml_text, read_graspit_xml, read_syngrasp, _to_robot
 from synergrasp.database.schema import SCHEMA_VERSION
 from synergrasp.database.store import GraspDatabase
 from synergrasp.errors import DatabaseError, FormatError
@@ -220,7 +220,7 @@ def test_syngrasp_and_graspit_fixture_imports(tmp_path, capsys):
     s = load_mat(DATA / "S_matrix.mat")["S"]
     np.testing.assert_allclose(native.eigengrasps, (s / np.linalg.norm(s, axis=0)).T)
     for mapping in ("kinematic", "joint"):
-        robot, found = to_robot(native, mapping)
+        robot, found = _to_robot(native, mapping)
         assert robot.hand == "dlr_hit_hand_ii" and robot.eigengrasps.shape == (3, 15)
         assert np.all(robot.mean >= ROBOT_LIMITS[:, 0] - 1e-9) and np.all(robot.mean <= ROBOT_LIMITS[:, 1] + 1e-9)
         assert 0.0 <= robot.self_collision_fraction <= 1.0 and robot.source["mapping"] == mapping

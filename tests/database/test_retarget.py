@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from synergrasp.database.anatomy import out_of_limits
+from synergrasp.database.anatomy import _out_of_limits
 from synergrasp.database.pca import fit_synergies
 from synergrasp.database.retarget import (
     default_geometry,
@@ -99,7 +99,7 @@ def test_out_of_limit_angles_are_counted():
     x[:3, k] = 2.48
     x[0, JOINT_NAMES.index("ring_mcp_flex")] = -1.0
     x[1, 3] = np.nan  # unmeasured: not counted
-    counts = out_of_limits(x)
+    counts = _out_of_limits(x)
     assert counts["thumb_cmc_flex"]["count"] == 3 and counts["thumb_cmc_flex"]["worst"] == pytest.approx(2.48)
     assert counts["ring_mcp_flex"]["count"] == 1
     assert set(counts) == {"thumb_cmc_flex", "ring_mcp_flex"}
@@ -215,16 +215,16 @@ def test_glove_import_counts_and_clips(tmp_path, reference_dir):
 def test_a_set_from_each_source_gives_plans_for_ball_and_cylinder(tmp_path, reference_dir):
     from synergrasp.database.glove import import_glove
     from synergrasp.database.pca import SynergySettings, extract_synergies
-    from synergrasp.database.published import read_graspit_xml, read_syngrasp, to_robot
+    from synergrasp.database.published import read_graspit_xml, read_syngrasp, _to_robot
     from synergrasp.database.store import GraspDatabase
     from synergrasp.synthesis.objects import catalogue_scene
     from synergrasp.synthesis.planner import PlannerSettings, plan
 
     ref = reference_dir / "synergies"
     sets = {
-        "santello": to_robot(read_syngrasp([ref / "syngrasp_santello_S.mat", ref / "syngrasp_santello_qm.mat"]))[0],
-        "graspit": to_robot(read_graspit_xml(ref / "graspit_human_eigen.xml"))[0],
-        "cgdb": to_robot(read_graspit_xml(ref / "graspit_human_eigen_cgdb.xml"))[0],
+        "santello": _to_robot(read_syngrasp([ref / "syngrasp_santello_S.mat", ref / "syngrasp_santello_qm.mat"]))[0],
+        "graspit": _to_robot(read_graspit_xml(ref / "graspit_human_eigen.xml"))[0],
+        "cgdb": _to_robot(read_graspit_xml(ref / "graspit_human_eigen_cgdb.xml"))[0],
     }
     with GraspDatabase(tmp_path / "wh.sqlite") as store:
         import_glove(store, reference_dir / "handdata" / "west_hogan_cyberglove" / "X_R2G_SUBJECTbyOBJECT_raw.mat",

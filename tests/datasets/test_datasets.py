@@ -10,7 +10,7 @@ import pytest
 from synergrasp.capture.session import open_session
 from synergrasp.datasets.generator import GeneratorSettings, SessionSpec, generate_session, study_specs
 from synergrasp.datasets.handskin import skin
-from synergrasp.datasets.render import hand_box
+from synergrasp.datasets.render import _hand_box
 from synergrasp.datasets.sensor import SensorModel
 from synergrasp.datasets.truth import read_truth
 from synergrasp.errors import SynergraspError
@@ -196,5 +196,5 @@ def test_motion_blur_touches_only_the_moving_hand(session, tmp_path):
         hand = np.zeros_like(d)
         for j in (i - 1, i):  # the skin over the exposure, within a frame's motion
             prim = skin(states[j, 6:], geometry, dims).transformed(pose_matrix(states[j, :3], states[j, 3:6]))
-            hand[hand_box(prim.capsules, prim.radii, k.fx, k.fy, k.cx, k.cy, k.width, k.height)] = True
+            hand[_hand_box(prim.capsules, prim.radii, k.fx, k.fy, k.cx, k.cy, k.width, k.height)] = True
         assert not (d & ~hand).any()

@@ -12,7 +12,7 @@ from synergrasp.datasets.generator import GeneratorSettings, SessionSpec, genera
 from synergrasp.datasets.handskin import HandSkin, skin
 from synergrasp.datasets.truth import read_truth
 from synergrasp.datasets.variation import (
-    CAMERA_CONDITIONS, HELD_OUT_SEEDS, TUNING_SEEDS, Rig, broad_rigs, draw_camera, draw_hand, draw_rig,
+    CAMERA_CONDITIONS, HELD_OUT_SEEDS, TUNING_SEEDS, Rig, broad_rigs, _draw_camera, draw_hand, _draw_rig,
 )
 from synergrasp.estimation.handmodel import FINGER_MARKERS, JOINT_NAMES, HandGeometry, markers_in_camera
 
@@ -34,12 +34,12 @@ def test_hand_shapes_vary_per_finger_and_stay_in_their_ranges():
         assert 0.008 <= h.marker_diameter_m <= 0.012 and 0.005 <= h.marker_height_m <= 0.012
         ratio = h.geometry().lengths.sum(axis=1) / HandGeometry.reference().scaled(h.scale).lengths.sum(axis=1)
         assert np.ptp(ratio) > 0.01  # proportions, not one overall scale
-    cams = [draw_camera(s) for s in TUNING_SEEDS[:20]]
+    cams = [_draw_camera(s) for s in TUNING_SEEDS[:20]]
     assert all(0.0 <= c.tilt_deg <= 60.0 and 0.5 <= c.distance_m <= 1.2 for c in cams)
 
 
 def test_rig_round_trips_through_its_dict():
-    rig = draw_rig(TUNING_SEEDS[0], draw_hand(TUNING_SEEDS[1]), draw_camera(TUNING_SEEDS[2]))
+    rig = _draw_rig(TUNING_SEEDS[0], draw_hand(TUNING_SEEDS[1]), _draw_camera(TUNING_SEEDS[2]))
     assert Rig.from_dict(rig.to_dict()) == rig
     assert np.abs(rig.calibration_joints).max() > 0  # not perfectly flat
 
@@ -58,7 +58,7 @@ def test_raised_markers_slide_over_flexed_joints_and_stay_put_when_flat():
 
 def test_a_rig_session_has_its_hand_camera_and_calibration_posture(tmp_path):
     seed = TUNING_SEEDS[3]
-    rig = draw_rig(seed, draw_hand(seed), draw_camera(seed, tilt_deg=(40.0, 60.0)))
+    rig = _draw_rig(seed, draw_hand(seed), _draw_camera(seed, tilt_deg=(40.0, 60.0)))
     spec = SessionSpec(subject=1, object="cylinder", grasp_type="power", trial=1, seed=seed, rig=rig)
     truth = read_truth(generate_session(spec, tmp_path, SMALL).truth)
     assert Rig.from_dict(truth.meta["rig"]) == rig and truth.meta["hand_scale"] == rig.hand.scale

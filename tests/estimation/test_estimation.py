@@ -14,7 +14,7 @@ from synergrasp.capture.camera import Intrinsics
 from synergrasp.errors import TrackingError
 from synergrasp.estimation.assignment import assign, gated_cost, mahalanobis_cost, unambiguous
 from synergrasp.estimation.calibration import (
-    MotionWatch, calibrate, fit_table_plane, kabsch, label_markers, task_frame,
+    MotionWatch, calibrate, _fit_table_plane, _kabsch, _label_markers, _task_frame,
 )
 from synergrasp.estimation.grasp import extract_grasp
 from synergrasp.estimation.handmodel import HandGeometry, markers_in_hand
@@ -101,7 +101,7 @@ def test_labelling_ignores_a_distractor_and_order(rng):
     m = markers_in_hand(np.zeros(17), g) @ R_CAL.T + P_CAL
     pts = np.vstack([m, DISTRACTOR, P_CAL + [0.3, 0.2, 0.1]])
     order = rng.permutation(len(pts))
-    labels, _ = label_markers(pts[order])
+    labels, _ = _label_markers(pts[order])
     np.testing.assert_array_equal(order[labels], np.arange(21))
 
 
@@ -129,9 +129,9 @@ def test_table_plane_and_task_frame(rng):
     ab = rng.uniform(-0.3, 0.3, size=(2000, 2))
     pts = table_point + ab[:, :1] * e1 + ab[:, 1:] * e2 + rng.normal(0, 0.001, size=(2000, 1)) * _Y
     pts = np.vstack([pts, m, rng.uniform(-0.3, 0.3, size=(200, 3)) + [0, 0, 0.5]])
-    plane = fit_table_plane(pts, R_CAL, P_CAL)
+    plane = _fit_table_plane(pts, R_CAL, P_CAL)
     np.testing.assert_allclose(plane[:3], -_Y, atol=0.01)
-    T = task_frame(R_CAL, P_CAL, plane)
+    T = _task_frame(R_CAL, P_CAL, plane)
     origin_task = T[:3, :3] @ P_CAL + T[:3, 3]
     np.testing.assert_allclose(origin_task, [0, 0, 0.015], atol=0.002)  # wrist above the task origin
     hand_in_task = T[:3, :3] @ R_CAL
@@ -141,7 +141,7 @@ def test_table_plane_and_task_frame(rng):
 def test_kabsch_recovers_a_rigid_motion(rng):
     a = rng.normal(size=(6, 3))
     rot = Rotation.from_rotvec([0.3, -0.2, 1.0]).as_matrix()
-    r, t = kabsch(a, a @ rot.T + [1, 2, 3])
+    r, t = _kabsch(a, a @ rot.T + [1, 2, 3])
     np.testing.assert_allclose(r, rot, atol=1e-12)
     np.testing.assert_allclose(t, [1, 2, 3], atol=1e-12)
 

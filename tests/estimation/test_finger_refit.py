@@ -4,7 +4,7 @@ with known truth; helpers in test_estimation.py)."""
 import numpy as np
 import pytest
 
-from synergrasp.estimation.finger_refit import FINGER_JOINTS, RefitSettings, chamfer_cost, on_two_limits, refit_finger
+from synergrasp.estimation.finger_refit import FINGER_JOINTS, RefitSettings, _chamfer_cost, on_two_limits, refit_finger
 from synergrasp.estimation.handmodel import FINGER_MARKERS, JOINT_STATES, HandGeometry, pose_markers
 from synergrasp.estimation.tracker import HandTracker, TrackerSettings
 from test_estimation import CAM, calibrated, detections, motion, true_markers
@@ -75,6 +75,6 @@ def test_refit_finds_the_posture_from_unlabelled_points_and_sees_limits():
     q, fit, own = refit_finger(lambda s: pose_markers(s, np.eye(3), g), wrong, 0, points, RefitSettings())
     np.testing.assert_allclose(q, Q[INDEX - JOINT_STATES.start], atol=0.03)
     assert (fit, own) == (3, 0)
-    assert chamfer_cost(markers[None, FINGER_MARKERS["index"][1:]], np.zeros((0, 3)), 0.01)[0] == pytest.approx(3e-4)
+    assert _chamfer_cost(markers[None, FINGER_MARKERS["index"][1:]], np.zeros((0, 3)), 0.01)[0] == pytest.approx(3e-4)
     wrong[INDEX] = [1.65, 0.40, 1.0]
     assert on_two_limits(wrong, 0.02).tolist() == [True, False, False, False]

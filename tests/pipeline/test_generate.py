@@ -17,7 +17,7 @@ import pandas as pd
 import pytest
 
 from synergrasp.cli import main
-from synergrasp.database.plans_summary import miss_reason
+from synergrasp.database.plans_summary import _miss_reason
 from synergrasp.database.schema import MIGRATIONS
 from synergrasp.database.store import GraspDatabase
 from synergrasp.errors import SynthesisError
@@ -141,12 +141,12 @@ def test_plans_summary_per_set_and_object(tmp_path, capsys):
     assert out["sources"][0]["plans"] == 3 and out["sources"][0]["objects"] == ["ball"]
     # why an executed plan missed, from its report
     axis = lambda name, ok: {"axis": name, "passed": ok}  # noqa: E731
-    assert miss_reason("done", None, {"lifted": False, "sim_ok": True}, None) == "not lifted"
-    assert miss_reason("done", None, {"lifted": True}, {"passed": False, "per_axis": [axis("+x", True), axis("-x", False)]}) \
+    assert _miss_reason("done", None, {"lifted": False, "sim_ok": True}, None) == "not lifted"
+    assert _miss_reason("done", None, {"lifted": True}, {"passed": False, "per_axis": [axis("+x", True), axis("-x", False)]}) \
         == "disturbance failed at -x"
-    assert miss_reason("done", None, {"lifted": True}, {"passed": True, "per_axis": []}) is None
-    assert miss_reason("done", None, {"sim_ok": False, "sim_problem": "energy blow-up: 3 J"}, None) == "unphysical: energy blow-up"
-    assert miss_reason("done", None, {"sim_ok": False, "sim_problem": "the object is below the table top (z = -0.015 m)"},
+    assert _miss_reason("done", None, {"lifted": True}, {"passed": True, "per_axis": []}) is None
+    assert _miss_reason("done", None, {"sim_ok": False, "sim_problem": "energy blow-up: 3 J"}, None) == "unphysical: energy blow-up"
+    assert _miss_reason("done", None, {"sim_ok": False, "sim_problem": "the object is below the table top (z = -0.015 m)"},
                        None) == "unphysical: the object is below the table top"
     assert main(["db", "plans", "--db", str(tmp_path / "none.sqlite")]) == 1
 

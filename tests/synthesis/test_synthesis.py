@@ -12,7 +12,7 @@ from synergrasp.errors import FormatError, SynthesisError
 from synergrasp.synergies import Synergies
 from synergrasp.synthesis._kernels import _propose_batch_nb, open_cell_nb
 from synergrasp.synthesis.annealing import (
-    AnnealSettings, _neighbours_np, anneal, anneal_batched, cooling_constant, start_temperature,
+    AnnealSettings, _neighbours_np, anneal, anneal_batched, _cooling_constant, _start_temperature,
 )
 from synergrasp.hardware import datasheet
 from synergrasp.robot_hand.model import JOINT_NAMES, hand_model
@@ -94,8 +94,8 @@ def test_case_one_distance_sets_the_wrist_x_band():
 
 
 def test_schedule_constants():
-    assert start_temperature(10.0) == pytest.approx(-5.0 / math.log(1 / 9))
-    c = cooling_constant(1000, 8)
+    assert _start_temperature(10.0) == pytest.approx(-5.0 / math.log(1 / 9))
+    c = _cooling_constant(1000, 8)
     assert c == pytest.approx(math.log(1000) / 1000 ** 0.125)
     assert math.exp(-c * 1000 ** 0.125) == pytest.approx(1e-3)
     assert math.exp(-7.0) < 1e-3  # GraspIt!'s c = 7 is below the final ratio at k = 1
