@@ -78,7 +78,7 @@ def _row_clearance_nb(seg, m, radius, palm_centre, palm_half, cutoff):
 
 
 @njit(cache=True)
-def clearances_nb(q, base_R, base_p, lengths, radius, palm_contact, palm_centre, palm_half, cutoff, out):
+def _clearances_nb(q, base_R, base_p, lengths, radius, palm_contact, palm_centre, palm_half, cutoff, out):
     """Clearances (m) of the 90 link pairs of different fingers, then the 11 palm links, into out (101,); rows above
     ``cutoff`` may hold a lower bound."""
     seg = np.empty((15, 2, 3))

@@ -242,7 +242,7 @@ def _check_reach(goal_tool: np.ndarray, tool: np.ndarray, arm: ArmModel | None =
         )
 
 
-def check_joint_path(path: JointPath, settings: ClikSettings | None = None, arm: ArmModel | None = None,
+def _check_joint_path(path: JointPath, settings: ClikSettings | None = None, arm: ArmModel | None = None,
                      what: str = "path") -> None:
     """Refuse a joint path that leaves the position limits, exceeds a velocity limit or nears a singularity."""
     settings = settings or ClikSettings()
@@ -282,7 +282,7 @@ def plan_joint_path(q0: np.ndarray, path: CartesianPath, tool: np.ndarray, setti
     goal[:3, 3] = path.position[-1]
     _check_reach(goal, tool, arm)
     result = _invert_path(q0, path, tool, settings, arm)
-    check_joint_path(result, settings, arm, what)
+    _check_joint_path(result, settings, arm, what)
     if (result.final_position_error > settings.position_tolerance_m
             or result.final_orientation_error > settings.orientation_tolerance_rad):
         raise RobotError(

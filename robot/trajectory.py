@@ -21,7 +21,7 @@ def _sample_times(duration: float, rate_hz: float) -> np.ndarray:
     return np.linspace(0.0, duration, n)
 
 
-def minimum_jerk(t: np.ndarray, duration: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _minimum_jerk(t: np.ndarray, duration: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Minimum-jerk time scaling s = 10τ³ − 15τ⁴ + 6τ⁵ (τ = t/T, clipped to [0, 1]).
 
     Returns s (..,), ds/dt (1/s) and d²s/dt² (1/s²); both derivatives are zero at τ = 0 and 1.
@@ -59,7 +59,7 @@ def minimum_jerk_pose_path(start: np.ndarray, goal: np.ndarray, duration: float,
     With R(s) = R₀·Exp(s·r), r = Log(R₀ᵀR₁), the angular velocity is ṡ·R₀·r (constant axis).
     """
     t = _sample_times(duration, rate_hz)
-    s, ds, _ = minimum_jerk(t, duration)
+    s, ds, _ = _minimum_jerk(t, duration)
     p0, p1 = start[:3, 3], goal[:3, 3]
     r0 = Rotation.from_matrix(start[:3, :3])
     rel = (r0.inv() * Rotation.from_matrix(goal[:3, :3])).as_rotvec()

@@ -80,7 +80,7 @@ def describe(verification: Verification) -> str:
             f"{v.candidates_tried} candidate(s) tried in {v.wall_s:.1f} s")
 
 
-def displaced(plan: GraspPlan, offset: np.ndarray, rotation: np.ndarray) -> GraspPlan:
+def _displaced(plan: GraspPlan, offset: np.ndarray, rotation: np.ndarray) -> GraspPlan:
     """``plan`` with its wrist moved by offset (3,) m and its roll, pitch, yaw by rotation (3,) rad."""
     xyz = np.asarray(plan.wrist_world["xyz"], dtype=float) + offset
     rpy = np.asarray(plan.wrist_world["rpy"], dtype=float) + rotation
@@ -104,19 +104,19 @@ class HoldCheck:
         return sum(o.held for o in self.outcomes)
 
 
-def run_plans(plan: GraspPlan, settings: VerifySettings, seed: list[int]) -> list[GraspPlan]:
+def _run_plans(plan: GraspPlan, settings: VerifySettings, seed: list[int]) -> list[GraspPlan]:
     """The candidate's ``runs`` executions: as planned, then displaced by draws of its own generator."""
     rng = np.random.default_rng(seed)
-    return [plan] + [displaced(plan, rng.uniform(-settings.position_m, settings.position_m, 3),
+    return [plan] + [_displaced(plan, rng.uniform(-settings.position_m, settings.position_m, 3),
                                rng.uniform(-settings.angle_rad, settings.angle_rad, 3))
                      for _ in range(max(1, settings.runs) - 1)]
 
 
-def hold_checks(plans: list[GraspPlan], settings: VerifySettings, seeds: list[list[int]], workers: int) -> list[HoldCheck]:
+def _hold_checks(plans: list[GraspPlan], settings: VerifySettings, seeds: list[list[int]], workers: int) -> list[HoldCheck]:
     """The runs of ``plans`` in two rounds of parallel rollouts: each one's run as planned, all
     together; then the displaced runs of those that held, together, a candidate's stopping at its
     first failure. Most candidates that fail fail as planned, so they cost one run, not ``runs``."""
-    runs = [run_plans(p, settings, seed) for p, seed in zip(plans, seeds)]
+    runs = [_run_plans(p, settings, seed) for p, seed in zip(plans, seeds)]
     how = RolloutSettings(period=settings.period, threads=workers)
     first = rollout_executions([r[0] for r in runs], settings.execute, how)
     again = [k for k, o in enumerate(first) if o.held and len(runs[k]) > 1]
@@ -164,7 +164,7 @@ def verified_plan(scene: Scene, synergies: Synergies, planner: PlannerSettings |
         batch = list(islice(todo, settings.batch))
         if not batch:
             break
-        checks = hold_checks([p for _, p in batch], settings, [[planner.seed, i] for i, _ in batch], workers)
+        checks = _hold_checks([p for _, p in batch], settings, [[planner.seed, i] for i, _ in batch], workers)
         results += [(p, c) for (_, p), c in zip(batch, checks)]
         if any(passed(c) for c in checks):
             results = results[:next(k for k, (_, c) in enumerate(results) if passed(c)) + 1]

@@ -190,7 +190,7 @@ def palm_clearances_nb(R, t, palm_centre, palm_half, palm_samples, solids):
 
 
 @njit(cache=True)
-def collides_nb(seg, R, t, radius, palm_centre, palm_half, palm_samples, solids, tol):
+def _collides_nb(seg, R, t, radius, palm_centre, palm_half, palm_samples, solids, tol):
     """True when one candidate interpenetrates anything by more than ``tol``; cheapest tests first."""
     lim = -tol
     for k in range(15):
@@ -216,7 +216,7 @@ def _evaluate_nb(x, k, q, R, seg, contacts, normals):
     rpy_matrix_nb(x[5], x[6], x[7], R)
     t = x[2:5]
     forward_nb(q, R, t, k.base_R, k.base_p, k.lengths, k.radius, k.palm_contact, seg, contacts, normals)
-    if collides_nb(seg, R, t, k.radius, k.palm_centre, k.palm_half, k.palm_samples, k.solids, k.tol):
+    if _collides_nb(seg, R, t, k.radius, k.palm_centre, k.palm_half, k.palm_samples, k.solids, k.tol):
         return np.inf
     return quality_nb(k.solids[0], contacts, normals, k.alpha)
 
@@ -239,7 +239,7 @@ def _ingber_step_nb(t, u):
 
 
 @njit(cache=True)
-def open_cell_nb(a1, a2, free_map, free_lo, free_cell):
+def _open_cell_nb(a1, a2, free_map, free_lo, free_cell):
     """False only where all four grid points of the map cell holding (a1, a2) self-collide (outside the map: True)."""
     n1, n2 = free_map.shape
     f1 = (a1 - free_lo[0]) / free_cell[0]
@@ -272,12 +272,12 @@ def _neighbour_nb(x, lo, hi, free, gen_t, out, k):
     if not (free[0] or free[1]):
         return
     for _ in range(BOUND_REDRAWS):
-        if open_cell_nb(out[0], out[1], k.free_map, k.free_lo, k.free_cell):
+        if _open_cell_nb(out[0], out[1], k.free_map, k.free_lo, k.free_cell):
             return
         for i in range(2):
             if free[i]:
                 out[i] = _component_nb(x, lo, hi, i, gen_t)
-    if not open_cell_nb(out[0], out[1], k.free_map, k.free_lo, k.free_cell):
+    if not _open_cell_nb(out[0], out[1], k.free_map, k.free_lo, k.free_cell):
         out[0] = x[0]
         out[1] = x[1]
 

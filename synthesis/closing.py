@@ -1,7 +1,7 @@
 """The closing-finger command: from the preshape, the fingers flex together until they touch or are stopped.
 
 1. Opposition: the thumb first turns its abduction towards the angle whose flexion plane passes
-   through the object's core (:func:`opposition_abduction`), as far as it is free to.
+   through the object's core (:func:`_opposition_abduction`), as far as it is free to.
 2. Closing, all five fingers together (the thumb included), in rounds: each finger advances its
    ``mcp`` and ``pip`` joints by ``step`` rad towards their upper limits (the distal joint follows
    ``pip``). A blocked step is bisected, so a link stops where it first touches the object or an
@@ -63,7 +63,7 @@ class _Clearances:
             self.target = pack_solids([scene.target])
             self.obstacles = pack_solids(scene.obstacles)
             self.seg, self.contacts, self.normals = np.empty((15, 2, 3)), np.empty((11, 3)), np.empty((11, 3))
-            #: the arguments of :func:`clearances_nb` between the posture and the finger
+            #: the arguments of :func:`_clearances_nb` between the posture and the finger
             self.args = (self.R, self.t, hand.base_R, hand.base_p, hand.lengths, hand.radius, hand.palm_contact,
                          hand.palm_centre, hand.palm_half, hand.palm_samples, self.target, self.obstacles, self.seg,
                          self.contacts, self.normals)
@@ -84,12 +84,12 @@ class _Clearances:
             rep = check(h, pose, Scene(self.scene.name, self.scene.target, ()))
             return target, obst, rep.link_other[0], float(rep.palm_solid[0])
         out = np.empty((3, 15))
-        palm = clearances_nb(q, *self.args, finger, out)
+        palm = _clearances_nb(q, *self.args, finger, out)
         return out[0], out[1], out[2], palm
 
 
 @njit(cache=True)
-def clearances_nb(q, R, t, base_R, base_p, lengths, radius, palm_contact, palm_centre, palm_half, palm_samples,
+def _clearances_nb(q, R, t, base_R, base_p, lengths, radius, palm_contact, palm_centre, palm_half, palm_samples,
                   target, obstacles, seg, contacts, normals, finger, out):
     """Rows of out (3, 15): each link against the target, the obstacles, everything else; returns the palm's.
 
@@ -147,7 +147,7 @@ def _advance(q, finger, joints, goal, step, measure, settings):
     return at(free), links[touch], links[other]
 
 
-def opposition_abduction(hand: HandModel, target: Solid, R: np.ndarray, t: np.ndarray) -> float:
+def _opposition_abduction(hand: HandModel, target: Solid, R: np.ndarray, t: np.ndarray) -> float:
     """The thumb abduction (rad, within its limits) whose flexion plane passes through the object's core.
 
     The core is the object's surface point nearest the thumb base pushed inwards along the normal by
@@ -168,7 +168,7 @@ def close_hand(hand: HandModel, scene: Scene, q0: np.ndarray, R: np.ndarray, t: 
     """Close every finger from the preshape q0 (15,) with the hand at rotation R (3, 3), origin t (3,)."""
     measure = _Clearances(hand, scene, R, t)
     q = hand.clamp(q0).copy()
-    goal = opposition_abduction(hand, scene.target, R, t) if settings.oppose_thumb else np.nan
+    goal = _opposition_abduction(hand, scene.target, R, t) if settings.oppose_thumb else np.nan
     if measure.compiled:
         q = _close_nb(q, hand.upper, goal, measure.args, np.empty((3, 15)), settings.step, settings.max_steps,
                       settings.bisections, settings.collision.tolerance)
@@ -224,7 +224,7 @@ def _advance_nb(q, finger, j0, j1, goal0, goal1, step, tol, bisections, args, ou
         trial[j0] = q[j0] + s * (a0 - q[j0])
         if j1 >= 0:
             trial[j1] = q[j1] + s * (a1 - q[j1])
-        clearances_nb(trial, *args, finger, out)
+        _clearances_nb(trial, *args, finger, out)
         hit = False
         for k in range(first, 3):
             link = 3 * finger + k

@@ -86,14 +86,14 @@ class HoldCase:
     mass_centre: np.ndarray
 
 
-def torque_limits() -> np.ndarray:
+def _torque_limits() -> np.ndarray:
     """(20,) N·m: the datasheet's bound on each torque row, finger by finger (TORQUE_ROWS order)."""
     hand = load_hand()
     per_finger = hand.effort.reshape(len(FINGERS), 3)
     return np.concatenate([per_finger, np.full((len(FINGERS), 1), hand.dip_effort)], axis=1).ravel()
 
 
-def torque_maps(hand: HandModel, q: np.ndarray, R: np.ndarray, t: np.ndarray, links: list[str],
+def _torque_maps(hand: HandModel, q: np.ndarray, R: np.ndarray, t: np.ndarray, links: list[str],
                 points: np.ndarray) -> np.ndarray:
     """(C, 20, 3) m: row r of map i is a_j × (p_i − o_j) summed over the joints j behind torque row r, so
     the torques the hand spends on contact forces f_i (C, 3) N are Σ_i maps[i] @ f_i (N·m).
@@ -152,7 +152,7 @@ def hold_case(hand: HandModel, q: np.ndarray, R: np.ndarray, t: np.ndarray, cont
     the object's mass (kg) and centre of mass (3,) m."""
     points = np.array([c["point"] for c in contacts], dtype=float).reshape(-1, 3)
     normals = np.array([c["normal"] for c in contacts], dtype=float).reshape(-1, 3)
-    maps = torque_maps(hand, q, R, t, [c["link"] for c in contacts], points)
+    maps = _torque_maps(hand, q, R, t, [c["link"] for c in contacts], points)
     return HoldCase(points, normals, maps, float(mass), np.asarray(mass_centre, dtype=float).reshape(3))
 
 
@@ -185,7 +185,7 @@ def hold_margins(cases: list[HoldCase], settings: HoldSettings = HoldSettings())
     live = [i for i, c in enumerate(cases) if len(c.points)]
     if not live:
         return margins
-    limits = torque_limits()
+    limits = _torque_limits()
     eqs, ubs, bounds_ub, sizes = [], [], [], []
     for i in live:
         eq, ub, b = _blocks(cases[i], limits, settings)

@@ -6,7 +6,7 @@ robot cannot lift. The chain keeps its ``keep`` best distinct collision-free sta
 here they are closed in Q order (at most ``max_closings``) and the best-Q one whose closed grasp
 holds is chosen, a palm grasp before a fingertip grasp:
 
-1. a palm grasp (:func:`palm_grasp`): the object's centre lies over the palm, behind the line of the
+1. a palm grasp (:func:`_palm_grasp`): the object's centre lies over the palm, behind the line of the
    long fingers' bases, and at least ``min_wrap_fingers`` long fingers touch it with their medial or
    distal links only. Closing, such fingers wrap the object's far side and pull it onto the palm,
    which opposes them; a proximal link that touches pushes it out of the hand instead. Measured on
@@ -89,7 +89,7 @@ class Selection:
     hold_ms: float
 
 
-def thumb_opposes(contacts: list[dict], settings: SelectionSettings = SelectionSettings()) -> bool:
+def _thumb_opposes(contacts: list[dict], settings: SelectionSettings = SelectionSettings()) -> bool:
     """The cheap filter: ≥ ``min_contacts`` contacts, one on the thumb, and another on the object's far side.
 
     ``contacts``: closing's [{link, point, normal (the object's outward normal)}].
@@ -108,7 +108,7 @@ def _finger_base_line(hand: HandModel) -> float:
     return float(hand.base_p[1:, 0].mean())
 
 
-def palm_grasp(contacts: list[dict], centre_in_hand: np.ndarray, hand: HandModel,
+def _palm_grasp(contacts: list[dict], centre_in_hand: np.ndarray, hand: HandModel,
                settings: SelectionSettings = SelectionSettings()) -> bool:
     """Whether a closed grasp wraps the object onto the palm (module docstring, test 1).
 
@@ -202,13 +202,13 @@ def holding(hand: HandModel, scene: Scene, synergies: Synergies, kept_x: np.ndar
         if centre_in_hand[0] > base_line:
             continue
         contacts = closed_state(i).contacts
-        if timed("closing", lambda: palm_grasp(contacts, centre_in_hand, hand, settings)):
+        if timed("closing", lambda: _palm_grasp(contacts, centre_in_hand, hand, settings)):
             palm.add(i)
             yield selection(i, closed_states[i], eps_of(closed_states[i]), True, "palm", margin_of(i))
 
     def opposes(i):
         contacts = closed_state(i).contacts
-        return timed("closing", lambda: thumb_opposes(contacts, settings))
+        return timed("closing", lambda: _thumb_opposes(contacts, settings))
 
     for i in islice((i for i in range(len(states)) if i not in palm and opposes(i)), settings.max_epsilon):
         eps = eps_of(closed_states[i])

@@ -19,7 +19,7 @@ tolerance (self_collision.py's geometry, the hand frame), and keeps:
 Starts are drawn from the free grid points (uniform within a cell around each), so a set whose box
 is mostly self-colliding still gives the annealing a start. Neighbours are drawn in the free region
 too: an amplitude pair that falls in a cell whose four grid points all self-collide is drawn again
-before any collision test (:meth:`FreeRegion.open`, compiled as synthesis's ``_kernels.open_cell_nb``), so a
+before any collision test (:meth:`FreeRegion.open`, compiled as synthesis's ``_kernels._open_cell_nb``), so a
 chain in a mostly self-colliding set does not spend its redraws, and their halved steps, on
 postures known to collide. Cells with a free corner pass to the exact collision test, which still
 decides (the search space is unchanged; only draws known to collide are skipped).

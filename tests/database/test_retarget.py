@@ -80,7 +80,7 @@ def test_retargeting_is_continuous_along_a_smooth_trajectory():
 
 
 def test_compiled_fingertips_and_clearances_equal_numpy(rng):
-    from synergrasp.database._kernels import N_CLEAR, clearances_nb
+    from synergrasp.database._kernels import N_CLEAR, _clearances_nb
     from synergrasp.robot_hand.self_collision import self_clearances
 
     hand = hand_model()
@@ -88,7 +88,7 @@ def test_compiled_fingertips_and_clearances_equal_numpy(rng):
     np.testing.assert_allclose(robot_tips(q), forward_hand_frame(hand, q).joints[..., 3, :], atol=1e-12)
     out = np.empty(N_CLEAR)
     for row in q:
-        clearances_nb(row, hand.base_R, hand.base_p, hand.lengths, hand.radius, hand.palm_contact, hand.palm_centre,
+        _clearances_nb(row, hand.base_R, hand.base_p, hand.lengths, hand.radius, hand.palm_contact, hand.palm_centre,
                       hand.palm_half, np.inf, out)
         np.testing.assert_allclose(out, self_clearances(hand, row)[0], atol=1e-6)
 

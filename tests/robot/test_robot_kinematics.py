@@ -72,13 +72,13 @@ def test_vectorised_fk_keeps_batch_shape(rng):
 
 def test_minimum_jerk_boundary_conditions():
     duration = 2.0
-    s, ds, dds = trajectory.minimum_jerk(np.array([0.0, duration]), duration)
+    s, ds, dds = trajectory._minimum_jerk(np.array([0.0, duration]), duration)
     np.testing.assert_allclose(s, [0.0, 1.0])
     np.testing.assert_allclose(ds, [0.0, 0.0], atol=1e-15)
     np.testing.assert_allclose(dds, [0.0, 0.0], atol=1e-15)
     # the derivatives are the true derivatives of s
     t = np.linspace(0, duration, 2001)
-    s, ds, dds = trajectory.minimum_jerk(t, duration)
+    s, ds, dds = trajectory._minimum_jerk(t, duration)
     np.testing.assert_allclose(np.gradient(s, t)[1:-1], ds[1:-1], atol=1e-5)
     np.testing.assert_allclose(np.gradient(ds, t)[1:-1], dds[1:-1], atol=1e-4)
 
@@ -161,7 +161,7 @@ def test_joint_path_check_names_the_violated_limit():
     q[5, 3] = model.upper[3] + 0.01
     path = clik.JointPath(t, q, np.zeros((11, 7)), np.ones(11), np.zeros(11), np.zeros(11))
     with pytest.raises(RobotError, match="position limit of a4"):
-        clik.check_joint_path(path)
+        clik._check_joint_path(path)
     path = clik.JointPath(t, np.zeros((11, 7)), np.zeros((11, 7)), np.full(11, 1e-4), np.zeros(11), np.zeros(11))
     with pytest.raises(RobotError, match="singularity"):
-        clik.check_joint_path(path)
+        clik._check_joint_path(path)

@@ -10,7 +10,7 @@ import pytest
 from synergrasp.errors import RobotError
 from synergrasp.robot.execute import ExecuteSettings, execute, plan_frames
 from synergrasp.robot.plans import handbuilt_plans
-from synergrasp.robot.verify import VerifySettings, displaced, hold_checks, run_plans, verified_plan
+from synergrasp.robot.verify import VerifySettings, _displaced, _hold_checks, _run_plans, verified_plan
 from synergrasp.rotations import pose_matrix
 from synergrasp.synthesis.objects import catalogue_scene
 from synergrasp.synthesis.planner import PlannerSettings, load_synergies, plan
@@ -32,7 +32,7 @@ def ball_plan():
 
 def test_displaced_moves_the_wrist_and_keeps_the_frames_consistent(ball_plan):
     offset, rotation = np.array([0.002, -0.001, 0.003]), np.radians([1.0, -2.0, 3.0])
-    moved = displaced(ball_plan, offset, rotation)
+    moved = _displaced(ball_plan, offset, rotation)
     np.testing.assert_allclose(np.subtract(moved.wrist_world["xyz"], ball_plan.wrist_world["xyz"]), offset, atol=1e-15)
     np.testing.assert_allclose(np.subtract(moved.wrist_world["rpy"], ball_plan.wrist_world["rpy"]), rotation, atol=1e-15)
     base_world, _, wrist_base = plan_frames(moved)   # the executor's own consistency check
@@ -42,13 +42,13 @@ def test_displaced_moves_the_wrist_and_keeps_the_frames_consistent(ball_plan):
 
 
 def test_hold_checks_roll_out_each_run_and_a_limp_hand_holds_nothing(ball_plan):
-    plans = run_plans(ball_plan, VerifySettings(runs=3), [4, 0])
+    plans = _run_plans(ball_plan, VerifySettings(runs=3), [4, 0])
     assert plans[0] is ball_plan and len({str(p.wrist_world) for p in plans}) == 3   # as planned, then displaced
-    assert run_plans(ball_plan, VerifySettings(runs=3), [4, 0])[2].wrist_world == plans[2].wrist_world   # its own generator
+    assert _run_plans(ball_plan, VerifySettings(runs=3), [4, 0])[2].wrist_world == plans[2].wrist_world   # its own generator
     handbuilt = dict(handbuilt_plans())["ball"]       # held in the executor (tests/test_robot_rollout.py)
-    held, = hold_checks([handbuilt], VerifySettings(runs=2, execute=FAST), [[4, 0]], workers=2)
+    held, = _hold_checks([handbuilt], VerifySettings(runs=2, execute=FAST), [[4, 0]], workers=2)
     assert held.held == held.lifted == 2 and len(held.outcomes) == 2 and not held.refused
-    limp, = hold_checks([ball_plan], VerifySettings(runs=3, execute=_limp()), [[4, 0]], workers=2)
+    limp, = _hold_checks([ball_plan], VerifySettings(runs=3, execute=_limp()), [[4, 0]], workers=2)
     assert limp.lifted == limp.held == 0 and 1 <= len(limp.outcomes) <= 3 and not limp.refused
 
 

@@ -10,7 +10,7 @@ from synergrasp.robot.plans import handbuilt_plan
 from synergrasp.robot_hand.model import JOINT_NAMES, hand_model
 from synergrasp.rotations import rpy_to_matrix
 from synergrasp.synthesis.closing import close_hand
-from synergrasp.synthesis.hold import GRAVITY, HoldCase, HoldSettings, hold_case, hold_margins, torque_limits, torque_maps
+from synergrasp.synthesis.hold import GRAVITY, HoldCase, HoldSettings, hold_case, hold_margins, _torque_limits, _torque_maps
 from synergrasp.synthesis.objects import catalogue_scene
 from synergrasp.synthesis.plan import GraspPlan
 
@@ -67,7 +67,7 @@ def test_torque_maps_are_the_contact_jacobians():
     R, t = rpy_to_matrix(np.array([0.2, -0.1, 0.4])), np.array([0.1, -0.2, 0.15])
     tip = HAND.forward_placed(q, R, t).joints[0, :, 3]            # (5, 3)
     links = ["thumb_distal", "index_distal", "middle_distal", "ring_distal", "little_distal"]
-    maps = torque_maps(HAND, q, R, t, links, tip)
+    maps = _torque_maps(HAND, q, R, t, links, tip)
     for f in range(5):
         for kind, row in (("abd", 0), ("mcp", 1), ("pip", 2)):
             j = 3 * f + ("abd", "mcp", "pip").index(kind)
@@ -76,8 +76,8 @@ def test_torque_maps_are_the_contact_jacobians():
             jac = (HAND.forward_placed(q + dq, R, t).joints[0, f, 3] - HAND.forward_placed(q - dq, R, t).joints[0, f, 3]) / 2e-6
             np.testing.assert_allclose(maps[f, 4 * f + row], jac, atol=1e-6)
         assert np.all(maps[f, [r for r in range(20) if r // 4 != f]] == 0)   # no other finger pays
-    assert np.all(torque_maps(HAND, q, R, t, ["palm"], tip[:1]) == 0)
-    np.testing.assert_allclose(torque_limits()[:4], [15.0, 1.15, 0.6, 0.35])   # the datasheet's
+    assert np.all(_torque_maps(HAND, q, R, t, ["palm"], tip[:1]) == 0)
+    np.testing.assert_allclose(_torque_limits()[:4], [15.0, 1.15, 0.6, 0.35])   # the datasheet's
 
 
 def _handbuilt_case(name):

@@ -10,7 +10,7 @@ import pytest
 from synergrasp.cli import main
 from synergrasp.errors import FormatError, SynthesisError
 from synergrasp.synergies import Synergies
-from synergrasp.synthesis._kernels import _propose_batch_nb, open_cell_nb
+from synergrasp.synthesis._kernels import _propose_batch_nb, _open_cell_nb
 from synergrasp.synthesis.annealing import (
     AnnealSettings, _neighbours_np, anneal, anneal_batched, _cooling_constant, _start_temperature,
 )
@@ -18,14 +18,14 @@ from synergrasp.hardware import datasheet
 from synergrasp.robot_hand.model import JOINT_NAMES, hand_model
 from synergrasp.rotations import rpy_to_matrix
 from synergrasp.synthesis.bounds import table_one
-from synergrasp.synthesis.closing import close_hand, opposition_abduction
+from synergrasp.synthesis.closing import close_hand, _opposition_abduction
 from synergrasp.synthesis.collisions import check
 from synergrasp.synthesis.collisions import segment_clearance
 from synergrasp.synthesis.epsilon import epsilon_quality
 from synergrasp.synthesis.objects import Cylinder, Scene, Sphere, catalogue_scene, load_mesh
 from synergrasp.synthesis.plan import GraspPlan, load_plan
 from synergrasp.synthesis.planner import PlannerSettings, build_problem, candidates, load_synergies, plan
-from synergrasp.synthesis.selection import palm_grasp, thumb_opposes
+from synergrasp.synthesis.selection import _palm_grasp, _thumb_opposes
 
 HAND = hand_model()
 #: The tests of mechanics plan with a fixed synergy set of hand-made DLR postures (the package's
@@ -132,7 +132,7 @@ def test_neighbours_are_drawn_in_the_free_region(rng):
         assert region.open(cand[:, :2]).all() and problem.bounds.contains(cand).all()
     # the compiled cell test is the numpy one
     a = rng.uniform(lo[:2] - 0.3, hi[:2] + 0.3, (500, 2))
-    assert [open_cell_nb(x, y, *region.kernel_arrays()) for x, y in a] == region.open(a).tolist()
+    assert [_open_cell_nb(x, y, *region.kernel_arrays()) for x, y in a] == region.open(a).tolist()
     result = anneal(problem, AnnealSettings(iterations=300), seed=5)
     assert np.isfinite(problem.costs(result.x)[0]) and problem.bounds.contains(result.x)
 
@@ -226,9 +226,9 @@ def test_thumb_abduction_turns_to_face_the_object():
         ball = Sphere(0.02, core + np.array([0.0, 0.0, 0.5]))
         R = np.eye(3)
         t = np.array([0.0, 0.0, 0.5])
-        assert opposition_abduction(HAND, ball, R, t) == pytest.approx(a0, abs=1e-5)  # 6-digit datasheet rotations
+        assert _opposition_abduction(HAND, ball, R, t) == pytest.approx(a0, abs=1e-5)  # 6-digit datasheet rotations
     far = Sphere(0.02, HAND.base_p[0] + 0.06 * (np.cos(1.0) * xb + np.sin(1.0) * yb))
-    assert opposition_abduction(HAND, far, np.eye(3), np.zeros(3)) == pytest.approx(HAND.upper[0])
+    assert _opposition_abduction(HAND, far, np.eye(3), np.zeros(3)) == pytest.approx(HAND.upper[0])
 
 
 def test_epsilon():
@@ -422,9 +422,9 @@ def test_the_final_choice_prefers_a_grasp_that_holds():
             R, t = rpy_to_matrix(p.wrist_world["rpy"]), np.array(p.wrist_world["xyz"])
             centre = R.T @ (np.array(p.object["centre"]) - t)
             if sel["kind"] == "palm":
-                assert palm_grasp(p.closed_contacts, centre, HAND)
+                assert _palm_grasp(p.closed_contacts, centre, HAND)
             else:
-                assert sel["kind"] == "force closure" and p.epsilon > 0 and thumb_opposes(p.closed_contacts)
+                assert sel["kind"] == "force closure" and p.epsilon > 0 and _thumb_opposes(p.closed_contacts)
             assert not any("hold" in w for w in p.warnings)
     assert held >= 2
 
@@ -466,12 +466,12 @@ def test_palm_grasp_rule():
 
     over_palm = np.array([0.10, 0.045, 0.0])
     wrap = [c("middle_distal"), c("ring_distal"), c("thumb_distal")]
-    assert palm_grasp(wrap, over_palm, HAND)
-    assert palm_grasp(wrap + [c("palm"), c("little_medial")], over_palm, HAND)
-    assert not palm_grasp(wrap + [c("ring_proximal")], over_palm, HAND)       # a proximal link pushes it out
-    assert not palm_grasp(wrap, np.array([0.13, 0.045, 0.0]), HAND)            # beyond the finger bases
-    assert not palm_grasp([c("middle_distal"), c("thumb_distal")], over_palm, HAND)  # one long finger
-    assert not palm_grasp([], over_palm, HAND)
+    assert _palm_grasp(wrap, over_palm, HAND)
+    assert _palm_grasp(wrap + [c("palm"), c("little_medial")], over_palm, HAND)
+    assert not _palm_grasp(wrap + [c("ring_proximal")], over_palm, HAND)       # a proximal link pushes it out
+    assert not _palm_grasp(wrap, np.array([0.13, 0.045, 0.0]), HAND)            # beyond the finger bases
+    assert not _palm_grasp([c("middle_distal"), c("thumb_distal")], over_palm, HAND)  # one long finger
+    assert not _palm_grasp([], over_palm, HAND)
 
 
 def test_thumb_opposition_filter():
@@ -479,11 +479,11 @@ def test_thumb_opposition_filter():
         return {"link": link, "point": [0, 0, 0], "normal": list(n)}
 
     opposed = [c("thumb_distal", [0, 1, 0]), c("index_distal", [0, -1, 0]), c("middle_distal", [0.3, -0.95, 0])]
-    assert thumb_opposes(opposed)
-    assert not thumb_opposes(opposed[:2])                                   # fewer than 3 contacts
-    assert not thumb_opposes([c("index_distal", [0, -1, 0])] * 3)            # no thumb
+    assert _thumb_opposes(opposed)
+    assert not _thumb_opposes(opposed[:2])                                   # fewer than 3 contacts
+    assert not _thumb_opposes([c("index_distal", [0, -1, 0])] * 3)            # no thumb
     one_side = [c("thumb_distal", [0, 0, 1]), c("index_distal", [0, -1, 0]), c("ring_distal", [0.1, -1, 0])]
-    assert not thumb_opposes(one_side)                                       # 90°: not opposing
+    assert not _thumb_opposes(one_side)                                       # 90°: not opposing
 
 
 @pytest.mark.parametrize("mesh_target", [False, True])

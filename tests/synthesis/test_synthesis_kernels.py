@@ -8,7 +8,7 @@ import pytest
 from synergrasp.robot_hand._kernels import forward_nb, rpy_matrix_nb
 from synergrasp.robot_hand.model import CONTACT_NAMES, hand_model
 from synergrasp.rotations import rpy_to_matrix
-from synergrasp.synthesis._kernels import collides_nb, evaluate_nb, link_other_clearance_nb, link_solid_clearance_nb
+from synergrasp.synthesis._kernels import _collides_nb, evaluate_nb, link_other_clearance_nb, link_solid_clearance_nb
 from synergrasp.synthesis.annealing import Problem
 from synergrasp.synthesis.bounds import table_one
 from synergrasp.synthesis.collisions import CollisionSettings, check, segment_clearance
@@ -87,7 +87,7 @@ def test_compiled_kernels_agree_with_numpy(rng):
             assert np.all(solid <= report.link_solid[i] + 1e-9)
             near = report.link_other[i] < 0.005
             np.testing.assert_allclose(other[near], report.link_other[i][near], atol=1e-7)
-            assert collides_nb(seg, R, X[i, 2:5], HAND.radius, HAND.palm_centre, HAND.palm_half, HAND.palm_samples, packed, 0.001) == report.collides[i]
+            assert _collides_nb(seg, R, X[i, 2:5], HAND.radius, HAND.palm_centre, HAND.palm_half, HAND.palm_samples, packed, 0.001) == report.collides[i]
 
 
 def test_packed_sdf_matches_the_solids(rng):
