@@ -19,6 +19,8 @@ subjects of their own hand size × trials, with the subject's hand).
   more than 1 mm; ``without_self_collision_penalty``: the error and that share with the penalty off
   (what keeping the hand free of itself costs in fingertip error);
 - ``joint_mapping``: the same figures for the old joint-by-joint mapping, for comparison;
+- ``error_sources``: West–Hogan's error and self-collision with the penalty as it is (2 mm of
+  clearance), on interpenetration only, and off, on the recorded and on the clipped glove angles;
 - ``peer``: dex-retargeting's DexPilot optimizer (bench/dex_peer.py, on the hand's URDF from
   robot/hand_urdf.py) on the same postures in the same process, with the same fingertip targets and
   warm starts, scored by the same figures; without it installed (the optional ``peers`` extra),
@@ -195,6 +197,7 @@ def run(quick: bool = False) -> dict:
     # what the self-collision penalty costs: the same solve with it (almost) off
     loose = RetargetSettings(collision_weight=1e-9)
     free = {name: _source_figures(h, g, "kinematic", 1, loose) for name, (h, g) in sources.items()}
+    error_sources = _error_sources(sources["west_hogan"]) if "west_hogan" in sources else None
     ours = figures["kinematic"]
     pinches = sum(s["pinches"] for s in ours.values())
     total = sum(s["postures"] for s in ours.values())
@@ -212,5 +215,26 @@ def run(quick: bool = False) -> dict:
         "joint_mapping": figures["joint"],
         "without_self_collision_penalty": {k: {"fingertip_error_m": v["fingertip_error_m"], "self_colliding": v["self_colliding"]}
                                            for k, v in free.items()},
+        "error_sources": error_sources,
         "peer": _peer_figures(sources),
     }
+
+
+def _error_sources(source: tuple) -> dict:
+    """What West–Hogan's fingertip error is made of: the solve with the default penalty (2 mm of clearance), with
+    the penalty on interpenetration only (margin 0) and without it, on the glove angles as recorded and clipped
+    into the anatomical limits (what ``--clip`` does); each {fingertip_error_m, self_colliding, …}."""
+    from synergrasp.database.retarget import RetargetSettings
+    from synergrasp.estimation.handmodel import clip_joints
+
+    human, hands = source
+    variants = {"default": RetargetSettings(), "penetration_only": RetargetSettings(collision_margin=0.0),
+                "no_penalty": RetargetSettings(collision_weight=1e-9)}
+    keys = ("fingertip_error_m", "fingertip_error_per_finger_m", "self_colliding", "self_penetration_median_m")
+    out = {}
+    for name, h in (("recorded", human), ("clipped", clip_joints(human))):
+        out[name] = {}
+        for variant, settings in variants.items():
+            figures = _source_figures(h, hands, "kinematic", 1, settings)
+            out[name][variant] = {k: figures[k] for k in keys}
+    return out
