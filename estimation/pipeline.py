@@ -78,27 +78,24 @@ def _table_points(depth: np.ndarray, intrinsics, stride: int = 6) -> np.ndarray:
 
 
 def _measurement(det, detector, ratio: float) -> tuple[np.ndarray, np.ndarray]:
-    """What the tracker gets of one frame's detections: 3-D positions (N, 3) m, with NaN (2-D
-    only) for blobs much smaller than a whole marker at their depth (a partly hidden marker's
-    depth is mostly the occluder's surface, its centroid still usable in the image), and the
-    centroid uncertainty (N,) px of partly hidden markers: the centroid of the visible part of a
-    disc of radius r with a fraction φ showing lies up to about r·(1 − φ) from its centre (0 for
-    whole markers)."""
+    """What the tracker gets of one frame's detections: 3-D positions (N, 3) m (NaN: 2-D only)
+    and the centroid uncertainty (N,) px of partly hidden markers, blobs much smaller than a whole
+    marker at their depth (below ``ratio`` of its area, the marker's diameter being the session's
+    own, :attr:`MarkerDetector.marker_diameter_m`): the centroid of the visible part of a disc of
+    radius r with a fraction φ showing lies up to about r·(1 − φ) from its centre (0 for whole
+    markers). A partly hidden marker keeps its depth: the tracker takes it loosely
+    (``TrackerSettings.partial_depth_sigma_m``), as the edge of an occluder may lie in it."""
     xyz = det.xyz
     sigma = np.zeros(len(xyz))
     if not len(xyz) or ratio <= 0:
         return xyz, sigma
     z = det.depth_m
-    diameter = 0.5 * (detector.intrinsics.fx + detector.intrinsics.fy) * detector.settings.marker_diameter_m / z
+    diameter = 0.5 * (detector.intrinsics.fx + detector.intrinsics.fy) * detector.marker_diameter_m / z
     with np.errstate(invalid="ignore"):
         shown = det.area_px / (np.pi / 4 * diameter**2)
     partial = np.isfinite(z) & (shown < ratio)
-    if not partial.any():
-        return xyz, sigma
-    out = xyz.copy()
-    out[partial] = np.nan
     sigma[partial] = 0.5 * diameter[partial] * (1.0 - shown[partial])
-    return out, sigma
+    return xyz, sigma
 
 
 def _calibrate(path, clouds: list[np.ndarray], table_points, settings: TrackerSettings, end: int,

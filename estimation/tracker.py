@@ -17,10 +17,10 @@ What the camera cannot see is not invented: a joint whose markers are hidden kee
 capped so the sigma points stay inside the joint's range). Two weak, documented priors apply only
 after a finger has stayed partly unseen for ``prior_after_frames`` frames (see :meth:`HandTracker._priors`):
 PIP follows MCP when only the PIP marker is seen, and a finger seen only at its MCP is taken as
-curled under the palm. With ``synergy_prior`` (off by default: measured worse on the tuning
-seeds), a finger whose PIP, DIP and tip stay unseen and that no other prior places
-follows the synergy prior (:mod:`synergrasp.estimation.synergy_prior`): its joints given the seen
-ones, as a conditional Gaussian of grasp postures, applied only while they stay unseen.
+curled under the palm. With ``synergy_prior`` (on by default), a finger whose PIP, DIP and tip
+stay unseen follows the synergy prior (:mod:`synergrasp.estimation.synergy_prior`) as well: its
+joints given the seen ones, as a conditional Gaussian of grasp postures, applied only while they
+stay unseen (fused with the curl or the depth image's placement where those apply).
 """
 
 from __future__ import annotations
@@ -105,9 +105,9 @@ class TrackerSettings:
     coupling_sigma: float = 0.15  # rad
     thumb_abd_sigma: float = 0.15  # rad, thumb MCP abduction drawn to 0 while its marker is unseen
     prior_after_frames: int = 5   # frames a finger must stay partly unseen before its prior applies
-    # unseen fingers nothing else places follow the synergy prior: off, as on the tuning seeds'
-    # broad study it made joints worse (8.65° vs 8.21°) and one wrist diverge
-    synergy_prior: bool = False
+    # unseen fingers follow the synergy prior (with the curl and the depth image's placement where
+    # those apply): on the tuning seeds' broad study joints 6.76° → 5.92°, grasps 7.76° → 7.01°
+    synergy_prior: bool = True
     synergy_scale: float = 1.0    # its conditional standard deviations are scaled by this
     outlier_m: float = 0.010      # posterior residual that marks an assigned pair as wrong
     max_sigma_pos: float = 0.05   # prediction never spreads wider than this (m) ...
@@ -117,7 +117,10 @@ class TrackerSettings:
     reacquire_rms: float = 0.007  # m, accepted robust-fit residual
     reacquire_min: int = 10       # markers the robust fit must explain
     roi_margin_px: float = 25.0   # px around the predicted markers searched by the detector
-    partial_area_ratio: float = 0.2  # blobs below this fraction of a marker's area are used in 2-D only
+    partial_area_ratio: float = 0.2  # blobs below this fraction of a marker's area are partly hidden ...
+    # ... and their depth is taken with this extra axial σ (on the tuning seeds such blobs' depth lay a
+    # median 5 mm in front of the marker, the occluder's edge in it, 90 % within 14–20 mm)
+    partial_depth_sigma_m: float = 0.015
     ambiguity_nll: float = 4.6    # a 2-D blob another marker explains 10× likelier (2 ln 10 in d² + ln det) is not used
     calibration_roi_margin_px: float = 60.0  # px around the first frame's detections while calibrating
     sigma: SigmaSettings = field(default_factory=SigmaSettings)
@@ -131,7 +134,8 @@ class TrackerSettings:
                         "depth_sigma0", "depth_sigma_z0", "pixel_sigma", "model_sigma", "gate_3d", "gate_2d", "init_sigma_pos",
                         "init_sigma_rot", "init_sigma_joint", "init_sigma_vel", "nis_limit", "residual_limit", "curl_prior", "curl_sigma",
                         "flex_step", "pip_mcp_ratio", "coupling_sigma", "thumb_abd_sigma", "synergy_scale", "outlier_m",
-                        "max_sigma_pos", "max_sigma_rot", "max_sigma_joint", "max_sigma_rate", "reacquire_rms"),
+                        "max_sigma_pos", "max_sigma_rot", "max_sigma_joint", "max_sigma_rate", "reacquire_rms",
+                        "partial_depth_sigma_m"),
               non_negative=("depth_sigma_k", "near_margin_m", "free_space_band_m", "roi_margin_px", "ambiguity_nll",
                             "calibration_roi_margin_px"),
               fractions=("min_explained", "partial_area_ratio"),
@@ -298,15 +302,23 @@ class HandTracker:
         mean = self.ukf.Wm @ self._prior_markers.reshape(len(self.ukf.Wm), -1)
         return pixel_box(self.intrinsics.project(mean.reshape(N_MARKERS, 3)), self.s.roi_margin_px, width, height)
 
-    def _noise_3d(self, xyz: np.ndarray) -> np.ndarray:
-        """(N, 3) detections → (N, 3, 3) covariance: lateral pixel noise, axial depth noise along the ray."""
+    def _noise_3d(self, xyz: np.ndarray, centroid_px: np.ndarray | None = None) -> np.ndarray:
+        """(N, 3) detections → (N, 3, 3) covariance: lateral pixel noise, axial depth noise along the
+        ray; a partly hidden marker's (``centroid_px`` (N,) > 0, its centroid's extra uncertainty)
+        adds that lateral spread and ``partial_depth_sigma_m`` axially."""
         s = self.s
         z = xyz[:, 2]
-        lat = z * s.pixel_sigma / (0.5 * (self.intrinsics.fx + self.intrinsics.fy))
+        f = 0.5 * (self.intrinsics.fx + self.intrinsics.fy)
+        lat = z * s.pixel_sigma / f
         ax = s.depth_sigma0 + s.depth_sigma_k * (z - s.depth_sigma_z0) ** 2
+        extra_lat2 = extra_ax2 = 0.0
+        if centroid_px is not None:
+            partial = centroid_px > 0
+            extra_lat2 = (z * centroid_px / f) ** 2
+            extra_ax2 = np.where(partial, s.partial_depth_sigma_m**2, 0.0)
         ray = xyz / np.linalg.norm(xyz, axis=1, keepdims=True)
-        iso = lat**2 + s.model_sigma**2
-        return iso[:, None, None] * np.eye(3) + (ax**2 - lat**2)[:, None, None] * ray[:, :, None] * ray[:, None, :]
+        iso = lat**2 + s.model_sigma**2 + extra_lat2
+        return iso[:, None, None] * np.eye(3) + (ax**2 + extra_ax2 - lat**2 - extra_lat2)[:, None, None] * ray[:, :, None] * ray[:, None, :]
 
     def _noise_2d(self, depth: np.ndarray) -> np.ndarray:
         """(M,) marker depths (m) → (M,) pixel variance: centroid noise plus the model error seen at that depth."""
@@ -316,10 +328,13 @@ class HandTracker:
     def update(self, uv: np.ndarray, xyz: np.ndarray, centroid_px: np.ndarray | None = None,
                depth: np.ndarray | None = None) -> None:
         """Assign and fuse one frame's detections: uv (N, 2) px, xyz (N, 3) m with NaN rows for 2-D
-        only, centroid_px (N,) extra centroid uncertainty of each 2-D detection (px, a partly hidden
-        marker's; None: 0), depth (H, W) m the frame's depth image (NaN invalid; None: not used),
+        only, centroid_px (N,) extra centroid uncertainty of each partly hidden detection (px; None:
+        0), depth (H, W) m the frame's depth image (NaN invalid; None: not used),
         which tells where hidden markers cannot be (see :meth:`_out_of_sight_flexion`).
 
+        A partly hidden detection with depth enters in 3-D with its loose depth (:meth:`_noise_3d`)
+        unless another marker explains it much better (a fragment of that marker); one no marker
+        takes in 3-D is offered in 2-D, its pixels being valid whatever its depth.
         Pairs the posterior still cannot explain (further than ``outlier_m`` from their marker,
         typically a detection taken by a neighbouring marker whose own detection dropped out) are
         removed and the update is redone from the prior without them.
@@ -327,13 +342,20 @@ class HandTracker:
         s = self.s
         uv = np.asarray(uv, dtype=float).reshape(-1, 2)
         xyz = np.asarray(xyz, dtype=float).reshape(-1, 3)
+        spread = np.zeros(len(uv)) if centroid_px is None else np.asarray(centroid_px, dtype=float).reshape(-1)
         has3 = np.isfinite(xyz).all(axis=1) & (xyz[:, 2] > 0) if len(xyz) else np.zeros(0, dtype=bool)
-        has2 = ~has3 & np.isfinite(uv).all(axis=1)
-        p3, q2 = xyz[has3], uv[has2]
-        e2 = np.zeros(len(q2)) if centroid_px is None else np.asarray(centroid_px, dtype=float)[has2] ** 2
-        r3 = self._noise_3d(p3) if len(p3) else np.zeros((0, 3, 3))
-        rows3, cols3, rows2, cols2 = self._associate(p3, q2, r3, e2)
-        priors = self._priors(np.concatenate([cols3, cols2]), np.concatenate([cols3, cols2[e2[rows2] == 0]]), depth)
+        idx3 = np.flatnonzero(has3)
+        p3 = xyz[has3]
+        r3 = self._noise_3d(p3, spread[has3]) if len(p3) else np.zeros((0, 3, 3))
+        rows3, cols3 = self._associate_3d(p3, r3, spread[has3] > 0)
+        pool2 = np.isfinite(uv).all(axis=1) & (~has3 | (spread > 0))
+        pool2[idx3[rows3]] = False
+        idx2 = np.flatnonzero(pool2)
+        q2 = uv[idx2]
+        e2 = spread[idx2] ** 2
+        rows2, cols2 = self._associate_2d(q2, e2, cols3)
+        whole = np.concatenate([cols3[spread[idx3[rows3]] == 0], cols2[e2[rows2] == 0]])
+        priors = self._priors(np.concatenate([cols3, cols2]), whole, depth)
         prior = (self.ukf.x.copy(), self.ukf.P.copy())
         nis = self._fuse(p3, q2, r3, rows3, cols3, rows2, cols2, priors, e2)
         if not (np.isfinite(self.ukf.x).all() and np.isfinite(self.ukf.P).all()):  # numerically failed update
@@ -351,8 +373,8 @@ class HandTracker:
                 nis = self._fuse(p3, q2, r3, rows3, cols3, rows2, cols2, priors, e2)
                 post = pose_markers(self.ukf.x[:N_STATE], self.reference, self.geometry)
         if self.count < len(self.assignment):
-            self.assignment[self.count, cols3] = np.flatnonzero(has3)[rows3]
-            self.assignment[self.count, cols2] = np.flatnonzero(has2)[rows2]
+            self.assignment[self.count, cols3] = idx3[rows3]
+            self.assignment[self.count, cols2] = idx2[rows2]
         self._fold_orientation()
         if s.refit.enabled:
             self._refit_fingers(p3, rows3, cols3, post)
@@ -378,32 +400,40 @@ class HandTracker:
                 self.ukf.P[idx, :] = self.ukf.P[:, idx] = 0.0
                 self.ukf.P[idx, idx] = np.where(idx < N_STATE, self.s.init_sigma_joint, self.s.init_sigma_vel) ** 2
 
-    def _associate(self, p3: np.ndarray, q2: np.ndarray, r3: np.ndarray, e2: np.ndarray) -> tuple[np.ndarray, ...]:
-        """Gated Hungarian assignment of 3-D detections (N3, 3) with noise r3 (N3, 3, 3), then of
-        2-D ones (N2, 2) with extra centroid variance e2 (N2,) px² to the markers left. Returns (rows3, cols3, rows2, cols2): detection rows and marker indices."""
+    def _associate_3d(self, p3: np.ndarray, r3: np.ndarray, partial: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Gated Hungarian assignment of 3-D detections (N3, 3) with noise r3 (N3, 3, 3) to the
+        predicted markers; a partly hidden one (``partial`` (N3,)) that another marker explains
+        much better (:func:`unambiguous`) is left out. Returns (rows3, cols3): detection rows and
+        marker indices."""
         s = self.s
+        if not len(p3):
+            return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
+        H = self._prior_markers
+        mean3 = weighted_mean(self.ukf.Wm, H)
+        d2, logdet = mahalanobis_cost(mean3, weighted_cov(self.ukf.Wc, H - mean3), p3, r3)
+        rows3, cols3 = assign(gated_cost(d2, logdet, s.gate_3d), np.inf)
+        keep = ~partial[rows3] | unambiguous(d2 + logdet, rows3, cols3, s.ambiguity_nll)
+        return rows3[keep], cols3[keep]
+
+    def _associate_2d(self, q2: np.ndarray, e2: np.ndarray, taken3: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Gated Hungarian assignment of 2-D detections (N2, 2) with extra centroid variance e2
+        (N2,) px² to the markers ``taken3`` (marker indices assigned in 3-D) left free; a detection
+        another marker explains much better is left out. Returns (rows2, cols2)."""
+        s = self.s
+        if not len(q2):
+            return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
         H = self._prior_markers
         wm, wc = self.ukf.Wm, self.ukf.Wc
-        rows3 = cols3 = rows2 = cols2 = np.zeros(0, dtype=int)
-        if len(p3):
-            mean3 = weighted_mean(wm, H)
-            cov3 = weighted_cov(wc, H - mean3)
-            d2, logdet = mahalanobis_cost(mean3, cov3, p3, r3)
-            rows3, cols3 = assign(gated_cost(d2, logdet, s.gate_3d), np.inf)
-        if len(q2):
-            taken = np.zeros(N_MARKERS, dtype=bool)
-            taken[cols3] = True
-            free = np.flatnonzero(~taken)
-            U = self.intrinsics.project(H)
-            mean2 = weighted_mean(wm, U)
-            cov2 = weighted_cov(wc, U - mean2)
-            noise = self._noise_2d(mean3[:, 2] if len(p3) else weighted_mean(wm, H[:, :, 2]))
-            d2, logdet = mahalanobis_cost(mean2, cov2 + noise[:, None, None] * np.eye(2), q2, e2[:, None, None] * np.eye(2))
-            rows2, c = assign(gated_cost(d2[:, free], logdet[:, free], s.gate_2d), np.inf)
-            cols2 = free[c]
-            keep = unambiguous(d2 + logdet, rows2, cols2, s.ambiguity_nll)
-            rows2, cols2 = rows2[keep], cols2[keep]
-        return rows3, cols3, rows2, cols2
+        free = np.setdiff1d(np.arange(N_MARKERS), taken3)
+        U = self.intrinsics.project(H)
+        mean2 = weighted_mean(wm, U)
+        cov2 = weighted_cov(wc, U - mean2)
+        noise = self._noise_2d(weighted_mean(wm, H[:, :, 2]))
+        d2, logdet = mahalanobis_cost(mean2, cov2 + noise[:, None, None] * np.eye(2), q2, e2[:, None, None] * np.eye(2))
+        rows2, c = assign(gated_cost(d2[:, free], logdet[:, free], s.gate_2d), np.inf)
+        cols2 = free[c]
+        keep = unambiguous(d2 + logdet, rows2, cols2, s.ambiguity_nll)
+        return rows2[keep], cols2[keep]
 
     def _priors(self, seen: np.ndarray, whole: np.ndarray, depth: np.ndarray | None
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -426,6 +456,11 @@ class HandTracker:
         - While the thumb's MCP marker is not seen whole, its MCP abduction is drawn to 0
           (σ ``thumb_abd_sigma``): only that marker's sideways offset of a few mm separates it from
           the CMC abduction, and a partly hidden marker's centroid is off by as much.
+        - With ``synergy_prior``, every long finger whose PIP, DIP and tip markers have stayed
+          unseen that long also follows :meth:`_synergy_rows` (the joint's most likely value given
+          the seen ones), except where the depth image bounds it: on a frame that pushes it out of
+          sight, and while the prior's posture is one the camera would see past
+          (:meth:`_synergy_fingers`); the synergy says where within the bounds a grasp puts it.
         """
         s = self.s
         hit = np.zeros(N_MARKERS, dtype=bool)
@@ -451,20 +486,22 @@ class HandTracker:
             b.append(target)
             sig.append(sigma)
 
-        # fingers the depth image can place (where the camera would see them, they are not) or
-        # the curl places are left to those priors
-        placed = curled | (hidden & ~back_in_view & (depth is not None))
+        moved = np.zeros(4, dtype=bool)  # fingers the depth image pushes out of sight this frame
         for f in np.flatnonzero(hidden & ~back_in_view):
             flex = self._out_of_sight_flexion(f, depth)
             if flex is not None:
+                moved[f] = True
                 pull({MCP_FLEX[f]: 1.0}, flex[0], s.coupling_sigma)
                 pull({PIP_FLEX[f]: 1.0}, flex[1], s.coupling_sigma)
-        unseen = (gone[:, 1:] >= s.prior_after_frames).all(axis=1) & ~placed
+        # where the camera would see a finger it is not: that bound acts alone until it holds
+        unseen = (gone[:, 1:] >= s.prior_after_frames).all(axis=1) & ~moved
         if s.synergy_prior and unseen.any():
-            a, target = self._synergy_rows(np.flatnonzero(unseen))
-            rows.extend(a)
-            b.extend(target)
-            sig.extend(np.ones(len(target)))
+            fingers = self._synergy_fingers(np.flatnonzero(unseen), depth)
+            if len(fingers):
+                a, target = self._synergy_rows(fingers)
+                rows.extend(a)
+                b.extend(target)
+                sig.extend(np.ones(len(target)))
         for f in np.flatnonzero(curled):
             pull({MCP_FLEX[f]: 1.0}, s.curl_prior[0], s.curl_sigma)
             pull({PIP_FLEX[f]: 1.0}, s.curl_prior[1], s.curl_sigma)
@@ -475,11 +512,28 @@ class HandTracker:
             pull({PIP_FLEX[f]: 1.0, MCP_FLEX[f]: -s.pip_mcp_ratio}, 0.0, s.coupling_sigma)
         return np.array(rows).reshape(-1, N_STATE), np.array(b), np.array(sig)
 
+    def _synergy_fingers(self, fingers: np.ndarray, depth: np.ndarray | None) -> np.ndarray:
+        """Those of the unseen long fingers ``fingers`` whose most likely posture under the synergy
+        prior the camera would not see past in ``depth`` (:meth:`_seen_past`; all without a depth
+        image): where it would, the prior is not followed, as the finger is not there."""
+        if depth is None:
+            return fingers
+        hidden = self._hidden_joints(fingers)
+        mean, _ = self.prior.conditional(hidden, np.delete(self.ukf.x[JOINT_STATES], hidden))
+        state = self.ukf.x[:N_STATE].copy()
+        state[hidden + JOINT_STATES.start] = mean
+        return np.array([f for f in fingers if not self._seen_past(state[None], f, depth)[0]], dtype=int)
+
+    @staticmethod
+    def _hidden_joints(fingers: np.ndarray) -> np.ndarray:
+        """Sorted joint indices (into the 17) of long fingers ``fingers``' MCP flexion, abduction and PIP flexion."""
+        return np.sort(np.concatenate([[MCP_FLEX[f], MCP_ABD[f], PIP_FLEX[f]] for f in fingers])) - JOINT_STATES.start
+
     def _synergy_rows(self, fingers: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Whitened pseudo-measurements (A (k, 23), b (k,), unit σ) of the synergy prior for long
         fingers ``fingers`` (0 = index): their MCP flexion, abduction and PIP flexion given the
         filter's other joints, x_h ~ N(μ, C) written as L⁻¹ x_h ≈ L⁻¹ μ with C = L Lᵀ."""
-        hidden = np.sort(np.concatenate([[MCP_FLEX[f], MCP_ABD[f], PIP_FLEX[f]] for f in fingers])) - JOINT_STATES.start
+        hidden = self._hidden_joints(fingers)
         q = self.ukf.x[JOINT_STATES]
         mean, cov = self.prior.conditional(hidden, np.delete(q, hidden))
         inv = np.linalg.inv(np.linalg.cholesky(cov * self.s.synergy_scale**2))

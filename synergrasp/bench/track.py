@@ -100,13 +100,16 @@ def _run_case(specs, out_dir: Path, settings, process: str = "constant_velocity"
     return _aggregate(rows, seconds), table
 
 
-def run(quick: bool = False, study: str | None = None) -> dict:
+def run(quick: bool = False, study: str | None = None, seeds: str | None = None) -> dict:
     """Figures of the track keys (docs/bench.md) (see the module docstring for what each includes);
-    ``study="broad"``: those of :mod:`synergrasp.bench.track_broad` instead."""
+    ``study="broad"``: those of :mod:`synergrasp.bench.track_broad` instead, drawn from ``seeds``
+    (its seed sets; None: the held-out ones)."""
     if study == "broad":
         from synergrasp.bench import track_broad
 
-        return track_broad.run(quick)
+        return track_broad.run(quick, seeds or "held-out")
+    if seeds is not None:
+        raise SynergraspError("--seeds chooses the seeds of the broad study only (bench track --study broad)")
     if study is not None:
         raise SynergraspError(f"unknown study {study!r}; the track benchmark has: broad")
     from synergrasp.datasets.generator import GeneratorSettings, SessionSpec, with_robustness

@@ -6,8 +6,10 @@ three camera conditions (overhead 2–20°, mid 20–40°, oblique 40–60° fro
 cycling so every hand meets every camera; per-finger proportions, 8–12 mm markers raised 5–12 mm
 off the bone axis, a calibration posture that is not flat and table edges in view
 (:mod:`synergrasp.datasets.variation`). Everything is drawn from the held-out seeds
-(:data:`~synergrasp.datasets.variation.HELD_OUT_SEEDS`), which no tuning has used. The tracker runs
-with its default settings (it is not told the markers' size or height).
+(:data:`~synergrasp.datasets.variation.HELD_OUT_SEEDS`), which no tuning has used; ``seeds="tuning"``
+draws the same study from :data:`~synergrasp.datasets.variation.TUNING_SEEDS` instead, the one
+any setting may be chosen on (``synergrasp bench track --study broad --seeds tuning``). The tracker
+runs with its default settings (it is not told the markers' size or height).
 
 Figures: the plain ``bench track`` keys (see :mod:`synergrasp.bench.track`) at the top level and,
 under ``conditions``, per grasp type, object, hand and camera condition; besides them
@@ -28,6 +30,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from synergrasp.errors import SynergraspError
 
 from synergrasp.bench.track import _aggregate, _session_figures
 
@@ -70,16 +73,23 @@ def _figures(rows: list[dict], seconds: float) -> dict:
     }
 
 
-def run(quick: bool = False) -> dict:
-    """The broad study's figures (see the module docstring); ``quick``: one object per grasp type."""
+#: The seed sets the study can draw from (``--seeds``): held out (the figures) or tuning.
+SEED_SETS = ("held-out", "tuning")
+
+
+def run(quick: bool = False, seeds: str = "held-out") -> dict:
+    """The broad study's figures (see the module docstring); ``quick``: one object per grasp type;
+    ``seeds``: one of :data:`SEED_SETS`."""
     from synergrasp.datasets.generator import SessionSpec, generate_session
     from synergrasp.datasets.grasptypes import GRASP_TYPES
-    from synergrasp.datasets.variation import broad_rigs
+    from synergrasp.datasets.variation import HELD_OUT_SEEDS, TUNING_SEEDS, broad_rigs
     from synergrasp.estimation.pipeline import process_session
     from synergrasp.synthesis.objects import CATALOGUE
 
     objects = ["cylinder"] if quick else list(CATALOGUE)
-    plan = broad_rigs(list(GRASP_TYPES), objects)
+    if seeds not in SEED_SETS:
+        raise SynergraspError(f"unknown seed set {seeds!r}; choose one of {', '.join(SEED_SETS)}")
+    plan = broad_rigs(list(GRASP_TYPES), objects, seeds=HELD_OUT_SEEDS if seeds == "held-out" else TUNING_SEEDS)
     rows, seconds, table = [], [], []
     with tempfile.TemporaryDirectory(prefix="synergrasp-bench-broad-") as tmp:
         for k, (grasp, obj, hand, camera, seed, rig) in enumerate(plan):
@@ -116,4 +126,5 @@ def run(quick: bool = False) -> dict:
     figures["conditions"] = conditions
     figures["per_session"] = table
     figures["study"] = "broad"
+    figures["seeds"] = seeds
     return figures

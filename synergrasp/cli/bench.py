@@ -23,6 +23,8 @@ def bench(
     quick: bool = typer.Option(False, "--quick", help="A reduced run (smaller data, fewer repeats)."),
     study: str = typer.Option(None, "--study", help="track: 'broad', on held-out hands, markers and cameras; robot: "
                               "'hold', the hold predictor and the planner's own choice held in simulation."),
+    seeds: str = typer.Option(None, "--seeds", help="track --study broad: 'held-out' (the default, the figures) or "
+                              "'tuning' (the seeds settings may be chosen on)."),
 ) -> None:
     """Measure a stage on generated data and report its figures (docs/bench.md lists the keys)."""
     if stage not in STAGES:
@@ -32,6 +34,10 @@ def bench(
                               + ", ".join(f"{s} {n}" for s, n in STUDIES.items()) + ")")
     module = importlib.import_module(f"synergrasp.bench.{stage}")
     extra = {} if study is None else {"study": study}
+    if seeds is not None:
+        if (stage, study) != ("track", "broad"):
+            raise SynergraspError("--seeds is an option of bench track --study broad only")
+        extra["seeds"] = seeds
     figures = {"stage": stage, **module.run(quick=quick, **extra), "cores": os.cpu_count()}
     if json_out:
         emit_json(figures)

@@ -73,3 +73,15 @@ def test_a_rig_session_has_its_hand_camera_and_calibration_posture(tmp_path):
     assert miss[-1].max() > 0.5 * rig.hand.marker_height_m
     plain = generate_session(replace(spec, rig=None), tmp_path / "plain", SMALL)
     assert "rig" not in read_truth(plain.truth).meta
+
+
+def test_the_broad_study_draws_tuning_or_held_out_seeds_only_when_asked(capsys):
+    from synergrasp.bench import track_broad
+    from synergrasp.cli import main
+
+    assert main(["bench", "track", "--seeds", "tuning"]) == 1                     # the plain study has no seed sets
+    assert main(["bench", "detect", "--study", "broad", "--seeds", "tuning"]) == 1
+    assert main(["bench", "track", "--study", "broad", "--seeds", "all"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 3 and all(line.startswith("error:") for line in err)
+    assert track_broad.SEED_SETS == ("held-out", "tuning")

@@ -24,16 +24,22 @@ def lock(tracker: HandTracker, posture) -> None:
         P[idx, idx] = 0.01**2
 
 
-def track_with_lock(rng, posture, refit: bool, frames=40, at=15):
+def track_with_lock(rng, posture, refit: bool, frames=40, at=15, synergy=False, hidden=()):
+    """Track a still hand whose index finger is put at ``posture`` at frame ``at``; the synergy
+    prior (off unless asked) would pull a finger whose markers fall outside its gate back on its
+    own, so the re-fit is tested without it. ``hidden``: markers never detected."""
     g = HandGeometry.reference()
     cal = calibrated(g, rng)
     pos, rot, _ = motion(n_cal=frames, n_reach=1, n_hold=0)
     truth = true_markers(pos[:frames], rot[:frames], np.tile(Q, (frames, 1)), g)
-    tracker = HandTracker(cal, CAM, 1 / 30, frames, TrackerSettings(refit=RefitSettings(enabled=refit)), initial_joints=Q)
+    settings = TrackerSettings(refit=RefitSettings(enabled=refit), synergy_prior=synergy)
+    tracker = HandTracker(cal, CAM, 1 / 30, frames, settings, initial_joints=Q)
     labels = []
     for k, (uv, xyz, lab) in enumerate(detections(truth, rng)):
         if k == at:
             lock(tracker, posture)
+        keep = ~np.isin(lab, hidden)
+        uv, xyz, lab = uv[keep], xyz[keep], lab[keep]
         tracker.step(uv, xyz)
         labels.append([lab[r] if r >= 0 else -1 for r in tracker.assignment[k]])
     err = np.degrees(np.abs(tracker.joints[:, INDEX - JOINT_STATES.start] - Q[INDEX - JOINT_STATES.start])).max(axis=1)

@@ -64,7 +64,7 @@ def test_a_finger_hidden_for_a_second_follows_the_prior_and_returns(rng):
             tracker.step(uv[keep], xyz[keep])
         return tracker
 
-    on, off = run(TrackerSettings(synergy_prior=True)), run(TrackerSettings())
+    on, off = run(TrackerSettings(synergy_prior=True)), run(TrackerSettings(synergy_prior=False))
     expected = np.array([prior.conditional(np.array(ring), on.joints[i, others])[0] for i in range(30, 40)])
     # while hidden it follows the prior's prediction from the seen joints, not the last seen posture
     gap_on = np.abs(on.joints[30:40][:, ring] - expected).mean()

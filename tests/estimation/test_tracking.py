@@ -144,21 +144,53 @@ def test_track_cli_bad_input_is_one_line(tmp_path, capsys):
     assert len(err) == 2 and all(line.startswith("error:") for line in err)
 
 
-def test_partly_hidden_markers_are_used_in_2d_only():
+def test_partly_hidden_markers_keep_their_depth_and_get_a_centroid_uncertainty():
     from types import SimpleNamespace
 
     from synergrasp.estimation.pipeline import _measurement
 
-    detector = SimpleNamespace(intrinsics=CAM, settings=SimpleNamespace(marker_diameter_m=0.012))
-    full = np.pi / 4 * (525.0 * 0.012 / 0.7) ** 2  # a whole marker's area at 0.7 m (px)
-    det = SimpleNamespace(xyz=np.array([[0.0, 0.0, 0.7], [0.01, 0.0, 0.7], [np.nan] * 3]),
-                          depth_m=np.array([0.7, 0.7, np.nan]), area_px=np.array([full, 0.1 * full, 3.0]))
+    # the session's markers are 8 mm (the detector measured them), not the settings' 12 mm
+    detector = SimpleNamespace(intrinsics=CAM, marker_diameter_m=0.008, settings=SimpleNamespace(marker_diameter_m=0.012))
+    full = np.pi / 4 * (525.0 * 0.008 / 0.7) ** 2  # a whole 8 mm marker's area at 0.7 m (px)
+    det = SimpleNamespace(xyz=np.array([[0.0, 0.0, 0.7], [0.01, 0.0, 0.7], [0.02, 0.0, 0.7], [np.nan] * 3]),
+                          depth_m=np.array([0.7, 0.7, 0.7, np.nan]), area_px=np.array([full, 0.1 * full, 0.3 * full, 3.0]))
     out, sigma = _measurement(det, detector, 0.2)
-    assert np.isfinite(out[0]).all() and np.isnan(out[1]).all() and np.isnan(out[2]).all()
-    assert np.isfinite(det.xyz[1]).all()  # the detections themselves are left alone
-    # the centroid of 10 % of a disc may lie most of a radius from the disc's centre
-    radius = 0.5 * 525.0 * 0.012 / 0.7
-    assert sigma[0] == 0.0 and sigma[2] == 0.0 and sigma[1] == pytest.approx(0.9 * radius)
+    np.testing.assert_array_equal(out[:3], det.xyz[:3])  # depth kept, partly hidden or not
+    assert np.isnan(out[3]).all()
+    # the centroid of 10 % of a disc may lie most of a radius from the disc's centre; 30 % of an
+    # 8 mm disc is whole enough (it would be 13 % of a 12 mm one)
+    radius = 0.5 * 525.0 * 0.008 / 0.7
+    assert sigma[1] == pytest.approx(0.9 * radius)
+    assert sigma[0] == sigma[2] == sigma[3] == 0.0
+
+
+def test_a_hand_seen_only_by_partly_hidden_markers_keeps_its_depth(rng):
+    """Twenty frames in which every detection is a partly hidden marker (its depth 5 ± 5 mm in front
+    of the marker, the occluder's edge in it; its centroid uncertain by 2 px): taken loosely in 3-D
+    they hold the hand's depth, so it stays tracked within a centimetre. Taken in 2-D only, as
+    before, the depth drifts and the hand is lost."""
+    g = HandGeometry.reference()
+    cal = calibrated(g, rng)
+    pos, rot, q = motion(n_cal=30, n_reach=20, n_hold=40)
+    truth = true_markers(pos, rot, q, g)
+    dets = detections(truth, rng)
+
+    def track(with_depth: bool):
+        tracker = HandTracker(cal, CAM, 1 / 30, len(dets), TrackerSettings())
+        for k, (uv, xyz, _) in enumerate(dets):
+            sigma = np.zeros(len(uv))
+            if 50 <= k < 70:
+                ray = xyz / np.linalg.norm(xyz, axis=1, keepdims=True)
+                xyz = xyz - ray * (0.005 + 0.005 * np.random.default_rng(k).standard_normal((len(xyz), 1)))
+                xyz = xyz if with_depth else np.full_like(xyz, np.nan)
+                sigma[:] = 2.0
+            tracker.step(uv, xyz, sigma)
+        return tracker
+
+    held = track(with_depth=True)
+    assert (held.status[cal.frame_end:] == TRACKING).all()
+    assert np.linalg.norm(held.position[50:70] - pos[50:70], axis=1).max() < 0.01
+    assert (track(with_depth=False).status[53:70] == LOST).all()
 
 
 def test_a_second_fragment_of_a_seen_marker_does_not_hold_a_hidden_finger(rng):
@@ -182,9 +214,10 @@ def test_a_second_fragment_of_a_seen_marker_does_not_hold_a_hidden_finger(rng):
             tracker.step(uv, xyz)
         return tracker.assignment[44, 10] == len(seen), rmse_deg(tracker.joints[44, 8:11], q[8:11])
 
-    went, error = fragment_went_to_the_middle_pip(TrackerSettings(ambiguity_nll=np.inf, curl_view_cos=1.01))
+    # the synergy prior off: the hidden finger then keeps its estimate, so only the fragment moves it
+    went, error = fragment_went_to_the_middle_pip(TrackerSettings(ambiguity_nll=np.inf, curl_view_cos=1.01, synergy_prior=False))
     assert went and error > 5.0  # the failure without the rule
-    went, error = fragment_went_to_the_middle_pip(TrackerSettings(curl_view_cos=1.01))
+    went, error = fragment_went_to_the_middle_pip(TrackerSettings(curl_view_cos=1.01, synergy_prior=False))
     assert not went and error < 1.0
 
 
