@@ -41,7 +41,7 @@ def track(
     from synergrasp.estimation.tracker import TrackerSettings
 
     prior = _database_prior(prior_db) if prior_db is not None else None
-    settings = TrackerSettings(process=process, synergy_prior=prior is not None)   # refuses an unknown process model
+    settings = TrackerSettings(process=process)   # refuses an unknown process model; the shipped prior unless --prior-db
     if not session.is_file():
         raise TrackingError(f"{session}: no such session file")
     given = Intrinsics.from_string(intrinsics) if intrinsics else None
