@@ -10,9 +10,9 @@ or ``32FC1`` (metres; NaN, ±inf and 0 read as invalid).
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from synergrasp.capture._kernels import millimetres_to_metres_nb
 from synergrasp.errors import SessionError
 
 COLOR_RAW = ("rgb8", "bgr8")
@@ -85,27 +85,13 @@ def depth_from_raw(data, width: int, height: int, encoding: str, step: int, is_b
         mm = rows.view(">u2" if is_bigendian else "<u2")
         if is_bigendian:
             mm = mm.astype(np.uint16)
-        return _millimetres_to_metres(mm)
+        return millimetres_to_metres_nb(mm)
     if enc == "32FC1":
         rows = _rows(data, height, step, width * 4, "depth")
         m = rows.view(">f4" if is_bigendian else "<f4").astype(np.float32)
         m[~np.isfinite(m) | (m <= 0)] = np.nan
         return m
     raise SessionError(f"unknown depth encoding {encoding!r} (supported: 16UC1, 32FC1)")
-
-
-@numba.njit(cache=True, nogil=True)
-def _millimetres_to_metres(mm):
-    """(H, W) uint16 mm → float32 m, NaN for 0, in one pass (three numpy passes cost 3×).
-    IEEE division is correctly rounded: each depth is the float32 nearest to mm / 1000."""
-    out = np.empty(mm.shape, np.float32)
-    nan = np.float32(np.nan)
-    k = np.float32(1000.0)
-    for i in range(mm.shape[0]):
-        for j in range(mm.shape[1]):
-            v = mm[i, j]
-            out[i, j] = nan if v == 0 else np.float32(v) / k
-    return out
 
 
 def color_to_bytes(color: np.ndarray, encoding: str) -> tuple[bytes | np.ndarray, str]:

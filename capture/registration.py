@@ -16,9 +16,9 @@ from __future__ import annotations
 from collections import deque
 from functools import lru_cache
 
-import numba
 import numpy as np
 
+from synergrasp.capture._kernels import splat_nb
 from synergrasp.capture.camera import Intrinsics
 from synergrasp.errors import SessionError
 
@@ -91,45 +91,8 @@ def register_depth(depth: np.ndarray, k_depth: Intrinsics, color_from_depth: np.
         raise SessionError(f"depth is {depth.shape[1]}x{depth.shape[0]} but its camera info is for "
                            f"{k_depth.width}x{k_depth.height}")
     out = np.full((k_color.height, k_color.width), np.inf, np.float32)
-    _splat(np.ascontiguousarray(depth, dtype=np.float32), k_depth.fx, k_depth.fy, k_depth.cx, k_depth.cy,
+    splat_nb(np.ascontiguousarray(depth, dtype=np.float32), k_depth.fx, k_depth.fy, k_depth.cx, k_depth.cy,
            np.ascontiguousarray(color_from_depth[:3, :3]), np.ascontiguousarray(color_from_depth[:3, 3]),
            k_color.fx, k_color.fy, k_color.cx, k_color.cy, out)
     out[np.isinf(out)] = np.nan
     return out
-
-
-@numba.njit(cache=True, nogil=True)
-def _splat(depth, fx, fy, cx, cy, R, t, gx, gy, gcx, gcy, out):
-    h, w = depth.shape
-    hc, wc = out.shape
-    for v in range(h):
-        for u in range(w):
-            z = depth[v, u]
-            if not (z > 0):            # NaN or no return
-                continue
-            lo_u, lo_v, hi_u, hi_v = 1e9, 1e9, -1e9, -1e9
-            zc = 0.0
-            ok = True
-            for du in (-0.5, 0.5):     # the pixel's corners
-                for dv in (-0.5, 0.5):
-                    x, y = (u + du - cx) / fx * z, (v + dv - cy) / fy * z
-                    px = R[0, 0] * x + R[0, 1] * y + R[0, 2] * z + t[0]
-                    py = R[1, 0] * x + R[1, 1] * y + R[1, 2] * z + t[1]
-                    pz = R[2, 0] * x + R[2, 1] * y + R[2, 2] * z + t[2]
-                    if pz <= 0:
-                        ok = False
-                        continue
-                    uc, vc = gx * px / pz + gcx, gy * py / pz + gcy
-                    lo_u, hi_u = min(lo_u, uc), max(hi_u, uc)
-                    lo_v, hi_v = min(lo_v, vc), max(hi_v, vc)
-                    zc += 0.25 * pz
-            if not ok:
-                continue
-            # the colour pixels whose centres lie in the footprint [lo, hi) (pixel centres at integers)
-            u0, u1 = max(int(np.ceil(lo_u)), 0), min(int(np.ceil(hi_u)) - 1, wc - 1)
-            v0, v1 = max(int(np.ceil(lo_v)), 0), min(int(np.ceil(hi_v)) - 1, hc - 1)
-            zc32 = np.float32(zc)
-            for iv in range(v0, v1 + 1):
-                for iu in range(u0, u1 + 1):
-                    if zc32 < out[iv, iu]:
-                        out[iv, iu] = zc32

@@ -63,3 +63,36 @@ def pose_markers_nb(states, ref, base, splay, lengths, dip_ratio, out):
         for m in range(n_markers):
             for i in range(3):
                 out[s, m, i] = rot[i, 0] * local[m, 0] + rot[i, 1] * local[m, 1] + rot[i, 2] * local[m, 2] + x[i]
+
+
+@numba.njit(cache=True)
+def small_mahalanobis_nb(pred, cov, obs, obs_cov, out):
+    """:func:`mahalanobis_cost` for d = 2 or 3 by adjugate inverses; out (2, N, M) ← (d², ln det)."""
+    d = pred.shape[1]
+    s = np.empty((3, 3))
+    for n in range(obs.shape[0]):
+        for m in range(pred.shape[0]):
+            for i in range(d):
+                for j in range(d):
+                    s[i, j] = cov[m, i, j] + obs_cov[n, i, j]
+            if d == 2:
+                e0, e1 = obs[n, 0] - pred[m, 0], obs[n, 1] - pred[m, 1]
+                det = s[0, 0] * s[1, 1] - s[0, 1] * s[1, 0]
+                q = (s[1, 1] * e0 * e0 - (s[0, 1] + s[1, 0]) * e0 * e1 + s[0, 0] * e1 * e1) / det
+            else:
+                e0, e1, e2 = obs[n, 0] - pred[m, 0], obs[n, 1] - pred[m, 1], obs[n, 2] - pred[m, 2]
+                c00 = s[1, 1] * s[2, 2] - s[1, 2] * s[2, 1]
+                c01 = s[1, 2] * s[2, 0] - s[1, 0] * s[2, 2]
+                c02 = s[1, 0] * s[2, 1] - s[1, 1] * s[2, 0]
+                det = s[0, 0] * c00 + s[0, 1] * c01 + s[0, 2] * c02
+                c10 = s[0, 2] * s[2, 1] - s[0, 1] * s[2, 2]
+                c11 = s[0, 0] * s[2, 2] - s[0, 2] * s[2, 0]
+                c12 = s[0, 1] * s[2, 0] - s[0, 0] * s[2, 1]
+                c20 = s[0, 1] * s[1, 2] - s[0, 2] * s[1, 1]
+                c21 = s[0, 2] * s[1, 0] - s[0, 0] * s[1, 2]
+                c22 = s[0, 0] * s[1, 1] - s[0, 1] * s[1, 0]
+                # eᵀ S⁻¹ e with S⁻¹ = adj(S)/det, adj(S)[i, j] = c[j, i]
+                q = (e0 * (c00 * e0 + c10 * e1 + c20 * e2) + e1 * (c01 * e0 + c11 * e1 + c21 * e2)
+                     + e2 * (c02 * e0 + c12 * e1 + c22 * e2)) / det
+            out[0, n, m] = q
+            out[1, n, m] = np.log(det) if det > 0 else np.inf

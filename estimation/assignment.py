@@ -8,9 +8,10 @@ cheapest one-to-one matching. Detections left over (distractors, clutter) stay u
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+
+from synergrasp.estimation._kernels import small_mahalanobis_nb
 
 #: Cost used for forbidden pairs; far above any gate so Hungarian never prefers them.
 _FORBIDDEN = 1e6
@@ -29,45 +30,12 @@ def mahalanobis_cost(pred: np.ndarray, cov: np.ndarray, obs: np.ndarray, obs_cov
     if d in (2, 3):  # closed-form inverses, compiled: this runs on every frame
         args = [np.ascontiguousarray(a, dtype=float) for a in (pred, cov, obs, obs_cov)]
         out = np.empty((2, len(obs), len(pred)))
-        _small_mahalanobis(*args, out)
+        small_mahalanobis_nb(*args, out)
         return out[0], out[1]
     total = cov[None, :, :, :] + obs_cov[:, None, :, :]
     diff = obs[:, None, :] - pred[None, :, :]
     sol = np.linalg.solve(total, diff[..., None])[..., 0]
     return np.einsum("nmd,nmd->nm", diff, sol), np.linalg.slogdet(total)[1]
-
-
-@numba.njit(cache=True)
-def _small_mahalanobis(pred, cov, obs, obs_cov, out):
-    """:func:`mahalanobis_cost` for d = 2 or 3 by adjugate inverses; out (2, N, M) ← (d², ln det)."""
-    d = pred.shape[1]
-    s = np.empty((3, 3))
-    for n in range(obs.shape[0]):
-        for m in range(pred.shape[0]):
-            for i in range(d):
-                for j in range(d):
-                    s[i, j] = cov[m, i, j] + obs_cov[n, i, j]
-            if d == 2:
-                e0, e1 = obs[n, 0] - pred[m, 0], obs[n, 1] - pred[m, 1]
-                det = s[0, 0] * s[1, 1] - s[0, 1] * s[1, 0]
-                q = (s[1, 1] * e0 * e0 - (s[0, 1] + s[1, 0]) * e0 * e1 + s[0, 0] * e1 * e1) / det
-            else:
-                e0, e1, e2 = obs[n, 0] - pred[m, 0], obs[n, 1] - pred[m, 1], obs[n, 2] - pred[m, 2]
-                c00 = s[1, 1] * s[2, 2] - s[1, 2] * s[2, 1]
-                c01 = s[1, 2] * s[2, 0] - s[1, 0] * s[2, 2]
-                c02 = s[1, 0] * s[2, 1] - s[1, 1] * s[2, 0]
-                det = s[0, 0] * c00 + s[0, 1] * c01 + s[0, 2] * c02
-                c10 = s[0, 2] * s[2, 1] - s[0, 1] * s[2, 2]
-                c11 = s[0, 0] * s[2, 2] - s[0, 2] * s[2, 0]
-                c12 = s[0, 1] * s[2, 0] - s[0, 0] * s[2, 1]
-                c20 = s[0, 1] * s[1, 2] - s[0, 2] * s[1, 1]
-                c21 = s[0, 2] * s[1, 0] - s[0, 0] * s[1, 2]
-                c22 = s[0, 0] * s[1, 1] - s[0, 1] * s[1, 0]
-                # eᵀ S⁻¹ e with S⁻¹ = adj(S)/det, adj(S)[i, j] = c[j, i]
-                q = (e0 * (c00 * e0 + c10 * e1 + c20 * e2) + e1 * (c01 * e0 + c11 * e1 + c21 * e2)
-                     + e2 * (c02 * e0 + c12 * e1 + c22 * e2)) / det
-            out[0, n, m] = q
-            out[1, n, m] = np.log(det) if det > 0 else np.inf
 
 
 def gated_cost(d2: np.ndarray, logdet: np.ndarray, gate: float) -> np.ndarray:

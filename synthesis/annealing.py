@@ -366,13 +366,13 @@ def _describe_failure(problem, region: FreeRegion, X: np.ndarray, tries: int) ->
     """The one line of a failed start: what the drawn candidates X (N, 8) collide with, and what to change."""
     lo, hi = problem.bounds.lower, problem.bounds.upper
     box = f"a1 ∈ {_interval(lo[0], hi[0])}, a2 ∈ {_interval(lo[1], hi[1])} rad"
-    if region.empty_within(lo[:2], hi[:2]):
+    if region.empty_within(lo[AMPLITUDES], hi[AMPLITUDES]):
         return (f"no collision-free start: the hand collides with itself at every amplitude pair inside {box} "
                 f"({region.describe()} of the set's box), far from any object; map the set kinematically "
                 "(--mapping kinematic) or narrow its amplitude_limits to where the hand is free")
     hand, scene, tol = problem.hand, problem.scene, problem.collision.tolerance
-    q = hand.clamp(problem.mean + X[:, :2] @ problem.eig)
-    pose = hand.forward(q, X[:, 2:5], X[:, 5:8])
+    q = hand.clamp(problem.mean + X[:, AMPLITUDES] @ problem.eig)
+    pose = hand.forward(q, X[:, WRIST_XYZ], X[:, WRIST_RPY])
     report = check(hand, pose, scene, problem.collision)
     seg = pose.segments
     table = (seg[..., 2].min(axis=(-1, -2)) - hand.radius < -tol) | (report.palm_table < -tol)

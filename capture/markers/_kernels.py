@@ -1,5 +1,6 @@
 """Compiled (numba) kernels of the marker detector: the per-pixel and per-blob loops that
-vectorised numpy would run several times slower (:mod:`synergrasp.capture.markers.blobs` calls them)."""
+vectorised numpy would run several times slower (:mod:`synergrasp.capture.markers.blobs` calls them).
+Every kernel's name ends in ``_nb``."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import numpy as np
 from synergrasp.capture.color_model import SAT_STEP
 
 @numba.njit(cache=True, nogil=True)
-def _moment_kernel(lab, k, px, py, prob, sat):
+def moment_nb(lab, k, px, py, prob, sat):
     """(7, k): area, cx, cy, length, aspect, fill, colour of :func:`_moments`, in one pass over the
     pixels and one over the blobs."""
     acc = np.zeros((10, k))
@@ -50,7 +51,7 @@ def _moment_kernel(lab, k, px, py, prob, sat):
 
 
 @numba.njit(cache=True, nogil=True)
-def _classify_kernel(hsv, lut, lo, hi, level, mask, pmap):
+def classify_nb(hsv, lut, lo, hi, level, mask, pmap):
     h, w = hsv.shape[0], hsv.shape[1]
     x0, y0, x1, y1 = w, h, -1, -1
     for y in range(h):
@@ -66,7 +67,7 @@ def _classify_kernel(hsv, lut, lo, hi, level, mask, pmap):
 
 
 @numba.njit(cache=True, nogil=True)
-def _gather(labels, pmap, hsv, depth, has_depth, offset):
+def gather_nb(labels, pmap, hsv, depth, has_depth, offset):
     """The pixels of labelled blobs in row-major order: x, y (int32), blob index (label − 1 +
     offset), hue, saturation (uint8), colour probability (0–1) and depth (float32, NaN without)."""
     h, w = labels.shape
@@ -93,7 +94,7 @@ def _gather(labels, pmap, hsv, depth, has_depth, offset):
 
 
 @numba.njit(cache=True, nogil=True)
-def _weak_box_sums(pmap, boxes, strong):
+def weak_box_sums_nb(pmap, boxes, strong):
     """Per box (x, y, w, h) grown by 2 px: the sum and the number of probabilities below ``strong``
     (direct sums over the small boxes, cheaper than two integral images of the whole mosaic)."""
     h, w = pmap.shape
@@ -110,7 +111,7 @@ def _weak_box_sums(pmap, boxes, strong):
 
 
 @numba.njit(cache=True, nogil=True)
-def _surface_depth_kernel(group, values, k, lo, hi, band):
+def surface_depth_nb(group, values, k, lo, hi, band):
     out = np.full(k, np.nan)
     counts = np.zeros(k + 1, np.intp)
     for i in range(len(values)):
@@ -138,7 +139,7 @@ def _surface_depth_kernel(group, values, k, lo, hi, band):
 
 
 @numba.njit(cache=True, nogil=True)
-def _occluded_kernel(depth, u, v, radius, z, band, lo, hi, directions):
+def occluded_nb(depth, u, v, radius, z, band, lo, hi, directions):
     h, w = depth.shape
     out = np.zeros(len(u))
     for i in range(len(u)):
@@ -158,7 +159,7 @@ def _occluded_kernel(depth, u, v, radius, z, band, lo, hi, directions):
 
 
 @numba.njit(cache=True, nogil=True)
-def _suppress_kernel(uv, score, radius):
+def suppress_nb(uv, score, radius):
     order = np.argsort(-score, kind="mergesort")  # best first, ties in input order
     n = len(order)
     keep = np.ones(n, np.bool_)

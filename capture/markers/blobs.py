@@ -10,7 +10,7 @@ import numpy as np
 
 from synergrasp.capture.color_model import ColorModel
 from synergrasp.capture.markers._kernels import (
-    _classify_kernel, _moment_kernel, _occluded_kernel, _suppress_kernel, _surface_depth_kernel, _weak_box_sums,
+    classify_nb, moment_nb, occluded_nb, suppress_nb, surface_depth_nb, weak_box_sums_nb,
 )
 from synergrasp.capture.markers.settings import DetectorSettings
 
@@ -38,7 +38,7 @@ def _moments(lab: np.ndarray, k: int, px: np.ndarray, py: np.ndarray, prob: np.n
     count in proportion to how blue they are; the shape uses binary moments (+1/12 px² per pixel
     for its own extent).
     """
-    m = _moment_kernel(lab, k, px, py, prob, sat)
+    m = moment_nb(lab, k, px, py, prob, sat)
     return _Moments(area=m[0], cx=m[1], cy=m[2], length=m[3], aspect=m[4], fill=m[5], color=m[6])
 
 
@@ -106,7 +106,7 @@ def _classify(hsv: np.ndarray, model: ColorModel, threshold: float
     box cost twice as much."""
     mask = np.zeros(hsv.shape[:2], np.uint8)
     pmap = np.zeros(hsv.shape[:2], np.uint8)
-    x0, y0, x1, y1 = _classify_kernel(hsv, model.lut, model.gate_low, model.gate_high,
+    x0, y0, x1, y1 = classify_nb(hsv, model.lut, model.gate_low, model.gate_high,
                                       int(np.ceil(threshold * 255)), mask, pmap)
     if x1 < 0:
         return None
@@ -122,7 +122,7 @@ def _surround_mean(pmap: np.ndarray, stats: np.ndarray, own_sum: np.ndarray, own
     stats: (k, 5) cv2 component stats; own_sum, own_count: (k,) sum of the blob's own weak
     probabilities (0–255) and their number.
     """
-    total, n = _weak_box_sums(pmap, np.ascontiguousarray(stats[:, :4], dtype=np.int64), strong * 255.0)
+    total, n = weak_box_sums_nb(pmap, np.ascontiguousarray(stats[:, :4], dtype=np.int64), strong * 255.0)
     n -= own_count
     return np.where(n > 0, (total - own_sum) / np.maximum(n, 1), 0.0)
 
@@ -156,7 +156,7 @@ def _grouped_surface_depth(group: np.ndarray, values: np.ndarray, k: int,
     change nothing) but averages half the pixels, so it resolves depth finer than the sensor's
     quantisation step.
     """
-    return _surface_depth_kernel(np.ascontiguousarray(group, dtype=np.intp), np.ascontiguousarray(values, dtype=np.float64),
+    return surface_depth_nb(np.ascontiguousarray(group, dtype=np.intp), np.ascontiguousarray(values, dtype=np.float64),
                                  k, float(valid_range[0]), float(valid_range[1]), float(band))
 
 
@@ -168,7 +168,7 @@ def _occluded_fraction(depth: np.ndarray, u: np.ndarray, v: np.ndarray, radius: 
     """(k,) fraction of the valid ones of 16 depth samples on a circle of ``radius`` px around
     each blob that lie more than ``band`` m in front of the blob's depth z (0 where z is NaN or
     no sample is valid)."""
-    return _occluded_kernel(depth, u, v, radius, z, band, valid_range[0], valid_range[1], _RING_DIRECTIONS)
+    return occluded_nb(depth, u, v, radius, z, band, valid_range[0], valid_range[1], _RING_DIRECTIONS)
 
 
 def _ring_depth(depth: np.ndarray, u: float, v: float, radius: float, s: DetectorSettings) -> float:
@@ -200,5 +200,5 @@ def _suppress_duplicates(uv: np.ndarray, score: np.ndarray, radius: float) -> np
     """Indices of detections kept when those within ``radius`` px of a better one are dropped."""
     if len(uv) < 2:
         return np.arange(len(uv))
-    return _suppress_kernel(np.ascontiguousarray(uv, dtype=np.float64), np.ascontiguousarray(score, dtype=np.float64),
+    return suppress_nb(np.ascontiguousarray(uv, dtype=np.float64), np.ascontiguousarray(score, dtype=np.float64),
                             float(radius))

@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 
 from synergrasp.capture.color_model import ColorModel, color_histogram
-from synergrasp.capture.markers._kernels import _gather
+from synergrasp.capture.markers._kernels import gather_nb
 from synergrasp.capture.markers.blobs import (
     _classify, _components, _crowded_specks, _fill_holes, _grouped_surface_depth, _moments, _occluded_fraction,
     _ring_depth, _split_chain, _split_touching, _suppress_duplicates, _surround_mean,
@@ -255,7 +255,7 @@ class MarkerDetector:
             nb, labels, bstats = _components(mask, 8)
             if nb < 2:
                 continue
-            pixels.append(_gather(labels, pmap, mhsv, no_depth if mdepth is None else mdepth, mdepth is not None, k))
+            pixels.append(gather_nb(labels, pmap, mhsv, no_depth if mdepth is None else mdepth, mdepth is not None, k))
             stats.append(bstats[1:])
             surrounds.append((pmap, bstats[1:], k))
             k += nb - 1

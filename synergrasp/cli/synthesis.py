@@ -46,8 +46,9 @@ def check_request(scene, settings) -> None:
     import numpy as np
 
     from synergrasp.robot.arm import load_arm
-    from synergrasp.synthesis.bounds import table_one
     from synergrasp.robot_hand.model import hand_model
+    from synergrasp.synthesis.bounds import table_one
+    from synergrasp.synthesis.variables import WRIST_XYZ
 
     arm, hand = load_arm(), hand_model()
     shoulder = np.asarray(settings.robot_base_world["xyz"], float) + [0.0, 0.0, arm.shoulder_height]
@@ -65,7 +66,7 @@ def check_request(scene, settings) -> None:
         raise SynthesisError(f"--fixed-wrist at {wrist.tolist()} m is beyond the arm's reach "
                              f"({arm.reach + arm.flange_offset:.2f} m from its shoulder)")
     box = table_one(scene.target, hand.l_hand, hand.h_hand, np.array([[-2.0, 2.0]] * 2), settings.bounds)
-    for name, value, lo, hi in zip(("x", "y", "z"), wrist, box.lower[2:5], box.upper[2:5]):
+    for name, value, lo, hi in zip(("x", "y", "z"), wrist, box.lower[WRIST_XYZ], box.upper[WRIST_XYZ]):
         if not lo - 1e-9 <= value <= hi + 1e-9:
             raise SynthesisError(f"--fixed-wrist {name} = {value:g} m lies outside the bounds' {name} interval "
                                  f"[{lo:.3f}, {hi:.3f}] m for this object: the hand could not reach it from there")
