@@ -102,14 +102,14 @@ class SessionWriter:
             schemas = {"color": color_schema, "depth": ros2msg.IMAGE, "info": ros2msg.CAMERA_INFO}
             ids = {
                 name: self._mcap.register_schema(name, "ros2msg", ros2msg.SCHEMAS[name].encode())
-                for name in set(schemas.values())
+                for name in dict.fromkeys(schemas.values())   # in the topics' order: the same bytes every run
             }
             message_encoding = "cdr"
         else:
             color_schema = foxglove.COMPRESSED_IMAGE if self._compressed else foxglove.RAW_IMAGE
             schemas = {"color": color_schema, "depth": foxglove.RAW_IMAGE, "info": foxglove.CAMERA_CALIBRATION}
             ids = {name: self._mcap.register_schema(name, "protobuf", foxglove.schema_data(name))
-                   for name in set(schemas.values())}
+                   for name in dict.fromkeys(schemas.values())}
             message_encoding = "protobuf"
         self._channels = {
             key: self._mcap.register_channel(self.topics[key], message_encoding, ids[schemas[key]])

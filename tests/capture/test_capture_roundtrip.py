@@ -215,3 +215,24 @@ def test_16uc1_every_millimetre_value_is_the_nearest_float32_metre():
     np.testing.assert_array_equal(little, expected)
     np.testing.assert_array_equal(big, expected)
     assert little.dtype == np.float32
+
+
+@pytest.mark.parametrize("profile", ["ros2", "foxglove"])
+def test_the_same_session_is_the_same_bytes_whatever_the_hash_seed(tmp_path, profile):
+    """The writer numbers its schemas in the topics' order, not in a set's (which Python's string
+    hashing reorders from one process to the next)."""
+    import os
+    import subprocess
+    import sys
+
+    script = ("import sys, numpy as np\n"
+              "from synergrasp.capture.camera import Intrinsics\n"
+              "from synergrasp.capture.writer import SessionWriter\n"
+              f"with SessionWriter(sys.argv[1], Intrinsics(8, 6, 5.0, 5.0, 3.5, 2.5), profile={profile!r}) as w:\n"
+              "    w.write(1_000_000_000, np.zeros((6, 8, 3), np.uint8), np.ones((6, 8), np.float32))\n")
+    out = []
+    for seed in ("1", "2", "3"):
+        path = tmp_path / f"s{seed}.mcap"
+        subprocess.run([sys.executable, "-c", script, str(path)], check=True, env={**os.environ, "PYTHONHASHSEED": seed})
+        out.append(path.read_bytes())
+    assert out[0] == out[1] == out[2]
