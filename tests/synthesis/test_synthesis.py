@@ -26,6 +26,7 @@ from synergrasp.synthesis.objects import Cylinder, Scene, Sphere, catalogue_scen
 from synergrasp.synthesis.plan import GraspPlan, load_plan
 from synergrasp.synthesis.planner import PlannerSettings, build_problem, candidates, load_synergies, plan
 from synergrasp.synthesis.selection import _palm_grasp, _thumb_opposes
+from synergrasp.synthesis.variables import N_VARIABLES, WRIST_XYZ
 
 HAND = hand_model()
 #: The tests of mechanics plan with a fixed synergy set of hand-made DLR postures (the package's
@@ -510,3 +511,15 @@ def test_closing_stops_at_the_stand(mesh_target, tmp_path):
     assert clearance[3:6].min() < 2e-3                 # the index stopped at the stand ...
     assert closed.q[4] < HAND.upper[4] - 0.1            # ... well before its limit
     assert closed.contacts == []                        # the stand is no contact with the object
+
+
+def test_a_start_that_meets_the_object_every_time_is_one_line_naming_it():
+    from synergrasp.synthesis.annealing import _describe_failure
+
+    scene = catalogue_scene("ball")
+    problem, _ = build_problem(scene, load_synergies(), PlannerSettings())
+    X = np.random.default_rng(0).uniform(problem.bounds.lower, problem.bounds.upper, (50, N_VARIABLES))
+    X[:, WRIST_XYZ] = scene.target.centre   # the wrist inside the ball: every draw meets it
+    message = _describe_failure(problem, problem.region, X, 50)
+    assert "\n" not in message and message.startswith("no collision-free start in 50 draws")
+    assert "every draw meets the ball or its stand (100 %" in message
