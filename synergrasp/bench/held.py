@@ -11,8 +11,8 @@ plan count as not held.
 - :func:`held_figures`: the planner's own choice (no ``--verify``) per object and seed;
 - :func:`predictor_figures`: every closed candidate of a plan's first chain (16 per plan,
   ``candidates(..., every=True)``), predicted to hold when its hold margin (synthesis/hold.py) is
-  ≥ 1, against its simulated outcome: precision = predicted and held / predicted, recall =
-  predicted and held / held.
+  ≥ 1, against its simulated outcome (the candidates of a plan rolled out together,
+  robot/rollout.py): precision = predicted and held / predicted, recall = predicted and held / held.
 """
 
 from __future__ import annotations
@@ -23,8 +23,45 @@ import numpy as np
 CATALOGUE = ("ball", "cylinder", "box", "can", "bottle", "tennis_ball", "cube")
 
 
+#: A plan's contact link (synthesis/closing.py) -> the simulation's geom (robot/mjcf.py).
+SIM_LINK = {"proximal": "mcp_link", "medial": "pip_link", "distal": "dip_link"}
+
+
+def sim_link(name: str) -> str:
+    """The MuJoCo geom of a planned contact's link: ``index_distal`` -> ``index_dip_link``, ``palm`` -> ``palm_box``."""
+    if name == "palm":
+        return "palm_box"
+    finger, part = name.split("_")
+    return f"{finger}_{SIM_LINK[part]}"
+
+
+def closing_divergence(plan, report) -> dict:
+    """How the simulated closing differs from the planned one, for one plan and its execution report
+    (at the end of closing and the envelop, before the lift): the flexion joints' largest and mean
+    |simulated − planned| (rad), the planned contact links the simulation touched with, those it
+    did not, the links only it touched, the links' overlap (Jaccard: shared / either), how far the
+    object moved before the lift (mm), the envelop's wrist travel (mm), and the share of the object's
+    support load (table, stand) in its contacts' normal forces."""
+    from synergrasp.robot.hand import JOINT_NAMES
+
+    flex = [n for n in JOINT_NAMES if not n.endswith("_abd")]
+    dq = np.array([report.closed_posture[n] - plan.closed[n] for n in flex])
+    planned = {sim_link(c["link"]) for c in plan.closed_contacts}
+    simulated = set(report.closed_links)
+    loads = report.contact_loads_closed or {}
+    total = sum(v["normal_n"] for v in loads.values())
+    support = sum(v["normal_n"] for k, v in loads.items() if k == "table" or k.startswith("stand"))
+    return {"joint_error_max_rad": float(np.abs(dq).max()), "joint_error_mean_rad": float(np.abs(dq).mean()),
+            "links_shared": sorted(planned & simulated), "links_planned_only": sorted(planned - simulated),
+            "links_sim_only": sorted(simulated - planned),
+            "links_jaccard": len(planned & simulated) / len(planned | simulated) if planned | simulated else 1.0,
+            "object_moved_mm": 1e3 * float(report.object_moved_before_lift_m),
+            "envelop_mm": 1e3 * float(report.envelop_travel_m), "support_load_share": support / total if total > 0 else 0.0}
+
+
 def _run(plan, settings) -> dict:
-    """One plan executed: {held, lifted, sim_ok, refused, wrist_error_mm, clik_error_mm, failed_axes}."""
+    """One plan executed: {held, lifted, sim_ok, refused, wrist_error_mm, clik_error_mm, failed_axes,
+    divergence (:func:`closing_divergence`)}."""
     from synergrasp.errors import SynergraspError
     from synergrasp.robot.execute import execute
 
@@ -34,7 +71,26 @@ def _run(plan, settings) -> dict:
         return {"held": False, "lifted": False, "sim_ok": True, "refused": str(exc)}
     return {"held": bool(r.held), "lifted": bool(r.lifted), "sim_ok": bool(r.sim_ok), "sim_problem": r.sim_problem,
             "wrist_error_mm": 1e3 * r.wrist_position_error_m, "clik_error_mm": 1e3 * r.clik_final_position_error_m,
-            "failed_axes": [a["axis"] for a in r.disturbance["per_axis"] if not a["passed"]]}
+            "failed_axes": [a["axis"] for a in r.disturbance["per_axis"] if not a["passed"]],
+            "divergence": closing_divergence(plan, r)}
+
+
+def divergence_summary(rows: list[dict]) -> dict:
+    """Medians over the executed rows' :func:`closing_divergence` (refused plans left out), and how
+    often a planned contact link was not touched in the simulation, with the held and the not held apart."""
+    run = [r["divergence"] for r in rows if "divergence" in r]
+    if not run:
+        return {"plans": 0}
+    med = lambda key, sel=run: float(np.median([d[key] for d in sel])) if sel else float("nan")  # noqa: E731
+    held = [r["divergence"] for r in rows if "divergence" in r and r["held"]]
+    lost = [r["divergence"] for r in rows if "divergence" in r and not r["held"]]
+    return {"plans": len(run), **{f"median_{k}": med(k) for k in ("joint_error_max_rad", "joint_error_mean_rad",
+                                                                  "links_jaccard", "object_moved_mm", "envelop_mm",
+                                                                  "support_load_share")},
+            "median_links_jaccard_held": med("links_jaccard", held), "median_links_jaccard_not_held": med("links_jaccard", lost),
+            "median_support_load_share_held": med("support_load_share", held),
+            "median_support_load_share_not_held": med("support_load_share", lost),
+            "plans_missing_a_planned_link": sum(bool(d["links_planned_only"]) for d in run)}
 
 
 def _cases(objects, seeds, mesh_folder, planning):
@@ -49,12 +105,16 @@ def _cases(objects, seeds, mesh_folder, planning):
             yield name, seed, planning(scene, syn, PlannerSettings, seed)
 
 
-def held_figures(objects=CATALOGUE, seeds=range(10), rank: str = "hold", mesh_folder=None) -> dict:
-    """The planner's own choice (``PlannerSettings(seed, rank)``) per object and seed, executed:
-    held_rate, lift_success_rate, the worst wrist errors (mm), one row per plan. ``mesh_folder``: the
-    objects are that folder's NAME.stl meshes."""
+def held_figures(objects=CATALOGUE, seeds=range(10), rank: str | None = None, mesh_folder=None) -> dict:
+    """The planner's own choice (``PlannerSettings(seed, rank)``; rank None: the planner's default,
+    the one ``synthesize`` uses) per object and seed, executed: held_rate, lift_success_rate, the
+    worst wrist errors (mm), how the simulated closing differed from the planned one
+    (``closing_divergence``), one row per plan. ``mesh_folder``: the objects are that folder's NAME.stl meshes."""
     from synergrasp.robot.execute import ExecuteSettings
     from synergrasp.synthesis.planner import plan
+    from synergrasp.synthesis.selection import SelectionSettings
+
+    rank = rank or SelectionSettings().rank
 
     settings, rows = ExecuteSettings(skip_reach=True), []
     for name, seed, p in _cases(objects, seeds, mesh_folder,
@@ -71,21 +131,30 @@ def held_figures(objects=CATALOGUE, seeds=range(10), rank: str = "hold", mesh_fo
         "max_clik_error_mm": float(max((r["clik_error_mm"] for r in run), default=float("nan"))),
         "wrist_within_1mm": all(r["wrist_error_mm"] <= 1.0 and r["clik_error_mm"] <= 1.0 for r in run),
         "per_object": {n: float(np.mean([r["held"] for r in rows if r["object"] == n])) for n in objects},
+        "closing_divergence": divergence_summary(rows),
         "rank": rank, "seeds": [int(s) for s in seeds], "rows": rows,
     }
 
 
 def predictor_figures(objects=CATALOGUE, seeds=(100, 101), mesh_folder=None) -> dict:
-    """The hold predictor against simulation over every closed candidate of each plan's first chain."""
+    """The hold predictor against simulation over every closed candidate of each plan's first chain.
+    A plan's candidates are executed together as parallel MuJoCo rollouts from the reach's end
+    (robot/rollout.py: the executor's phases, control laws and verdicts, its controllers sampled
+    every 5 ms; about a tenth of the executor's CPU time, which makes a few hundred candidates a
+    matter of minutes)."""
     from synergrasp.robot.execute import ExecuteSettings
+    from synergrasp.robot.rollout import rollout_executions
     from synergrasp.synthesis.planner import candidates
 
     settings, rows = ExecuteSettings(skip_reach=True), []
     for name, seed, every in _cases(objects, seeds, mesh_folder, lambda scene, syn, ps, seed: list(
             candidates(scene, syn, ps.flat(seed=seed, rank="hold"), every=True))):
-        for p in every:
+        for p, o in zip(every, rollout_executions(every, settings)):
+            outcome = ({"held": False, "lifted": False, "sim_ok": True, "refused": o.refused} if o.refused else
+                       {"held": bool(o.held), "lifted": bool(o.lifted), "sim_ok": o.sim_problem is None,
+                        "sim_problem": o.sim_problem})
             rows.append({"object": name, "seed": seed, "rank": p.selection["rank"], "margin": p.hold_margin,
-                         "predicted": bool(p.selection["holds"]), "contacts": p.contacts, **_run(p, settings)})
+                         "predicted": bool(p.selection["holds"]), "contacts": p.contacts, **outcome})
     predicted = np.array([r["predicted"] for r in rows], dtype=bool)
     held = np.array([r["held"] for r in rows], dtype=bool)
     both = int((predicted & held).sum())

@@ -160,3 +160,29 @@ def test_the_envelop_adds_the_palm_where_the_executor_brings_it():
     assert enveloped(HAND, ball, R, t - [0, 0.1, 0], fingers) == fingers            # 12 cm short: beyond it
     with_palm = fingers + [{"link": "palm", "point": [0.0, -0.03, 0.13], "normal": [0.0, -1.0, 0.0]}]
     assert enveloped(HAND, ball, R, t, with_palm) == with_palm                       # the palm already touches
+
+
+def test_closing_divergence_compares_the_planned_closing_with_the_simulated_one():
+    from types import SimpleNamespace
+
+    from synergrasp.bench.held import closing_divergence, divergence_summary, sim_link
+
+    assert [sim_link(n) for n in ("thumb_proximal", "index_medial", "ring_distal", "palm")] == [
+        "thumb_mcp_link", "index_pip_link", "ring_dip_link", "palm_box"]
+    closed = {n: 0.3 for n in JOINT_NAMES}
+    sim = dict(closed, index_mcp=0.8, index_abd=1.0)          # abductions are left out
+    plan = SimpleNamespace(closed=closed, closed_contacts=[{"link": "thumb_distal"}, {"link": "index_distal"}])
+    report = SimpleNamespace(closed_posture=sim, closed_links=["index_dip_link", "palm_box", "ring_mcp_link"],
+                             contact_loads_closed={"table": {"normal_n": 3.0}, "palm_box": {"normal_n": 1.0}},
+                             object_moved_before_lift_m=0.012, envelop_travel_m=0.03)
+    d = closing_divergence(plan, report)
+    assert d["joint_error_max_rad"] == pytest.approx(0.5) and d["joint_error_mean_rad"] == pytest.approx(0.05)
+    assert d["links_shared"] == ["index_dip_link"] and d["links_planned_only"] == ["thumb_dip_link"]
+    assert d["links_sim_only"] == ["palm_box", "ring_mcp_link"] and d["links_jaccard"] == pytest.approx(0.25)
+    assert d["object_moved_mm"] == pytest.approx(12.0) and d["envelop_mm"] == pytest.approx(30.0)
+    assert d["support_load_share"] == pytest.approx(0.75)
+    rows = [{"held": True, "divergence": d}, {"held": False, "refused": "unreachable"}]
+    s = divergence_summary(rows)
+    assert s["plans"] == 1 and s["median_links_jaccard_held"] == pytest.approx(0.25)
+    assert np.isnan(s["median_links_jaccard_not_held"]) and s["plans_missing_a_planned_link"] == 1
+    assert divergence_summary([{"held": False, "refused": "x"}]) == {"plans": 0}
