@@ -1,7 +1,7 @@
 """The compiled (numba) kernels of synthesis's collisions and annealing, one candidate at a time.
 
 Their numpy twins, vectorised over candidates, stay beside the geometry they compute
-(collisions.py, annealing.py); tests/synthesis/test_synthesis_kernels.py checks that both agree. Every kernel's
+(objects.py, quality.py, collisions.py, annealing.py); tests/synthesis/test_synthesis_kernels.py checks that both agree. Every kernel's
 name ends in ``_nb``. The annealing kernels take the hand, synergies and scene arrays as one
 :class:`Kernel` (a NamedTuple, which numba reads field by field) instead of fifteen positional arrays.
 The hand's own kernels (forward kinematics, eq. 4, link vs link and link vs palm) are shared with the
@@ -26,8 +26,8 @@ from synergrasp.robot_hand._kernels import (
     GOLDEN, GOLDEN_STEPS, box_sdf_nb, checks_palm_nb, forward_nb, pair_clearance_nb, palm_link_clearance_nb, posture_nb,
     rpy_matrix_nb, self_collides_nb,
 )
-from synergrasp.synthesis.objects import MESH, SPHERE, solid_sdf
-from synergrasp.synthesis.quality import quality_nb
+from synergrasp.synthesis._field_kernels import field_sdf_nb
+from synergrasp.synthesis.objects import CYLINDER, MESH, SPHERE
 
 #: Clearances skip a solid whose bounding sphere is farther than this (m) and report that lower
 #: bound instead: decisions near contact always see exact numbers.
@@ -79,29 +79,29 @@ def _segment_clearance_nb(s, ax, ay, az, bx, by, bz):
         n = max(int(math.ceil(math.sqrt(dx * dx + dy * dy + dz * dz) / MESH_SEGMENT_STEP)), 1)
         arg = 0
         for i in range(n + 1):
-            f = solid_sdf(s, ax + i / n * dx, ay + i / n * dy, az + i / n * dz)[0]
+            f = solid_sdf_nb(s, ax + i / n * dx, ay + i / n * dy, az + i / n * dz)[0]
             if f < best:
                 best, arg = f, i
         lo, hi = max(arg - 1, 0) / n, min(arg + 1, n) / n
     x1 = hi - GOLDEN * (hi - lo)
     x2 = lo + GOLDEN * (hi - lo)
-    f1 = solid_sdf(s, ax + x1 * dx, ay + x1 * dy, az + x1 * dz)[0]
-    f2 = solid_sdf(s, ax + x2 * dx, ay + x2 * dy, az + x2 * dz)[0]
+    f1 = solid_sdf_nb(s, ax + x1 * dx, ay + x1 * dy, az + x1 * dz)[0]
+    f2 = solid_sdf_nb(s, ax + x2 * dx, ay + x2 * dy, az + x2 * dz)[0]
     for _ in range(GOLDEN_STEPS):
         if f1 < f2:
             hi = x2
             x2, f2 = x1, f1
             x1 = hi - GOLDEN * (hi - lo)
-            f1 = solid_sdf(s, ax + x1 * dx, ay + x1 * dy, az + x1 * dz)[0]
+            f1 = solid_sdf_nb(s, ax + x1 * dx, ay + x1 * dy, az + x1 * dz)[0]
         else:
             lo = x1
             x1, f1 = x2, f2
             x2 = lo + GOLDEN * (hi - lo)
-            f2 = solid_sdf(s, ax + x2 * dx, ay + x2 * dy, az + x2 * dz)[0]
+            f2 = solid_sdf_nb(s, ax + x2 * dx, ay + x2 * dy, az + x2 * dz)[0]
     m = min(f1, f2)
-    m = min(m, solid_sdf(s, ax, ay, az)[0])
+    m = min(m, solid_sdf_nb(s, ax, ay, az)[0])
     m = min(m, best)
-    return min(m, solid_sdf(s, bx, by, bz)[0])
+    return min(m, solid_sdf_nb(s, bx, by, bz)[0])
 
 
 
@@ -122,7 +122,7 @@ def link_solid_clearance_nb(seg, k, radius, solids):
             best = min(best, reach)
             continue
         # the sdf is 1-Lipschitz: its value at the midpoint bounds it along the segment
-        reach = solid_sdf(sol, mx, my, mz)[0] - half - radius
+        reach = solid_sdf_nb(sol, mx, my, mz)[0] - half - radius
         if reach > EXACT_WITHIN:
             best = min(best, reach)
         else:
@@ -184,7 +184,7 @@ def palm_clearances_nb(R, t, palm_centre, palm_half, palm_samples, solids):
             x = R[0, 0] * p[0] + R[0, 1] * p[1] + R[0, 2] * p[2] + t[0]
             y = R[1, 0] * p[0] + R[1, 1] * p[1] + R[1, 2] * p[2] + t[1]
             z = R[2, 0] * p[0] + R[2, 1] * p[1] + R[2, 2] * p[2] + t[2]
-            best = min(best, solid_sdf(sol, x, y, z)[0])
+            best = min(best, solid_sdf_nb(sol, x, y, z)[0])
         best = min(best, sol[7] + EXACT_WITHIN)
     return best, zmin
 
@@ -389,3 +389,69 @@ def _propose_batch_nb(cur, lo, hi, free, gen_t0, decay, max_redraws, k):
         qn[i], h = _propose_nb(cur[i], lo, hi, free, gen_t0, decay, max_redraws, cand[i], k, q, R, seg, contacts, normals)
         hits += h
     return cand, qn, hits
+
+
+# --- the packed solids' signed distance and eq. 2 (objects.py, quality.py) -----------------------
+
+
+@njit(cache=True)
+def solid_sdf_nb(s, px, py, pz):
+    """Signed distance (m) and unit gradient of packed solid ``s`` (8,) at one point; mirrors ``sdf_and_gradient``."""
+    vx = px - s[1]
+    vy = py - s[2]
+    vz = pz - s[3]
+    kind = int(s[0])
+    if kind == SPHERE:
+        r = math.sqrt(vx * vx + vy * vy + vz * vz)
+        if r > 1e-12:
+            return r - s[4], vx / r, vy / r, vz / r
+        return -s[4], 0.0, 0.0, 1.0
+    if kind == CYLINDER:
+        rho = math.sqrt(vx * vx + vy * vy)
+        rx, ry = 1.0, 0.0
+        if rho > 1e-12:
+            rx, ry = vx / rho, vy / rho
+        az = 1.0 if vz >= 0 else -1.0
+        dr = rho - s[4]
+        dz = abs(vz) - s[5]
+        if dr > 0 or dz > 0:
+            a = max(dr, 0.0)
+            b = max(dz, 0.0)
+            o = math.sqrt(a * a + b * b)
+            return o, rx * a / o, ry * a / o, az * b / o
+        if dr >= dz:
+            return dr, rx, ry, 0.0
+        return dz, 0.0, 0.0, az
+    if kind == MESH:
+        return field_sdf_nb(s, px, py, pz)
+    qx = abs(vx) - s[4]
+    qy = abs(vy) - s[5]
+    qz = abs(vz) - s[6]
+    sx = 1.0 if vx >= 0 else -1.0
+    sy = 1.0 if vy >= 0 else -1.0
+    sz = 1.0 if vz >= 0 else -1.0
+    if qx > 0 or qy > 0 or qz > 0:
+        ax, ay, az2 = max(qx, 0.0), max(qy, 0.0), max(qz, 0.0)
+        o = math.sqrt(ax * ax + ay * ay + az2 * az2)
+        return o, sx * ax / o, sy * ay / o, sz * az2 / o
+    if qx >= qy and qx >= qz:
+        return qx, sx, 0.0, 0.0
+    if qy >= qz:
+        return qy, 0.0, sy, 0.0
+    return qz, 0.0, 0.0, sz
+
+
+@njit(cache=True)
+def quality_nb(target, contacts, normals, alpha):
+    """Q of one candidate: target a packed solid's row (objects.pack_solids: (8,), a mesh's wider),
+    contacts and normals (C, 3)."""
+    q = 0.0
+    for i in range(contacts.shape[0]):
+        d, gx, gy, gz = solid_sdf_nb(target, contacts[i, 0], contacts[i, 1], contacts[i, 2])
+        dist = abs(d)
+        if dist > 0:
+            # o = -d·g, so ô = -sign(d)·g
+            s = -1.0 if d > 0 else 1.0
+            cos = s * (normals[i, 0] * gx + normals[i, 1] * gy + normals[i, 2] * gz)
+            q += dist / alpha + 1.0 - cos
+    return q

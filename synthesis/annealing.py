@@ -253,12 +253,12 @@ def anneal(problem: Problem, settings: AnnealSettings = AnnealSettings(), seed: 
                         kept_x=kept_x[filled][order], kept_q=kept_q[filled][order])
 
 
-def _ingber_np(t: np.ndarray, u: np.ndarray) -> np.ndarray:
+def _ingber(t: np.ndarray, u: np.ndarray) -> np.ndarray:
     y = t * ((1.0 + 1.0 / t) ** np.abs(2.0 * u - 1.0) - 1.0)
     return np.where(u < 0.5, -y, y)
 
 
-def _components_np(X, lo, hi, todo, gen_t, rng):
+def _components(X, lo, hi, todo, gen_t, rng):
     """Ingber's draws about X (N, 8) of the components ``todo`` (N, 8) bool, redrawn while they leave [lo, hi]."""
     span = hi - lo
     out = X.copy()
@@ -266,7 +266,7 @@ def _components_np(X, lo, hi, todo, gen_t, rng):
     for _ in range(BOUND_REDRAWS):
         if not todo.any():
             break
-        v = X + _ingber_np(np.broadcast_to(gen_t, X.shape), rng.random(X.shape)) * span
+        v = X + _ingber(np.broadcast_to(gen_t, X.shape), rng.random(X.shape)) * span
         ok = todo & (v >= lo) & (v <= hi)
         out[ok] = v[ok]
         todo &= ~ok
@@ -275,10 +275,10 @@ def _components_np(X, lo, hi, todo, gen_t, rng):
     return out
 
 
-def _neighbours_np(X, lo, hi, free, gen_t, rng, region: FreeRegion):
+def _neighbours(X, lo, hi, free, gen_t, rng, region: FreeRegion):
     """The numpy twin of ``_neighbour_nb`` over the rows of X (N, 8): inside the bounds, the amplitudes
     in ``region``'s open cells (redrawn, then the current pair kept)."""
-    out = _components_np(X, lo, hi, np.broadcast_to(free, X.shape), gen_t, rng)
+    out = _components(X, lo, hi, np.broadcast_to(free, X.shape), gen_t, rng)
     if not free[AMPLITUDES].any():
         return out
     amplitudes = np.zeros(N_VARIABLES, dtype=bool)
@@ -288,17 +288,17 @@ def _neighbours_np(X, lo, hi, free, gen_t, rng, region: FreeRegion):
         closed = np.flatnonzero(~region.open(out[:, AMPLITUDES]))
         if not closed.size:
             return out
-        drawn = _components_np(X[closed], lo, hi, np.broadcast_to(amplitudes, (closed.size, N_VARIABLES)), gen_t, rng)
+        drawn = _components(X[closed], lo, hi, np.broadcast_to(amplitudes, (closed.size, N_VARIABLES)), gen_t, rng)
         out[np.ix_(closed, moved)] = drawn[:, moved]
     closed = ~region.open(out[:, AMPLITUDES])
     out[closed, AMPLITUDES] = X[closed, AMPLITUDES]
     return out
 
 
-def _propose_np(problem: Problem, cur, gen_t, max_redraws, rng):
+def _propose(problem: Problem, cur, gen_t, max_redraws, rng):
     """The numpy twin of :func:`_propose_batch_nb` (meshes)."""
     lo, hi = problem.bounds.lower, problem.bounds.upper
-    cand = _neighbours_np(cur, lo, hi, problem.free, gen_t, rng, problem.region)
+    cand = _neighbours(cur, lo, hi, problem.free, gen_t, rng, problem.region)
     qn = np.full(cur.shape[0], np.inf)
     todo = np.ones(cur.shape[0], dtype=bool)
     hits = 0
@@ -307,7 +307,7 @@ def _propose_np(problem: Problem, cur, gen_t, max_redraws, rng):
         if idx.size == 0:
             break
         if redraw > 0:
-            cand[idx] = _neighbours_np(cur[idx], lo, hi, problem.free, gen_t * REDRAW_SHRINK**redraw, rng, problem.region)
+            cand[idx] = _neighbours(cur[idx], lo, hi, problem.free, gen_t * REDRAW_SHRINK**redraw, rng, problem.region)
         qn[idx] = problem.costs(cand[idx])
         hit = ~np.isfinite(qn[idx])
         hits += int(hit.sum())
@@ -342,7 +342,7 @@ def anneal_batched(problem: Problem, settings: AnnealSettings = AnnealSettings()
         if problem.compiled:
             cand, qn, h = _propose_batch_nb(cur, lo, hi, problem.free, gen_t0, decay, int(settings.max_redraws), kernel)
         else:
-            cand, qn, h = _propose_np(problem, cur, gen_t0 * decay, settings.max_redraws, rng)
+            cand, qn, h = _propose(problem, cur, gen_t0 * decay, settings.max_redraws, rng)
         hits += h
         dq = (qn - cur_q) * settings.energy_scale
         with np.errstate(over="ignore", invalid="ignore"):

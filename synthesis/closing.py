@@ -12,7 +12,8 @@
    or the table waits and goes on when that finger has moved away; closing ends when a round moves
    nothing.
 
-A link touches when its clearance to the object is within ``contact_distance`` (1 mm).
+A link touches when its clearance to the object is within ``contact_distance`` (1 mm). The closing
+runs compiled (_closing_kernels.py) for every scene packed for the kernels; :func:`_close` is its numpy path.
 """
 
 from __future__ import annotations
@@ -21,15 +22,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from numba import njit
-
 from synergrasp.checks import check_fields
 from synergrasp.errors import SynthesisError
-from synergrasp.robot_hand._kernels import forward_nb
 from synergrasp.robot_hand.model import FINGERS, LINK_NAMES, HandModel
-from synergrasp.synthesis._kernels import link_other_clearance_nb, link_solid_clearance_nb, palm_clearances_nb
+from synergrasp.synthesis._closing_kernels import PROBES, clearances_nb, close_nb, contact_points_nb
 from synergrasp.synthesis.collisions import CollisionSettings, check, segment_clearance
-from synergrasp.synthesis.objects import Scene, Solid, pack_solids, solid_sdf
+from synergrasp.synthesis.objects import Scene, Solid, pack_solids
 
 
 @dataclass(frozen=True)
@@ -63,7 +61,7 @@ class _Clearances:
             self.target = pack_solids([scene.target])
             self.obstacles = pack_solids(scene.obstacles)
             self.seg, self.contacts, self.normals = np.empty((15, 2, 3)), np.empty((11, 3)), np.empty((11, 3))
-            #: the arguments of :func:`_clearances_nb` between the posture and the finger
+            #: the arguments of :func:`clearances_nb` between the posture and the finger
             self.args = (self.R, self.t, hand.base_R, hand.base_p, hand.lengths, hand.radius, hand.palm_contact,
                          hand.palm_centre, hand.palm_half, hand.palm_samples, self.target, self.obstacles, self.seg,
                          self.contacts, self.normals)
@@ -84,29 +82,8 @@ class _Clearances:
             rep = check(h, pose, Scene(self.scene.name, self.scene.target, ()))
             return target, obst, rep.link_other[0], float(rep.palm_solid[0])
         out = np.empty((3, 15))
-        palm = _clearances_nb(q, *self.args, finger, out)
+        palm = clearances_nb(q, *self.args, finger, out)
         return out[0], out[1], out[2], palm
-
-
-@njit(cache=True)
-def _clearances_nb(q, R, t, base_R, base_p, lengths, radius, palm_contact, palm_centre, palm_half, palm_samples,
-                  target, obstacles, seg, contacts, normals, finger, out):
-    """Rows of out (3, 15): each link against the target, the obstacles, everything else; returns the palm's.
-
-    With ``finger`` ≥ 0 only that finger's links are computed (the others read +inf), and not the
-    palm (+inf): a finger's step needs neither, and the palm's surface samples cost the most.
-    """
-    forward_nb(q, R, t, base_R, base_p, lengths, radius, palm_contact, seg, contacts, normals)
-    for k in range(15):
-        if finger >= 0 and k // 3 != finger:
-            out[0, k] = out[1, k] = out[2, k] = np.inf
-            continue
-        out[0, k] = link_solid_clearance_nb(seg, k, radius, target)
-        out[1, k] = link_solid_clearance_nb(seg, k, radius, obstacles)
-        out[2, k] = link_other_clearance_nb(seg, k, R, t, radius, palm_centre, palm_half)
-    if finger >= 0:
-        return np.inf
-    return palm_clearances_nb(R, t, palm_centre, palm_half, palm_samples, target)[0]
 
 
 def _blocked_links(clear, links, tol) -> tuple[np.ndarray, np.ndarray]:
@@ -170,18 +147,18 @@ def close_hand(hand: HandModel, scene: Scene, q0: np.ndarray, R: np.ndarray, t: 
     q = hand.clamp(q0).copy()
     goal = _opposition_abduction(hand, scene.target, R, t) if settings.oppose_thumb else np.nan
     if measure.compiled:
-        q = _close_nb(q, hand.upper, goal, measure.args, np.empty((3, 15)), settings.step, settings.max_steps,
+        q = close_nb(q, hand.upper, goal, measure.args, np.empty((3, 15)), settings.step, settings.max_steps,
                       settings.bisections, settings.collision.tolerance)
     else:
-        q = _close_py(hand, q, goal, measure, settings)
+        q = _close(hand, q, goal, measure, settings)
     target, _, _, palm = measure(q)
     contacts = _contacts(hand, scene, measure.seg, measure.R, measure.t, target, palm, settings.contact_distance,
                          measure.target if measure.compiled else None)
     return ClosingResult(q, target, palm, contacts)
 
 
-def _close_py(hand: HandModel, q: np.ndarray, goal: float, measure, settings: ClosingSettings) -> np.ndarray:
-    """The closing of the module docstring for any scene (meshes); :func:`_close_nb` is the same
+def _close(hand: HandModel, q: np.ndarray, goal: float, measure, settings: ClosingSettings) -> np.ndarray:
+    """The closing of the module docstring for any scene (meshes); :func:`close_nb` is the same
     compiled for analytic ones (tests hold them equal)."""
     if not np.isnan(goal):
         goal = np.array([goal])
@@ -208,85 +185,6 @@ def _close_py(hand: HandModel, q: np.ndarray, goal: float, measure, settings: Cl
     return q
 
 
-@njit(cache=True)
-def _advance_nb(q, finger, j0, j1, goal0, goal1, step, tol, bisections, args, out):
-    """:func:`_advance` compiled: joints j0 (and j1 ≥ 0) of ``finger`` towards goal0 (goal1);
-    args: :attr:`_Clearances.args`. Returns (posture, touching mask (3,) over the finger's links,
-    other-blocked mask (3,))."""
-    first = 1 if (j0 % 3 == 2 and (j1 < 0 or j1 % 3 == 2)) else 0
-    a0 = q[j0] + min(max(goal0 - q[j0], -step), step)
-    a1 = q[j1] + min(max(goal1 - q[j1], -step), step) if j1 >= 0 else 0.0
-    trial = q.copy()
-    touch = np.zeros(3, np.bool_)
-    other = np.zeros(3, np.bool_)
-
-    def blocked(s, touch, other):
-        trial[j0] = q[j0] + s * (a0 - q[j0])
-        if j1 >= 0:
-            trial[j1] = q[j1] + s * (a1 - q[j1])
-        _clearances_nb(trial, *args, finger, out)
-        hit = False
-        for k in range(first, 3):
-            link = 3 * finger + k
-            touch[k] = out[0, link] <= 0.0 or out[1, link] <= 0.0
-            other[k] = out[2, link] < -tol
-            hit = hit or touch[k] or other[k]
-        return hit
-
-    if not blocked(1.0, touch, other):
-        return trial.copy(), touch, other
-    free, stop = 0.0, 1.0
-    t_mid, o_mid = np.zeros(3, np.bool_), np.zeros(3, np.bool_)
-    for _ in range(bisections):
-        mid = 0.5 * (free + stop)
-        if blocked(mid, t_mid, o_mid):
-            stop = mid
-            touch[:], other[:] = t_mid, o_mid
-        else:
-            free = mid
-    res = q.copy()
-    res[j0] = q[j0] + free * (a0 - q[j0])
-    if j1 >= 0:
-        res[j1] = q[j1] + free * (a1 - q[j1])
-    return res, touch, other
-
-
-@njit(cache=True)
-def _close_nb(q, upper, goal, args, out, step, max_steps, bisections, tol):
-    """:func:`_close_py` compiled for analytic scenes (args: :attr:`_Clearances.args`); goal NaN:
-    no thumb opposition."""
-    if not np.isnan(goal):
-        for _ in range(max_steps):
-            q, touch, other = _advance_nb(q, 0, 0, -1, goal, 0.0, step, tol, bisections, args, out)
-            if touch.any() or other.any() or abs(q[0] - goal) < 1e-12:
-                break
-    n = len(q) // 3
-    moving = np.full(n, 2)  # joints still driven: 2 = mcp and pip, 1 = pip alone, 0 = none
-    for _ in range(max_steps):
-        before = q.copy()
-        for f in range(n):
-            if moving[f] == 0:
-                continue
-            mcp, pip = 3 * f + 1, 3 * f + 2
-            if moving[f] == 2:
-                q, touch, _ = _advance_nb(q, f, mcp, pip, upper[mcp], upper[pip], step, tol, bisections, args, out)
-            else:
-                q, touch, _ = _advance_nb(q, f, pip, -1, upper[pip], 0.0, step, tol, bisections, args, out)
-            if touch.any():
-                # the object stops the proximal link's mcp, or the whole finger at a medial or distal link
-                moving[f] = 1 if (touch[0] and not touch[1] and not touch[2] and moving[f] == 2) else 0
-            elif q[pip] >= upper[pip] and (moving[f] == 1 or q[mcp] >= upper[mcp]):
-                moving[f] = 0
-            # blocked by another finger, the palm or the table: wait, that finger may move on
-        same = True
-        for i in range(len(q)):
-            if q[i] != before[i]:
-                same = False
-        if same:
-            break
-    return q
-
-
 def _contacts(hand, scene, seg, R, t, target, palm, distance, packed=None) -> list[dict]:
     """The touching links' contacts: the object's surface point nearest each link axis, and its normal.
     seg: (15, 2, 3) the links' axes (world) as the last clearances saw them; R, t: the hand's placement;
@@ -299,9 +197,9 @@ def _contacts(hand, scene, seg, R, t, target, palm, distance, packed=None) -> li
     if not names:
         return []
     if packed is not None:
-        surface, g = _contact_points_nb(seg, links, palm_points, packed[0])
+        surface, g = contact_points_nb(seg, links, palm_points, packed[0])
     else:
-        s = np.linspace(0.0, 1.0, _PROBES)[None, :, None]
+        s = np.linspace(0.0, 1.0, PROBES)[None, :, None]
         probes = [seg[links, 0][:, None, :] + s * (seg[links, 1] - seg[links, 0])[:, None, :]]
         if len(palm_points):
             probes.append(palm_points[None])
@@ -312,28 +210,3 @@ def _contacts(hand, scene, seg, R, t, target, palm, distance, packed=None) -> li
     return [{"link": n, "point": p.tolist(), "normal": v.tolist()} for n, p, v in zip(names, surface, g)]
 
 
-_PROBES = 41  # points along a link's axis searched for the one nearest the object
-
-
-@njit(cache=True)
-def _contact_points_nb(seg, links, palm_points, solid):
-    """:func:`_contacts`' surface points and normals (n, 3) compiled: per link the probe along its
-    axis nearest the packed solid, then the palm's sample nearest it (when palm_points is not empty)."""
-    n = len(links) + (1 if len(palm_points) else 0)
-    surface, normal = np.empty((n, 3)), np.empty((n, 3))
-    for i in range(n):
-        best, bx, by, bz = np.inf, 0.0, 0.0, 0.0
-        count = _PROBES if i < len(links) else len(palm_points)
-        for j in range(count):
-            if i < len(links):
-                a, b, u = seg[links[i], 0], seg[links[i], 1], j / (_PROBES - 1)
-                px, py, pz = a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1]), a[2] + u * (b[2] - a[2])
-            else:
-                px, py, pz = palm_points[j, 0], palm_points[j, 1], palm_points[j, 2]
-            d = solid_sdf(solid, px, py, pz)[0]
-            if d < best:
-                best, bx, by, bz = d, px, py, pz
-        d, gx, gy, gz = solid_sdf(solid, bx, by, bz)
-        surface[i, 0], surface[i, 1], surface[i, 2] = bx - d * gx, by - d * gy, bz - d * gz
-        normal[i, 0], normal[i, 1], normal[i, 2] = gx, gy, gz
-    return surface, normal

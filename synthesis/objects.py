@@ -4,7 +4,7 @@ The world frame (docs/conventions.md): origin on the table top, X along the reac
 Every solid rests on or above the table (z ≥ 0). A scene is the object to grasp plus the
 obstacles around it (the ball's stand); the table is the plane z = 0.
 
-Sphere, cylinder and box are analytic (and have a compiled twin, :func:`solid_sdf`, for the
+Sphere, cylinder and box are analytic (and have a compiled twin, ``_kernels.solid_sdf_nb``, for the
 annealing kernels); triangle meshes (STL/OBJ/PLY via trimesh, metres) are read through their signed
 distance field (distance_field.py: built once per mesh content and cached), which the same compiled
 kernels read, so a mesh plans at the analytic objects' speed. A mesh need not be watertight: its
@@ -18,10 +18,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from numba import njit
 
 from synergrasp.errors import SynthesisError
-from synergrasp.synthesis._field_kernels import field_sdf_nb
 from synergrasp.synthesis.distance_field import DistanceField, FieldSettings, build_field, cached_field, field_sdf
 
 
@@ -452,7 +450,7 @@ SPHERE, CYLINDER, BOX, MESH = 0, 1, 2, 3
 
 
 def pack_solids(solids) -> np.ndarray:
-    """The solids as an (n, 8) array for the compiled kernels (see :func:`solid_sdf`), wider when a
+    """The solids as an (n, 8) array for the compiled kernels (see ``_kernels.solid_sdf_nb``), wider when a
     mesh is among them (every row padded to the widest).
 
     Sphere: (r, 0, 0); cylinder: (r, h/2, 0); box: half sizes; mesh: its field's node counts, then
@@ -479,50 +477,3 @@ def pack_solids(solids) -> np.ndarray:
     for k, r in enumerate(rows):
         out[k, :len(r)] = r
     return out
-
-
-@njit(cache=True)
-def solid_sdf(s, px, py, pz):
-    """Signed distance (m) and unit gradient of packed solid ``s`` (8,) at one point; mirrors ``sdf_and_gradient``."""
-    vx = px - s[1]
-    vy = py - s[2]
-    vz = pz - s[3]
-    kind = int(s[0])
-    if kind == SPHERE:
-        r = math.sqrt(vx * vx + vy * vy + vz * vz)
-        if r > 1e-12:
-            return r - s[4], vx / r, vy / r, vz / r
-        return -s[4], 0.0, 0.0, 1.0
-    if kind == CYLINDER:
-        rho = math.sqrt(vx * vx + vy * vy)
-        rx, ry = 1.0, 0.0
-        if rho > 1e-12:
-            rx, ry = vx / rho, vy / rho
-        az = 1.0 if vz >= 0 else -1.0
-        dr = rho - s[4]
-        dz = abs(vz) - s[5]
-        if dr > 0 or dz > 0:
-            a = max(dr, 0.0)
-            b = max(dz, 0.0)
-            o = math.sqrt(a * a + b * b)
-            return o, rx * a / o, ry * a / o, az * b / o
-        if dr >= dz:
-            return dr, rx, ry, 0.0
-        return dz, 0.0, 0.0, az
-    if kind == MESH:
-        return field_sdf_nb(s, px, py, pz)
-    qx = abs(vx) - s[4]
-    qy = abs(vy) - s[5]
-    qz = abs(vz) - s[6]
-    sx = 1.0 if vx >= 0 else -1.0
-    sy = 1.0 if vy >= 0 else -1.0
-    sz = 1.0 if vz >= 0 else -1.0
-    if qx > 0 or qy > 0 or qz > 0:
-        ax, ay, az2 = max(qx, 0.0), max(qy, 0.0), max(qz, 0.0)
-        o = math.sqrt(ax * ax + ay * ay + az2 * az2)
-        return o, sx * ax / o, sy * ay / o, sz * az2 / o
-    if qx >= qy and qx >= qz:
-        return qx, sx, 0.0, 0.0
-    if qy >= qz:
-        return qy, 0.0, sy, 0.0
-    return qz, 0.0, 0.0, sz

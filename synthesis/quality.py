@@ -11,11 +11,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from synergrasp.checks import check_fields
 from synergrasp.errors import SynthesisError
-from synergrasp.synthesis.objects import Solid, solid_sdf
+from synergrasp.synthesis.objects import Solid
 
 
 @dataclass(frozen=True)
@@ -37,19 +36,3 @@ def _contact_terms(solid: Solid, contacts: np.ndarray, normals: np.ndarray, alph
 def quality(solid: Solid, contacts: np.ndarray, normals: np.ndarray, alpha: float = QualitySettings.alpha) -> np.ndarray:
     """Q (...,) of eq. 2 summed over the contacts (..., C, 3)."""
     return _contact_terms(solid, contacts, normals, alpha).sum(axis=-1)
-
-
-@njit(cache=True)
-def quality_nb(target, contacts, normals, alpha):
-    """Q of one candidate: target a packed solid's row (objects.pack_solids: (8,), a mesh's wider),
-    contacts and normals (C, 3)."""
-    q = 0.0
-    for i in range(contacts.shape[0]):
-        d, gx, gy, gz = solid_sdf(target, contacts[i, 0], contacts[i, 1], contacts[i, 2])
-        dist = abs(d)
-        if dist > 0:
-            # o = -d·g, so ô = -sign(d)·g
-            s = -1.0 if d > 0 else 1.0
-            cos = s * (normals[i, 0] * gx + normals[i, 1] * gy + normals[i, 2] * gz)
-            q += dist / alpha + 1.0 - cos
-    return q

@@ -44,14 +44,15 @@ def test_the_field_agrees_with_exact_distances_within_half_a_millimetre(shape, r
 
 
 def test_the_compiled_field_reads_as_the_numpy_one(rng):
-    from synergrasp.synthesis.objects import Mesh, pack_solids, solid_sdf
+    from synergrasp.synthesis._kernels import solid_sdf_nb
+    from synergrasp.synthesis.objects import Mesh, pack_solids
 
     mesh = trimesh.creation.torus(0.035, 0.012, 32, 16)
     solid = Mesh(mesh, "torus")
     row = pack_solids([solid])[0]
     p = rng.uniform(-0.08, 0.08, (300, 3))                     # inside the grid and beyond it
     d, g = solid.sdf_and_gradient(p)
-    compiled = np.array([solid_sdf(row, *q) for q in p])
+    compiled = np.array([solid_sdf_nb(row, *q) for q in p])
     np.testing.assert_allclose(compiled[:, 0], d, atol=1e-12)
     np.testing.assert_allclose(compiled[:, 1:], g, atol=1e-9)
 

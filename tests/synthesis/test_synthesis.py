@@ -12,7 +12,7 @@ from synergrasp.errors import FormatError, SynthesisError
 from synergrasp.synergies import Synergies
 from synergrasp.synthesis._kernels import _propose_batch_nb, _open_cell_nb
 from synergrasp.synthesis.annealing import (
-    AnnealSettings, _neighbours_np, anneal, anneal_batched, _cooling_constant, _start_temperature,
+    AnnealSettings, _neighbours, anneal, anneal_batched, _cooling_constant, _start_temperature,
 )
 from synergrasp.hardware import datasheet
 from synergrasp.robot_hand.model import JOINT_NAMES, hand_model
@@ -107,7 +107,7 @@ def test_every_sample_respects_the_bounds(rng):
     lo, hi = problem.bounds.lower, problem.bounds.upper
     cur = rng.uniform(lo, hi, (300, 8))
     for decay in (1.0, 0.05, 1e-3):
-        cand = _neighbours_np(cur, lo, hi, problem.free, np.ones(8) * decay, rng, problem.region)
+        cand = _neighbours(cur, lo, hi, problem.free, np.ones(8) * decay, rng, problem.region)
         assert problem.bounds.contains(cand).all()
         cand, q, _ = _propose_batch_nb(cur, lo, hi, problem.free, np.ones(8), decay, 3, problem.kernel())
         assert problem.bounds.contains(cand).all()
@@ -127,7 +127,7 @@ def test_neighbours_are_drawn_in_the_free_region(rng):
     cur = uniform[region.open(uniform[:, :2])][:400]
     kernel = problem.kernel()
     for decay in (1.0, 0.05, 1e-3):
-        cand = _neighbours_np(cur, lo, hi, problem.free, np.ones(8) * decay, rng, region)
+        cand = _neighbours(cur, lo, hi, problem.free, np.ones(8) * decay, rng, region)
         assert region.open(cand[:, :2]).all() and problem.bounds.contains(cand).all()
         cand, _, _ = _propose_batch_nb(cur, lo, hi, problem.free, np.ones(8), decay, 0, kernel)
         assert region.open(cand[:, :2]).all() and problem.bounds.contains(cand).all()

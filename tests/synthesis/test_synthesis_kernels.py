@@ -6,15 +6,17 @@ import numpy as np
 import pytest
 
 from synergrasp.robot_hand._kernels import forward_nb, rpy_matrix_nb
-from synergrasp.robot_hand.model import CONTACT_NAMES, hand_model
+from synergrasp.robot_hand.model import CONTACT_NAMES, JOINT_NAMES, hand_model
 from synergrasp.rotations import rpy_to_matrix
-from synergrasp.synthesis._kernels import _collides_nb, evaluate_nb, link_other_clearance_nb, link_solid_clearance_nb
+from synergrasp.synthesis._kernels import (
+    _collides_nb, evaluate_nb, link_other_clearance_nb, link_solid_clearance_nb, quality_nb, solid_sdf_nb,
+)
 from synergrasp.synthesis.annealing import Problem
 from synergrasp.synthesis.bounds import table_one
 from synergrasp.synthesis.collisions import CollisionSettings, check, segment_clearance
-from synergrasp.synthesis.objects import Cylinder, Sphere, catalogue_scene, pack_solids, solid_sdf
+from synergrasp.synthesis.objects import Cylinder, Sphere, catalogue_scene, pack_solids
 from synergrasp.synthesis.planner import load_synergies
-from synergrasp.synthesis.quality import quality, quality_nb
+from synergrasp.synthesis.quality import quality
 
 HAND = hand_model()
 TEMPLATES = Path(__file__).parents[1] / "data" / "synergies_templates.json"
@@ -95,7 +97,7 @@ def test_packed_sdf_matches_the_solids(rng):
     pts = rng.uniform(-0.2, 0.3, (300, 3))
     for solid, row in zip(solids, pack_solids(solids)):
         d, g = solid.sdf_and_gradient(pts)
-        got = np.array([solid_sdf(row, *p) for p in pts])
+        got = np.array([solid_sdf_nb(row, *p) for p in pts])
         np.testing.assert_allclose(got[:, 0], d, atol=1e-12)
         np.testing.assert_allclose(got[:, 1:], g, atol=1e-12)
 
@@ -138,3 +140,24 @@ def test_collision_cases():
     ok = check(HAND, _placed(np.full(15, 0.2), [0, 0, 0.3]), free_space)
     assert not ok.collides[0]
     assert CollisionSettings().tolerance == 0.001
+
+
+@pytest.mark.parametrize("name", ["ball", "cylinder", "box"])
+def test_the_compiled_closing_equals_its_numpy_path(name):
+    from synergrasp.synthesis._closing_kernels import close_nb
+    from synergrasp.synthesis.closing import ClosingSettings, _Clearances, _close, _opposition_abduction
+    from synergrasp.synthesis.planner import PlannerSettings, plan
+
+    hand, scene, s = hand_model(), catalogue_scene(name), ClosingSettings()
+    grasp = plan(scene, load_synergies(), PlannerSettings.flat(seed=1, iterations=300))
+    q0 = hand.clamp(np.array([grasp.preshape[j] for j in JOINT_NAMES]))
+    R, t = rpy_to_matrix(grasp.wrist_world["rpy"]), np.asarray(grasp.wrist_world["xyz"])
+    goal = _opposition_abduction(hand, scene.target, R, t)
+    compiled = _Clearances(hand, scene, R, t)
+    q_nb = close_nb(q0.copy(), hand.upper, goal, compiled.args, np.empty((3, 15)), s.step, s.max_steps, s.bisections,
+                    s.collision.tolerance)
+    numpy_path = _Clearances(hand, scene, R, t)
+    numpy_path.compiled = False
+    q_np = _close(hand, q0.copy(), goal, numpy_path, s)
+    assert np.abs(q_nb - q0).max() > 0.02       # the fingers closed
+    np.testing.assert_allclose(q_nb, q_np, atol=1e-9)
