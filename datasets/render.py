@@ -1,14 +1,14 @@
 """The hand of a synthetic session, rasterised per frame over the static scene
 (:mod:`synergrasp.datasets.scene`); the sensor's effects follow in :mod:`synergrasp.datasets.sensor`.
 
-Hand — :func:`_draw_hand`, numba, per frame, only inside each primitive's screen bounding box:
+Hand — ``_kernels.draw_hand_nb``, numba, per frame, only inside each primitive's screen bounding box:
 capsules (bones, palm edges, forearm), triangles (palm faces) and one-sided discs (the paper
 markers), z-buffered against the static scene. Every pixel also records which marker, if any, is its
 front surface; a marker is visible when the hand and the scene leave its centre pixel or enough of
 its disc open (another marker over it does not hide it).
 
 :class:`FrameRenderer` puts the two together per frame: the hand's shadow on the table
-(:func:`_cast_hand_shadows`, a ray to the light from each table pixel near it) and, when asked,
+(``_kernels.cast_hand_shadows_nb``, a ray to the light from each table pixel near it) and, when asked,
 motion blur (the colour is the mean of the hand at two instants of the exposure).
 
 Rays: pixel (u, v) has direction ((u − cx)/fx, (v − cy)/fy, 1) in the camera frame, so the ray
@@ -18,269 +18,8 @@ parameter is the z-depth.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
-#: Values of the per-pixel ident buffer: nothing of the hand, skin, or (0–20) that marker.
-NO_SURFACE = -1
-SKIN_ID = 64
-
-
-@njit(cache=True, inline="always")
-def _bbox(xmin, xmax, ymin, ymax, zmin, zmax, fx, fy, cx, cy, w, h):
-    """Conservative pixel box of a camera-frame axis box; (0, -1, 0, -1) when behind or outside."""
-    if zmin <= 0.01:
-        return 0, -1, 0, -1
-    u0 = cx + fx * min(xmin / zmin, xmin / zmax)
-    u1 = cx + fx * max(xmax / zmin, xmax / zmax)
-    v0 = cy + fy * min(ymin / zmin, ymin / zmax)
-    v1 = cy + fy * max(ymax / zmin, ymax / zmax)
-    a = max(int(np.floor(u0)), 0)
-    b = min(int(np.ceil(u1)), w - 1)
-    c = max(int(np.floor(v0)), 0)
-    d = min(int(np.ceil(v1)), h - 1)
-    return a, b, c, d
-
-
-@njit(cache=True, inline="always")
-def _shade(r, g, b, nx, ny, nz, light, ambient):
-    lam = nx * light[0] + ny * light[1] + nz * light[2]
-    k = ambient + (1.0 - ambient) * max(lam, 0.0)
-    return min(r * k, 255.0), min(g * k, 255.0), min(b * k, 255.0)
-
-
-@njit(cache=True, nogil=True)
-def _draw_hand(color, depth, ident, caps, radii, cap_rgb, tris, tri_rgb, discs, disc_n, disc_r, disc_rgb, disc_on,
-              fx, fy, cx, cy, light, ambient, under, centre_px, open_px, open_centre):
-    """Rasterise the hand into colour (H, W, 3) uint8, depth (H, W) float32 m and ident (H, W) int8.
-
-    caps (K, 2, 3) m camera frame, radii (K,), cap_rgb (K, 3) 0–255; tris (T, 3, 3), tri_rgb (T, 3);
-    discs (M, 3) centres, disc_n (M, 3) unit normals, disc_r radius m, disc_rgb (3,), disc_on (M,) bool.
-    light (3,) unit direction towards the light in the camera frame. Skin pixels get ident SKIN_ID,
-    marker m's pixels get m.
-
-    What hides a marker is the hand or the scene, not another marker lying over it: under (H, W)
-    float32 is scratch for the depth without markers, and per disc open_px (M,) int64 ← the pixels
-    where the disc lies in front of hand and scene, open_centre (M,) bool ← whether its pixel
-    centre_px (M, 2) int64 (u, v) is one of them.
-    """
-    h, w = depth.shape
-    for k in range(caps.shape[0]):
-        ax, ay, az = caps[k, 0, 0], caps[k, 0, 1], caps[k, 0, 2]
-        bx, by, bz = caps[k, 1, 0], caps[k, 1, 1], caps[k, 1, 2]
-        r = radii[k]
-        u0, u1, v0, v1 = _bbox(min(ax, bx) - r, max(ax, bx) + r, min(ay, by) - r, max(ay, by) + r,
-                               min(az, bz) - r, max(az, bz) + r, fx, fy, cx, cy, w, h)
-        bax, bay, baz = bx - ax, by - ay, bz - az
-        baba = bax * bax + bay * bay + baz * baz
-        oax, oay, oaz = -ax, -ay, -az
-        baoa = bax * oax + bay * oay + baz * oaz
-        oaoa = oax * oax + oay * oay + oaz * oaz
-        for v in range(v0, v1 + 1):
-            dy = (v - cy) / fy
-            for u in range(u0, u1 + 1):
-                dx = (u - cx) / fx
-                rdrd = dx * dx + dy * dy + 1.0
-                bard = bax * dx + bay * dy + baz
-                rdoa = dx * oax + dy * oay + oaz
-                qa = baba * rdrd - bard * bard
-                qb = baba * rdoa - baoa * bard
-                qc = baba * oaoa - baoa * baoa - r * r * baba
-                disc = qb * qb - qa * qc
-                if disc < 0.0:
-                    continue
-                t = -1.0
-                if qa > 1e-18:
-                    t = (-qb - np.sqrt(disc)) / qa
-                    y = baoa + t * bard
-                    if y > 0.0 and y < baba:
-                        px, py, pz = t * dx, t * dy, t
-                        s = y / baba
-                        nx, ny, nz = (px - ax - s * bax) / r, (py - ay - s * bay) / r, (pz - az - s * baz) / r
-                    else:
-                        t = -1.0
-                if t < 0.0:
-                    # the cap sphere on the side the infinite cylinder was hit (or the nearer one)
-                    best = 1e30
-                    for e in range(2):
-                        ex, ey, ez = caps[k, e, 0], caps[k, e, 1], caps[k, e, 2]
-                        sb = dx * ex + dy * ey + ez
-                        sc = ex * ex + ey * ey + ez * ez - r * r
-                        sh = sb * sb - rdrd * sc
-                        if sh >= 0.0:
-                            ts = (sb - np.sqrt(sh)) / rdrd
-                            if ts > 0.0 and ts < best:
-                                best = ts
-                                nx, ny, nz = (ts * dx - ex) / r, (ts * dy - ey) / r, (ts - ez) / r
-                    if best == 1e30:
-                        continue
-                    t = best
-                if t <= 0.0 or t >= depth[v, u]:
-                    continue
-                depth[v, u] = t
-                cr, cg, cb = _shade(cap_rgb[k, 0], cap_rgb[k, 1], cap_rgb[k, 2], nx, ny, nz, light, ambient)
-                color[v, u, 0], color[v, u, 1], color[v, u, 2] = cr, cg, cb
-                ident[v, u] = SKIN_ID
-    for k in range(tris.shape[0]):
-        p0, p1, p2 = tris[k, 0], tris[k, 1], tris[k, 2]
-        e1 = p1 - p0
-        e2 = p2 - p0
-        nx = e1[1] * e2[2] - e1[2] * e2[1]
-        ny = e1[2] * e2[0] - e1[0] * e2[2]
-        nz = e1[0] * e2[1] - e1[1] * e2[0]
-        nn = np.sqrt(nx * nx + ny * ny + nz * nz)
-        if nn < 1e-15:
-            continue
-        nx, ny, nz = nx / nn, ny / nn, nz / nn
-        u0, u1, v0, v1 = _bbox(min(p0[0], p1[0], p2[0]), max(p0[0], p1[0], p2[0]), min(p0[1], p1[1], p2[1]),
-                               max(p0[1], p1[1], p2[1]), min(p0[2], p1[2], p2[2]), max(p0[2], p1[2], p2[2]),
-                               fx, fy, cx, cy, w, h)
-        for v in range(v0, v1 + 1):
-            dy = (v - cy) / fy
-            for u in range(u0, u1 + 1):
-                dx = (u - cx) / fx
-                # Möller–Trumbore with the ray origin at the camera centre
-                px = dy * e2[2] - e2[1]
-                py = e2[0] - dx * e2[2]
-                pz = dx * e2[1] - dy * e2[0]
-                det = e1[0] * px + e1[1] * py + e1[2] * pz
-                if abs(det) < 1e-15:
-                    continue
-                tx, ty, tz = -p0[0], -p0[1], -p0[2]
-                a = (tx * px + ty * py + tz * pz) / det
-                if a < 0.0 or a > 1.0:
-                    continue
-                qx = ty * e1[2] - tz * e1[1]
-                qy = tz * e1[0] - tx * e1[2]
-                qz = tx * e1[1] - ty * e1[0]
-                b = (dx * qx + dy * qy + qz) / det
-                if b < 0.0 or a + b > 1.0:
-                    continue
-                t = (e2[0] * qx + e2[1] * qy + e2[2] * qz) / det
-                if t <= 0.0 or t >= depth[v, u]:
-                    continue
-                depth[v, u] = t
-                s = -1.0 if (nx * dx + ny * dy + nz) > 0.0 else 1.0
-                cr, cg, cb = _shade(tri_rgb[k, 0], tri_rgb[k, 1], tri_rgb[k, 2], s * nx, s * ny, s * nz, light, ambient)
-                color[v, u, 0], color[v, u, 1], color[v, u, 2] = cr, cg, cb
-                ident[v, u] = SKIN_ID
-    open_px[:] = 0
-    open_centre[:] = False
-    for m in range(discs.shape[0]):  # the depth of hand and scene, before any marker covers it
-        qx, qy, qz = discs[m, 0], discs[m, 1], discs[m, 2]
-        u0, u1, v0, v1 = _bbox(qx - disc_r, qx + disc_r, qy - disc_r, qy + disc_r, qz - disc_r, qz + disc_r,
-                               fx, fy, cx, cy, w, h)
-        under[v0 : v1 + 1, u0 : u1 + 1] = depth[v0 : v1 + 1, u0 : u1 + 1]
-    for m in range(discs.shape[0]):
-        if not disc_on[m]:
-            continue
-        qx, qy, qz = discs[m, 0], discs[m, 1], discs[m, 2]
-        nx, ny, nz = disc_n[m, 0], disc_n[m, 1], disc_n[m, 2]
-        if nx * qx + ny * qy + nz * qz >= 0.0:
-            continue  # seen from behind: the paper's back is glued to the skin
-        r = disc_r
-        u0, u1, v0, v1 = _bbox(qx - r, qx + r, qy - r, qy + r, qz - r, qz + r, fx, fy, cx, cy, w, h)
-        num = nx * qx + ny * qy + nz * qz
-        uc, vc = centre_px[m, 0], centre_px[m, 1]
-        cr, cg, cb = _shade(disc_rgb[0], disc_rgb[1], disc_rgb[2], nx, ny, nz, light, ambient)
-        for v in range(v0, v1 + 1):
-            dy = (v - cy) / fy
-            for u in range(u0, u1 + 1):
-                dx = (u - cx) / fx
-                den = nx * dx + ny * dy + nz
-                if den >= 0.0:
-                    continue
-                t = num / den
-                ex, ey, ez = t * dx - qx, t * dy - qy, t - qz
-                if ex * ex + ey * ey + ez * ez > r * r or t <= 0.0 or t >= under[v, u]:
-                    continue
-                open_px[m] += 1
-                if u == uc and v == vc:
-                    open_centre[m] = True
-                if t >= depth[v, u]:
-                    continue
-                depth[v, u] = t
-                color[v, u, 0], color[v, u, 1], color[v, u, 2] = cr, cg, cb
-                ident[v, u] = m
-
-
-@njit(cache=True, nogil=True)
-def _cast_hand_shadows(color, ident, table_xy, stamp, mark, caps, radii, boxes, tris, tri_boxes, light, factor):
-    """Darken table pixels (by ``factor``) whose way to the light is blocked by a capsule or triangle.
-
-    caps (K, 2, 3) task frame, radii (K,), boxes (K, 4) pixel boxes (v0, v1, u0, u1) of each
-    capsule's shadow; tris (T, 3, 3) and tri_boxes (T, 4) the same for triangles; light (3,) unit
-    towards the light; table_xy (H, W, 2) from render_static.
-    mark (H, W) int32 records ``stamp`` on shadowed pixels so overlapping shadows darken once.
-    Only pixels the hand does not cover (ident == NO_SURFACE) are touched.
-    """
-    lx, ly, lz = light[0], light[1], light[2]
-    for k in range(caps.shape[0]):
-        ax, ay, az = caps[k, 0, 0], caps[k, 0, 1], caps[k, 0, 2]
-        bx, by, bz = caps[k, 1, 0], caps[k, 1, 1], caps[k, 1, 2]
-        r = radii[k]
-        bax, bay, baz = bx - ax, by - ay, bz - az
-        baba = bax * bax + bay * bay + baz * baz
-        bard = bax * lx + bay * ly + baz * lz
-        for v in range(boxes[k, 0], boxes[k, 1]):
-            for u in range(boxes[k, 2], boxes[k, 3]):
-                px = table_xy[v, u, 0]
-                if px != px or ident[v, u] != NO_SURFACE or mark[v, u] == stamp:
-                    continue
-                py = table_xy[v, u, 1]
-                # closest approach of the ray p + s·l (s > 0) to the segment a–b, by the capsule's quadratic
-                oax, oay, oaz = px - ax, py - ay, -az
-                baoa = bax * oax + bay * oay + baz * oaz
-                rdoa = lx * oax + ly * oay + lz * oaz
-                oaoa = oax * oax + oay * oay + oaz * oaz
-                hit = False
-                qa = baba - bard * bard
-                qb = baba * rdoa - baoa * bard
-                qc = baba * oaoa - baoa * baoa - r * r * baba
-                disc = qb * qb - qa * qc
-                if disc >= 0.0 and qa > 1e-18:
-                    t = (-qb - np.sqrt(disc)) / qa
-                    y = baoa + t * bard
-                    hit = t > 0.0 and 0.0 < y < baba
-                if not hit:
-                    for e in range(2):
-                        ox, oy, oz = px - caps[k, e, 0], py - caps[k, e, 1], -caps[k, e, 2]
-                        sb = ox * lx + oy * ly + oz * lz
-                        sc = ox * ox + oy * oy + oz * oz - r * r
-                        if sb * sb - sc >= 0.0 and -sb > 0.0:
-                            hit = True
-                if hit:
-                    mark[v, u] = stamp
-                    for c in range(3):
-                        color[v, u, c] = np.uint8(color[v, u, c] * factor)
-    for k in range(tris.shape[0]):
-        p0 = tris[k, 0]
-        e1 = tris[k, 1] - p0
-        e2 = tris[k, 2] - p0
-        # Möller–Trumbore with the ray direction fixed: the light
-        hx = ly * e2[2] - lz * e2[1]
-        hy = lz * e2[0] - lx * e2[2]
-        hz = lx * e2[1] - ly * e2[0]
-        det = e1[0] * hx + e1[1] * hy + e1[2] * hz
-        if abs(det) < 1e-15:
-            continue
-        for v in range(tri_boxes[k, 0], tri_boxes[k, 1]):
-            for u in range(tri_boxes[k, 2], tri_boxes[k, 3]):
-                px = table_xy[v, u, 0]
-                if px != px or ident[v, u] != NO_SURFACE or mark[v, u] == stamp:
-                    continue
-                sx, sy, sz = px - p0[0], table_xy[v, u, 1] - p0[1], -p0[2]
-                a = (sx * hx + sy * hy + sz * hz) / det
-                if a < 0.0 or a > 1.0:
-                    continue
-                qx = sy * e1[2] - sz * e1[1]
-                qy = sz * e1[0] - sx * e1[2]
-                qz = sx * e1[1] - sy * e1[0]
-                b = (lx * qx + ly * qy + lz * qz) / det
-                if b < 0.0 or a + b > 1.0 or (e2[0] * qx + e2[1] * qy + e2[2] * qz) / det <= 0.0:
-                    continue
-                mark[v, u] = stamp
-                for c in range(3):
-                    color[v, u, c] = np.uint8(color[v, u, c] * factor)
+from synergrasp.datasets._kernels import NO_SURFACE, blend_half_nb, cast_hand_shadows_nb, draw_hand_nb
 
 
 def _hand_box(capsules: np.ndarray, radii: np.ndarray, fx: float, fy: float, cx: float, cy: float,
@@ -294,15 +33,6 @@ def _hand_box(capsules: np.ndarray, radii: np.ndarray, fx: float, fy: float, cx:
     u0, u1 = int(max(np.floor((u - m_u).min()), 0)), int(min(np.ceil((u + m_u).max()) + 1, width))
     v0, v1 = int(max(np.floor((v - m_v).min()), 0)), int(min(np.ceil((v + m_v).max()) + 1, height))
     return slice(v0, max(v1, v0)), slice(u0, max(u1, u0))
-
-
-@njit(cache=True, nogil=True)
-def _blend_half(color, other, rows0, rows1, cols0, cols1):
-    """color ← (color + other) / 2 in the block [rows0:rows1, cols0:cols1] ((H, W, 3) uint8 both)."""
-    for v in range(rows0, rows1):
-        for u in range(cols0, cols1):
-            for c in range(3):
-                color[v, u, c] = (np.uint16(color[v, u, c]) + np.uint16(other[v, u, c])) >> 1
 
 
 #: A marker whose centre pixel is covered still shows when at least this fraction of its disc does.
@@ -319,8 +49,8 @@ def _marker_visibility(idents: list[np.ndarray], centre_px: np.ndarray, open_cen
     MIN_SHOWN_PX) show it. Another marker lying over it does not hide it (the detector must tell
     the two apart); with motion blur, the pixels it shows must show it at both instants.
 
-    idents: (H, W) int8 arrays from :func:`_draw_hand`; centre_px: (21, 2) int (u, v) of the
-    projected centres; open_centre, open_px: per instant, (21,) from :func:`_draw_hand`;
+    idents: (H, W) int8 arrays from ``_kernels.draw_hand_nb``; centre_px: (21, 2) int (u, v) of the
+    projected centres; open_centre, open_px: per instant, (21,) from ``_kernels.draw_hand_nb``;
     expected_px: (21,) the unoccluded disc's area in pixels.
     """
     n = len(centre_px)
@@ -373,7 +103,7 @@ class FrameRenderer:
 
     def _draw(self, which: int, prim, drawn: np.ndarray, centre_px: np.ndarray, box=None):
         """Colour, depth, ident buffers of the hand over the scene, and per marker the pixels and
-        whether the pixel centre_px (21, 2) that hand and scene leave open (see :func:`_draw_hand`)."""
+        whether the pixel centre_px (21, 2) that hand and scene leave open (see ``_kernels.draw_hand_nb``)."""
         color, depth, ident = self._buffers[which]
         open_px, open_centre = np.zeros(len(drawn), np.int64), np.zeros(len(drawn), np.bool_)
         if box is None:
@@ -382,7 +112,7 @@ class FrameRenderer:
             ident.fill(NO_SURFACE)
         else:
             color[box], depth[box], ident[box] = self.static_color[box], self.static_depth[box], NO_SURFACE
-        _draw_hand(color, depth, ident, prim.capsules, prim.radii, self.skin_rgb, prim.triangles, self.palm_rgb,
+        draw_hand_nb(color, depth, ident, prim.capsules, prim.radii, self.skin_rgb, prim.triangles, self.palm_rgb,
                   prim.markers, prim.normals, self.marker_radius, self.marker_rgb, drawn,
                   self.fx, self.fy, self.cx, self.cy, self.light, self.ambient, self._under, centre_px, open_px, open_centre)
         return color, depth, ident, open_px, open_centre
@@ -407,7 +137,7 @@ class FrameRenderer:
             h, w = depth.shape
             box = _hand_box(np.stack([prim.capsules, earlier.capsules]), prim.radii, self.fx, self.fy, self.cx, self.cy, w, h)
             other, _, ident_b, open_b, centre_b = self._draw(1, earlier, drawn, centre_px, box)
-            _blend_half(color, other, box[0].start, box[0].stop, box[1].start, box[1].stop)
+            blend_half_nb(color, other, box[0].start, box[0].stop, box[1].start, box[1].stop)
             idents.append(ident_b)
             centres.append(centre_b)
             pixels.append(open_b)
@@ -425,7 +155,7 @@ class FrameRenderer:
         tris = prim.triangles @ rot.T + tr
         self._stamp += 1
         factor = self.ambient / (self.ambient + (1.0 - self.ambient) * light[2])
-        _cast_hand_shadows(color, ident, self.table_xy, self._stamp, self._mark, caps, prim.radii,
+        cast_hand_shadows_nb(color, ident, self.table_xy, self._stamp, self._mark, caps, prim.radii,
                           self._shadow_boxes(caps, prim.radii, ident.shape), tris,
                           self._shadow_boxes(tris, np.zeros(len(tris)), ident.shape), light, factor)
 

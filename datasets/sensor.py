@@ -10,7 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+
+from synergrasp.datasets._kernels import LUT_STEP, sensor_nb
 
 
 @dataclass(frozen=True)
@@ -71,48 +72,9 @@ class SensorFields:
         return cls(color, depth, drop)
 
 
-#: Resolution of the depth quantisation table (m).
-_LUT_STEP = 1e-4
-
-
-@njit(cache=True, nogil=True, fastmath=True)
-def _sensor_kernel(color, depth, out_color, out_depth, cnoise, coy, cox, dnoise, doy, dox, drop, poy, pox,
-                   g0, g1, g2, sigma0, sigma2, lut, zmin, zmax, jump):
-    h, w = depth.shape
-    for i in range(h):
-        crow, nrow, orow = color[i], cnoise[i + coy], out_color[i]
-        for j in range(w):
-            # fixed-point gain (1/256) keeps this loop in integers
-            a = ((np.int32(crow[j, 0]) * g0) >> 8) + nrow[j + cox, 0]
-            b = ((np.int32(crow[j, 1]) * g1) >> 8) + nrow[j + cox, 1]
-            c = ((np.int32(crow[j, 2]) * g2) >> 8) + nrow[j + cox, 2]
-            orow[j, 0] = min(max(a, 0), 255)
-            orow[j, 1] = min(max(b, 0), 255)
-            orow[j, 2] = min(max(c, 0), 255)
-    top = lut.shape[0] - 1
-    for i in range(h):
-        for j in range(w):
-            z = depth[i, j]
-            ok = z > zmin and z < zmax and not drop[i + poy, j + pox]
-            if ok and i > 0:
-                ok = abs(depth[i - 1, j] - z) <= jump
-            if ok and i < h - 1:
-                ok = abs(depth[i + 1, j] - z) <= jump
-            if ok and j > 0:
-                ok = abs(depth[i, j - 1] - z) <= jump
-            if ok and j < w - 1:
-                ok = abs(depth[i, j + 1] - z) <= jump
-            if not ok:
-                out_depth[i, j] = np.nan
-                continue
-            zn = z + (sigma0 + sigma2 * (z - 0.4) ** 2) * dnoise[i + doy, j + dox]
-            k = int(zn / _LUT_STEP + 0.5)
-            out_depth[i, j] = lut[min(max(k, 0), top)]
-
-
 def _quantisation_table(model: "SensorModel", fx: float) -> np.ndarray:
     """Depth after disparity quantisation for depths 0, 0.1 mm, 0.2 mm, … up past the range."""
-    z = np.arange(1, int((model.max_depth_m + 0.5) / _LUT_STEP) + 1) * _LUT_STEP
+    z = np.arange(1, int((model.max_depth_m + 0.5) / LUT_STEP) + 1) * LUT_STEP
     fb = fx * model.baseline_m
     q = model.disparity_step
     return np.concatenate([[np.nan], fb / (np.floor(fb / (z * q) + 0.5) * q)]).astype(np.float32)
@@ -141,7 +103,7 @@ def apply_sensor(
     o = rng.integers(0, pad + 1, 6)
     g = np.rint(np.asarray(gain, float) * 256).astype(np.int32)
     lut = fields.quantised_depth(model, fx)
-    _sensor_kernel(color, depth, out_color, out_depth, fields.color, o[0], o[1], fields.depth, o[2], o[3],
+    sensor_nb(color, depth, out_color, out_depth, fields.color, o[0], o[1], fields.depth, o[2], o[3],
                    fields.dropout, o[4], o[5], g[0], g[1], g[2], model.sigma0, model.sigma2, lut,
                    model.min_depth_m, model.max_depth_m, model.edge_jump_m)
     return out_color, out_depth

@@ -6,7 +6,7 @@ Jacobian maps joint rates to the flange's linear velocity (rows 0-2, m/s) and an
 (rows 3-5, rad/s), both in the base frame.
 
 Two implementations: vectorised numpy over any batch of configurations (for checks, planning and
-reports), and a numba kernel for the closed-loop inversion's inner loop.
+reports), and a numba kernel for the closed-loop inversion's inner loop (``_kernels.fk_jacobian_nb``).
 """
 
 from __future__ import annotations
@@ -16,7 +16,6 @@ from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
 
-import numba
 import numpy as np
 
 JOINT_NAMES = tuple(f"a{i}" for i in range(1, 8))
@@ -115,50 +114,3 @@ def dh_arrays(arm: ArmModel | None = None) -> np.ndarray:
     """The DH table as one (4, 7) array (α, a, d, θ offset) for the numba kernels."""
     arm = arm or load_arm()
     return np.ascontiguousarray(np.stack([arm.alpha, arm.a, arm.d, arm.theta_offset]))
-
-
-@numba.njit(cache=True, fastmath=False)
-def fk_jacobian_nb(q, dh, pose, jac):
-    """Numba kernel: flange pose (4, 4) and Jacobian (6, 7) written into ``pose`` and ``jac``.
-
-    q: (7,) rad; dh: (4, 7) from :func:`dh_arrays`.
-    """
-    zs = np.empty((7, 3))
-    ps = np.empty((7, 3))
-    t = np.eye(4)
-    step = np.zeros((4, 4))
-    for i in range(7):
-        zs[i, 0] = t[0, 2]
-        zs[i, 1] = t[1, 2]
-        zs[i, 2] = t[2, 2]
-        ps[i, 0] = t[0, 3]
-        ps[i, 1] = t[1, 3]
-        ps[i, 2] = t[2, 3]
-        th = q[i] + dh[3, i]
-        ct, st = np.cos(th), np.sin(th)
-        ca, sa = np.cos(dh[0, i]), np.sin(dh[0, i])
-        step[0, 0] = ct
-        step[0, 1] = -st * ca
-        step[0, 2] = st * sa
-        step[0, 3] = dh[1, i] * ct
-        step[1, 0] = st
-        step[1, 1] = ct * ca
-        step[1, 2] = -ct * sa
-        step[1, 3] = dh[1, i] * st
-        step[2, 0] = 0.0
-        step[2, 1] = sa
-        step[2, 2] = ca
-        step[2, 3] = dh[2, i]
-        step[3, 3] = 1.0
-        t = t @ step
-    pose[:, :] = t
-    for i in range(7):
-        rx = t[0, 3] - ps[i, 0]
-        ry = t[1, 3] - ps[i, 1]
-        rz = t[2, 3] - ps[i, 2]
-        jac[0, i] = zs[i, 1] * rz - zs[i, 2] * ry
-        jac[1, i] = zs[i, 2] * rx - zs[i, 0] * rz
-        jac[2, i] = zs[i, 0] * ry - zs[i, 1] * rx
-        jac[3, i] = zs[i, 0]
-        jac[4, i] = zs[i, 1]
-        jac[5, i] = zs[i, 2]

@@ -7,7 +7,7 @@ quaternion orientation error e_O = η·ε_d − η_d·ε − ε_d × ε, and
 
 with λ raised smoothly when the smallest singular value of J falls below a threshold, and q̇₀ the
 gradient of the distance from the joint-range centres (motion in the null space, away from the limits).
-q is integrated by Euler at the path's rate. The whole loop is one numba kernel.
+q is integrated by Euler at the path's rate. The whole loop is one numba kernel (``_kernels.clik_loop_nb``).
 
 :func:`plan_joint_path` adds the checks that make a plan refusable before any motion: the pose is out
 of the arm's reach, the inversion does not converge, a joint position or velocity limit is exceeded on
@@ -18,13 +18,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from synergrasp.checks import check_fields
 from synergrasp.errors import RobotError
-from synergrasp.robot.arm import JOINT_NAMES, ArmModel, dh_arrays, fk_jacobian_nb, load_arm
+from synergrasp.robot._kernels import clik_loop_nb
+from synergrasp.robot.arm import JOINT_NAMES, ArmModel, dh_arrays, load_arm
 from synergrasp.robot.trajectory import CartesianPath
 
 
@@ -71,130 +71,6 @@ class JointPath:
         return float(self.orientation_error[-1])
 
 
-@numba.njit(cache=True)
-def _quat_from_matrix(r):
-    """Unit quaternion (x, y, z, w), w ≥ 0, of a rotation matrix (Shepperd's method)."""
-    tr = r[0, 0] + r[1, 1] + r[2, 2]
-    q = np.empty(4)
-    if tr > 0.0:
-        s = 2.0 * np.sqrt(tr + 1.0)
-        q[3] = 0.25 * s
-        q[0] = (r[2, 1] - r[1, 2]) / s
-        q[1] = (r[0, 2] - r[2, 0]) / s
-        q[2] = (r[1, 0] - r[0, 1]) / s
-    elif r[0, 0] > r[1, 1] and r[0, 0] > r[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2])
-        q[3] = (r[2, 1] - r[1, 2]) / s
-        q[0] = 0.25 * s
-        q[1] = (r[0, 1] + r[1, 0]) / s
-        q[2] = (r[0, 2] + r[2, 0]) / s
-    elif r[1, 1] > r[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2])
-        q[3] = (r[0, 2] - r[2, 0]) / s
-        q[0] = (r[0, 1] + r[1, 0]) / s
-        q[1] = 0.25 * s
-        q[2] = (r[1, 2] + r[2, 1]) / s
-    else:
-        s = 2.0 * np.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1])
-        q[3] = (r[1, 0] - r[0, 1]) / s
-        q[0] = (r[0, 2] + r[2, 0]) / s
-        q[1] = (r[1, 2] + r[2, 1]) / s
-        q[2] = 0.25 * s
-    if q[3] < 0.0:
-        q = -q
-    return q
-
-
-@numba.njit(cache=True)
-def _clik_step(q, pd, qd_quat, vd, wd, kp, ko, lam0, lam_max, lam_sigma, k0, centre, inv_range2,
-               dh, tool, pose, jac, err, dq):
-    """One CLIK step at configuration q: writes dq (7,), err (6,); returns (σ_min, |e_p|, angle e_O)."""
-    fk_jacobian_nb(q, dh, pose, jac)
-    rf = pose[:3, :3]
-    lever = np.empty(3)
-    rt = np.empty((3, 3))
-    for r in range(3):
-        lever[r] = rf[r, 0] * tool[0, 3] + rf[r, 1] * tool[1, 3] + rf[r, 2] * tool[2, 3]
-        for c in range(3):
-            rt[r, c] = rf[r, 0] * tool[0, c] + rf[r, 1] * tool[1, c] + rf[r, 2] * tool[2, c]
-    p = pose[:3, 3] + lever
-    # tool Jacobian: v_tool = v_flange + ω × lever
-    jt = jac.copy()
-    for i in range(7):
-        w0, w1, w2 = jac[3, i], jac[4, i], jac[5, i]
-        jt[0, i] += w1 * lever[2] - w2 * lever[1]
-        jt[1, i] += w2 * lever[0] - w0 * lever[2]
-        jt[2, i] += w0 * lever[1] - w1 * lever[0]
-    qe = _quat_from_matrix(rt)
-    if qe[0] * qd_quat[0] + qe[1] * qd_quat[1] + qe[2] * qd_quat[2] + qe[3] * qd_quat[3] < 0.0:
-        qe = -qe
-    ex, ey, ez, eta = qe[0], qe[1], qe[2], qe[3]
-    dx, dy, dz, etd = qd_quat[0], qd_quat[1], qd_quat[2], qd_quat[3]
-    eo0 = eta * dx - etd * ex - (dy * ez - dz * ey)
-    eo1 = eta * dy - etd * ey - (dz * ex - dx * ez)
-    eo2 = eta * dz - etd * ez - (dx * ey - dy * ex)
-    for k in range(3):
-        err[k] = pd[k] - p[k]
-    err[3], err[4], err[5] = eo0, eo1, eo2
-    jjt = jt @ jt.T
-    eig = np.linalg.eigvalsh(jjt)
-    sigma = np.sqrt(max(eig[0], 0.0))
-    lam = lam0
-    if sigma < lam_sigma:
-        ratio = sigma / lam_sigma
-        lam = np.sqrt(lam0 * lam0 + (1.0 - ratio * ratio) * lam_max * lam_max)
-    a = jjt + lam * lam * np.eye(6)
-    rhs = np.empty(6)
-    for k in range(3):
-        rhs[k] = vd[k] + kp * err[k]
-        rhs[k + 3] = wd[k] + ko * err[k + 3]
-    dq_task = jt.T @ np.linalg.solve(a, rhs)
-    dq0 = -k0 * (q - centre) * inv_range2 / 7.0
-    dq_null = dq0 - jt.T @ np.linalg.solve(a, jt @ dq0)
-    for i in range(7):
-        dq[i] = dq_task[i] + dq_null[i]
-    ep = np.sqrt(err[0] ** 2 + err[1] ** 2 + err[2] ** 2)
-    s_half = np.sqrt(eo0 * eo0 + eo1 * eo1 + eo2 * eo2)
-    angle = 2.0 * np.arcsin(min(s_half, 1.0))
-    return sigma, ep, angle
-
-
-@numba.njit(cache=True)
-def _clik_loop(q0, pos, quat, vel, omega, dt, dh, tool, gains, centre, inv_range2, settle_max, tol_p, tol_o):
-    """Run CLIK along the path then settle at its last pose; returns q, dq, σ, |e_p|, e_O angle (M rows)."""
-    n = pos.shape[0]
-    m = n + settle_max
-    q_out = np.empty((m, 7))
-    dq_out = np.empty((m, 7))
-    sig = np.empty(m)
-    ep = np.empty(m)
-    eo = np.empty(m)
-    pose = np.empty((4, 4))
-    jac = np.empty((6, 7))
-    err = np.empty(6)
-    dq = np.empty(7)
-    zero = np.zeros(3)
-    q = q0.copy()
-    kp, ko, lam0, lam_max, lam_sigma, k0 = gains[0], gains[1], gains[2], gains[3], gains[4], gains[5]
-    k = 0
-    while k < m:
-        j = min(k, n - 1)
-        vd = vel[j] if k < n else zero
-        wd = omega[j] if k < n else zero
-        s, a, b = _clik_step(q, pos[j], quat[j], vd, wd, kp, ko, lam0, lam_max, lam_sigma, k0, centre,
-                             inv_range2, dh, tool, pose, jac, err, dq)
-        q_out[k] = q
-        sig[k], ep[k], eo[k] = s, a, b
-        if k >= n - 1 and a <= tol_p and b <= tol_o:
-            dq_out[k] = 0.0
-            k += 1
-            break
-        dq_out[k] = dq
-        q = q + dt * dq
-        k += 1
-    return q_out[:k], dq_out[:k], sig[:k], ep[:k], eo[:k]
-
-
 def _invert_path(q0: np.ndarray, path: CartesianPath, tool: np.ndarray, settings: ClikSettings | None = None,
                 arm: ArmModel | None = None) -> JointPath:
     """Track ``path`` (poses of the tool frame in the base frame) from joints ``q0`` (7,) rad.
@@ -208,7 +84,7 @@ def _invert_path(q0: np.ndarray, path: CartesianPath, tool: np.ndarray, settings
                       settings.damping_max, settings.damping_sigma, settings.nullspace_gain])
     centre = (arm.lower + arm.upper) / 2
     inv_range2 = 1.0 / (arm.upper - arm.lower) ** 2
-    q, dq, sig, ep, eo = _clik_loop(
+    q, dq, sig, ep, eo = clik_loop_nb(
         np.asarray(q0, dtype=float), np.ascontiguousarray(path.position), np.ascontiguousarray(path.quaternion),
         np.ascontiguousarray(path.velocity), np.ascontiguousarray(path.angular_velocity), dt, dh_arrays(arm),
         np.ascontiguousarray(tool, dtype=float), gains, centre, inv_range2, int(settings.settle_steps_max),

@@ -30,11 +30,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from synergrasp.checks import check_fields
 from synergrasp.errors import RobotError
 from synergrasp.hardware import HandDatasheet, load_hand
+from synergrasp.robot._kernels import closing_command_nb
 from synergrasp.robot.hand import FINGERS, JOINT_NAMES
 
 
@@ -115,7 +115,7 @@ class ClosingCommand:
         self.all_touched = False
         self.max_lead = _per_joint(s.max_lead)
         self.contact_posture = np.full(len(JOINT_NAMES), np.nan)
-        # the reference at time 0 of the closing path (:func:`_update_nb` advances it)
+        # the reference at time 0 of the closing path (``_kernels.closing_command_nb`` advances it)
         self.q_ref = np.clip(np.where(self.flex, self.start, self.preshape), self.hand.lower, self.hand.upper)
 
     def joint_forces(self, force_proximal: np.ndarray, force_distal: np.ndarray) -> np.ndarray:
@@ -140,7 +140,7 @@ class ClosingCommand:
         force = self.joint_forces(np.asarray(force_proximal), np.asarray(force_distal))
         q_ref = np.empty((steps, len(JOINT_NAMES)))
         dq_ref = np.empty((steps, len(JOINT_NAMES)))
-        self.all_touched = _update_nb(
+        self.all_touched = closing_command_nb(
             float(dt), np.asarray(q, dtype=float), force, self.tau, self.pressing, self.contact_posture, self.q_ref,
             q_ref, dq_ref, self.flex, self.hand.lower, self.hand.upper, self.start, self.rate, self.preshape,
             self.t_preshape, s.closing_speed, self.grip_force_n, s.release_fraction, s.touch_force_n, self.max_lead,
@@ -151,48 +151,6 @@ class ClosingCommand:
     def fingers_in_contact(self) -> list[str]:
         """Fingers with a flexion joint whose links touched the object."""
         return [f for k, f in enumerate(FINGERS) if np.isfinite(self.contact_posture[3 * k + 1: 3 * k + 3]).any()]
-
-
-@njit(cache=True)
-def _update_nb(dt, q, force, tau, pressing, contact_posture, q_ref, q_ref_out, dq_ref_out, flex, lower, upper, start,
-               rate, preshape, t_preshape, closing_speed, grip, release_fraction, touch_force, max_lead,
-               closing_duration, all_touched):
-    """Steps of :meth:`ClosingCommand.advance`, compiled (the control loop calls it every
-    millisecond): updates tau, pressing, contact_posture and q_ref (15,) in place, writes each step's
-    q_ref and dq_ref into the rows of q_ref_out / dq_ref_out (steps, 15) and returns all_touched.
-    force (15,) N per joint (:meth:`ClosingCommand.joint_forces`)."""
-    n = q.shape[0]
-    for step in range(q_ref_out.shape[0]):
-        done_all = True
-        for f in range(n // 3):
-            finger_done = True
-            for j in range(3 * f, 3 * f + 3):
-                if flex[j] and force[j] > 0 and not np.isfinite(contact_posture[j]):
-                    contact_posture[j] = q[j]
-                threshold = release_fraction * grip if pressing[j] else grip
-                pressing[j] = flex[j] and force[j] >= threshold
-                finger_done = finger_done and (force[j] >= touch_force or q_ref[j] >= upper[j]
-                                               or q_ref[j] - q[j] >= max_lead[j] or not flex[j])
-            done_all = done_all and finger_done
-        all_touched = all_touched or done_all or tau.max() > t_preshape + closing_duration / 2
-        for j in range(n):
-            at_limit = q_ref[j] >= upper[j]
-            stalled = q_ref[j] - q[j] >= max_lead[j]
-            waiting = force[j] >= touch_force and not all_touched
-            advancing = flex[j] and not pressing[j] and not at_limit and not stalled and not waiting
-            if advancing:
-                tau[j] = tau[j] + dt
-            if flex[j]:
-                before = min(tau[j], t_preshape)
-                beyond = max(tau[j] - t_preshape, 0.0) * closing_speed
-                value = start[j] + rate[j] * before + beyond
-            else:
-                value = preshape[j]
-            q_ref[j] = min(max(value, lower[j]), upper[j])
-            speed = rate[j] if tau[j] <= t_preshape else closing_speed
-            q_ref_out[step, j] = q_ref[j]
-            dq_ref_out[step, j] = speed if advancing and q_ref[j] < upper[j] else 0.0
-    return all_touched
 
 
 def gains(settings: HandControlSettings | None = None) -> tuple[np.ndarray, np.ndarray]:

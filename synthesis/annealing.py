@@ -296,7 +296,7 @@ def _neighbours(X, lo, hi, free, gen_t, rng, region: FreeRegion):
 
 
 def _propose(problem: Problem, cur, gen_t, max_redraws, rng):
-    """The numpy twin of :func:`_propose_batch_nb` (meshes)."""
+    """The numpy twin of ``_kernels._propose_batch_nb`` (meshes)."""
     lo, hi = problem.bounds.lower, problem.bounds.upper
     cand = _neighbours(cur, lo, hi, problem.free, gen_t, rng, problem.region)
     qn = np.full(cur.shape[0], np.inf)

@@ -61,7 +61,7 @@ class _Clearances:
             self.target = pack_solids([scene.target])
             self.obstacles = pack_solids(scene.obstacles)
             self.seg, self.contacts, self.normals = np.empty((15, 2, 3)), np.empty((11, 3)), np.empty((11, 3))
-            #: the arguments of :func:`clearances_nb` between the posture and the finger
+            #: the arguments of ``_closing_kernels.clearances_nb`` between the posture and the finger
             self.args = (self.R, self.t, hand.base_R, hand.base_p, hand.lengths, hand.radius, hand.palm_contact,
                          hand.palm_centre, hand.palm_half, hand.palm_samples, self.target, self.obstacles, self.seg,
                          self.contacts, self.normals)
@@ -158,7 +158,7 @@ def close_hand(hand: HandModel, scene: Scene, q0: np.ndarray, R: np.ndarray, t: 
 
 
 def _close(hand: HandModel, q: np.ndarray, goal: float, measure, settings: ClosingSettings) -> np.ndarray:
-    """The closing of the module docstring for any scene (meshes); :func:`close_nb` is the same
+    """The closing of the module docstring for any scene (meshes); ``_closing_kernels.close_nb`` is the same
     compiled for analytic ones (tests hold them equal)."""
     if not np.isnan(goal):
         goal = np.array([goal])

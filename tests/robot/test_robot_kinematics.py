@@ -10,6 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from synergrasp.errors import RobotError
 from synergrasp.robot import arm, clik, trajectory
+from synergrasp.robot._kernels import fk_jacobian_nb
 from synergrasp.robot.execute import HOME
 from synergrasp.hardware import default_mount
 from synergrasp.rotations import pose_matrix
@@ -58,7 +59,7 @@ def test_jacobian_matches_finite_differences(rng):
 def test_numba_kernel_equals_numpy(rng):
     q = rng.uniform(-2.0, 2.0, size=7)
     pose, jac = np.empty((4, 4)), np.empty((6, 7))
-    arm.fk_jacobian_nb(q, arm.dh_arrays(), pose, jac)
+    fk_jacobian_nb(q, arm.dh_arrays(), pose, jac)
     np.testing.assert_allclose(pose, arm.forward_kinematics(q), atol=1e-14)
     np.testing.assert_allclose(jac, arm.jacobian(q), atol=1e-14)
 
