@@ -20,7 +20,8 @@ PIP follows MCP when only the PIP marker is seen, and a finger seen only at its 
 curled under the palm. With ``synergy_prior`` (on by default), a finger whose PIP, DIP and tip
 stay unseen follows the synergy prior (:mod:`synergrasp.estimation.synergy_prior`) as well: its
 joints given the seen ones, as a conditional Gaussian of grasp postures, applied only while they
-stay unseen (fused with the curl or the depth image's placement where those apply).
+stay unseen and the seen joints move (fused with the curl or the depth image's placement where
+those apply).
 """
 
 from __future__ import annotations
@@ -105,10 +106,12 @@ class TrackerSettings:
     coupling_sigma: float = 0.15  # rad
     thumb_abd_sigma: float = 0.15  # rad, thumb MCP abduction drawn to 0 while its marker is unseen
     prior_after_frames: int = 5   # frames a finger must stay partly unseen before its prior applies
-    # unseen fingers follow the synergy prior (with the curl and the depth image's placement where
-    # those apply): on the tuning seeds' broad study joints 6.76° → 5.92°, grasps 7.76° → 7.01°
+    # unseen fingers follow the synergy prior while the seen joints move (with the curl and the depth
+    # image's placement where those apply): on the tuning seeds' broad study joints 7.84° → 6.57°,
+    # grasps 9.83° → 7.35°; the plain bench track unchanged (its hidden fingers hide in still holds)
     synergy_prior: bool = True
     synergy_scale: float = 1.0    # its conditional standard deviations are scaled by this
+    synergy_min_rate: float = 0.3  # rad/s, RMS rate of the seen joints below which the prior does not pull
     outlier_m: float = 0.010      # posterior residual that marks an assigned pair as wrong
     max_sigma_pos: float = 0.05   # prediction never spreads wider than this (m) ...
     max_sigma_rot: float = 0.3    # ... (rad) ...
@@ -136,7 +139,7 @@ class TrackerSettings:
                         "flex_step", "pip_mcp_ratio", "coupling_sigma", "thumb_abd_sigma", "synergy_scale", "outlier_m",
                         "max_sigma_pos", "max_sigma_rot", "max_sigma_joint", "max_sigma_rate", "reacquire_rms",
                         "partial_depth_sigma_m"),
-              non_negative=("depth_sigma_k", "near_margin_m", "free_space_band_m", "roi_margin_px", "ambiguity_nll",
+              non_negative=("depth_sigma_k", "synergy_min_rate", "near_margin_m", "free_space_band_m", "roi_margin_px", "ambiguity_nll",
                             "calibration_roi_margin_px"),
               fractions=("min_explained", "partial_area_ratio"),
               at_least={"nis_window": 1, "min_markers": 1, "min_markers_3d": 0, "starve_frames": 1, "free_space_patch_px": 0, "free_space_markers": 0,
@@ -334,7 +337,8 @@ class HandTracker:
 
         A partly hidden detection with depth enters in 3-D with its loose depth (:meth:`_noise_3d`)
         unless another marker explains it much better (a fragment of that marker); one no marker
-        takes in 3-D is offered in 2-D, its pixels being valid whatever its depth.
+        takes in 3-D, or whose depth the posterior rejects, is used in 2-D, its pixels being valid
+        whatever its depth.
         Pairs the posterior still cannot explain (further than ``outlier_m`` from their marker,
         typically a detection taken by a neighbouring marker whose own detection dropped out) are
         removed and the update is redone from the prior without them.
@@ -348,12 +352,13 @@ class HandTracker:
         p3 = xyz[has3]
         r3 = self._noise_3d(p3, spread[has3]) if len(p3) else np.zeros((0, 3, 3))
         rows3, cols3 = self._associate_3d(p3, r3, spread[has3] > 0)
-        pool2 = np.isfinite(uv).all(axis=1) & (~has3 | (spread > 0))
-        pool2[idx3[rows3]] = False
-        idx2 = np.flatnonzero(pool2)
+        # 2-D detections and partly hidden ones (whose pixels hold where their depth does not)
+        idx2 = np.flatnonzero(np.isfinite(uv).all(axis=1) & (~has3 | (spread > 0)))
         q2 = uv[idx2]
         e2 = spread[idx2] ** 2
-        rows2, cols2 = self._associate_2d(q2, e2, cols3)
+        free2 = np.flatnonzero(~np.isin(idx2, idx3[rows3]))
+        rows2, cols2 = self._associate_2d(q2[free2], e2[free2], cols3)
+        rows2 = free2[rows2]
         whole = np.concatenate([cols3[spread[idx3[rows3]] == 0], cols2[e2[rows2] == 0]])
         priors = self._priors(np.concatenate([cols3, cols2]), whole, depth)
         prior = (self.ukf.x.copy(), self.ukf.P.copy())
@@ -368,7 +373,14 @@ class HandTracker:
             f = 0.5 * (self.intrinsics.fx + self.intrinsics.fy)
             bad2 = np.linalg.norm(self.intrinsics.project(post[cols2]) - q2[rows2], axis=1) > f * s.outlier_m / post[cols2, 2]
             if bad3.any() or bad2.any():
-                rows3, cols3, rows2, cols2 = rows3[~bad3], cols3[~bad3], rows2[~bad2], cols2[~bad2]
+                # a partly hidden detection whose depth the posterior rejects keeps its pixels if they fit
+                redo = bad3 & (spread[idx3[rows3]] > 0)
+                back = np.searchsorted(idx2, idx3[rows3[redo]])
+                fits = np.linalg.norm(self.intrinsics.project(post[cols3[redo]]) - q2[back], axis=1) <= (
+                    f * s.outlier_m / post[cols3[redo], 2])
+                rows2 = np.concatenate([rows2[~bad2], back[fits]])
+                cols2 = np.concatenate([cols2[~bad2], cols3[redo][fits]])
+                rows3, cols3 = rows3[~bad3], cols3[~bad3]
                 self.ukf.x, self.ukf.P = prior
                 nis = self._fuse(p3, q2, r3, rows3, cols3, rows2, cols2, priors, e2)
                 post = pose_markers(self.ukf.x[:N_STATE], self.reference, self.geometry)
@@ -458,7 +470,9 @@ class HandTracker:
           the CMC abduction, and a partly hidden marker's centroid is off by as much.
         - With ``synergy_prior``, every long finger whose PIP, DIP and tip markers have stayed
           unseen that long also follows :meth:`_synergy_rows` (the joint's most likely value given
-          the seen ones), except where the depth image bounds it: on a frame that pushes it out of
+          the seen ones) while the seen joints move (:meth:`_seen_joints_move`: pulled on every
+          frame of a still hold, a finger last seen in it would be dragged to the population's
+          grasp), except where the depth image bounds it: on a frame that pushes it out of
           sight, and while the prior's posture is one the camera would see past
           (:meth:`_synergy_fingers`); the synergy says where within the bounds a grasp puts it.
         """
@@ -495,7 +509,7 @@ class HandTracker:
                 pull({PIP_FLEX[f]: 1.0}, flex[1], s.coupling_sigma)
         # where the camera would see a finger it is not: that bound acts alone until it holds
         unseen = (gone[:, 1:] >= s.prior_after_frames).all(axis=1) & ~moved
-        if s.synergy_prior and unseen.any():
+        if s.synergy_prior and unseen.any() and self._seen_joints_move(np.flatnonzero(unseen)):
             fingers = self._synergy_fingers(np.flatnonzero(unseen), depth)
             if len(fingers):
                 a, target = self._synergy_rows(fingers)
@@ -511,6 +525,17 @@ class HandTracker:
         for f in np.flatnonzero(coupled):
             pull({PIP_FLEX[f]: 1.0, MCP_FLEX[f]: -s.pip_mcp_ratio}, 0.0, s.coupling_sigma)
         return np.array(rows).reshape(-1, N_STATE), np.array(b), np.array(sig)
+
+    def _seen_joints_move(self, fingers: np.ndarray) -> bool:
+        """Whether the joints other than those of long fingers ``fingers`` move: their RMS rate
+        (the constant-velocity model's) at least ``synergy_min_rate``; always with the random walk,
+        which has no rates. A synergy couples motions: while the seen joints hold still, nothing
+        tells a hidden finger to move, and the filter keeps it where it was last seen."""
+        if not self.cv:
+            return True
+        hidden = np.concatenate([[MCP_FLEX[f], MCP_ABD[f], PIP_FLEX[f]] for f in fingers])
+        rates = np.delete(self.ukf.x[N_STATE:][JOINT_STATES], hidden - JOINT_STATES.start)
+        return float(np.sqrt(np.mean(rates**2))) >= self.s.synergy_min_rate
 
     def _synergy_fingers(self, fingers: np.ndarray, depth: np.ndarray | None) -> np.ndarray:
         """Those of the unseen long fingers ``fingers`` whose most likely posture under the synergy

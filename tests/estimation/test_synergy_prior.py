@@ -97,3 +97,34 @@ def test_track_takes_the_prior_from_a_grasp_database(tmp_path, capsys):
     assert main(["track", str(gen.mcap), "-o", str(tmp_path / "u.parquet"), "--prior-db", str(few)]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error:") and "synergy prior needs" in err[0]
+
+
+def test_a_finger_hidden_in_a_still_hold_stays_where_it_was_last_seen(rng):
+    """The ring finger held straight beside flexed fingers (not a posture the prior expects), its
+    PIP, DIP and tip hidden while the hand holds still: nothing moves that a synergy would couple
+    it to, so the prior does not drag it towards the population's grasp (as it does when it pulls
+    on every frame)."""
+    g = HandGeometry.reference()
+    cal = calibrated(g, rng)
+    ring = [JOINT_NAMES.index(n) for n in ("ring_mcp_flex", "ring_mcp_abd", "ring_pip_flex")]
+    posture = GRASP.copy()
+    posture[ring] = [0.0, 0.0, 0.1]
+    pos, rot, _ = motion(n_cal=60, n_reach=1, n_hold=0)
+    q = np.tile(posture, (60, 1))
+    dets = detections(true_markers(pos[:60], rot[:60], q, g), rng, permute=False)
+    others = np.setdiff1d(np.arange(17), ring)
+    pulled = generic_prior().conditional(np.array(ring), posture[others])[0]
+    assert np.degrees(np.abs(pulled - posture[ring]).max()) > 20  # where the prior would put it
+
+    def ring_error(settings):
+        tracker = HandTracker(cal, CAM, 1 / 30, len(dets), settings, initial_joints=q[0])
+        for i, (uv, xyz, labels) in enumerate(dets):
+            keep = ~((i >= 20) & np.isin(labels, [14, 15, 16]))
+            tracker.step(uv[keep], xyz[keep])
+        return np.degrees(np.abs(tracker.joints[20:, ring] - q[20:, ring]).max())
+
+    # seen from the side (no curl prior: that one would curl a finger hidden under the palm)
+    # as without the prior: the hidden finger keeps (and drifts from) its last estimate
+    kept = ring_error(TrackerSettings(curl_view_cos=1.01))
+    assert kept < 10.0 and kept == pytest.approx(ring_error(TrackerSettings(curl_view_cos=1.01, synergy_prior=False)))
+    assert ring_error(TrackerSettings(curl_view_cos=1.01, synergy_min_rate=0.0)) > kept + 20.0

@@ -311,3 +311,24 @@ def test_a_hand_held_by_pixels_alone_is_lost_not_tracked(rng):
     assert (tracker.status[cal.frame_end : 50] == TRACKING).all()
     assert (tracker.status[53:70] == LOST).all()
     assert (tracker.status[80:] == TRACKING).all()
+
+
+def test_a_partly_hidden_marker_whose_depth_is_off_keeps_its_pixels(rng):
+    """The index tip seen partly hidden for 20 frames, its depth 4 cm in front of it (an occluder's
+    edge): its 3-D pair fails the posterior's outlier test, and its pixels are used instead, so the
+    tip stays assigned and the finger where it is."""
+    g = HandGeometry.reference()
+    cal = calibrated(g, rng)
+    q = GRASP * 0.3
+    pos, rot, _ = motion(n_cal=45, n_reach=1, n_hold=0)
+    truth = true_markers(pos[:45], rot[:45], np.tile(q, (45, 1)), g)
+    tracker = HandTracker(cal, CAM, 1 / 30, 45, TrackerSettings(), initial_joints=q)
+    tip = 8
+    for k, m in enumerate(truth):
+        uv, xyz, sigma = CAM.project(m), m.copy(), np.zeros(21)
+        if k >= 25:
+            xyz[tip] *= 1.0 - 0.04 / np.linalg.norm(xyz[tip])
+            sigma[tip] = 1.0
+        tracker.step(uv, xyz, sigma)
+    assert (tracker.assignment[25:, tip] == tip).all()
+    assert rmse_deg(tracker.joints[25:, 5:8], q[5:8]) < 1.0
