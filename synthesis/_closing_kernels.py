@@ -9,6 +9,8 @@ in ``_nb``.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
@@ -19,31 +21,51 @@ from synergrasp.synthesis._kernels import link_other_clearance_nb, link_solid_cl
 PROBES = 41
 
 
+class Placement(NamedTuple):
+    """What the closing kernels read of one hand placement (a NamedTuple, which numba reads field by field)."""
+
+    R: np.ndarray             # (3, 3) the hand's orientation in the world
+    t: np.ndarray             # (3,) its origin, m
+    base_R: np.ndarray        # the fingers' base rotations and positions, hand frame (robot_hand/model.py's HandModel)
+    base_p: np.ndarray
+    lengths: np.ndarray       # link lengths, m
+    radius: float             # link capsule radius, m
+    palm_contact: np.ndarray  # (3,) the palm's contact point, hand frame
+    palm_centre: np.ndarray   # (3,) palm box centre and half sizes, hand frame
+    palm_half: np.ndarray
+    palm_samples: np.ndarray  # (M, 3) points covering the palm's surface, hand frame
+    target: np.ndarray        # (1, 8) the object, packed (objects.pack_solids)
+    obstacles: np.ndarray     # (n, 8) its obstacles, packed
+    seg: np.ndarray           # (15, 2, 3) scratch: the links' axes, world
+    contacts: np.ndarray      # (11, 3) scratch: contact points, world
+    normals: np.ndarray       # (11, 3) scratch: their normals
+
+
 @njit(cache=True)
-def clearances_nb(q, R, t, base_R, base_p, lengths, radius, palm_contact, palm_centre, palm_half, palm_samples,
-                  target, obstacles, seg, contacts, normals, finger, out):
-    """Rows of out (3, 15): each link against the target, the obstacles, everything else; returns the palm's.
+def clearances_nb(q, p, finger, out):
+    """Rows of out (3, 15) at posture q (15,) of placement p (:class:`Placement`): each link against
+    the target, the obstacles, everything else; returns the palm's.
 
     With ``finger`` ≥ 0 only that finger's links are computed (the others read +inf), and not the
     palm (+inf): a finger's step needs neither, and the palm's surface samples cost the most.
     """
-    forward_nb(q, R, t, base_R, base_p, lengths, radius, palm_contact, seg, contacts, normals)
+    forward_nb(q, p.R, p.t, p.base_R, p.base_p, p.lengths, p.radius, p.palm_contact, p.seg, p.contacts, p.normals)
     for k in range(15):
         if finger >= 0 and k // 3 != finger:
             out[0, k] = out[1, k] = out[2, k] = np.inf
             continue
-        out[0, k] = link_solid_clearance_nb(seg, k, radius, target)
-        out[1, k] = link_solid_clearance_nb(seg, k, radius, obstacles)
-        out[2, k] = link_other_clearance_nb(seg, k, R, t, radius, palm_centre, palm_half)
+        out[0, k] = link_solid_clearance_nb(p.seg, k, p.radius, p.target)
+        out[1, k] = link_solid_clearance_nb(p.seg, k, p.radius, p.obstacles)
+        out[2, k] = link_other_clearance_nb(p.seg, k, p.R, p.t, p.radius, p.palm_centre, p.palm_half)
     if finger >= 0:
         return np.inf
-    return palm_clearances_nb(R, t, palm_centre, palm_half, palm_samples, target)[0]
+    return palm_clearances_nb(p.R, p.t, p.palm_centre, p.palm_half, p.palm_samples, p.target)[0]
 
 
 @njit(cache=True)
-def _advance_nb(q, finger, j0, j1, goal0, goal1, step, tol, bisections, args, out):
-    """:func:`_advance` compiled: joints j0 (and j1 ≥ 0) of ``finger`` towards goal0 (goal1);
-    args: :attr:`_Clearances.args`. Returns (posture, touching mask (3,) over the finger's links,
+def _advance_nb(q, finger, j0, j1, goal0, goal1, step, tol, bisections, p, out):
+    """closing.py's ``_advance`` compiled: joints j0 (and j1 ≥ 0) of ``finger`` towards goal0 (goal1)
+    in placement p (:class:`Placement`). Returns (posture, touching mask (3,) over the finger's links,
     other-blocked mask (3,))."""
     first = 1 if (j0 % 3 == 2 and (j1 < 0 or j1 % 3 == 2)) else 0
     a0 = q[j0] + min(max(goal0 - q[j0], -step), step)
@@ -56,7 +78,7 @@ def _advance_nb(q, finger, j0, j1, goal0, goal1, step, tol, bisections, args, ou
         trial[j0] = q[j0] + s * (a0 - q[j0])
         if j1 >= 0:
             trial[j1] = q[j1] + s * (a1 - q[j1])
-        clearances_nb(trial, *args, finger, out)
+        clearances_nb(trial, p, finger, out)
         hit = False
         for k in range(first, 3):
             link = 3 * finger + k
@@ -84,12 +106,11 @@ def _advance_nb(q, finger, j0, j1, goal0, goal1, step, tol, bisections, args, ou
 
 
 @njit(cache=True)
-def close_nb(q, upper, goal, args, out, step, max_steps, bisections, tol):
-    """:func:`_close_py` compiled for analytic scenes (args: :attr:`_Clearances.args`); goal NaN:
-    no thumb opposition."""
+def close_nb(q, upper, goal, p, out, step, max_steps, bisections, tol):
+    """closing.py's ``_close`` compiled, in placement p (:class:`Placement`); goal NaN: no thumb opposition."""
     if not np.isnan(goal):
         for _ in range(max_steps):
-            q, touch, other = _advance_nb(q, 0, 0, -1, goal, 0.0, step, tol, bisections, args, out)
+            q, touch, other = _advance_nb(q, 0, 0, -1, goal, 0.0, step, tol, bisections, p, out)
             if touch.any() or other.any() or abs(q[0] - goal) < 1e-12:
                 break
     n = len(q) // 3
@@ -101,9 +122,9 @@ def close_nb(q, upper, goal, args, out, step, max_steps, bisections, tol):
                 continue
             mcp, pip = 3 * f + 1, 3 * f + 2
             if moving[f] == 2:
-                q, touch, _ = _advance_nb(q, f, mcp, pip, upper[mcp], upper[pip], step, tol, bisections, args, out)
+                q, touch, _ = _advance_nb(q, f, mcp, pip, upper[mcp], upper[pip], step, tol, bisections, p, out)
             else:
-                q, touch, _ = _advance_nb(q, f, pip, -1, upper[pip], 0.0, step, tol, bisections, args, out)
+                q, touch, _ = _advance_nb(q, f, pip, -1, upper[pip], 0.0, step, tol, bisections, p, out)
             if touch.any():
                 # the object stops the proximal link's mcp, or the whole finger at a medial or distal link
                 moving[f] = 1 if (touch[0] and not touch[1] and not touch[2] and moving[f] == 2) else 0

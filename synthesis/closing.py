@@ -25,7 +25,7 @@ import numpy as np
 from synergrasp.checks import check_fields
 from synergrasp.errors import SynthesisError
 from synergrasp.robot_hand.model import FINGERS, LINK_NAMES, HandModel
-from synergrasp.synthesis._closing_kernels import PROBES, clearances_nb, close_nb, contact_points_nb
+from synergrasp.synthesis._closing_kernels import PROBES, Placement, clearances_nb, close_nb, contact_points_nb
 from synergrasp.synthesis.collisions import CollisionSettings, check, segment_clearance
 from synergrasp.synthesis.objects import Scene, Solid, pack_solids
 
@@ -61,10 +61,10 @@ class _Clearances:
             self.target = pack_solids([scene.target])
             self.obstacles = pack_solids(scene.obstacles)
             self.seg, self.contacts, self.normals = np.empty((15, 2, 3)), np.empty((11, 3)), np.empty((11, 3))
-            #: the arguments of ``_closing_kernels.clearances_nb`` between the posture and the finger
-            self.args = (self.R, self.t, hand.base_R, hand.base_p, hand.lengths, hand.radius, hand.palm_contact,
-                         hand.palm_centre, hand.palm_half, hand.palm_samples, self.target, self.obstacles, self.seg,
-                         self.contacts, self.normals)
+            #: what the closing kernels read of this placement
+            self.placement = Placement(self.R, self.t, hand.base_R, hand.base_p, hand.lengths, hand.radius,
+                                       hand.palm_contact, hand.palm_centre, hand.palm_half, hand.palm_samples,
+                                       self.target, self.obstacles, self.seg, self.contacts, self.normals)
 
     def __call__(self, q: np.ndarray, finger: int = -1):
         """Clearances at posture q; with ``finger`` ≥ 0 only that finger's links are exact (others +inf),
@@ -82,7 +82,7 @@ class _Clearances:
             rep = check(h, pose, Scene(self.scene.name, self.scene.target, ()))
             return target, obst, rep.link_other[0], float(rep.palm_solid[0])
         out = np.empty((3, 15))
-        palm = clearances_nb(q, *self.args, finger, out)
+        palm = clearances_nb(q, self.placement, finger, out)
         return out[0], out[1], out[2], palm
 
 
@@ -147,8 +147,8 @@ def close_hand(hand: HandModel, scene: Scene, q0: np.ndarray, R: np.ndarray, t: 
     q = hand.clamp(q0).copy()
     goal = _opposition_abduction(hand, scene.target, R, t) if settings.oppose_thumb else np.nan
     if measure.compiled:
-        q = close_nb(q, hand.upper, goal, measure.args, np.empty((3, 15)), settings.step, settings.max_steps,
-                      settings.bisections, settings.collision.tolerance)
+        q = close_nb(q, hand.upper, goal, measure.placement, np.empty((3, 15)), settings.step, settings.max_steps,
+                     settings.bisections, settings.collision.tolerance)
     else:
         q = _close(hand, q, goal, measure, settings)
     target, _, _, palm = measure(q)

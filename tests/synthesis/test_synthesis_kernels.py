@@ -154,7 +154,7 @@ def test_the_compiled_closing_equals_its_numpy_path(name):
     R, t = rpy_to_matrix(grasp.wrist_world["rpy"]), np.asarray(grasp.wrist_world["xyz"])
     goal = _opposition_abduction(hand, scene.target, R, t)
     compiled = _Clearances(hand, scene, R, t)
-    q_nb = close_nb(q0.copy(), hand.upper, goal, compiled.args, np.empty((3, 15)), s.step, s.max_steps, s.bisections,
+    q_nb = close_nb(q0.copy(), hand.upper, goal, compiled.placement, np.empty((3, 15)), s.step, s.max_steps, s.bisections,
                     s.collision.tolerance)
     numpy_path = _Clearances(hand, scene, R, t)
     numpy_path.compiled = False
