@@ -23,7 +23,7 @@ from scipy.spatial.transform import Rotation
 
 from synergrasp.checks import check_fields
 from synergrasp.errors import RobotError
-from synergrasp.robot._kernels import clik_loop_nb
+from synergrasp.robot._kernels import ClikGains, clik_loop_nb
 from synergrasp.robot.arm import JOINT_NAMES, ArmModel, dh_arrays, load_arm
 from synergrasp.robot.trajectory import CartesianPath
 
@@ -80,14 +80,14 @@ def _invert_path(q0: np.ndarray, path: CartesianPath, tool: np.ndarray, settings
     settings = settings or ClikSettings()
     arm = arm or load_arm()
     dt = float(path.t[1] - path.t[0])
-    gains = np.array([settings.gain_position, settings.gain_orientation, settings.damping,
-                      settings.damping_max, settings.damping_sigma, settings.nullspace_gain])
-    centre = (arm.lower + arm.upper) / 2
-    inv_range2 = 1.0 / (arm.upper - arm.lower) ** 2
+    gains = ClikGains(kp=float(settings.gain_position), ko=float(settings.gain_orientation), lam0=float(settings.damping),
+                      lam_max=float(settings.damping_max), lam_sigma=float(settings.damping_sigma),
+                      k0=float(settings.nullspace_gain), centre=(arm.lower + arm.upper) / 2,
+                      inv_range2=1.0 / (arm.upper - arm.lower) ** 2)
     q, dq, sig, ep, eo = clik_loop_nb(
         np.asarray(q0, dtype=float), np.ascontiguousarray(path.position), np.ascontiguousarray(path.quaternion),
         np.ascontiguousarray(path.velocity), np.ascontiguousarray(path.angular_velocity), dt, dh_arrays(arm),
-        np.ascontiguousarray(tool, dtype=float), gains, centre, inv_range2, int(settings.settle_steps_max),
+        np.ascontiguousarray(tool, dtype=float), gains, int(settings.settle_steps_max),
         settings.position_tolerance_m, settings.orientation_tolerance_rad,
     )
     t = path.t[0] + dt * np.arange(len(q))
