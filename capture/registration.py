@@ -92,7 +92,7 @@ def register_depth(depth: np.ndarray, k_depth: Intrinsics, color_from_depth: np.
                            f"{k_depth.width}x{k_depth.height}")
     out = np.full((k_color.height, k_color.width), np.inf, np.float32)
     splat_nb(np.ascontiguousarray(depth, dtype=np.float32), k_depth.fx, k_depth.fy, k_depth.cx, k_depth.cy,
-           np.ascontiguousarray(color_from_depth[:3, :3]), np.ascontiguousarray(color_from_depth[:3, 3]),
-           k_color.fx, k_color.fy, k_color.cx, k_color.cy, out)
+             np.ascontiguousarray(color_from_depth[:3, :3]), np.ascontiguousarray(color_from_depth[:3, 3]),
+             k_color.fx, k_color.fy, k_color.cx, k_color.cy, out)
     out[np.isinf(out)] = np.nan
     return out

@@ -41,7 +41,7 @@ def _shade_nb(r, g, b, nx, ny, nz, light, ambient):
 
 @njit(cache=True, nogil=True)
 def draw_hand_nb(color, depth, ident, caps, radii, cap_rgb, tris, tri_rgb, discs, disc_n, disc_r, disc_rgb, disc_on,
-              fx, fy, cx, cy, light, ambient, under, centre_px, open_px, open_centre):
+                 fx, fy, cx, cy, light, ambient, under, centre_px, open_px, open_centre):
     """Rasterise the hand into colour (H, W, 3) uint8, depth (H, W) float32 m and ident (H, W) int8.
 
     caps (K, 2, 3) m camera frame, radii (K,), cap_rgb (K, 3) 0–255; tris (T, 3, 3), tri_rgb (T, 3);
@@ -60,7 +60,7 @@ def draw_hand_nb(color, depth, ident, caps, radii, cap_rgb, tris, tri_rgb, discs
         bx, by, bz = caps[k, 1, 0], caps[k, 1, 1], caps[k, 1, 2]
         r = radii[k]
         u0, u1, v0, v1 = _bbox_nb(min(ax, bx) - r, max(ax, bx) + r, min(ay, by) - r, max(ay, by) + r,
-                               min(az, bz) - r, max(az, bz) + r, fx, fy, cx, cy, w, h)
+                                  min(az, bz) - r, max(az, bz) + r, fx, fy, cx, cy, w, h)
         bax, bay, baz = bx - ax, by - ay, bz - az
         baba = bax * bax + bay * bay + baz * baz
         oax, oay, oaz = -ax, -ay, -az
@@ -123,8 +123,8 @@ def draw_hand_nb(color, depth, ident, caps, radii, cap_rgb, tris, tri_rgb, discs
             continue
         nx, ny, nz = nx / nn, ny / nn, nz / nn
         u0, u1, v0, v1 = _bbox_nb(min(p0[0], p1[0], p2[0]), max(p0[0], p1[0], p2[0]), min(p0[1], p1[1], p2[1]),
-                               max(p0[1], p1[1], p2[1]), min(p0[2], p1[2], p2[2]), max(p0[2], p1[2], p2[2]),
-                               fx, fy, cx, cy, w, h)
+                                  max(p0[1], p1[1], p2[1]), min(p0[2], p1[2], p2[2]), max(p0[2], p1[2], p2[2]),
+                                  fx, fy, cx, cy, w, h)
         for v in range(v0, v1 + 1):
             dy = (v - cy) / fy
             for u in range(u0, u1 + 1):
@@ -159,7 +159,7 @@ def draw_hand_nb(color, depth, ident, caps, radii, cap_rgb, tris, tri_rgb, discs
     for m in range(discs.shape[0]):  # the depth of hand and scene, before any marker covers it
         qx, qy, qz = discs[m, 0], discs[m, 1], discs[m, 2]
         u0, u1, v0, v1 = _bbox_nb(qx - disc_r, qx + disc_r, qy - disc_r, qy + disc_r, qz - disc_r, qz + disc_r,
-                               fx, fy, cx, cy, w, h)
+                                  fx, fy, cx, cy, w, h)
         under[v0 : v1 + 1, u0 : u1 + 1] = depth[v0 : v1 + 1, u0 : u1 + 1]
     for m in range(discs.shape[0]):
         if not disc_on[m]:
@@ -380,7 +380,7 @@ def _texture_nb(kind, grid, x, y, z):
 
 @njit(cache=True, nogil=True)
 def cast_static_nb(kinds, params, albedo, textures, grid, rot, origin, fx, fy, cx, cy, light, ambient, color, depth,
-                 table_xy):
+                   table_xy):
     h, w = depth.shape
     ox, oy, oz = origin[0], origin[1], origin[2]
     for v in range(h):
@@ -421,7 +421,7 @@ def cast_static_nb(kinds, params, albedo, textures, grid, rot, origin, fx, fy, c
 
 @njit(cache=True, nogil=True, fastmath=True)
 def sensor_nb(color, depth, out_color, out_depth, cnoise, coy, cox, dnoise, doy, dox, drop, poy, pox,
-                   g0, g1, g2, sigma0, sigma2, lut, zmin, zmax, jump):
+              g0, g1, g2, sigma0, sigma2, lut, zmin, zmax, jump):
     h, w = depth.shape
     for i in range(h):
         crow, nrow, orow = color[i], cnoise[i + coy], out_color[i]

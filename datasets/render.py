@@ -23,7 +23,7 @@ from synergrasp.datasets._kernels import NO_SURFACE, blend_half_nb, cast_hand_sh
 
 
 def _hand_box(capsules: np.ndarray, radii: np.ndarray, fx: float, fy: float, cx: float, cy: float,
-             width: int, height: int) -> tuple[slice, slice]:
+              width: int, height: int) -> tuple[slice, slice]:
     """Pixel rows and columns (slices) covering capsules (..., K, 2, 3) m of radii (K,) in front of the camera."""
     p = capsules.reshape(-1, 3)
     z = np.maximum(p[:, 2], 0.05)
@@ -113,8 +113,8 @@ class FrameRenderer:
         else:
             color[box], depth[box], ident[box] = self.static_color[box], self.static_depth[box], NO_SURFACE
         draw_hand_nb(color, depth, ident, prim.capsules, prim.radii, self.skin_rgb, prim.triangles, self.palm_rgb,
-                  prim.markers, prim.normals, self.marker_radius, self.marker_rgb, drawn,
-                  self.fx, self.fy, self.cx, self.cy, self.light, self.ambient, self._under, centre_px, open_px, open_centre)
+                     prim.markers, prim.normals, self.marker_radius, self.marker_rgb, drawn,
+                     self.fx, self.fy, self.cx, self.cy, self.light, self.ambient, self._under, centre_px, open_px, open_centre)
         return color, depth, ident, open_px, open_centre
 
     def render(self, prim, drawn: np.ndarray, earlier=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -156,8 +156,8 @@ class FrameRenderer:
         self._stamp += 1
         factor = self.ambient / (self.ambient + (1.0 - self.ambient) * light[2])
         cast_hand_shadows_nb(color, ident, self.table_xy, self._stamp, self._mark, caps, prim.radii,
-                          self._shadow_boxes(caps, prim.radii, ident.shape), tris,
-                          self._shadow_boxes(tris, np.zeros(len(tris)), ident.shape), light, factor)
+                             self._shadow_boxes(caps, prim.radii, ident.shape), tris,
+                             self._shadow_boxes(tris, np.zeros(len(tris)), ident.shape), light, factor)
 
     def _shadow_boxes(self, points: np.ndarray, radii: np.ndarray, shape) -> np.ndarray:
         """(N, 4) pixel boxes (v0, v1, u0, u1) of the table shadows of N shapes given by their

@@ -74,8 +74,8 @@ def render_static(
     depth = np.empty((height, width), np.float32)
     table_xy = np.empty((height, width, 2), np.float32)
     cast_static_nb(kinds, params, albedo, textures, grid, np.ascontiguousarray(task_from_camera[:3, :3], dtype=float),
-                 np.ascontiguousarray(task_from_camera[:3, 3], dtype=float), fx, fy, cx, cy,
-                 np.asarray(light_task, float), ambient, color, depth, table_xy)
+                   np.ascontiguousarray(task_from_camera[:3, 3], dtype=float), fx, fy, cx, cy,
+                   np.asarray(light_task, float), ambient, color, depth, table_xy)
     return color, depth, table_xy
 
 

@@ -104,6 +104,6 @@ def apply_sensor(
     g = np.rint(np.asarray(gain, float) * 256).astype(np.int32)
     lut = fields.quantised_depth(model, fx)
     sensor_nb(color, depth, out_color, out_depth, fields.color, o[0], o[1], fields.depth, o[2], o[3],
-                   fields.dropout, o[4], o[5], g[0], g[1], g[2], model.sigma0, model.sigma2, lut,
-                   model.min_depth_m, model.max_depth_m, model.edge_jump_m)
+              fields.dropout, o[4], o[5], g[0], g[1], g[2], model.sigma0, model.sigma2, lut,
+              model.min_depth_m, model.max_depth_m, model.edge_jump_m)
     return out_color, out_depth

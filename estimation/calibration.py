@@ -301,7 +301,7 @@ def _fit_geometry(per_frame: np.ndarray) -> tuple[HandGeometry, np.ndarray, np.n
 
 
 def _fit_table_plane(points: np.ndarray, palm_rotation: np.ndarray, palm_origin: np.ndarray,
-                    settings: CalibrationSettings | None = None) -> np.ndarray | None:
+                     settings: CalibrationSettings | None = None) -> np.ndarray | None:
     """RANSAC plane of depth points (N, 3) under the flat hand, or None when none is convincing.
 
     The plane must be nearly parallel to the palm and lie on the palm's side (the hand's +Y) within

@@ -119,7 +119,7 @@ def _check_reach(goal_tool: np.ndarray, tool: np.ndarray, arm: ArmModel | None =
 
 
 def _check_joint_path(path: JointPath, settings: ClikSettings | None = None, arm: ArmModel | None = None,
-                     what: str = "path") -> None:
+                      what: str = "path") -> None:
     """Refuse a joint path that leaves the position limits, exceeds a velocity limit or nears a singularity."""
     settings = settings or ClikSettings()
     arm = arm or load_arm()

@@ -108,7 +108,7 @@ def _run_plans(plan: GraspPlan, settings: VerifySettings, seed: list[int]) -> li
     """The candidate's ``runs`` executions: as planned, then displaced by draws of its own generator."""
     rng = np.random.default_rng(seed)
     return [plan] + [_displaced(plan, rng.uniform(-settings.position_m, settings.position_m, 3),
-                               rng.uniform(-settings.angle_rad, settings.angle_rad, 3))
+                                rng.uniform(-settings.angle_rad, settings.angle_rad, 3))
                      for _ in range(max(1, settings.runs) - 1)]
 
 

@@ -94,7 +94,7 @@ def _torque_limits() -> np.ndarray:
 
 
 def _torque_maps(hand: HandModel, q: np.ndarray, R: np.ndarray, t: np.ndarray, links: list[str],
-                points: np.ndarray) -> np.ndarray:
+                 points: np.ndarray) -> np.ndarray:
     """(C, 20, 3) m: row r of map i is a_j × (p_i − o_j) summed over the joints j behind torque row r, so
     the torques the hand spends on contact forces f_i (C, 3) N are Σ_i maps[i] @ f_i (N·m).
 

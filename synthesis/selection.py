@@ -109,7 +109,7 @@ def _finger_base_line(hand: HandModel) -> float:
 
 
 def _palm_grasp(contacts: list[dict], centre_in_hand: np.ndarray, hand: HandModel,
-               settings: SelectionSettings = SelectionSettings()) -> bool:
+                settings: SelectionSettings = SelectionSettings()) -> bool:
     """Whether a closed grasp wraps the object onto the palm (module docstring, test 1).
 
     ``contacts``: closing's [{link, ...}]; ``centre_in_hand`` (3,) m: the object's centre in the hand

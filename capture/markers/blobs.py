@@ -107,7 +107,7 @@ def _classify(hsv: np.ndarray, model: ColorModel, threshold: float
     mask = np.zeros(hsv.shape[:2], np.uint8)
     pmap = np.zeros(hsv.shape[:2], np.uint8)
     x0, y0, x1, y1 = classify_nb(hsv, model.lut, model.gate_low, model.gate_high,
-                                      int(np.ceil(threshold * 255)), mask, pmap)
+                                 int(np.ceil(threshold * 255)), mask, pmap)
     if x1 < 0:
         return None
     return mask, pmap, (x0, y0, x1 - x0 + 1, y1 - y0 + 1)
@@ -157,7 +157,7 @@ def _grouped_surface_depth(group: np.ndarray, values: np.ndarray, k: int,
     quantisation step.
     """
     return surface_depth_nb(np.ascontiguousarray(group, dtype=np.intp), np.ascontiguousarray(values, dtype=np.float64),
-                                 k, float(valid_range[0]), float(valid_range[1]), float(band))
+                            k, float(valid_range[0]), float(valid_range[1]), float(band))
 
 
 _RING_DIRECTIONS = np.stack([np.cos(np.arange(16) * np.pi / 8), np.sin(np.arange(16) * np.pi / 8)], axis=1)
@@ -201,4 +201,4 @@ def _suppress_duplicates(uv: np.ndarray, score: np.ndarray, radius: float) -> np
     if len(uv) < 2:
         return np.arange(len(uv))
     return suppress_nb(np.ascontiguousarray(uv, dtype=np.float64), np.ascontiguousarray(score, dtype=np.float64),
-                            float(radius))
+                       float(radius))

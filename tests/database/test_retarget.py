@@ -89,7 +89,7 @@ def test_compiled_fingertips_and_clearances_equal_numpy(rng):
     out = np.empty(N_CLEAR)
     for row in q:
         _clearances_nb(row, hand.base_R, hand.base_p, hand.lengths, hand.radius, hand.palm_contact, hand.palm_centre,
-                      hand.palm_half, np.inf, out)
+                       hand.palm_half, np.inf, out)
         np.testing.assert_allclose(out, self_clearances(hand, row)[0], atol=1e-6)
 
 

@@ -147,7 +147,7 @@ def test_plans_summary_per_set_and_object(tmp_path, capsys):
     assert _miss_reason("done", None, {"lifted": True}, {"passed": True, "per_axis": []}) is None
     assert _miss_reason("done", None, {"sim_ok": False, "sim_problem": "energy blow-up: 3 J"}, None) == "unphysical: energy blow-up"
     assert _miss_reason("done", None, {"sim_ok": False, "sim_problem": "the object is below the table top (z = -0.015 m)"},
-                       None) == "unphysical: the object is below the table top"
+                        None) == "unphysical: the object is below the table top"
     assert main(["db", "plans", "--db", str(tmp_path / "none.sqlite")]) == 1
 
 
