@@ -6,6 +6,8 @@ rasteriser is the reference, checked against the truth it writes). Every kernel'
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
@@ -14,6 +16,64 @@ NO_SURFACE = -1
 SKIN_ID = 64
 #: Resolution of the sensor's depth quantisation table (m).
 LUT_STEP = 1e-4
+
+
+class Pinhole(NamedTuple):
+    """The camera's intrinsics (px)."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+
+class HandShapes(NamedTuple):
+    """The hand's primitives for one frame, camera frame (m), colours 0–255 (render.py's docstring)."""
+
+    caps: np.ndarray       # (K, 2, 3) capsule axes
+    radii: np.ndarray      # (K,)
+    cap_rgb: np.ndarray    # (K, 3)
+    tris: np.ndarray       # (T, 3, 3) palm triangles
+    tri_rgb: np.ndarray    # (T, 3)
+    discs: np.ndarray      # (M, 3) marker centres
+    disc_n: np.ndarray     # (M, 3) their unit normals
+    disc_r: float          # marker radius
+    disc_rgb: np.ndarray   # (3,)
+    disc_on: np.ndarray    # (M,) bool: drawn
+
+
+class StaticScene(NamedTuple):
+    """The static scene's analytic surfaces, task frame (scene.py's Surface, packed)."""
+
+    kinds: np.ndarray      # (S,) surface kind codes
+    params: np.ndarray     # (S, P) their parameters
+    albedo: np.ndarray     # (S, 3) in [0, 1]
+    textures: np.ndarray   # (S,) texture codes
+    grid: np.ndarray       # the textures' value-noise grid
+
+
+class SensorFrame(NamedTuple):
+    """A frame's sensor fields and parameters (sensor.py): the noise and dropout fields read at this
+    frame's random offsets (rows, columns), the fixed-point colour gains, the depth model."""
+
+    cnoise: np.ndarray     # colour noise field
+    coy: int
+    cox: int
+    dnoise: np.ndarray     # depth noise field (unit normal)
+    doy: int
+    dox: int
+    drop: np.ndarray       # dropout field (bool)
+    poy: int
+    pox: int
+    g0: int                # colour gains × 256
+    g1: int
+    g2: int
+    sigma0: float          # axial noise σ(z) = sigma0 + sigma2 (z − 0.4)², m
+    sigma2: float
+    lut: np.ndarray        # depth after disparity quantisation, every LUT_STEP
+    zmin: float            # the depth range, m
+    zmax: float
+    jump: float            # a larger step to a neighbour invalidates the pixel, m
 
 
 @njit(cache=True, inline="always")
@@ -40,13 +100,12 @@ def _shade_nb(r, g, b, nx, ny, nz, light, ambient):
 
 
 @njit(cache=True, nogil=True)
-def draw_hand_nb(color, depth, ident, caps, radii, cap_rgb, tris, tri_rgb, discs, disc_n, disc_r, disc_rgb, disc_on,
-                 fx, fy, cx, cy, light, ambient, under, centre_px, open_px, open_centre):
+def draw_hand_nb(color, depth, ident, hand, cam, light, ambient, under, centre_px, open_px, open_centre):
     """Rasterise the hand into colour (H, W, 3) uint8, depth (H, W) float32 m and ident (H, W) int8.
 
-    caps (K, 2, 3) m camera frame, radii (K,), cap_rgb (K, 3) 0–255; tris (T, 3, 3), tri_rgb (T, 3);
-    discs (M, 3) centres, disc_n (M, 3) unit normals, disc_r radius m, disc_rgb (3,), disc_on (M,) bool.
-    light (3,) unit direction towards the light in the camera frame. Skin pixels get ident SKIN_ID,
+    hand: :class:`HandShapes` (caps (K, 2, 3) m camera frame, radii (K,), cap_rgb (K, 3) 0–255;
+    tris (T, 3, 3), tri_rgb (T, 3); discs (M, 3) centres, disc_n (M, 3) unit normals, disc_r radius m,
+    disc_rgb (3,), disc_on (M,) bool); cam: :class:`Pinhole`. light (3,) unit direction towards the light in the camera frame. Skin pixels get ident SKIN_ID,
     marker m's pixels get m.
 
     What hides a marker is the hand or the scene, not another marker lying over it: under (H, W)
@@ -54,6 +113,8 @@ def draw_hand_nb(color, depth, ident, caps, radii, cap_rgb, tris, tri_rgb, discs
     where the disc lies in front of hand and scene, open_centre (M,) bool ← whether its pixel
     centre_px (M, 2) int64 (u, v) is one of them.
     """
+    caps, radii, cap_rgb, tris, tri_rgb, discs, disc_n, disc_r, disc_rgb, disc_on = hand
+    fx, fy, cx, cy = cam
     h, w = depth.shape
     for k in range(caps.shape[0]):
         ax, ay, az = caps[k, 0, 0], caps[k, 0, 1], caps[k, 0, 2]
@@ -379,8 +440,11 @@ def _texture_nb(kind, grid, x, y, z):
 
 
 @njit(cache=True, nogil=True)
-def cast_static_nb(kinds, params, albedo, textures, grid, rot, origin, fx, fy, cx, cy, light, ambient, color, depth,
-                   table_xy):
+def cast_static_nb(scene, rot, origin, cam, light, ambient, color, depth, table_xy):
+    """Ray-cast the :class:`StaticScene` from a camera at rot (3, 3), origin (3,) in the task frame
+    with intrinsics cam (:class:`Pinhole`) into color (H, W, 3) uint8, depth (H, W) m and table_xy."""
+    kinds, params, albedo, textures, grid = scene
+    fx, fy, cx, cy = cam
     h, w = depth.shape
     ox, oy, oz = origin[0], origin[1], origin[2]
     for v in range(h):
@@ -420,8 +484,11 @@ def cast_static_nb(kinds, params, albedo, textures, grid, rot, origin, fx, fy, c
 
 
 @njit(cache=True, nogil=True, fastmath=True)
-def sensor_nb(color, depth, out_color, out_depth, cnoise, coy, cox, dnoise, doy, dox, drop, poy, pox,
-              g0, g1, g2, sigma0, sigma2, lut, zmin, zmax, jump):
+def sensor_nb(color, depth, out_color, out_depth, frame):
+    """The sensor's colour (out_color) and depth (out_depth, NaN invalid) of a rendered frame, for the
+    frame's fields and parameters (:class:`SensorFrame`)."""
+    (cnoise, coy, cox, dnoise, doy, dox, drop, poy, pox, g0, g1, g2, sigma0, sigma2, lut, zmin, zmax,
+     jump) = frame
     h, w = depth.shape
     for i in range(h):
         crow, nrow, orow = color[i], cnoise[i + coy], out_color[i]

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from synergrasp.datasets._kernels import NO_SURFACE, blend_half_nb, cast_hand_shadows_nb, draw_hand_nb
+from synergrasp.datasets._kernels import NO_SURFACE, HandShapes, Pinhole, blend_half_nb, cast_hand_shadows_nb, draw_hand_nb
 
 
 def _hand_box(capsules: np.ndarray, radii: np.ndarray, fx: float, fy: float, cx: float, cy: float,
@@ -112,9 +112,10 @@ class FrameRenderer:
             ident.fill(NO_SURFACE)
         else:
             color[box], depth[box], ident[box] = self.static_color[box], self.static_depth[box], NO_SURFACE
-        draw_hand_nb(color, depth, ident, prim.capsules, prim.radii, self.skin_rgb, prim.triangles, self.palm_rgb,
-                     prim.markers, prim.normals, self.marker_radius, self.marker_rgb, drawn,
-                     self.fx, self.fy, self.cx, self.cy, self.light, self.ambient, self._under, centre_px, open_px, open_centre)
+        shapes = HandShapes(prim.capsules, prim.radii, self.skin_rgb, prim.triangles, self.palm_rgb, prim.markers,
+                            prim.normals, self.marker_radius, self.marker_rgb, drawn)
+        draw_hand_nb(color, depth, ident, shapes, Pinhole(self.fx, self.fy, self.cx, self.cy), self.light, self.ambient,
+                     self._under, centre_px, open_px, open_centre)
         return color, depth, ident, open_px, open_centre
 
     def render(self, prim, drawn: np.ndarray, earlier=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

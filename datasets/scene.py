@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from synergrasp.datasets._kernels import cast_static_nb
+from synergrasp.datasets._kernels import Pinhole, StaticScene, cast_static_nb
 
 
 @dataclass(frozen=True)
@@ -73,8 +73,9 @@ def render_static(
     color = np.empty((height, width, 3), np.uint8)
     depth = np.empty((height, width), np.float32)
     table_xy = np.empty((height, width, 2), np.float32)
-    cast_static_nb(kinds, params, albedo, textures, grid, np.ascontiguousarray(task_from_camera[:3, :3], dtype=float),
-                   np.ascontiguousarray(task_from_camera[:3, 3], dtype=float), fx, fy, cx, cy,
+    cast_static_nb(StaticScene(kinds, params, albedo, textures, grid),
+                   np.ascontiguousarray(task_from_camera[:3, :3], dtype=float),
+                   np.ascontiguousarray(task_from_camera[:3, 3], dtype=float), Pinhole(fx, fy, cx, cy),
                    np.asarray(light_task, float), ambient, color, depth, table_xy)
     return color, depth, table_xy
 

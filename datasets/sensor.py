@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from synergrasp.datasets._kernels import LUT_STEP, sensor_nb
+from synergrasp.datasets._kernels import LUT_STEP, SensorFrame, sensor_nb
 
 
 @dataclass(frozen=True)
@@ -103,7 +103,8 @@ def apply_sensor(
     o = rng.integers(0, pad + 1, 6)
     g = np.rint(np.asarray(gain, float) * 256).astype(np.int32)
     lut = fields.quantised_depth(model, fx)
-    sensor_nb(color, depth, out_color, out_depth, fields.color, o[0], o[1], fields.depth, o[2], o[3],
-              fields.dropout, o[4], o[5], g[0], g[1], g[2], model.sigma0, model.sigma2, lut,
-              model.min_depth_m, model.max_depth_m, model.edge_jump_m)
+    coy, cox, doy, dox, poy, pox = o
+    frame = SensorFrame(fields.color, coy, cox, fields.depth, doy, dox, fields.dropout, poy, pox, g[0], g[1], g[2],
+                        model.sigma0, model.sigma2, lut, model.min_depth_m, model.max_depth_m, model.edge_jump_m)
+    sensor_nb(color, depth, out_color, out_depth, frame)
     return out_color, out_depth
