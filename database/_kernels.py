@@ -16,6 +16,7 @@ numerically. Steps are projected onto the joint limits.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -26,6 +27,31 @@ from synergrasp.robot_hand._kernels import forward_nb, pair_clearance_nb, palm_l
 N_FIXED = 42
 N_ROWS = N_FIXED + 101  # the collision rows: len(ROW_LINKS)
 FD_STEP = 1e-6
+
+
+class RobotHand(NamedTuple):
+    """The robot hand's arrays the solve reads (synergrasp/robot_hand/model.py's HandModel), hand frame, m and rad."""
+
+    lower: np.ndarray         # (15,) joint limits
+    upper: np.ndarray
+    base_R: np.ndarray        # (5, 3, 3) finger base frames
+    base_p: np.ndarray        # (5, 3) finger base origins
+    lengths: np.ndarray       # (3,) link lengths
+    radius: float             # link capsule radius
+    palm_contact: np.ndarray  # (3,)
+    palm_centre: np.ndarray   # (3,) palm box centre and half sizes
+    palm_half: np.ndarray
+
+
+class Cost(NamedTuple):
+    """The cost's weights (module docstring) and the solve's stopping rule (retarget.py's RetargetSettings)."""
+
+    w_tip: np.ndarray         # (5,) fingertip weights
+    reg: float                # regularisation towards the warm start
+    w_col: float              # self-collision penalty weight
+    margin: float             # clearance below which the penalty acts, m
+    max_iter: int             # Levenberg–Marquardt iterations at most
+    tol: float                # rad: an accepted step moving no joint more than this ends the solve
 
 
 @njit(cache=True)
@@ -90,10 +116,12 @@ def _clearances_nb(q, base_R, base_p, lengths, radius, palm_contact, palm_centre
 
 
 @njit(cache=True)
-def _residuals_nb(q, q_ref, tip_target, pair_target, w_tip, w_pair, reg, w_col, margin, base_R, base_p, lengths, radius,
-                  palm_contact, palm_centre, palm_half, work, r, J, active, with_jacobian):
+def _residuals_nb(q, q_ref, tip_target, pair_target, w_pair, c, hand, work, r, J, active, with_jacobian):
     """Cost r·r; residuals r (N_ROWS,) with inactive collision rows 0; with_jacobian, J (N_ROWS, 15) and the active
-    collision rows in ``active`` (their count returned second)."""
+    collision rows in ``active`` (their count returned second). c: :class:`Cost`; hand: :class:`RobotHand`."""
+    w_tip, reg, w_col, margin = c.w_tip, c.reg, c.w_col, c.margin
+    base_R, base_p, lengths, radius = hand.base_R, hand.base_p, hand.lengths, hand.radius
+    palm_contact, palm_centre, palm_half = hand.palm_contact, hand.palm_centre, hand.palm_half
     seg, contacts, normals, probe, tips, tjac, mid, half, here = work
     tips_nb(q, base_R, base_p, lengths, tips, tjac)
     for f in range(5):
@@ -217,9 +245,9 @@ def _cholesky_solve_nb(A, b, x):
 
 
 @njit(cache=True)
-def _solve_nb(q0, q_ref, tip_target, pair_target, w_tip, w_pair, reg, w_col, margin, lower, upper, base_R, base_p, lengths,
-             radius, palm_contact, palm_centre, palm_half, max_iter, tol, out):
-    """Retarget one posture: LM from q0 (15,) within [lower, upper]; the solution into out (15,). Returns the final cost.
+def _solve_nb(q0, q_ref, tip_target, pair_target, w_pair, c, hand, out):
+    """Retarget one posture: LM from q0 (15,) within the hand's joint limits, for the :class:`Cost` c and
+    :class:`RobotHand` hand; the solution into out (15,). Returns the final cost.
 
     Stops when an accepted step moves no joint more than ``tol`` (rad) and lowers the cost by < 1e-4 of it, or no
     damping finds a lower cost.
@@ -237,10 +265,10 @@ def _solve_nb(q0, q_ref, tip_target, pair_target, w_tip, w_pair, reg, w_col, mar
     gm = np.empty(15)
     held = np.empty(15, dtype=np.bool_)
     dq = np.empty(15)
+    lower, upper, max_iter, tol = hand.lower, hand.upper, c.max_iter, c.tol
     q = np.minimum(np.maximum(q0, lower), upper)
     qn = np.empty(15)
-    cost, n_active = _residuals_nb(q, q_ref, tip_target, pair_target, w_tip, w_pair, reg, w_col, margin, base_R, base_p,
-                                   lengths, radius, palm_contact, palm_centre, palm_half, work, r, J, active, True)
+    cost, n_active = _residuals_nb(q, q_ref, tip_target, pair_target, w_pair, c, hand, work, r, J, active, True)
     mu = 1e-3
     for _ in range(max_iter):
         _normal_equations_nb(J, r, active, n_active, H, g)
@@ -258,8 +286,7 @@ def _solve_nb(q0, q_ref, tip_target, pair_target, w_tip, w_pair, reg, w_col, mar
             _cholesky_solve_nb(A, gm, dq)
             for a in range(15):
                 qn[a] = min(max(q[a] - dq[a], lower[a]), upper[a])
-            cn, _ = _residuals_nb(qn, q_ref, tip_target, pair_target, w_tip, w_pair, reg, w_col, margin, base_R, base_p,
-                                  lengths, radius, palm_contact, palm_centre, palm_half, work, rn, J, scratch, False)
+            cn, _ = _residuals_nb(qn, q_ref, tip_target, pair_target, w_pair, c, hand, work, rn, J, scratch, False)
             if cn < cost:
                 improved = True
                 break
@@ -272,8 +299,7 @@ def _solve_nb(q0, q_ref, tip_target, pair_target, w_tip, w_pair, reg, w_col, mar
         q[:] = qn
         mu = max(mu / 3.0, 1e-9)
         done = (step < tol and cost - cn < 1e-4 * cost) or cost - cn < 1e-9 * cost
-        cost, n_active = _residuals_nb(q, q_ref, tip_target, pair_target, w_tip, w_pair, reg, w_col, margin, base_R, base_p,
-                                       lengths, radius, palm_contact, palm_centre, palm_half, work, r, J, active, True)
+        cost, n_active = _residuals_nb(q, q_ref, tip_target, pair_target, w_pair, c, hand, work, r, J, active, True)
         if done:
             break
     out[:] = q
@@ -281,9 +307,9 @@ def _solve_nb(q0, q_ref, tip_target, pair_target, w_tip, w_pair, reg, w_col, mar
 
 
 @njit(cache=True)
-def solve_many_nb(q_start, chain, tip_target, pair_target, w_tip, w_pair, reg, w_col, margin, lower, upper, base_R,
-                  base_p, lengths, radius, palm_contact, palm_centre, palm_half, max_iter, tol, out, costs):
-    """Retarget N postures (tip_target (N, 5, 3), pair_target (N, 4, 3), w_pair (N, 4)) into out (N, 15).
+def solve_many_nb(q_start, chain, tip_target, pair_target, w_pair, c, hand, out, costs):
+    """Retarget N postures (tip_target (N, 5, 3), pair_target (N, 4, 3), w_pair (N, 4)) into out (N, 15), for the
+    :class:`Cost` c and :class:`RobotHand` hand.
 
     ``chain``: each posture warm-starts from (and is regularised towards) the previous solution (a
     trajectory); otherwise every posture starts from its own row of q_start (N, 15).
@@ -291,6 +317,5 @@ def solve_many_nb(q_start, chain, tip_target, pair_target, w_tip, w_pair, reg, w
     q = np.empty(15)
     for n in range(tip_target.shape[0]):
         start = out[n - 1] if chain and n > 0 else q_start[n]
-        costs[n] = _solve_nb(start, start, tip_target[n], pair_target[n], w_tip, w_pair[n], reg, w_col, margin, lower, upper,
-                            base_R, base_p, lengths, radius, palm_contact, palm_centre, palm_half, max_iter, tol, q)
+        costs[n] = _solve_nb(start, start, tip_target[n], pair_target[n], w_pair[n], c, hand, q)
         out[n] = q

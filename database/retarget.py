@@ -32,7 +32,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from synergrasp.database._kernels import solve_many_nb, tips_nb
+from synergrasp.database._kernels import Cost, RobotHand, solve_many_nb, tips_nb
 from synergrasp.database.mapping import human_to_robot
 from synergrasp.errors import DatabaseError
 from synergrasp.estimation.handmodel import FINGER_MARKERS, FINGERS, HandGeometry, markers_in_hand
@@ -192,11 +192,12 @@ def _solve(q_start, chain, tip_target, pair_target, w_pair, settings):
     hand = _robot()[0]
     out = np.empty((len(tip_target), 15))
     costs = np.empty(len(tip_target))
+    cost = Cost(np.full(5, settings.tip_weight), settings.regularisation, settings.collision_weight,
+                settings.collision_margin, settings.max_iterations, settings.tolerance)
+    robot = RobotHand(hand.lower, hand.upper, hand.base_R, hand.base_p, hand.lengths, hand.radius, hand.palm_contact,
+                      hand.palm_centre, hand.palm_half)
     solve_many_nb(q_start, bool(chain), np.ascontiguousarray(tip_target), np.ascontiguousarray(pair_target),
-                  np.full(5, settings.tip_weight), np.ascontiguousarray(w_pair), settings.regularisation,
-                  settings.collision_weight, settings.collision_margin, hand.lower, hand.upper, hand.base_R, hand.base_p,
-                  hand.lengths, hand.radius, hand.palm_contact, hand.palm_centre, hand.palm_half, settings.max_iterations,
-                  settings.tolerance, out, costs)
+                  np.ascontiguousarray(w_pair), cost, robot, out, costs)
     return out, costs
 
 
