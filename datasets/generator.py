@@ -28,7 +28,7 @@ import json
 import zlib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Iterator
+from typing import Iterator, Literal
 
 import numpy as np
 
@@ -117,7 +117,7 @@ class GeneratorSettings:
     marker_rgb: tuple[float, float, float] = (0.10, 0.28, 0.86)
     distractor_rgb: tuple[float, float, float] = (0.12, 0.30, 0.82)
     start_stamp_ns: int = 1_700_000_000_000_000_000
-    compression: str | None = None  # None: the writer's default
+    compression: Literal["lz4", "zstd", "none"] | None = None  # None: the writer's default (capture/writer.py)
     skin: HandSkin = field(default_factory=HandSkin)
     sensor: SensorModel = field(default_factory=SensorModel)
 

@@ -38,6 +38,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from itertools import islice
+from typing import Literal
 
 import numpy as np
 
@@ -53,9 +54,6 @@ from synergrasp.synthesis.objects import Scene
 from synergrasp.synthesis.variables import AMPLITUDES, WRIST_RPY, WRIST_XYZ
 
 
-RANKS = ("rules", "hold")
-
-
 @dataclass(frozen=True)
 class SelectionSettings:
     max_closings: int = 16            # kept states closed at most (~1.7 ms each)
@@ -63,11 +61,9 @@ class SelectionSettings:
     min_contacts: int = 3
     opposition_angle: float = math.radians(120.0)  # thumb normal vs another contact's normal, more than this
     min_wrap_fingers: int = 2         # long fingers a palm grasp's medial/distal links must touch with
-    rank: str = "rules"               # rules (palm grasp, else force closure) | hold (the LP's margin, hold.py)
+    rank: Literal["rules", "hold"] = "rules"  # rules (palm grasp, else force closure) | hold (the LP's margin, hold.py)
 
     def __post_init__(self):
-        if self.rank not in RANKS:
-            raise SynthesisError(f"unknown final-choice rank {self.rank!r}; choose {' or '.join(RANKS)}")
         check_fields(self, SynthesisError, non_negative=("opposition_angle",), at_least={"max_closings": 1, "max_epsilon": 0, "min_contacts": 1, "min_wrap_fingers": 0})
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 from synergrasp.checks import check_fields
 from synergrasp.errors import SynergraspError
@@ -11,8 +12,6 @@ FORMAT = "synergrasp.experiments/1"
 #: Table II's start wrist orientations (deg, roll pitch yaw as given by the paper).
 START_ORIENTATIONS = (("Santello database", (8.87, 30.0, 0.0)), ("motion analysis", (-0.48, -45.0, 0.0)))
 FINGERS = ("thumb", "index", "middle", "ring", "little")
-#: The bounds a run may use: Table I literally, or the reading every earlier figure was taken on (synthesis/bounds.py).
-BOUNDS = ("paper", "reconstructed")
 
 
 @dataclass(frozen=True)
@@ -32,12 +31,11 @@ class ExperimentSettings:
     placement_dx_m: tuple[float, float] = (-0.05, 0.0)    # offsets from the catalogue placement
     placement_dy_m: tuple[float, float] = (-0.05, 0.05)
     reach_duration_s: float = 20.0
-    bounds: str = "reconstructed"                    # the planner's bounds for every case (Case 2: against wide)
+    # Table I literally, or the reading every earlier figure was taken on (synthesis/bounds.py)
+    bounds: Literal["paper", "reconstructed"] = "reconstructed"  # the planner's bounds for every case (Case 2: against wide)
     quick: bool = False
 
     def __post_init__(self):
-        if self.bounds not in BOUNDS:
-            raise SynergraspError(f"experiments bounds must be one of {', '.join(BOUNDS)}, not {self.bounds!r}")
         if self.seeds < 1 or self.trials < 1:
             raise SynergraspError(f"experiments need at least 1 seed and 1 robot trial (got {self.seeds}, {self.trials})")
         check_fields(self, SynergraspError, non_negative=("early_tolerance",), positive=("reach_duration_s",),

@@ -13,7 +13,9 @@ import pytest
 from synergrasp.capture.markers import DetectorSettings
 from synergrasp.cli import main
 from synergrasp.errors import DetectionError, RobotError, SynergraspError, SynthesisError, TrackingError
+from synergrasp.datasets import GeneratorSettings
 from synergrasp.estimation.tracker import TrackerSettings
+from synergrasp.experiments.settings import ExperimentSettings
 from synergrasp.robot import ExecuteSettings
 from synergrasp.synthesis import AnnealSettings, PlannerSettings, SelectionSettings
 
@@ -55,6 +57,9 @@ def test_every_settings_class_is_frozen_and_its_defaults_pass_its_checks(cls):
     (lambda: AnnealSettings(temperature="hot"), SynthesisError, r"AnnealSettings\.temperature must be one of eq5, 100, vector, got 'hot'"),
     (lambda: PlannerSettings(bounds="loose"), SynthesisError, r"PlannerSettings\.bounds must be one of reconstructed, paper, wide"),
     (lambda: TrackerSettings(process="jerk"), TrackingError, r"TrackerSettings\.process must be one of constant_velocity, random_walk"),
+    (lambda: SelectionSettings(rank="best"), SynthesisError, r"SelectionSettings\.rank must be one of rules, hold, got 'best'"),
+    (lambda: ExperimentSettings(bounds="wide"), SynergraspError, r"ExperimentSettings\.bounds must be one of paper, reconstructed, got 'wide'"),
+    (lambda: GeneratorSettings(compression="gzip"), SynergraspError, r"GeneratorSettings\.compression must be one of lz4, zstd, none, None"),
     # positivity, NaN included (infinity is allowed: a limit switched off)
     (lambda: PlannerSettings(alpha=0.0), SynthesisError, r"PlannerSettings\.alpha must be a number > 0, got 0\.0"),
     (lambda: ExecuteSettings(rate_hz=math.nan), RobotError, r"ExecuteSettings\.rate_hz must be a number > 0, got nan"),
