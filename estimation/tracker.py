@@ -10,7 +10,7 @@ Mahalanobis + Hungarian identity assignment of the detections → update with on
 (3-D detections: camera-frame positions with depth noise growing with z²; 2-D-only detections:
 their pixels through the camera's projection, lens model included) → joint-range projection → divergence watch on the
 normalised innovation. A diverged or starved filter is marked ``lost`` and re-acquired by a robust
-least-squares fit (:func:`_robust_fit`) instead of drifting.
+least-squares fit (:func:`~synergrasp.estimation.reacquire.robust_fit`) instead of drifting.
 
 What the camera cannot see is not invented: a joint whose markers are hidden keeps its estimate
 (the rates of the constant-velocity model decay with ``rate_time_constant_s``, and its variance is
@@ -26,27 +26,29 @@ those apply).
 
 from __future__ import annotations
 
-import functools
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
 
 from synergrasp.capture.camera import Intrinsics
 from synergrasp.capture.markers import DetectorSettings
 from synergrasp.checks import check_fields
 from synergrasp.errors import TrackingError
 from synergrasp.estimation.assignment import assign, gated_cost, mahalanobis_cost, unambiguous
+from synergrasp.estimation.reacquire import robust_fit
 from synergrasp.estimation.calibration import Calibration, CalibrationSettings
 from synergrasp.estimation.finger_refit import (
     FINGER_JOINTS, LONG_MARKERS, FingerWatch, RefitSettings, on_two_limits, refit_finger,
 )
+from synergrasp.estimation.free_space import View, out_of_sight_flexion, seen_past
 from synergrasp.estimation.grasp import GraspSettings
+from synergrasp.estimation.label_swaps import CHAINS, SwapSettings, consider_swaps
 from synergrasp.estimation.synergy_prior import SynergyPrior, generic_prior
 from synergrasp.estimation.handmodel import (
-    FINGER_MARKERS, JOINT_LIMITS, JOINT_STATES, LONG_FINGERS, N_JOINTS, N_MARKERS, N_STATE, ORIENTATION_STATES,
+    FINGER_MARKERS, JOINT_LIMITS, JOINT_STATES, LONG_FINGERS, N_JOINTS, N_MARKERS, N_STATE, ORIENTATION_STATES, PALM_MARKERS,
     POSITION_STATES, STATE_INDEX, HandGeometry, pose_markers,
 )
 from synergrasp.estimation.ukf import BatchUKF, SigmaSettings, make_points, weighted_cov, weighted_mean
@@ -112,6 +114,10 @@ class TrackerSettings:
     synergy_prior: bool = True
     synergy_scale: float = 1.0    # its conditional standard deviations are scaled by this
     synergy_min_rate: float = 0.3  # rad/s, RMS rate of the seen joints below which the prior does not pull
+    # fewer assigned palm-fixed markers than this leave the wrist's rotation to the finger joints: it is
+    # held where the palm was last seen, with this σ (rad) (see HandTracker._wrist_hold)
+    min_palm_markers: int = 3
+    palm_hold_sigma: float = 0.1
     outlier_m: float = 0.010      # posterior residual that marks an assigned pair as wrong
     max_sigma_pos: float = 0.05   # prediction never spreads wider than this (m) ...
     max_sigma_rot: float = 0.3    # ... (rad) ...
@@ -128,6 +134,7 @@ class TrackerSettings:
     calibration_roi_margin_px: float = 60.0  # px around the first frame's detections while calibrating
     sigma: SigmaSettings = field(default_factory=SigmaSettings)
     refit: RefitSettings = field(default_factory=RefitSettings)
+    swaps: SwapSettings = field(default_factory=SwapSettings)
     calibration: CalibrationSettings = field(default_factory=CalibrationSettings)
     grasp: GraspSettings = field(default_factory=GraspSettings)
     detector: DetectorSettings | None = None   # the marker detector's own defaults when None
@@ -136,13 +143,13 @@ class TrackerSettings:
         check_fields(self, TrackingError, positive=("accel_pos", "accel_rot", "accel_joint", "rate_time_constant_s", "step_pos", "step_rot", "step_joint",
                         "depth_sigma0", "depth_sigma_z0", "pixel_sigma", "model_sigma", "gate_3d", "gate_2d", "init_sigma_pos",
                         "init_sigma_rot", "init_sigma_joint", "init_sigma_vel", "nis_limit", "residual_limit", "curl_prior", "curl_sigma",
-                        "flex_step", "pip_mcp_ratio", "coupling_sigma", "thumb_abd_sigma", "synergy_scale", "outlier_m",
+                        "flex_step", "pip_mcp_ratio", "palm_hold_sigma", "coupling_sigma", "thumb_abd_sigma", "synergy_scale", "outlier_m",
                         "max_sigma_pos", "max_sigma_rot", "max_sigma_joint", "max_sigma_rate", "reacquire_rms",
                         "partial_depth_sigma_m"),
               non_negative=("depth_sigma_k", "synergy_min_rate", "near_margin_m", "free_space_band_m", "roi_margin_px", "ambiguity_nll",
                             "calibration_roi_margin_px"),
               fractions=("min_explained", "partial_area_ratio"),
-              at_least={"nis_window": 1, "min_markers": 1, "min_markers_3d": 0, "starve_frames": 1, "free_space_patch_px": 0, "free_space_markers": 0,
+              at_least={"nis_window": 1, "min_markers": 1, "min_markers_3d": 0, "min_palm_markers": 0, "starve_frames": 1, "free_space_patch_px": 0, "free_space_markers": 0,
                         "prior_after_frames": 0, "reacquire_min": 1})
 
 
@@ -156,54 +163,6 @@ def pixel_box(uv: np.ndarray, margin: float, width: int, height: int) -> tuple[i
     u1, v1 = np.ceil(uv.max(axis=0) + margin).astype(int)
     box = (max(int(u0), 0), max(int(v0), 0), min(int(u1), width), min(int(v1), height))
     return box if box[2] > box[0] and box[3] > box[1] else None
-
-
-@functools.cache
-def _patch_offsets(r: int) -> np.ndarray:
-    """(n², 2) pixel offsets of the square patch of half-size r."""
-    g = np.arange(-r, r + 1)
-    return np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
-
-
-def _robust_fit(points: np.ndarray, guess: np.ndarray, reference: np.ndarray, geometry: HandGeometry,
-               rounds: int = 4) -> tuple[np.ndarray, np.ndarray, int, float]:
-    """Re-acquisition: fit the 23-state to unlabelled 3-D points by alternating nearest-marker
-    Hungarian assignment and a robust (soft-L1) bounded least squares on the assigned pairs.
-
-    points: (N, 3) camera frame; guess: (23,) rotvec about ``reference``. Returns (state (23,),
-    reference (3, 3) with the state's rotation vector folded in, markers explained, RMS residual m).
-    """
-    x = guess[:N_STATE].copy()
-    ref = reference.copy()
-    lo = np.concatenate([np.full(6, -np.inf), JOINT_LIMITS[:, 0]])
-    hi = np.concatenate([np.full(6, np.inf), JOINT_LIMITS[:, 1]])
-    rows = cols = np.zeros(0, dtype=int)
-    for k in range(rounds):
-        pred = pose_markers(x, ref, geometry)
-        gate = (0.04 if k == 0 else 0.015) ** 2
-        rows, cols = assign(((points[:, None] - pred[None]) ** 2).sum(axis=2), gate)
-        if len(rows) < 6:
-            return x, ref, len(rows), np.inf
-        target = points[rows]
-
-        def resid(v, target=target, cols=cols):
-            return (pose_markers(v, ref, geometry)[cols] - target).ravel()
-
-        def jac(v, cols=cols):
-            h = 1e-6
-            batch = v[None, :] + h * np.eye(N_STATE)
-            base = pose_markers(v, ref, geometry)[cols].ravel()
-            return ((pose_markers(batch, ref, geometry)[:, cols].reshape(N_STATE, -1) - base) / h).T
-
-        sol = least_squares(resid, np.clip(x, lo + 1e-9, hi - 1e-9), jac=jac, bounds=(lo, hi),
-                            loss="soft_l1", f_scale=0.005, max_nfev=30)
-        x = sol.x
-        ref = ref @ rotvec_to_matrix(x[ORIENTATION_STATES])
-        x[ORIENTATION_STATES] = 0.0
-    pred = pose_markers(x, ref, geometry)
-    rows, cols = assign(((points[:, None] - pred[None]) ** 2).sum(axis=2), 0.012**2)
-    rms = float(np.sqrt(((points[rows] - pred[cols]) ** 2).sum(axis=1).mean())) if len(rows) else np.inf
-    return x, ref, len(rows), rms
 
 
 class HandTracker:
@@ -253,6 +212,7 @@ class HandTracker:
         self._gone = np.zeros((4, 4), dtype=int)  # frames since each long finger's 4 markers were seen
         self._thumb_mcp_gone = 0  # frames since the thumb's MCP marker was seen whole
         self._watch = FingerWatch(s.refit)
+        self._palm_anchor = self.reference.copy()  # the wrist's orientation when last seen by its palm
 
     # --- models -------------------------------------------------------------------------------
     def _fx(self, sigmas: np.ndarray, dt: float) -> np.ndarray:
@@ -333,7 +293,7 @@ class HandTracker:
         """Assign and fuse one frame's detections: uv (N, 2) px, xyz (N, 3) m with NaN rows for 2-D
         only, centroid_px (N,) extra centroid uncertainty of each partly hidden detection (px; None:
         0), depth (H, W) m the frame's depth image (NaN invalid; None: not used),
-        which tells where hidden markers cannot be (see :meth:`_out_of_sight_flexion`).
+        which tells where hidden markers cannot be (see :func:`~synergrasp.estimation.free_space.out_of_sight_flexion`).
 
         A partly hidden detection with depth enters in 3-D with its loose depth (:meth:`_noise_3d`)
         unless another marker explains it much better (a fragment of that marker); one no marker
@@ -352,6 +312,8 @@ class HandTracker:
         p3 = xyz[has3]
         r3 = self._noise_3d(p3, spread[has3]) if len(p3) else np.zeros((0, 3, 3))
         rows3, cols3 = self._associate_3d(p3, r3, spread[has3] > 0)
+        if s.swaps.enabled and len(rows3):
+            rows3, cols3 = self._undo_swaps(p3, rows3, cols3)
         # 2-D detections and partly hidden ones (whose pixels hold where their depth does not)
         idx2 = np.flatnonzero(np.isfinite(uv).all(axis=1) & (~has3 | (spread > 0)))
         q2 = uv[idx2]
@@ -360,7 +322,11 @@ class HandTracker:
         rows2, cols2 = self._associate_2d(q2[free2], e2[free2], cols3)
         rows2 = free2[rows2]
         whole = np.concatenate([cols3[spread[idx3[rows3]] == 0], cols2[e2[rows2] == 0]])
-        priors = self._priors(np.concatenate([cols3, cols2]), whole, depth)
+        seen = np.concatenate([cols3, cols2])
+        palm = int(np.isin(seen, PALM_MARKERS).sum())
+        priors = self._priors(seen, whole, depth)
+        if palm < s.min_palm_markers:
+            priors = tuple(np.concatenate(pair) for pair in zip(priors, self._wrist_hold()))
         prior = (self.ukf.x.copy(), self.ukf.P.copy())
         nis = self._fuse(p3, q2, r3, rows3, cols3, rows2, cols2, priors, e2)
         if not (np.isfinite(self.ukf.x).all() and np.isfinite(self.ukf.P).all()):  # numerically failed update
@@ -388,6 +354,8 @@ class HandTracker:
             self.assignment[self.count, cols3] = idx3[rows3]
             self.assignment[self.count, cols2] = idx2[rows2]
         self._fold_orientation()
+        if np.isin(np.concatenate([cols3, cols2]), PALM_MARKERS).sum() >= s.min_palm_markers:
+            self._palm_anchor = self.reference.copy()
         if s.refit.enabled:
             self._refit_fingers(p3, rows3, cols3, post)
         self._finish_frame(len(rows3) + len(rows2), p3[rows3], post[cols3], nis, p3, post)
@@ -427,6 +395,20 @@ class HandTracker:
         keep = ~partial[rows3] | unambiguous(d2 + logdet, rows3, cols3, s.ambiguity_nll)
         return rows3[keep], cols3[keep]
 
+    def _undo_swaps(self, p3: np.ndarray, rows3: np.ndarray, cols3: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The 3-D assignment (rows3, cols3) with the swapped labels of long fingers undone
+        (:func:`~synergrasp.estimation.label_swaps.consider_swaps`; a finger's MCP where it was
+        detected, else where it is predicted)."""
+        marker_of = np.full(N_MARKERS, -1)
+        marker_of[cols3] = rows3
+        mcp_row = marker_of[CHAINS[:, 0]]
+        mcp = np.where((mcp_row >= 0)[:, None], p3[mcp_row], weighted_mean(self.ukf.Wm, self._prior_markers[:, CHAINS[:, 0]]))
+        marker_of, changed = consider_swaps(p3, marker_of, mcp, self.geometry.lengths, self.s.swaps)
+        if not changed:
+            return rows3, cols3
+        cols3 = np.flatnonzero(marker_of >= 0)
+        return marker_of[cols3], cols3
+
     def _associate_2d(self, q2: np.ndarray, e2: np.ndarray, taken3: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Gated Hungarian assignment of 2-D detections (N2, 2) with extra centroid variance e2
         (N2,) px² to the markers ``taken3`` (marker indices assigned in 3-D) left free; a detection
@@ -462,7 +444,7 @@ class HandTracker:
           is adducted). Seen from the side (a semi-pronated hand), a finger vanishes behind the
           object or its neighbours at any flexion: no curl is assumed, but where the depth image
           shows the camera seeing past the finger's predicted markers, its MCP and PIP are drawn
-          to the flexion that puts them out of sight (:meth:`_out_of_sight_flexion`).
+          to the flexion that puts them out of sight (:func:`~synergrasp.estimation.free_space.out_of_sight_flexion`).
         - A finger whose PIP marker is seen but neither its DIP nor its tip (for as long) has an
           unobservable PIP: it follows the MCP, PIP ≈ ``pip_mcp_ratio``·MCP (the flexion coupling of grasping).
         - While the thumb's MCP marker is not seen whole, its MCP abduction is drawn to 0
@@ -502,7 +484,7 @@ class HandTracker:
 
         moved = np.zeros(4, dtype=bool)  # fingers the depth image pushes out of sight this frame
         for f in np.flatnonzero(hidden & ~back_in_view):
-            flex = self._out_of_sight_flexion(f, depth)
+            flex = out_of_sight_flexion(self._view(), self.ukf.x[:N_STATE], f, depth)
             if flex is not None:
                 moved[f] = True
                 pull({MCP_FLEX[f]: 1.0}, flex[0], s.coupling_sigma)
@@ -526,6 +508,18 @@ class HandTracker:
             pull({PIP_FLEX[f]: 1.0, MCP_FLEX[f]: -s.pip_mcp_ratio}, 0.0, s.coupling_sigma)
         return np.array(rows).reshape(-1, N_STATE), np.array(b), np.array(sig)
 
+    def _wrist_hold(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pseudo-measurements (A (3, 23), b (3,), σ (3,)) holding the wrist's orientation at
+        ``_palm_anchor``, its value when at least ``min_palm_markers`` palm-fixed markers were last
+        assigned. With fewer (a hand seen by its wrist and thumb alone, the fingers behind the
+        object), the rotation about the markers seen is left to the finger joints, which trade it
+        freely: on the tuning seeds' overhead holds it wandered 10–30°. The state's orientation is
+        an error about ``reference``: R = reference·exp(x), so R = anchor at x = log(referenceᵀ·anchor)."""
+        a = np.zeros((3, N_STATE))
+        a[:, ORIENTATION_STATES] = np.eye(3)
+        b = Rotation.from_matrix(self.reference.T @ self._palm_anchor).as_rotvec()
+        return a, b, np.full(3, self.s.palm_hold_sigma)
+
     def _seen_joints_move(self, fingers: np.ndarray) -> bool:
         """Whether the joints other than those of long fingers ``fingers`` move: their RMS rate
         (the constant-velocity model's) at least ``synergy_min_rate``; always with the random walk,
@@ -539,7 +533,7 @@ class HandTracker:
 
     def _synergy_fingers(self, fingers: np.ndarray, depth: np.ndarray | None) -> np.ndarray:
         """Those of the unseen long fingers ``fingers`` whose most likely posture under the synergy
-        prior the camera would not see past in ``depth`` (:meth:`_seen_past`; all without a depth
+        prior the camera would not see past in ``depth`` (:func:`~synergrasp.estimation.free_space.seen_past`; all without a depth
         image): where it would, the prior is not followed, as the finger is not there."""
         if depth is None:
             return fingers
@@ -547,7 +541,7 @@ class HandTracker:
         mean, _ = self.prior.conditional(hidden, np.delete(self.ukf.x[JOINT_STATES], hidden))
         state = self.ukf.x[:N_STATE].copy()
         state[hidden + JOINT_STATES.start] = mean
-        return np.array([f for f in fingers if not self._seen_past(state[None], f, depth)[0]], dtype=int)
+        return np.array([f for f in fingers if not seen_past(self._view(), state[None], f, depth)[0]], dtype=int)
 
     @staticmethod
     def _hidden_joints(fingers: np.ndarray) -> np.ndarray:
@@ -566,51 +560,11 @@ class HandTracker:
         a[:, hidden + JOINT_STATES.start] = inv
         return a, inv @ mean
 
-    def _out_of_sight_flexion(self, f: int, depth: np.ndarray | None) -> tuple[float, float] | None:
-        """(MCP, PIP) flexion (rad) at which long finger f (0 = index), whose PIP, DIP and tip
-        markers are unseen, would be out of sight, or None when it already is where the filter has
-        it (or there is no depth image).
-
-        Out of sight: not :meth:`_seen_past`. The finger is flexed further (MCP and PIP together,
-        in ``flex_step`` steps, to their limits) until it is; a finger seen from the side vanishes
-        behind the object or its neighbours, and what flexion that takes is what the depth image
-        says, not a fixed curl.
-        """
-        if depth is None:
-            return None
+    def _view(self) -> View:
+        """What the free-space tests need of the tracker: the current reference, the hand, the camera."""
         s = self.s
-        mcp, pip = MCP_FLEX[f], PIP_FLEX[f]
-        x = self.ukf.x[:N_STATE]
-        if not self._seen_past(x[None], f, depth)[0]:  # the usual case: nothing to search
-            return None
-        limits = JOINT_LIMITS[:, 1]
-        room = min(limits[mcp - JOINT_STATES.start] - x[mcp], limits[pip - JOINT_STATES.start] - x[pip])
-        steps = np.arange(s.flex_step, max(room, 0.0) + 1e-9, s.flex_step)
-        if not len(steps):
-            return None
-        states = np.tile(x, (len(steps), 1))
-        states[:, mcp] += steps
-        states[:, pip] += steps
-        hid = np.flatnonzero(~self._seen_past(states, f, depth))
-        k = int(hid[0]) if len(hid) else len(steps) - 1
-        return float(states[k, mcp]), float(states[k, pip])
-
-    def _seen_past(self, states: np.ndarray, f: int, depth: np.ndarray) -> np.ndarray:
-        """(K,) for pose states (K, 23): whether at least ``free_space_markers`` of long finger f's
-        PIP, DIP and tip markers have, over their whole depth patch, a surface more than
-        ``free_space_band_m`` behind them (the camera would see them there)."""
-        s = self.s
-        markers = pose_markers(states, self.reference, self.geometry)[:, LONG_MARKERS[f, 1:]]  # (K, 3, 3): PIP, DIP, tip
-        uv = np.rint(self.intrinsics.project(markers.reshape(-1, 3))).astype(int).reshape(len(states), 3, 1, 2)
-        h, w = depth.shape
-        # the whole patch around the pixel, so that a prediction a few pixels off the finger's
-        # silhouette does not count as seeing past it
-        pix = uv + _patch_offsets(s.free_space_patch_px)
-        inside = ((pix[..., 0] >= 0) & (pix[..., 0] < w) & (pix[..., 1] >= 0) & (pix[..., 1] < h)).all(axis=2)
-        d = depth[np.clip(pix[..., 1], 0, h - 1), np.clip(pix[..., 0], 0, w - 1)]
-        with np.errstate(invalid="ignore"):
-            behind = (d > markers[..., 2:3] + s.free_space_band_m).all(axis=2)  # NaN: not behind
-        return (inside & behind).sum(axis=1) >= s.free_space_markers
+        return View(lambda states: pose_markers(states, self.reference, self.geometry), self.intrinsics,
+                    s.free_space_patch_px, s.free_space_band_m, s.free_space_markers, s.flex_step)
 
     def _fuse(self, p3, q2, r3, rows3, cols3, rows2, cols2, priors=None, e2=None) -> float:
         """The UKF update with the assigned markers only, plus the pseudo-measurements ``priors``
@@ -715,12 +669,12 @@ class HandTracker:
             shifted[POSITION_STATES] += np.median(near, axis=0) - centre
             guesses.append((shifted, good_ref))
         for gx, gref in guesses:
-            x, ref, count, rms = _robust_fit(cloud, gx, gref, self.geometry)
+            x, ref, count, rms = robust_fit(cloud, gx, gref, self.geometry)
             if not (count >= s.reacquire_min and rms < s.reacquire_rms):
                 continue
             if count < s.min_explained * self._near(cloud, pose_markers(x, ref, self.geometry)):
                 continue
-            self.reference = ref
+            self.reference = self._palm_anchor = ref
             self._init_filter(x)
             self._nis.clear()
             self._res.clear()

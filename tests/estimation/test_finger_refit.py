@@ -46,7 +46,7 @@ def track_with_lock(rng, posture, refit: bool, frames=40, at=15, synergy=False, 
     return err, np.array(labels)
 
 
-def test_a_tip_dip_label_swap_is_recovered_within_10_frames(rng):
+def test_a_finger_locked_with_its_tip_on_the_dip_detection_is_fitted_again_within_10_frames(rng):
     """The index finger flexed until its tip marker sits where the DIP marker is (the state that
     explains the DIP detection as the tip): labels and joints are right again within 10 frames."""
     err, labels = track_with_lock(rng, [-0.30, 0.05, 1.0], refit=True)

@@ -15,6 +15,18 @@ def run(tracker, dets):
     return tracker
 
 
+def edited_session(rng, frames, edit, n_hold=40):
+    """Calibration, true rotations and detections of a reach and hold (reference hand) whose
+    detections on ``frames`` are replaced by edit(uv, xyz, labels)."""
+    g = HandGeometry.reference()
+    cal = calibrated(g, rng)
+    pos, rot, q = motion(n_cal=30, n_reach=20, n_hold=n_hold)
+    dets = detections(true_markers(pos, rot, q, g), rng)
+    for k in frames:
+        dets[k] = edit(*dets[k])
+    return cal, rot, dets
+
+
 def rmse_deg(a, b):
     return float(np.degrees(np.sqrt(((a - b) ** 2).mean())))
 
@@ -300,13 +312,7 @@ def test_a_hand_held_by_pixels_alone_is_lost_not_tracked(rng):
     """Only 2-D detections (no depth) for a while: pixels hold the hand's depth loosely, so after
     ``starve_frames`` such frames the tracker reports the hand lost instead of drifting on; with
     depth back, a window of frames the filter explains resumes tracking."""
-    g = HandGeometry.reference()
-    cal = calibrated(g, rng)
-    pos, rot, q = motion(n_cal=30, n_reach=20, n_hold=40)
-    dets = detections(true_markers(pos, rot, q, g), rng)
-    for k in range(50, 70):
-        uv, xyz, lab = dets[k]
-        dets[k] = (uv, np.full_like(xyz, np.nan), lab)
+    cal, _, dets = edited_session(rng, range(50, 70), lambda uv, xyz, lab: (uv, np.full_like(xyz, np.nan), lab))
     tracker = run(HandTracker(cal, CAM, 1 / 30, len(dets), TrackerSettings()), dets)
     assert (tracker.status[cal.frame_end : 50] == TRACKING).all()
     assert (tracker.status[53:70] == LOST).all()
@@ -332,3 +338,22 @@ def test_a_partly_hidden_marker_whose_depth_is_off_keeps_its_pixels(rng):
         tracker.step(uv, xyz, sigma)
     assert (tracker.assignment[25:, tip] == tip).all()
     assert rmse_deg(tracker.joints[25:, 5:8], q[5:8]) < 1.0
+
+
+def test_a_hand_seen_only_by_its_wrist_and_thumb_keeps_its_wrist_orientation(rng):
+    """Forty frames of the hold in which only the wrist and the thumb's CMC, MCP and IP markers are
+    detected (its tip and the fingers behind the object): two palm-fixed markers leave the wrist's
+    rotation about them to the thumb's joints; it is held where the palm was last seen (within
+    3°), and the hand stays tracked. Without the hold the rotation wanders by tens of degrees."""
+    cal, rot, dets = edited_session(rng, range(50, 90), lambda uv, xyz, lab: (uv[lab <= 3], xyz[lab <= 3], lab[lab <= 3]),
+                                    n_hold=60)
+
+    def tracked(settings):
+        tracker = run(HandTracker(cal, CAM, 1 / 30, len(dets), settings), dets)
+        rel = np.einsum("fji,fjk->fik", tracker.rotation[50:90], rot[50:90])
+        return tracker, np.degrees(Rotation.from_matrix(rel).magnitude()).max()
+
+    held, error = tracked(TrackerSettings())
+    assert (held.status[cal.frame_end:] == TRACKING).all()
+    assert error < 3.0
+    assert tracked(TrackerSettings(min_palm_markers=0))[1] > 20.0  # the hold, not the markers, keeps it
