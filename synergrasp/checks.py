@@ -22,10 +22,12 @@ from synergrasp.errors import SynergraspError
 @cache
 def _choices(cls: type) -> dict[str, tuple]:
     """The ``Literal`` fields of a settings class: {name: allowed values} (``None`` allowed when optional)."""
-    module = sys.modules[cls.__module__].__dict__
     out = {}
     for f in fields(cls):
-        # only the Literal annotations are evaluated (others may name types imported for checkers only)
+        # in the module of the class that declares the field (a subclass may live elsewhere); only the
+        # Literal annotations are evaluated (others may name types imported for checkers only)
+        owner = next(c for c in cls.__mro__ if f.name in vars(c).get("__annotations__", {}))
+        module = sys.modules[owner.__module__].__dict__
         hint = eval(f.type, module) if isinstance(f.type, str) and "Literal" in f.type else f.type
         args = (hint,) if typing.get_origin(hint) is typing.Literal else typing.get_args(hint)
         allowed = tuple(v for a in args if typing.get_origin(a) is typing.Literal for v in typing.get_args(a))

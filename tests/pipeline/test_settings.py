@@ -12,8 +12,8 @@ import pytest
 
 from synergrasp.capture.markers import DetectorSettings
 from synergrasp.cli import main
-from synergrasp.errors import DetectionError, RobotError, SynergraspError, SynthesisError, TrackingError
 from synergrasp.datasets import GeneratorSettings
+from synergrasp.errors import DetectionError, RobotError, SynergraspError, SynthesisError, TrackingError
 from synergrasp.estimation.tracker import TrackerSettings
 from synergrasp.experiments.settings import ExperimentSettings
 from synergrasp.robot import ExecuteSettings
@@ -78,6 +78,17 @@ def test_a_bad_value_is_refused_naming_its_field(make, error, match):
     with pytest.raises(error, match=match):
         make()
     assert issubclass(error, SynergraspError)
+
+
+def test_a_subclass_elsewhere_keeps_its_choices_checked():
+    """The Literal fields are read in the module that declares them: this test module imports no Literal."""
+    @dataclasses.dataclass(frozen=True)
+    class Short(GeneratorSettings):
+        hold_s: float = 0.1
+
+    assert "Literal" not in globals() and Short(compression="zstd").hold_s == 0.1
+    with pytest.raises(SynergraspError, match=r"Short\.compression must be one of lz4, zstd, none, None, got 'gzip'"):
+        Short(compression="gzip")
 
 
 def test_replace_checks_the_new_value_too():
