@@ -59,7 +59,7 @@ def closing_divergence(plan, report) -> dict:
             "envelop_mm": 1e3 * float(report.envelop_travel_m), "support_load_share": support / total if total > 0 else 0.0}
 
 
-def _run(plan, settings) -> dict:
+def run_plan(plan, settings) -> dict:
     """One plan executed: {held, lifted, sim_ok, refused, wrist_error_mm, clik_error_mm, failed_axes,
     divergence (:func:`closing_divergence`)}."""
     from synergrasp.errors import SynergraspError
@@ -120,7 +120,7 @@ def held_figures(objects=CATALOGUE, seeds=range(10), rank: str | None = None, me
     for name, seed, p in _cases(objects, seeds, mesh_folder,
                                 lambda scene, syn, ps, seed: plan(scene, syn, ps.flat(seed=seed, rank=rank))):
         rows.append({"object": name, "seed": seed, "margin": p.hold_margin, "holds": p.selection["holds"],
-                     **_run(p, settings)})
+                     **run_plan(p, settings)})
     run = [r for r in rows if "refused" not in r]
     return {
         "held_rate": float(np.mean([r["held"] for r in rows])),

@@ -13,7 +13,7 @@ from synergrasp.errors import SynergraspError
 
 #: The one study each stage that has one runs with ``--study``.
 STUDIES = {"track": "broad", "robot": "hold"}
-STAGES = ["capture", "detect", "track", "ingest", "synth", "robot", "retarget", "scale", "faults"]
+STAGES = ["capture", "detect", "track", "ingest", "synth", "robot", "retarget", "sources", "scale", "faults"]
 
 
 @app.command("bench")
