@@ -208,7 +208,7 @@ def _process(path, s: TrackerSettings, color_topic, depth_topic, info_topic, int
                 det = detector.detect(frame.color, frame.depth, roi)
                 t2 = time.perf_counter()
                 xyz, sigma = _measurement(det, detector, s.partial_area_ratio)
-                tracker.update(det.uv, xyz, sigma, frame.depth)
+                tracker.update(det.uv, xyz, sigma, frame.depth, detector.marker_diameter_m)
                 if keep_detections:
                     kept.append((det.uv, xyz))
                 clock = time.perf_counter()

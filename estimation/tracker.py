@@ -27,31 +27,25 @@ those apply).
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field
-from typing import Literal
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from synergrasp.capture.camera import Intrinsics
-from synergrasp.capture.markers import DetectorSettings
-from synergrasp.checks import check_fields
-from synergrasp.errors import TrackingError
 from synergrasp.estimation.assignment import assign, gated_cost, mahalanobis_cost, unambiguous
-from synergrasp.estimation.reacquire import robust_fit
-from synergrasp.estimation.calibration import Calibration, CalibrationSettings
-from synergrasp.estimation.finger_refit import (
-    FINGER_JOINTS, LONG_MARKERS, FingerWatch, RefitSettings, on_two_limits, refit_finger,
-)
+from synergrasp.estimation.calibration import Calibration
+from synergrasp.estimation.finger_refit import FINGER_JOINTS, LONG_MARKERS, FingerWatch, on_two_limits, refit_finger
 from synergrasp.estimation.free_space import View, out_of_sight_flexion, seen_past
-from synergrasp.estimation.grasp import GraspSettings
-from synergrasp.estimation.label_swaps import CHAINS, SwapSettings, consider_swaps
-from synergrasp.estimation.synergy_prior import SynergyPrior, generic_prior
 from synergrasp.estimation.handmodel import (
     FINGER_MARKERS, JOINT_LIMITS, JOINT_STATES, LONG_FINGERS, N_JOINTS, N_MARKERS, N_STATE, ORIENTATION_STATES, PALM_MARKERS,
-    POSITION_STATES, STATE_INDEX, HandGeometry, pose_markers,
+    POSITION_STATES, STATE_INDEX, pose_markers,
 )
-from synergrasp.estimation.ukf import BatchUKF, SigmaSettings, make_points, weighted_cov, weighted_mean
+from synergrasp.estimation.label_swaps import CHAINS, consider_swaps
+from synergrasp.estimation.reacquire import robust_fit
+from synergrasp.estimation.shared_blobs import shared_pairs
+from synergrasp.estimation.synergy_prior import SynergyPrior, generic_prior
+from synergrasp.estimation.tracker_settings import TrackerSettings
+from synergrasp.estimation.ukf import BatchUKF, make_points, weighted_cov, weighted_mean
 from synergrasp.rotations import rotvec_to_matrix
 
 STATUS = ("calibrating", "tracking", "lost")
@@ -62,95 +56,7 @@ PIP_FLEX = np.array([STATE_INDEX[f"{f}_pip_flex"] for f in LONG_FINGERS])
 THUMB_MCP_MARKER = FINGER_MARKERS["thumb"][1]
 THUMB_MCP_ABD = STATE_INDEX["thumb_mcp_abd"]
 CALIBRATING, TRACKING, LOST = 0, 1, 2
-
-
-@dataclass(frozen=True)
-class TrackerSettings:
-    """Settings of the estimation stage (SI units): the filter, calibration, grasp extraction and the
-    detector the pipeline runs. Process noise: spectral densities of white acceleration (constant
-    velocity, per s³) or per-frame standard deviations (random walk)."""
-
-    process: Literal["constant_velocity", "random_walk"] = "constant_velocity"   # or "random_walk"; chosen by measurement (bench track)
-    accel_pos: float = 1.5        # m²/s³
-    accel_rot: float = 15.0       # rad²/s³
-    accel_joint: float = 30.0     # rad²/s³
-    rate_time_constant_s: float = 0.3  # damping of the rates (constant-velocity model)
-    step_pos: float = 0.008       # m per frame (random walk)
-    step_rot: float = 0.06        # rad per frame
-    step_joint: float = 0.10      # rad per frame
-    depth_sigma0: float = 0.0012  # σ(z) = σ0 + k (z − z0)², axial (Xtion)
-    depth_sigma_k: float = 0.0019
-    depth_sigma_z0: float = 0.4
-    pixel_sigma: float = 0.7      # px, centroid noise
-    model_sigma: float = 0.0025   # m, marker vs model (skin, DIP coupling, calibration)
-    gate_3d: float = 16.3         # χ²(3) 99.9 %
-    gate_2d: float = 13.8         # χ²(2) 99.9 %
-    init_sigma_pos: float = 0.01
-    init_sigma_rot: float = 0.05
-    init_sigma_joint: float = 0.1
-    init_sigma_vel: float = 0.2   # per-unit rates (m/s, rad/s)
-    nis_window: int = 8           # frames of normalised innovation averaged for divergence
-    nis_limit: float = 6.0        # mean NIS per measured dof that means divergence (≈1 when consistent)
-    residual_limit: float = 0.012  # m, mean posterior marker residual over the window that means divergence
-    min_markers: int = 4          # fewer assigned markers than this ...
-    min_markers_3d: int = 3       # ... or fewer assigned 3-D detections (2-D ones alone let the depth drift) ...
-    min_explained: float = 0.6    # ... or fewer assigned than this fraction of the detections near the hand ...
-    starve_frames: int = 3        # ... for this many frames means the filter lost the hand
-    near_margin_m: float = 0.04   # detections this far beyond the hand's extent are not the hand's
-    curl_prior: tuple[float, float] = (1.4, 1.6)  # rad, MCP, PIP of a finger curled out of sight (≈85 % of range)
-    curl_sigma: float = 0.25      # rad
-    curl_view_cos: float = 0.75   # the curl prior needs the back of the hand facing the camera (≤ 41°)
-    free_space_band_m: float = 0.02  # depth this far behind a hidden marker: the camera would see it there
-    flex_step: float = 0.087      # rad (5°), search step of the flexion that puts a hidden finger out of sight
-    free_space_patch_px: int = 3  # half-size of the depth patch that must lie behind a hidden marker
-    free_space_markers: int = 1   # hidden markers of a finger the camera must see past to move it
-    pip_mcp_ratio: float = 1.15   # PIP ≈ ratio·MCP flexion when only the PIP marker of a finger is seen
-    coupling_sigma: float = 0.15  # rad
-    thumb_abd_sigma: float = 0.15  # rad, thumb MCP abduction drawn to 0 while its marker is unseen
-    prior_after_frames: int = 5   # frames a finger must stay partly unseen before its prior applies
-    # unseen fingers follow the synergy prior while the seen joints move (with the curl and the depth
-    # image's placement where those apply): on the tuning seeds' broad study joints 7.84° → 6.57°,
-    # grasps 9.83° → 7.35°; the plain bench track unchanged (its hidden fingers hide in still holds)
-    synergy_prior: bool = True
-    synergy_scale: float = 1.0    # its conditional standard deviations are scaled by this
-    synergy_min_rate: float = 0.3  # rad/s, RMS rate of the seen joints below which the prior does not pull
-    # fewer assigned palm-fixed markers than this leave the wrist's rotation to the finger joints: it is
-    # held where the palm was last seen, with this σ (rad) (see HandTracker._wrist_hold)
-    min_palm_markers: int = 3
-    palm_hold_sigma: float = 0.1
-    outlier_m: float = 0.010      # posterior residual that marks an assigned pair as wrong
-    max_sigma_pos: float = 0.05   # prediction never spreads wider than this (m) ...
-    max_sigma_rot: float = 0.3    # ... (rad) ...
-    max_sigma_joint: float = 0.3  # ... (rad): an occluded finger stays within its range
-    max_sigma_rate: float = 3.0   # (m/s, rad/s)
-    reacquire_rms: float = 0.007  # m, accepted robust-fit residual
-    reacquire_min: int = 10       # markers the robust fit must explain
-    roi_margin_px: float = 25.0   # px around the predicted markers searched by the detector
-    partial_area_ratio: float = 0.2  # blobs below this fraction of a marker's area are partly hidden ...
-    # ... and their depth is taken with this extra axial σ (on the tuning seeds such blobs' depth lay a
-    # median 5 mm in front of the marker, the occluder's edge in it, 90 % within 14–20 mm)
-    partial_depth_sigma_m: float = 0.015
-    ambiguity_nll: float = 4.6    # a 2-D blob another marker explains 10× likelier (2 ln 10 in d² + ln det) is not used
-    calibration_roi_margin_px: float = 60.0  # px around the first frame's detections while calibrating
-    sigma: SigmaSettings = field(default_factory=SigmaSettings)
-    refit: RefitSettings = field(default_factory=RefitSettings)
-    swaps: SwapSettings = field(default_factory=SwapSettings)
-    calibration: CalibrationSettings = field(default_factory=CalibrationSettings)
-    grasp: GraspSettings = field(default_factory=GraspSettings)
-    detector: DetectorSettings | None = None   # the marker detector's own defaults when None
-
-    def __post_init__(self):
-        check_fields(self, TrackingError, positive=("accel_pos", "accel_rot", "accel_joint", "rate_time_constant_s", "step_pos", "step_rot", "step_joint",
-                        "depth_sigma0", "depth_sigma_z0", "pixel_sigma", "model_sigma", "gate_3d", "gate_2d", "init_sigma_pos",
-                        "init_sigma_rot", "init_sigma_joint", "init_sigma_vel", "nis_limit", "residual_limit", "curl_prior", "curl_sigma",
-                        "flex_step", "pip_mcp_ratio", "palm_hold_sigma", "coupling_sigma", "thumb_abd_sigma", "synergy_scale", "outlier_m",
-                        "max_sigma_pos", "max_sigma_rot", "max_sigma_joint", "max_sigma_rate", "reacquire_rms",
-                        "partial_depth_sigma_m"),
-              non_negative=("depth_sigma_k", "synergy_min_rate", "near_margin_m", "free_space_band_m", "roi_margin_px", "ambiguity_nll",
-                            "calibration_roi_margin_px"),
-              fractions=("min_explained", "partial_area_ratio"),
-              at_least={"nis_window": 1, "min_markers": 1, "min_markers_3d": 0, "min_palm_markers": 0, "starve_frames": 1, "free_space_patch_px": 0, "free_space_markers": 0,
-                        "prior_after_frames": 0, "reacquire_min": 1})
+_NO_SHARED = (np.zeros(0, dtype=int), np.zeros(0, dtype=int), np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=int))
 
 
 def pixel_box(uv: np.ndarray, margin: float, width: int, height: int) -> tuple[int, int, int, int] | None:
@@ -289,11 +195,13 @@ class HandTracker:
         return self.s.pixel_sigma**2 + (f * self.s.model_sigma / depth) ** 2
 
     def update(self, uv: np.ndarray, xyz: np.ndarray, centroid_px: np.ndarray | None = None,
-               depth: np.ndarray | None = None) -> None:
+               depth: np.ndarray | None = None, marker_diameter_m: float | None = None) -> None:
         """Assign and fuse one frame's detections: uv (N, 2) px, xyz (N, 3) m with NaN rows for 2-D
         only, centroid_px (N,) extra centroid uncertainty of each partly hidden detection (px; None:
         0), depth (H, W) m the frame's depth image (NaN invalid; None: not used),
-        which tells where hidden markers cannot be (see :func:`~synergrasp.estimation.free_space.out_of_sight_flexion`).
+        which tells where hidden markers cannot be (see :func:`~synergrasp.estimation.free_space.out_of_sight_flexion`),
+        marker_diameter_m the markers' diameter (the detector's; None: no detection is shared,
+        see :mod:`~synergrasp.estimation.shared_blobs`).
 
         A partly hidden detection with depth enters in 3-D with its loose depth (:meth:`_noise_3d`)
         unless another marker explains it much better (a fragment of that marker); one no marker
@@ -321,17 +229,22 @@ class HandTracker:
         free2 = np.flatnonzero(~np.isin(idx2, idx3[rows3]))
         rows2, cols2 = self._associate_2d(q2[free2], e2[free2], cols3)
         rows2 = free2[rows2]
+        shared = self._shared(idx3[rows3], cols3, idx2[rows2], cols2, uv, marker_diameter_m)
+        if len(shared[0]):  # the assigned marker's own pair gives way to the shared measurement
+            keep3, keep2 = ~np.isin(cols3, shared[0]), ~np.isin(cols2, shared[0])
+            rows3, cols3, rows2, cols2 = rows3[keep3], cols3[keep3], rows2[keep2], cols2[keep2]
         whole = np.concatenate([cols3[spread[idx3[rows3]] == 0], cols2[e2[rows2] == 0]])
-        seen = np.concatenate([cols3, cols2])
+        seen = np.concatenate([cols3, cols2, shared[0], shared[1]])
         palm = int(np.isin(seen, PALM_MARKERS).sum())
         priors = self._priors(seen, whole, depth)
         if palm < s.min_palm_markers:
             priors = tuple(np.concatenate(pair) for pair in zip(priors, self._wrist_hold()))
         prior = (self.ukf.x.copy(), self.ukf.P.copy())
-        nis = self._fuse(p3, q2, r3, rows3, cols3, rows2, cols2, priors, e2)
+        nis = self._fuse(p3, q2, r3, rows3, cols3, rows2, cols2, priors, e2, shared)
         if not (np.isfinite(self.ukf.x).all() and np.isfinite(self.ukf.P).all()):  # numerically failed update
             self.ukf.x, self.ukf.P = prior
             rows3 = cols3 = rows2 = cols2 = np.zeros(0, dtype=int)
+            shared = _NO_SHARED
             nis = np.nan
         post = pose_markers(self.ukf.x[:N_STATE], self.reference, self.geometry)
         if len(rows3) + len(rows2):
@@ -348,17 +261,18 @@ class HandTracker:
                 cols2 = np.concatenate([cols2[~bad2], cols3[redo][fits]])
                 rows3, cols3 = rows3[~bad3], cols3[~bad3]
                 self.ukf.x, self.ukf.P = prior
-                nis = self._fuse(p3, q2, r3, rows3, cols3, rows2, cols2, priors, e2)
+                nis = self._fuse(p3, q2, r3, rows3, cols3, rows2, cols2, priors, e2, shared)
                 post = pose_markers(self.ukf.x[:N_STATE], self.reference, self.geometry)
         if self.count < len(self.assignment):
             self.assignment[self.count, cols3] = idx3[rows3]
             self.assignment[self.count, cols2] = idx2[rows2]
+            self.assignment[self.count, shared[0]] = self.assignment[self.count, shared[1]] = shared[4]
         self._fold_orientation()
-        if np.isin(np.concatenate([cols3, cols2]), PALM_MARKERS).sum() >= s.min_palm_markers:
+        if np.isin(np.concatenate([cols3, cols2, shared[0], shared[1]]), PALM_MARKERS).sum() >= s.min_palm_markers:
             self._palm_anchor = self.reference.copy()
         if s.refit.enabled:
             self._refit_fingers(p3, rows3, cols3, post)
-        self._finish_frame(len(rows3) + len(rows2), p3[rows3], post[cols3], nis, p3, post)
+        self._finish_frame(len(rows3) + len(rows2) + 2 * len(shared[0]), p3[rows3], post[cols3], nis, p3, post)
 
     def _refit_fingers(self, p3: np.ndarray, rows3: np.ndarray, cols3: np.ndarray, post: np.ndarray) -> None:
         """Long fingers whose labels may have locked wrong are fitted again from the detections no
@@ -408,6 +322,27 @@ class HandTracker:
             return rows3, cols3
         cols3 = np.flatnonzero(marker_of >= 0)
         return marker_of[cols3], cols3
+
+    def _shared(self, rows3: np.ndarray, cols3: np.ndarray, rows2: np.ndarray, cols2: np.ndarray, uv: np.ndarray,
+                diameter_m: float | None) -> tuple:
+        """Detections two markers share (:mod:`~synergrasp.estimation.shared_blobs`): (a, b (K,) the
+        marker assigned and the one sharing its detection, q (K, 2) px the detection, var (K,) px²
+        its variance, row (K,) its row in the frame's detections). rows3 / rows2 (rows of ``uv``)
+        and cols3 / cols2: the frame's pairs."""
+        if not (self.s.shares.enabled and diameter_m) or not (len(cols3) + len(cols2)):
+            return _NO_SHARED
+        mean = weighted_mean(self.ukf.Wm, self._prior_markers)
+        pred_uv = self.intrinsics.project(mean)
+        row = np.full(N_MARKERS, -1)
+        row[cols3], row[cols2] = rows3, rows2
+        f = 0.5 * (self.intrinsics.fx + self.intrinsics.fy)
+        pairs = shared_pairs(pred_uv, mean[:, 2], row >= 0, diameter_m, f, self.s.shares)
+        if not len(pairs):
+            return _NO_SHARED
+        a, b = pairs.T
+        sep = np.linalg.norm(pred_uv[a] - pred_uv[b], axis=1)
+        var = self._noise_2d(0.5 * (mean[a, 2] + mean[b, 2])) + (sep / 4) ** 2
+        return a, b, uv[row[a]], var, row[a]
 
     def _associate_2d(self, q2: np.ndarray, e2: np.ndarray, taken3: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Gated Hungarian assignment of 2-D detections (N2, 2) with extra centroid variance e2
@@ -566,29 +501,36 @@ class HandTracker:
         return View(lambda states: pose_markers(states, self.reference, self.geometry), self.intrinsics,
                     s.free_space_patch_px, s.free_space_band_m, s.free_space_markers, s.flex_step)
 
-    def _fuse(self, p3, q2, r3, rows3, cols3, rows2, cols2, priors=None, e2=None) -> float:
-        """The UKF update with the assigned markers only, plus the pseudo-measurements ``priors``
-        (A, b, σ) of :meth:`_priors`. Returns NIS per measured dof (NaN if none)."""
+    def _fuse(self, p3, q2, r3, rows3, cols3, rows2, cols2, priors=None, e2=None, shared=None) -> float:
+        """The UKF update with the assigned markers only, the detections two markers share
+        (``shared``, see :meth:`_shared`: the projection of their midpoint), and the
+        pseudo-measurements ``priors`` (A, b, σ) of :meth:`_priors`. Returns NIS per measured dof
+        (NaN if none)."""
         A, target, sig = priors if priors is not None else (np.zeros((0, N_STATE)), np.zeros(0), np.zeros(0))
+        sa, sb, sq, svar, _ = shared if shared is not None else _NO_SHARED
         H = self._prior_markers
         wm = self.ukf.Wm
         n_sig = len(wm)
-        n3, n2, nc = len(rows3), len(rows2), len(target)
-        m = 3 * n3 + 2 * n2 + nc
+        n3, n2, ns, nc = len(rows3), len(rows2), len(sa), len(target)
+        m = 3 * n3 + 2 * n2 + 2 * ns + nc
         if not m:
             self.ukf.update(None)
             return np.nan
-        z = np.concatenate([p3[rows3].ravel(), q2[rows2].ravel(), target])
+        z = np.concatenate([p3[rows3].ravel(), q2[rows2].ravel(), sq.ravel(), target])
         hs = np.empty((n_sig, m))
         hs[:, : 3 * n3] = H[:, cols3].reshape(n_sig, -1)
         hs[:, m - nc :] = self.ukf.sigmas_f[:, :N_STATE] @ A.T
         R = np.zeros((m, m))
         R[np.arange(m - nc, m), np.arange(m - nc, m)] = sig**2
+        if ns:
+            at = m - nc - 2 * ns + np.arange(2 * ns)
+            hs[:, at] = self.intrinsics.project(0.5 * (H[:, sa] + H[:, sb])).reshape(n_sig, -1)
+            R[at, at] = np.repeat(svar, 2)
         if n3:
             blk = 3 * np.arange(n3)[:, None, None] + np.arange(3)
             R[blk.transpose(0, 2, 1), blk] = r3[rows3]
         if n2:
-            hs[:, 3 * n3 : m - nc] = self.intrinsics.project(H[:, cols2]).reshape(n_sig, -1)
+            hs[:, 3 * n3 : 3 * n3 + 2 * n2] = self.intrinsics.project(H[:, cols2]).reshape(n_sig, -1)
             idx = 3 * n3 + np.arange(2 * n2)
             var = self._noise_2d(weighted_mean(wm, H[:, cols2, 2])) + (0.0 if e2 is None else e2[rows2])
             R[idx, idx] = np.repeat(var, 2)
@@ -689,7 +631,7 @@ class HandTracker:
             return
 
     def step(self, uv: np.ndarray, xyz: np.ndarray, centroid_px: np.ndarray | None = None,
-             depth: np.ndarray | None = None) -> None:
+             depth: np.ndarray | None = None, marker_diameter_m: float | None = None) -> None:
         """predict + update for one frame."""
         self.predict()
-        self.update(uv, xyz, centroid_px, depth)
+        self.update(uv, xyz, centroid_px, depth, marker_diameter_m)
