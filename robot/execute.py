@@ -7,7 +7,9 @@ Phases (the paper's validation on the LWR 4+ with the DLR/HIT Hand II):
    pose, the plan's ``wrist_robot_base`` retracted ``approach_distance_m`` (20 s at 1 kHz by
    default), inverted by CLIK; the arm tracks the joint path. The retreat direction is the first of
    ``approach_directions`` (back along the palm's normal first) along which the opened hand keeps
-   ``approach_clearance_m`` from the object and its stand, else the one that keeps the most;
+   ``approach_clearance_m`` from the object and its stand, else the one that keeps the most; a
+   direction whose approach takes the open hand into the table top (lower into it than the grasp
+   pose itself) is never taken;
 3. preshape: cubic joint paths of the hand from its open start posture to the plan's preshape
    opened (every flexion scaled towards its open limit, abductions as planned), as a guarded move
    (a finger that touches the object stops there). A planner's preshape may already touch the
@@ -17,7 +19,9 @@ Phases (the paper's validation on the LWR 4+ with the DLR/HIT Hand II):
    stand along the whole approach (checked kinematically before any motion);
 4. approach: a minimum-jerk straight line of the open hand onto the plan's wrist pose (the pose the
    wrist errors are measured at);
-5. close: the contact-aware closing command (:mod:`synergrasp.robot.hand_control`): all fingers
+5. close: the contact-aware closing command (:mod:`synergrasp.robot.hand_control`): the planner's
+   closing first turns the thumb's abduction to oppose the object (synthesis/closing.py), so the
+   abductions go to the plan's closed ones at once (``MotionPlan.closing_preshape``); then all fingers
    together through the plan's preshape onto the object, each stopping where it presses with the
    grip force; it keeps running through the envelop, the lift and the hold;
 5b. envelop: unless the palm already touches the object, a guarded move of the wrist from the
@@ -159,6 +163,10 @@ class MotionPlan:
     preshape_dq: np.ndarray
     hand_start: np.ndarray         # (15,)
     preshape: np.ndarray           # (15,) the plan's
+    #: (15,) what the closing drives through: the plan's preshape with its closed posture's
+    #: abductions (the planner's closing first turns the thumb's abduction to oppose the object,
+    #: synthesis/closing.py; the executed closing does the same before the fingers flex)
+    closing_preshape: np.ndarray
     preshape_open: np.ndarray      # (15,) the commanded preshape the hand approaches with
     opening: float                 # its flexion scale (1: the plan's preshape)
     approach_clearance_m: float    # least hand–object/stand distance along the approach
@@ -232,6 +240,7 @@ class _KinematicScene:
         self.targets = [int(g) for g in np.flatnonzero(m.geom_bodyid == m.body("object").id)]
         self.targets += [m.geom("stand").id] if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "stand") >= 0 else []
         self.tips = [m.site(f"{f}_tip").id for f in ("thumb", "index", "middle", "ring", "little")]
+        self.table = m.geom("table").id
 
     def pose(self, q_arm: np.ndarray, q_hand: np.ndarray) -> None:
         d = self.data
@@ -248,6 +257,11 @@ class _KinematicScene:
         """Least signed distance (m) of the hand's geoms to the object and its stand (≤ limit)."""
         mj, m, d = self._mj, self.model, self.data
         return min(mj.mj_geomDistance(m, d, g, t, limit, None) for g in self.hand_geoms for t in self.targets)
+
+    def table_clearance(self, limit: float = 0.05) -> float:
+        """Least signed distance (m) of the hand's geoms to the table top (≤ limit)."""
+        mj, m, d = self._mj, self.model, self.data
+        return min(mj.mj_geomDistance(m, d, g, self.table, limit, None) for g in self.hand_geoms)
 
 
 def plan_motion(plan: GraspPlan, settings: ExecuteSettings | None = None) -> MotionPlan:
@@ -267,7 +281,7 @@ def plan_motion(plan: GraspPlan, settings: ExecuteSettings | None = None) -> Mot
     kin.pose(q_grasp, preshape)
     if kin.lowest_point() < s.table_clearance_m:
         raise RobotError(f"plan: the hand reaches below the table at the preshape (lowest point z = {kin.lowest_point():.3f} m)")
-    best = None
+    best, into_table = None, False
     for direction in s.approach_directions:
         back = wrist[:3, :3] @ (np.asarray(direction, dtype=float) / np.linalg.norm(direction))
         pregrasp = wrist.copy()
@@ -279,18 +293,26 @@ def plan_motion(plan: GraspPlan, settings: ExecuteSettings | None = None) -> Mot
             continue
         for opening in s.hand.opening:
             q_open = opened_preshape(preshape, opening, hand)
-            clearance = np.inf
+            clearance, table = np.inf, np.inf
             for q in retreat.q[::max(len(retreat.q) // 15, 1)]:
                 kin.pose(q, q_open)
                 clearance = min(clearance, kin.clearance())
+                table = min(table, kin.table_clearance())
+            kin.pose(q_grasp, q_open)
+            # the open hand comes in above the table: never lower into it than at the grasp itself
+            # (a retreat with a downward component would start the hand inside the table top)
+            if table < min(kin.table_clearance(), 0.0) - 1e-4:
+                into_table = True
+                continue
             if best is None or clearance > best[0] + 1e-9:
                 best = (clearance, pregrasp, q_open, opening)
             if clearance >= s.approach_clearance_m:
                 break
-        if best[0] >= s.approach_clearance_m:
+        if best is not None and best[0] >= s.approach_clearance_m:
             break
     if best is None:
-        raise RobotError("approach: no pre-grasp pose around the plan's wrist pose is reachable")
+        raise RobotError("approach: every pre-grasp pose around the plan's wrist pose puts the open hand into the table"
+                         if into_table else "approach: no pre-grasp pose around the plan's wrist pose is reachable")
     clearance, pregrasp, q_open, opening = best
     reach_path = minimum_jerk_pose_path(home_pose, pregrasp, s.reach_duration_s, s.rate_hz)
     reach = plan_joint_path(q_home, reach_path, mount, s.clik, arm, "reach")
@@ -304,8 +326,11 @@ def plan_motion(plan: GraspPlan, settings: ExecuteSettings | None = None) -> Mot
     pt, pq, pdq = cubic_joint_path(hand_start, q_open, s.hand.preshape_duration_s, s.rate_hz)
     if np.abs(pdq).max() > hand.velocity_limit:
         raise RobotError(f"preshape: a hand joint would exceed {hand.velocity_limit} rad/s; lengthen the preshape")
+    abduction = np.array([n.endswith("_abd") for n in HAND_JOINTS])
+    closed = np.clip(posture_vector(plan.closed, "plan: closed"), hand.lower, hand.upper)
+    closing_preshape = np.where(abduction, closed, preshape)
     return MotionPlan(base_world, mount, wrist, pregrasp, reach, approach, lift, pt, pq, pdq, hand_start, preshape,
-                      q_open, float(opening), float(clearance), clik_s)
+                      closing_preshape, q_open, float(opening), float(clearance), clik_s)
 
 
 def _mean_sd(values: np.ndarray, names) -> dict:
@@ -418,7 +443,7 @@ def _simulate(plan: GraspPlan, motion: MotionPlan, s: ExecuteSettings) -> Execut
     q_arm_reached = sim.arm_joints()
     q_hold_arm = approach.q[-1]
     grip = grip_force(s.hand, float(sim.model.body_mass[sim.object_body]), scene.friction)
-    command = ClosingCommand(q_open, motion.preshape, grip, s.hand, load_hand())
+    command = ClosingCommand(q_open, motion.closing_preshape, grip, s.hand, load_hand())
     n = int(round(s.hand.closing_duration_s * s.rate_hz))
     sim.grasp(*hold_arm(q_hold_arm, n), command, "close")
     envelop_travel, palm_touched = (sim.envelop(q_hold_arm, command, s.envelop_speed_m_s, s.envelop_max_m,

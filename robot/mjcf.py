@@ -13,8 +13,14 @@
   rests on three nubs on its top, as on a tee), and the
   plan's object as a free body with a density-derived mass and friction (never attached to the hand).
 
-Collision classes: table/stand (contype 1), hand (contype 2, touches table and object), object
-(touches both). The hand does not collide with itself.
+Collision classes: table/stand (contype 1), hand (contype 2, touches the table, the object and
+itself), object (touches both). The hand's own contacts are the planner's self-collision model
+(synergrasp/robot_hand/self_collision.py), so the simulated fingers stop on each other where the
+planned closing stops them: every link against the links of the other fingers, the palm against
+the thumb's links and the long fingers' medial and distal links. Left out, as the planner leaves
+them out: the long fingers' proximal links against the palm (they are hinged at its edge and
+overlap it by design) and a finger's proximal link against its own distal one (MuJoCo already
+skips a body against its parent, so the adjacent links).
 """
 
 from __future__ import annotations
@@ -159,6 +165,15 @@ def _hand_xml(hand: HandDatasheet, mount: np.ndarray, s: SceneSettings) -> str:
     )
 
 
+def _hand_excludes() -> str:
+    """The hand's body pairs whose contacts the planner's self-collision model leaves out (the
+    module docstring): the long fingers' proximal links against the palm, each finger's proximal
+    link against its distal one."""
+    long_fingers = [f for f in FINGERS if f != "thumb"]
+    return ("".join(f'<exclude body1="hand" body2="{f}_proximal"/>' for f in long_fingers)
+            + "".join(f'<exclude body1="{f}_proximal" body2="{f}_distal"/>' for f in FINGERS))
+
+
 def _stand_xml(centre: np.ndarray, bottom: float, sphere_radius: float | None) -> str:
     """A static stand from the table to the object's underside. Under a sphere, its top carries three
     nubs just inside the stand's rim (within the planner's stand cylinder, so nothing sticks out for
@@ -284,7 +299,7 @@ def build_mjcf(obj: dict, robot_base_world: np.ndarray, mount: np.ndarray, setti
   <default>
     <motor ctrllimited="true"/>
     <default class="arm"><geom contype="0" conaffinity="0" rgba="0.9 0.5 0.1 1"/></default>
-    <default class="hand"><geom contype="2" conaffinity="1" condim="4" friction="{s.friction} {s.torsional_friction} {s.rolling_friction}" rgba="0.3 0.3 0.35 1"/></default>
+    <default class="hand"><geom contype="2" conaffinity="3" condim="4" friction="{s.friction} {s.torsional_friction} {s.rolling_friction}" rgba="0.3 0.3 0.35 1"/></default>
     <default class="static"><geom contype="1" conaffinity="0" friction="{s.table_friction} 0.005 0.0001"/></default>
   </default>
   <asset>{assets}</asset>
@@ -298,6 +313,7 @@ def build_mjcf(obj: dict, robot_base_world: np.ndarray, mount: np.ndarray, setti
     </body>
     {obj_body}
   </worldbody>
+  <contact>{_hand_excludes()}</contact>
   <equality>{couplings}</equality>
   <actuator>{motors}</actuator>
 </mujoco>

@@ -213,7 +213,7 @@ class _Run:
         yield from self._segment(approach.q, approach.dq, _accelerations(approach), hold(motion.preshape_open, n)[:2])
         q_hold = approach.q[-1]
         mass = float(self.model.body_mass[sim.object_body])
-        command = ClosingCommand(motion.preshape_open, motion.preshape,
+        command = ClosingCommand(motion.preshape_open, motion.closing_preshape,
                                  grip_force(s.hand, mass, _scene(s).friction), s.hand, load_hand())
         yield from self._segment(*hold(q_hold, int(round(s.hand.closing_duration_s * rate))), command)
         if s.envelop_speed_m_s > 0:

@@ -66,10 +66,13 @@ def forward_nb(q, R, t, base_R, base_p, lengths, radius, palm_contact, seg, cont
             L = lengths[k]
             start = (px, py, pz)
             qx, qy, qz = px + L * loc[0], py + L * loc[1], pz + L * loc[2]
+            # the distal capsule's axis stops a radius short of the fingertip (model.HandPose.segments)
+            E = L - radius if k == 2 else L
+            ex, ey, ez = px + E * loc[0], py + E * loc[1], pz + E * loc[2]
             link = 3 * f + k
             for i in range(3):
                 seg[link, 0, i] = R[i, 0] * start[0] + R[i, 1] * start[1] + R[i, 2] * start[2] + t[i]
-                seg[link, 1, i] = R[i, 0] * qx + R[i, 1] * qy + R[i, 2] * qz + t[i]
+                seg[link, 1, i] = R[i, 0] * ex + R[i, 1] * ey + R[i, 2] * ez + t[i]
             if k != 1:
                 ci = 2 * f + (0 if k == 0 else 1)
                 mx = px + 0.5 * L * loc[0] + radius * nrm[0]

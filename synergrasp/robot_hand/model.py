@@ -16,8 +16,9 @@ x_p; the hand frame is X = z_p, Y = x_p (out of the palm), Z = y_p (thumb side),
 base (the flange mount, p's origin). Everything here is expressed in the hand frame, then placed in
 the world by the wrist pose (xyz, rpy).
 
-Collision geometry: each link is a capsule of radius 10 mm around its axis; the palm is a box in the
-hand frame. Contact points (11) lie ON the palmar surface of the capsules (axis point + radius·normal)
+Collision geometry: each link is a capsule of radius 10 mm around its axis (the distal one's axis
+ends 10 mm short of the fingertip, so its round end is the fingertip: the real finger, and the
+simulation's, end there); the palm is a box in the hand frame. Contact points (11) lie ON the palmar surface of the capsules (axis point + radius·normal)
 and of the palm box, so Q = 0 means touching, not interpenetrating.
 
 Joint limits: the datasheet's mechanical ranges with the lower ones raised to its software lower
@@ -116,9 +117,13 @@ class HandPose:
 
     @property
     def segments(self) -> np.ndarray:
-        """Link axes (..., 15, 2, 3): start and end of each link, LINK_NAMES order."""
+        """Link axes (..., 15, 2, 3): start and end of each link's capsule axis, LINK_NAMES order.
+        The distal axis stops one radius short of the fingertip, so that its capsule's round end is
+        the fingertip (the finger is 105 mm long from its base, as ``l_hand`` measures it)."""
         j = self.joints
-        seg = np.stack([j[..., :3, :], j[..., 1:, :]], axis=-2)  # (..., 5, 3, 2, 3)
+        end = j[..., 1:, :].copy()
+        end[..., 2, :] -= LINK_RADIUS * self.link_dirs[..., 2, :]
+        seg = np.stack([j[..., :3, :], end], axis=-2)  # (..., 5, 3, 2, 3)
         return seg.reshape(j.shape[:-3] + (15, 2, 3))
 
     def to_world(self, R, t) -> "HandPose":

@@ -31,6 +31,11 @@ def test_hand_dimensions_from_the_model():
     # zero posture: every palmar normal faces out of the palm (+Y) for the long fingers and the palm
     assert np.all(pose.normals[2:, 1] > 0.98)
     assert CONTACT_NAMES[-1] == "palm"
+    # the distal capsules end at the fingertips (their axes stop a radius short), so the model is as
+    # long as the hand, not a radius longer
+    seg = pose.segments.reshape(5, 3, 2, 3)
+    np.testing.assert_allclose(seg[:, 2, 1] + HAND.radius * pose.link_dirs[:, 2], pose.joints[:, 3], atol=1e-12)
+    np.testing.assert_allclose(seg[:, :2, 1], pose.joints[:, 1:3], atol=1e-12)
 
 
 def test_flexion_moves_fingers_towards_the_palm_side():
