@@ -77,9 +77,11 @@ def _table_points(depth: np.ndarray, intrinsics, stride: int = 6) -> np.ndarray:
     return np.asarray(intrinsics.backproject(np.stack([u[ok], v[ok]], axis=-1).astype(float), z[ok])).reshape(-1, 3)
 
 
-def _measurement(det, detector, ratio: float) -> tuple[np.ndarray, np.ndarray]:
-    """What the tracker gets of one frame's detections: 3-D positions (N, 3) m (NaN: 2-D only)
-    and the centroid uncertainty (N,) px of partly hidden markers, blobs much smaller than a whole
+def _measurement(det, detector, ratio: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What the tracker gets of one frame's detections: 3-D positions (N, 3) m (NaN: 2-D only),
+    each blob's area over a whole marker's at its depth (N,) (NaN without depth: a blob well above
+    1 may be two markers merged, :mod:`~synergrasp.estimation.shared_blobs`), and the centroid
+    uncertainty (N,) px of partly hidden markers, blobs much smaller than a whole
     marker at their depth (below ``ratio`` of its area, the marker's diameter being the session's
     own, :attr:`MarkerDetector.marker_diameter_m`): the centroid of the visible part of a disc of
     radius r with a fraction φ showing lies up to about r·(1 − φ) from its centre (0 for whole
@@ -87,15 +89,15 @@ def _measurement(det, detector, ratio: float) -> tuple[np.ndarray, np.ndarray]:
     (``TrackerSettings.partial_depth_sigma_m``), as the edge of an occluder may lie in it."""
     xyz = det.xyz
     sigma = np.zeros(len(xyz))
-    if not len(xyz) or ratio <= 0:
-        return xyz, sigma
     z = det.depth_m
     diameter = 0.5 * (detector.intrinsics.fx + detector.intrinsics.fy) * detector.marker_diameter_m / z
-    with np.errstate(invalid="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore"):
         shown = det.area_px / (np.pi / 4 * diameter**2)
+    if not len(xyz) or ratio <= 0:
+        return xyz, shown, sigma
     partial = np.isfinite(z) & (shown < ratio)
     sigma[partial] = 0.5 * diameter[partial] * (1.0 - shown[partial])
-    return xyz, sigma
+    return xyz, shown, sigma
 
 
 def _calibrate(path, clouds: list[np.ndarray], table_points, settings: TrackerSettings, end: int,
@@ -178,7 +180,7 @@ def _process(path, s: TrackerSettings, color_topic, depth_topic, info_topic, int
             """Calibrate the hand on the first ``end`` pending frames, then track all of them."""
             calibration = _calibrate(path, [p[1] for p in pending[:end]], table_points, s, end, subject)
             tracker = HandTracker(calibration, intr, 1.0 / reader.rate_hz, n, s, prior=prior)
-            for uv, xyz, sigma in pending:
+            for uv, xyz, _, sigma in pending:
                 tracker.step(uv, xyz, sigma)
             if keep_detections:
                 kept.extend(p[:2] for p in pending)
@@ -207,8 +209,8 @@ def _process(path, s: TrackerSettings, color_topic, depth_topic, info_topic, int
                 t1 = time.perf_counter()
                 det = detector.detect(frame.color, frame.depth, roi)
                 t2 = time.perf_counter()
-                xyz, sigma = _measurement(det, detector, s.partial_area_ratio)
-                tracker.update(det.uv, xyz, sigma, frame.depth, detector.marker_diameter_m)
+                xyz, area, sigma = _measurement(det, detector, s.partial_area_ratio)
+                tracker.update(det.uv, xyz, sigma, frame.depth, detector.marker_diameter_m, area)
                 if keep_detections:
                     kept.append((det.uv, xyz))
                 clock = time.perf_counter()

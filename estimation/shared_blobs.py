@@ -5,8 +5,9 @@ overlapping by more than about half a diameter leave no shape to cut, and come o
 detection at the centroid of their union. The assignment then gives it to one of the two markers,
 half their separation off, and leaves the other without a measurement.
 
-The prediction tells such a blob apart: a marker left unassigned whose predicted pixel lies within
-a marker diameter of an assigned one's, at the same depth (within ``depth_band`` diameters: a
+The blob's size and the prediction tell such a blob apart: a marker left unassigned whose
+predicted pixel lies within a marker diameter of an assigned one's whose blob is larger than one
+marker (``area_ratio``), at the same depth (within ``depth_band`` diameters: a
 marker further back would be hidden by the front one, not merged with it), shares its detection.
 It enters the update as one 2-D measurement of the projection of the two markers' midpoint (the
 centroid of two equal discs), its variance widened by (separation / 4)²: where one disc covers part
@@ -38,14 +39,19 @@ class ShareSettings:
     overlap: predicted pixel separation, in marker diameters at their depth, below which two
         markers merge into one blob.
     depth_band: predicted depth difference, in marker diameters, within which they lie in one layer.
+    area_ratio: a detection is a merged pair only when its blob's area is at least this many
+        whole markers' at its depth (two discs overlapping by half their diameter: 1.61; by 80 %:
+        1.13); without this a marker hidden beside a seen one shared its detection and the plain
+        bench track got worse (joints 2.47° → 2.74°, grasps 2.64° → 3.14°).
     """
 
     enabled: bool = True
     overlap: float = 1.0
     depth_band: float = 1.0
+    area_ratio: float = 1.25
 
     def __post_init__(self):
-        check_fields(self, TrackingError, positive=("overlap", "depth_band"))
+        check_fields(self, TrackingError, positive=("overlap", "depth_band", "area_ratio"))
 
 
 def shared_pairs(pred_uv: np.ndarray, pred_z: np.ndarray, assigned: np.ndarray, diameter_m: float,
@@ -53,7 +59,7 @@ def shared_pairs(pred_uv: np.ndarray, pred_z: np.ndarray, assigned: np.ndarray, 
     """Which markers share an assigned marker's detection.
 
     pred_uv: (M, 2) predicted pixels; pred_z: (M,) predicted depths (m); assigned: (M,) bool, the
-    markers a detection was assigned to; diameter_m: the markers' diameter; focal_px: the
+    markers assigned a detection that may be two (its blob larger than one marker); diameter_m: the markers' diameter; focal_px: the
     camera's focal length. Returns (K, 2) int pairs (assigned marker, marker sharing its
     detection), each marker in one pair at most, the closest pairs first.
     """

@@ -195,13 +195,15 @@ class HandTracker:
         return self.s.pixel_sigma**2 + (f * self.s.model_sigma / depth) ** 2
 
     def update(self, uv: np.ndarray, xyz: np.ndarray, centroid_px: np.ndarray | None = None,
-               depth: np.ndarray | None = None, marker_diameter_m: float | None = None) -> None:
+               depth: np.ndarray | None = None, marker_diameter_m: float | None = None,
+               area_ratio: np.ndarray | None = None) -> None:
         """Assign and fuse one frame's detections: uv (N, 2) px, xyz (N, 3) m with NaN rows for 2-D
         only, centroid_px (N,) extra centroid uncertainty of each partly hidden detection (px; None:
         0), depth (H, W) m the frame's depth image (NaN invalid; None: not used),
         which tells where hidden markers cannot be (see :func:`~synergrasp.estimation.free_space.out_of_sight_flexion`),
-        marker_diameter_m the markers' diameter (the detector's; None: no detection is shared,
-        see :mod:`~synergrasp.estimation.shared_blobs`).
+        marker_diameter_m the markers' diameter (the detector's) and area_ratio (N,) each blob's
+        area over a whole marker's at its depth (None: no detection is shared, see
+        :mod:`~synergrasp.estimation.shared_blobs`).
 
         A partly hidden detection with depth enters in 3-D with its loose depth (:meth:`_noise_3d`)
         unless another marker explains it much better (a fragment of that marker); one no marker
@@ -229,7 +231,7 @@ class HandTracker:
         free2 = np.flatnonzero(~np.isin(idx2, idx3[rows3]))
         rows2, cols2 = self._associate_2d(q2[free2], e2[free2], cols3)
         rows2 = free2[rows2]
-        shared = self._shared(idx3[rows3], cols3, idx2[rows2], cols2, uv, marker_diameter_m)
+        shared = self._shared(idx3[rows3], cols3, idx2[rows2], cols2, uv, marker_diameter_m, area_ratio)
         if len(shared[0]):  # the assigned marker's own pair gives way to the shared measurement
             keep3, keep2 = ~np.isin(cols3, shared[0]), ~np.isin(cols2, shared[0])
             rows3, cols3, rows2, cols2 = rows3[keep3], cols3[keep3], rows2[keep2], cols2[keep2]
@@ -324,19 +326,21 @@ class HandTracker:
         return marker_of[cols3], cols3
 
     def _shared(self, rows3: np.ndarray, cols3: np.ndarray, rows2: np.ndarray, cols2: np.ndarray, uv: np.ndarray,
-                diameter_m: float | None) -> tuple:
+                diameter_m: float | None, area_ratio: np.ndarray | None) -> tuple:
         """Detections two markers share (:mod:`~synergrasp.estimation.shared_blobs`): (a, b (K,) the
         marker assigned and the one sharing its detection, q (K, 2) px the detection, var (K,) px²
         its variance, row (K,) its row in the frame's detections). rows3 / rows2 (rows of ``uv``)
-        and cols3 / cols2: the frame's pairs."""
-        if not (self.s.shares.enabled and diameter_m) or not (len(cols3) + len(cols2)):
+        and cols3 / cols2: the frame's pairs; area_ratio (N,) each blob's area over a whole marker's."""
+        if not (self.s.shares.enabled and diameter_m and area_ratio is not None) or not (len(cols3) + len(cols2)):
             return _NO_SHARED
         mean = weighted_mean(self.ukf.Wm, self._prior_markers)
         pred_uv = self.intrinsics.project(mean)
         row = np.full(N_MARKERS, -1)
         row[cols3], row[cols2] = rows3, rows2
         f = 0.5 * (self.intrinsics.fx + self.intrinsics.fy)
-        pairs = shared_pairs(pred_uv, mean[:, 2], row >= 0, diameter_m, f, self.s.shares)
+        with np.errstate(invalid="ignore"):
+            merged = (row >= 0) & (np.asarray(area_ratio)[row] >= self.s.shares.area_ratio)
+        pairs = shared_pairs(pred_uv, mean[:, 2], merged, diameter_m, f, self.s.shares)
         if not len(pairs):
             return _NO_SHARED
         a, b = pairs.T
@@ -631,7 +635,8 @@ class HandTracker:
             return
 
     def step(self, uv: np.ndarray, xyz: np.ndarray, centroid_px: np.ndarray | None = None,
-             depth: np.ndarray | None = None, marker_diameter_m: float | None = None) -> None:
+             depth: np.ndarray | None = None, marker_diameter_m: float | None = None,
+             area_ratio: np.ndarray | None = None) -> None:
         """predict + update for one frame."""
         self.predict()
-        self.update(uv, xyz, centroid_px, depth, marker_diameter_m)
+        self.update(uv, xyz, centroid_px, depth, marker_diameter_m, area_ratio)

@@ -29,10 +29,11 @@ def test_a_marker_predicted_inside_an_assigned_ones_blob_at_its_depth_shares_it(
     assert len(shared_pairs(uv + [[0, 0], [9, 0], [0, 0]], z, assigned, 0.01, F, s)) == 0
 
 
-def track_merged(rng, diameter_m, frames=45):
+def track_merged(rng, diameter_m, frames=45, merged_area=1.42):
     """A still hand in posture Q whose two tips, overlapping in the image, come out as one
     detection at their union's centroid (the detector cannot cut discs overlapping by more than
-    half a diameter) on every frame after calibration. Returns the tracker."""
+    half a diameter), its blob ``merged_area`` whole markers large (two discs a third of a
+    diameter apart: 1.42), on every frame after calibration. Returns the tracker."""
     g = HandGeometry.reference()
     cal = calibrated(g, rng)
     pos, rot, _ = motion(n_cal=frames, n_reach=1, n_hold=0)
@@ -43,7 +44,9 @@ def track_merged(rng, diameter_m, frames=45):
             tips = np.isin(lab, TIPS)
             uv = np.vstack([uv[~tips], uv[tips].mean(axis=0)])
             xyz = np.vstack([xyz[~tips], xyz[tips].mean(axis=0)])
-        tracker.step(uv, xyz, marker_diameter_m=diameter_m if k >= cal.frame_end else None)
+        area = np.ones(len(uv))
+        area[-1] = merged_area
+        tracker.step(uv, xyz, marker_diameter_m=diameter_m if k >= cal.frame_end else None, area_ratio=area)
     return tracker
 
 
@@ -51,7 +54,8 @@ def test_two_markers_merged_into_one_blob_share_one_measurement_the_tracker_reso
     """With the markers' diameter given, both tips take the merged detection (one shared 2-D
     measurement of their midpoint) on every frame after calibration, and the two fingers stay
     within 8° of the truth (1.5° on average: as close as when the blob goes to one tip alone,
-    half the 4.5 mm separation off); without it one tip has no measurement on any frame."""
+    half the 4.5 mm separation off); without it, or with a blob no larger than one marker (a
+    marker hidden beside a seen one), one tip has no measurement on any frame."""
     joints = np.concatenate([FINGER_JOINTS[0], FINGER_JOINTS[1]]) - JOINT_STATES.start
     shared = track_merged(rng, 0.01)
     end = shared.calibration_end
@@ -59,5 +63,5 @@ def test_two_markers_merged_into_one_blob_share_one_measurement_the_tracker_reso
     assert (a[:, 0] >= 0).all() and (a[:, 0] == a[:, 1]).all()
     err = np.degrees(np.abs(shared.joints[end:, joints] - Q[joints]))
     assert err.max() < 8.0 and err.mean() < 1.5
-    alone = track_merged(np.random.default_rng(3), None)
-    assert ((alone.assignment[end:, TIPS] >= 0).sum(axis=1) == 1).all()
+    for alone in (track_merged(np.random.default_rng(3), None), track_merged(np.random.default_rng(3), 0.01, merged_area=1.0)):
+        assert ((alone.assignment[end:, TIPS] >= 0).sum(axis=1) == 1).all()

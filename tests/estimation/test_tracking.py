@@ -166,8 +166,10 @@ def test_partly_hidden_markers_keep_their_depth_and_get_a_centroid_uncertainty()
     full = np.pi / 4 * (525.0 * 0.008 / 0.7) ** 2  # a whole 8 mm marker's area at 0.7 m (px)
     det = SimpleNamespace(xyz=np.array([[0.0, 0.0, 0.7], [0.01, 0.0, 0.7], [0.02, 0.0, 0.7], [np.nan] * 3]),
                           depth_m=np.array([0.7, 0.7, 0.7, np.nan]), area_px=np.array([full, 0.1 * full, 0.3 * full, 3.0]))
-    out, sigma = _measurement(det, detector, 0.2)
+    out, area, sigma = _measurement(det, detector, 0.2)
     np.testing.assert_array_equal(out[:3], det.xyz[:3])  # depth kept, partly hidden or not
+    np.testing.assert_allclose(area[:3], [1.0, 0.1, 0.3])  # in whole markers at their depth
+    assert np.isnan(area[3])
     assert np.isnan(out[3]).all()
     # the centroid of 10 % of a disc may lie most of a radius from the disc's centre; 30 % of an
     # 8 mm disc is whole enough (it would be 13 % of a 12 mm one)
