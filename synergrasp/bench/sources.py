@@ -35,6 +35,7 @@ disturbance test; the reach planned and checked, not simulated). Per source × o
 from __future__ import annotations
 
 import os
+import re
 import tempfile
 import time
 from collections import Counter
@@ -137,8 +138,8 @@ def _reason(row: dict) -> str | None:
     if row["held"]:
         return None
     for key, label in (("error", "no plan"), ("refused", "refused"), ("sim_problem", "unphysical")):
-        if row.get(key):
-            return f"{label}: {row[key].split(':')[0].split(' (')[0].strip()}"
+        if row.get(key):   # its first clause, without the measured depth, so that like misses count together
+            return f"{label}: {re.sub(r' of -?[0-9.]+ mm', '', row[key].split(':')[0].split(' (')[0]).strip()}"
     if not row["lifted"]:
         return "not lifted"
     return f"disturbance failed at {row['failed_axes'][0]}" if row.get("failed_axes") else "disturbance failed"

@@ -24,6 +24,8 @@ def test_each_miss_is_named_by_its_first_cause():
     assert _reason({**base, "lifted": False}) == "not lifted"
     assert _reason({**base, "lifted": False, "sim_problem": "the object is below the table top (z = -0.01 m): gone"}) == \
         "unphysical: the object is below the table top"
+    assert _reason({**base, "sim_problem": "penetration of 14.3 mm between object and table (limit 10.0 mm) at t = 11 s"}) == \
+        "unphysical: penetration between object and table"
     assert _reason({"found": True, "held": False, "lifted": False, "refused": "unreachable: joint 3 at its limit"}) == \
         "refused: unreachable"
     assert _reason({"found": False, "held": False, "lifted": False,
