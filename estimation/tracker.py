@@ -238,7 +238,7 @@ class HandTracker:
         whole = np.concatenate([cols3[spread[idx3[rows3]] == 0], cols2[e2[rows2] == 0]])
         seen = np.concatenate([cols3, cols2, shared[0], shared[1]])
         palm = int(np.isin(seen, PALM_MARKERS).sum())
-        priors = self._priors(seen, whole, depth)
+        priors = self._priors(seen, whole, depth, cols3[spread[idx3[rows3]] == 0])
         if palm < s.min_palm_markers:
             priors = tuple(np.concatenate(pair) for pair in zip(priors, self._wrist_hold()))
         prior = (self.ukf.x.copy(), self.ukf.P.copy())
@@ -368,12 +368,12 @@ class HandTracker:
         keep = unambiguous(d2 + logdet, rows2, cols2, s.ambiguity_nll)
         return rows2[keep], cols2[keep]
 
-    def _priors(self, seen: np.ndarray, whole: np.ndarray, depth: np.ndarray | None
+    def _priors(self, seen: np.ndarray, whole: np.ndarray, depth: np.ndarray | None, firm: np.ndarray
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pseudo-measurements for finger joints the camera cannot see this frame.
 
         seen: marker indices assigned this frame; whole: those of them seen whole (not partly
-        hidden); depth: the frame's depth image or None. Returns (A (k, 23), b (k,), σ (k,)): measurements
+        hidden); firm: those seen whole in 3-D; depth: the frame's depth image or None. Returns (A (k, 23), b (k,), σ (k,)): measurements
         A·x ≈ b with standard deviations σ on the pose state.
 
         - A finger whose MCP marker is seen (within 3 frames) but none of its PIP, DIP and tip
@@ -386,6 +386,11 @@ class HandTracker:
           to the flexion that puts them out of sight (:func:`~synergrasp.estimation.free_space.out_of_sight_flexion`).
         - A finger whose PIP marker is seen but neither its DIP nor its tip (for as long) has an
           unobservable PIP: it follows the MCP, PIP ≈ ``pip_mcp_ratio``·MCP (the flexion coupling of grasping).
+          Unless that PIP marker is seen whole in 3-D (``firm``: markers so assigned), its pixels
+          leave MCP flexion and abduction to trade along the ray, so the abduction is drawn to the
+          synergy prior's value given the other joints (σ ``coupled_abd_sigma``): on the tuning
+          seeds' broad study a PIP marker taken with an occluder's depth dragged an index finger
+          20° sideways and 60° off in flexion.
         - While the thumb's MCP marker is not seen whole, its MCP abduction is drawn to 0
           (σ ``thumb_abd_sigma``): only that marker's sideways offset of a few mm separates it from
           the CMC abduction, and a partly hidden marker's centroid is off by as much.
@@ -445,6 +450,10 @@ class HandTracker:
             pull({THUMB_MCP_ABD: 1.0}, 0.0, s.thumb_abd_sigma)
         for f in np.flatnonzero(coupled):
             pull({PIP_FLEX[f]: 1.0, MCP_FLEX[f]: -s.pip_mcp_ratio}, 0.0, s.coupling_sigma)
+            if LONG_MARKERS[f, 1] not in firm:
+                abd = np.array([MCP_ABD[f] - JOINT_STATES.start])
+                mean, _ = self.prior.conditional(abd, np.delete(self.ukf.x[JOINT_STATES], abd))
+                pull({MCP_ABD[f]: 1.0}, float(mean[0]), s.coupled_abd_sigma)
         return np.array(rows).reshape(-1, N_STATE), np.array(b), np.array(sig)
 
     def _wrist_hold(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

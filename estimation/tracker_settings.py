@@ -60,6 +60,7 @@ class TrackerSettings:
     free_space_markers: int = 1   # hidden markers of a finger the camera must see past to move it
     pip_mcp_ratio: float = 1.15   # PIP ≈ ratio·MCP flexion when only the PIP marker of a finger is seen
     coupling_sigma: float = 0.15  # rad
+    coupled_abd_sigma: float = 0.15  # rad, ... and its abduction to the synergy's value unless the PIP marker is seen whole in 3-D
     thumb_abd_sigma: float = 0.15  # rad, thumb MCP abduction drawn to 0 while its marker is unseen
     prior_after_frames: int = 5   # frames a finger must stay partly unseen before its prior applies
     # unseen fingers follow the synergy prior while the seen joints move (with the curl and the depth
@@ -98,7 +99,7 @@ class TrackerSettings:
         check_fields(self, TrackingError, positive=("accel_pos", "accel_rot", "accel_joint", "rate_time_constant_s", "step_pos", "step_rot", "step_joint",
                         "depth_sigma0", "depth_sigma_z0", "pixel_sigma", "model_sigma", "gate_3d", "gate_2d", "init_sigma_pos",
                         "init_sigma_rot", "init_sigma_joint", "init_sigma_vel", "nis_limit", "residual_limit", "curl_prior", "curl_sigma",
-                        "flex_step", "pip_mcp_ratio", "palm_hold_sigma", "coupling_sigma", "thumb_abd_sigma", "synergy_scale", "outlier_m",
+                        "flex_step", "pip_mcp_ratio", "palm_hold_sigma", "coupling_sigma", "coupled_abd_sigma", "thumb_abd_sigma", "synergy_scale", "outlier_m",
                         "max_sigma_pos", "max_sigma_rot", "max_sigma_joint", "max_sigma_rate", "reacquire_rms",
                         "partial_depth_sigma_m"),
               non_negative=("depth_sigma_k", "synergy_min_rate", "near_margin_m", "free_space_band_m", "roi_margin_px", "ambiguity_nll",

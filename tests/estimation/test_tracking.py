@@ -359,3 +359,32 @@ def test_a_hand_seen_only_by_its_wrist_and_thumb_keeps_its_wrist_orientation(rng
     assert (held.status[cal.frame_end:] == TRACKING).all()
     assert error < 3.0
     assert tracked(TrackerSettings(min_palm_markers=0))[1] > 20.0  # the hold, not the markers, keeps it
+
+
+def test_a_finger_seen_by_a_partly_hidden_pip_marker_alone_keeps_its_abduction(rng):
+    """The index finger's DIP and tip hidden from frame 25 and its PIP marker partly hidden, its
+    depth 2 cm in front of it (an occluder's edge): the pixels alone leave MCP flexion and
+    abduction to trade along the ray, so the abduction is drawn to the synergy prior's value given
+    the other joints and the finger stays within 3°; without that pull (σ 10 rad) it drifts by
+    more than 10°."""
+    g = HandGeometry.reference()
+    cal = calibrated(g, rng)
+    q = GRASP * 0.5
+    pos, rot, _ = motion(n_cal=70, n_reach=1, n_hold=0)
+    truth = true_markers(pos[:70], rot[:70], np.tile(q, (70, 1)), g)
+    pip, hidden = 6, [7, 8]
+
+    def worst_error_deg(sigma_abd):
+        tracker = HandTracker(cal, CAM, 1 / 30, 70, TrackerSettings(coupled_abd_sigma=sigma_abd), initial_joints=q)
+        for k, m in enumerate(truth):
+            uv, xyz, sigma = CAM.project(m), m.copy(), np.zeros(21)
+            keep = np.ones(21, dtype=bool)
+            if k >= 25:
+                keep[hidden] = False
+                xyz[pip] *= 1.0 - 0.02 / np.linalg.norm(xyz[pip])
+                sigma[pip] = 3.0
+            tracker.step(uv[keep], xyz[keep], sigma[keep])
+        return np.degrees(np.abs(tracker.joints[40:, 5:8] - q[5:8])).max()
+
+    assert worst_error_deg(TrackerSettings().coupled_abd_sigma) < 3.0
+    assert worst_error_deg(10.0) > 10.0
