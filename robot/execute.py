@@ -43,7 +43,10 @@ Phases (the paper's validation on the LWR 4+ with the DLR/HIT Hand II):
    ``contact_loads_closed`` / ``contact_loads_hold``: the object's contacts per touching geom at the
    end of closing and of the hold, each with its normal force and friction use (tangential over μ ×
    normal; 1: sliding on the edge of its friction cone), which show which links carry the load and
-   how close each is to slipping.
+   how close each is to slipping. ``support_load_n``: the normal force the object's support (table,
+   stand) carries at the end of the approach, of the closing and of the envelop (``approach``,
+   ``closed``, ``enveloped``): the object's weight, then what the squeeze and the envelop press
+   into the support.
 7. disturbance: if lifted, with the arm holding and the closing command running, an external force
    of m·g on the object's centre of mass along +x, −x, +y, −y, +z, −z (world) in turn,
    ``disturbance_s`` each (MuJoCo's ``xfrc_applied``); the grasp passes if the object moves less
@@ -440,15 +443,18 @@ def _simulate(plan: GraspPlan, motion: MotionPlan, s: ExecuteSettings) -> Execut
     sim.follow(approach.q, approach.dq, _accelerations(approach), *hold_hand(q_open, n), "approach")
     base_inv = np.linalg.inv(motion.robot_base_world)
     wrist_reached = base_inv @ sim.hand_pose_world()
+    support = {"approach": sim.support_load()}
     q_arm_reached = sim.arm_joints()
     q_hold_arm = approach.q[-1]
     grip = grip_force(s.hand, float(sim.model.body_mass[sim.object_body]), scene.friction)
     command = ClosingCommand(q_open, motion.closing_preshape, grip, s.hand, load_hand())
     n = int(round(s.hand.closing_duration_s * s.rate_hz))
     sim.grasp(*hold_arm(q_hold_arm, n), command, "close")
+    support["closed"] = sim.support_load()
     envelop_travel, palm_touched = (sim.envelop(q_hold_arm, command, s.envelop_speed_m_s, s.envelop_max_m,
                                                 int(round(s.envelop_settle_s * s.rate_hz)))
                                     if s.envelop_speed_m_s > 0 else (0.0, False))
+    support["enveloped"] = sim.support_load()
     torques = np.asarray(lg.tau_hand[-window:])
     closed_links = sim.touching_links()
     closed_contacts, closed_penetration = sim.hand_object_contacts()
@@ -505,6 +511,7 @@ def _simulate(plan: GraspPlan, motion: MotionPlan, s: ExecuteSettings) -> Execut
                                               / (mass * 9.81)),
         "hold_hand_force_n": hold_force.tolist(),
         "contact_loads_closed": closed_loads,
+        "support_load_n": support,
         "contact_loads_hold": hold_loads,
         "grip_force_n": grip,
         "object_rise_m": rise,

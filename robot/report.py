@@ -21,7 +21,7 @@ FORMAT = "synergrasp.execution/1"
 _SIMULATED = (
     "arm_joints_reached", "closed_posture", "preshape_stopped_fingers", "closed_links", "fingers_in_contact",
     "object_mass_kg", "envelop_travel_m", "envelop_palm_contact", "closing_hand_force_n",
-    "closing_hand_force_to_weight", "hold_hand_force_n", "contact_loads_closed", "contact_loads_hold", "grip_force_n",
+    "closing_hand_force_to_weight", "hold_hand_force_n", "contact_loads_closed", "contact_loads_hold", "support_load_n", "grip_force_n",
     "object_rise_m", "object_slip_m", "object_hold_drift_m", "object_moved_before_lift_m",
     "sim_ok", "sim_problem", "disturbance",
 )
@@ -36,7 +36,7 @@ _KINDS = {
     "envelop_travel_m": _NUMBER, "envelop_palm_contact": _BOOL, "closing_hand_force_n": _LIST,
     "closing_hand_force_to_weight": _NUMBER, "hold_hand_force_n": _LIST, "grip_force_n": _NUMBER,
     "object_rise_m": _NUMBER, "object_slip_m": _NUMBER, "object_hold_drift_m": _NUMBER,
-    "object_moved_before_lift_m": _NUMBER, "sim_ok": _BOOL, "sim_problem": _STR, "disturbance": _DICT,
+    "object_moved_before_lift_m": _NUMBER, "support_load_n": _DICT, "sim_ok": _BOOL, "sim_problem": _STR, "disturbance": _DICT,
     "clik_final_position_error_m": _NUMBER, "clik_final_orientation_error_rad": _NUMBER,
     "preshape_commanded": _DICT, "preshape_opening": _NUMBER, "approach_clearance_m": _NUMBER,
 }
@@ -107,6 +107,7 @@ class ExecutionReport:
     hold_hand_force_n: list | None = None
     contact_loads_closed: list | None = None
     contact_loads_hold: list | None = None
+    support_load_n: dict | None = None
     grip_force_n: float | None = None
     object_rise_m: float | None = None
     object_slip_m: float | None = None

@@ -122,6 +122,7 @@ class Simulation:
             self.finger_geoms[m.geom(f"{f}_pip_link").id] = (k, 1)
             self.finger_geoms[m.geom(f"{f}_dip_link").id] = (k, 1)
         self.palm_geoms = {m.geom("palm_box").id}
+        self.support_geoms = {g for g in range(m.ngeom) if m.geom(g).name == "table" or m.geom(g).name.startswith("stand")}
         self._vec = np.zeros(m.nv)
         self._res = np.zeros(m.nv)
         self._wrench = np.zeros(6)
@@ -237,6 +238,10 @@ class Simulation:
             entry["normal_n"] += normal
             entry["friction_use"] = max(entry["friction_use"], use)
         return loads
+
+    def support_load(self) -> float:
+        """N: the normal force the object's support (the table, its stand) carries now."""
+        return float(sum(w[0] for _, other, w in self._object_contacts() if other in self.support_geoms))
 
     def touching_links(self) -> list[str]:
         """Names of the hand geoms that touch the object now."""

@@ -40,8 +40,10 @@ def closing_divergence(plan, report) -> dict:
     (at the end of closing and the envelop, before the lift): the flexion joints' largest and mean
     |simulated − planned| (rad), the planned contact links the simulation touched with, those it
     did not, the links only it touched, the links' overlap (Jaccard: shared / either), how far the
-    object moved before the lift (mm), the envelop's wrist travel (mm), and the share of the object's
-    support load (table, stand) in its contacts' normal forces."""
+    object moved before the lift (mm), the envelop's wrist travel (mm), the share of the object's
+    support load (table, stand) in its contacts' normal forces, and what the closing and then the
+    envelop added to the support's load (N; the report's ``support_load_n``, the weight at the
+    approach's end: what the hand presses into the support)."""
     from synergrasp.robot.hand import JOINT_NAMES
 
     flex = [n for n in JOINT_NAMES if not n.endswith("_abd")]
@@ -56,7 +58,16 @@ def closing_divergence(plan, report) -> dict:
             "links_sim_only": sorted(simulated - planned),
             "links_jaccard": len(planned & simulated) / len(planned | simulated) if planned | simulated else 1.0,
             "object_moved_mm": 1e3 * float(report.object_moved_before_lift_m),
-            "envelop_mm": 1e3 * float(report.envelop_travel_m), "support_load_share": support / total if total > 0 else 0.0}
+            "envelop_mm": 1e3 * float(report.envelop_travel_m), "support_load_share": support / total if total > 0 else 0.0,
+            **_support_added(report.support_load_n)}
+
+
+def _support_added(load: dict | None) -> dict:
+    """N the closing and the envelop added to the support's load (NaN without the report's ``support_load_n``)."""
+    if not load:
+        return {"support_added_closing_n": float("nan"), "support_added_envelop_n": float("nan")}
+    return {"support_added_closing_n": float(load["closed"] - load["approach"]),
+            "support_added_envelop_n": float(load["enveloped"] - load["closed"])}
 
 
 def run_plan(plan, settings) -> dict:
@@ -86,7 +97,8 @@ def divergence_summary(rows: list[dict]) -> dict:
     lost = [r["divergence"] for r in rows if "divergence" in r and not r["held"]]
     return {"plans": len(run), **{f"median_{k}": med(k) for k in ("joint_error_max_rad", "joint_error_mean_rad",
                                                                   "links_jaccard", "object_moved_mm", "envelop_mm",
-                                                                  "support_load_share")},
+                                                                  "support_load_share", "support_added_closing_n",
+                                                                  "support_added_envelop_n")},
             "median_links_jaccard_held": med("links_jaccard", held), "median_links_jaccard_not_held": med("links_jaccard", lost),
             "median_support_load_share_held": med("support_load_share", held),
             "median_support_load_share_not_held": med("support_load_share", lost),

@@ -161,6 +161,12 @@ def test_the_held_object_hangs_on_the_hand_and_the_squeeze_is_balanced(ball_exec
     assert (any(name == "table" or name.startswith("stand") for name in closed)
             or report.closing_hand_force_n[2] == pytest.approx(weight, rel=0.1))
     assert held and not any(name == "table" or name.startswith("stand") for name in held)
+    # the support carried the ball's weight at the end of the approach (the open hand came in without
+    # touching it); the squeeze then lifted it off, and the palm already touched, so no envelop
+    load = report.support_load_n
+    assert load["approach"] == pytest.approx(weight, rel=0.05)
+    assert load["closed"] == pytest.approx(sum(v["normal_n"] for k, v in closed.items() if k == "table" or k.startswith("stand")), abs=0.05)
+    assert load["enveloped"] == load["closed"]
     assert all(0.0 <= v["friction_use"] <= 1.0 + 1e-6 and v["normal_n"] > 0 for v in [*closed.values(), *held.values()])
     assert sum(v["normal_n"] * np.hypot(1.0, v["friction_use"]) for v in held.values()) >= 0.9 * weight
 

@@ -174,15 +174,21 @@ def test_closing_divergence_compares_the_planned_closing_with_the_simulated_one(
     plan = SimpleNamespace(closed=closed, closed_contacts=[{"link": "thumb_distal"}, {"link": "index_distal"}])
     report = SimpleNamespace(closed_posture=sim, closed_links=["index_dip_link", "palm_box", "ring_mcp_link"],
                              contact_loads_closed={"table": {"normal_n": 3.0}, "palm_box": {"normal_n": 1.0}},
-                             object_moved_before_lift_m=0.012, envelop_travel_m=0.03)
+                             object_moved_before_lift_m=0.012, envelop_travel_m=0.03,
+                             support_load_n={"approach": 2.0, "closed": 9.0, "enveloped": 12.5})
     d = closing_divergence(plan, report)
     assert d["joint_error_max_rad"] == pytest.approx(0.5) and d["joint_error_mean_rad"] == pytest.approx(0.05)
     assert d["links_shared"] == ["index_dip_link"] and d["links_planned_only"] == ["thumb_dip_link"]
     assert d["links_sim_only"] == ["palm_box", "ring_mcp_link"] and d["links_jaccard"] == pytest.approx(0.25)
     assert d["object_moved_mm"] == pytest.approx(12.0) and d["envelop_mm"] == pytest.approx(30.0)
     assert d["support_load_share"] == pytest.approx(0.75)
+    assert d["support_added_closing_n"] == pytest.approx(7.0) and d["support_added_envelop_n"] == pytest.approx(3.5)
     rows = [{"held": True, "divergence": d}, {"held": False, "refused": "unreachable"}]
     s = divergence_summary(rows)
     assert s["plans"] == 1 and s["median_links_jaccard_held"] == pytest.approx(0.25)
     assert np.isnan(s["median_links_jaccard_not_held"]) and s["plans_missing_a_planned_link"] == 1
+    assert s["median_support_added_closing_n"] == pytest.approx(7.0)
+    # a report without the field (an older file): NaN, not an error
+    older = closing_divergence(plan, SimpleNamespace(**{**report.__dict__, "support_load_n": None}))
+    assert np.isnan(older["support_added_closing_n"]) and np.isnan(older["support_added_envelop_n"])
     assert divergence_summary([{"held": False, "refused": "x"}]) == {"plans": 0}
