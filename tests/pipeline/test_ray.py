@@ -124,14 +124,20 @@ def test_a_killed_driver_leaves_no_ray_process(tmp_path):
 
 
 def _started_by(folder: Path) -> list[int]:
-    """Processes whose command line names ``folder`` (a cluster's own temp dir): its head's."""
+    """Processes whose command line or open files name ``folder`` (a cluster's own temp dir): its
+    nodes'. Ray's agents retitle themselves (``ray::DashboardAgent``), so their command line no
+    longer names it; their log files, open in the folder, still do. Not this process (the driver)."""
     found = []
-    for pid in _processes():
+    for pid in set(_processes()) - {os.getpid()}:
         try:
-            if str(folder) in Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace"):
-                found.append(pid)
+            names = [Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace")]
+            for fd in Path(f"/proc/{pid}/fd").iterdir():
+                with contextlib.suppress(OSError):
+                    names.append(os.readlink(fd))
         except OSError:
-            pass
+            continue
+        if any(str(folder) in n for n in names):
+            found.append(pid)
     return found
 
 
