@@ -115,6 +115,7 @@ class HandTracker:
         #: per frame and marker, the row of the detection assigned to it (−1: none)
         self.assignment = np.full((capacity, N_MARKERS), -1, dtype=np.int32)
         self._prior_markers: np.ndarray | None = None
+        self._prior_mean: np.ndarray | None = None  # (21, 3) their weighted mean
         self._gone = np.zeros((4, 4), dtype=int)  # frames since each long finger's 4 markers were seen
         self._thumb_mcp_gone = 0  # frames since the thumb's MCP marker was seen whole
         self._watch = FingerWatch(s.refit)
@@ -163,13 +164,14 @@ class HandTracker:
         """Propagate the state one frame and compute the prior's marker sigma points."""
         self.ukf.predict(dt=self.dt)
         self._prior_markers = pose_markers(self.ukf.sigmas_f, self.reference, self.geometry)
+        # their mean, which the ROI, the 3-D and 2-D assignments, the swap check and the shared detections all read
+        self._prior_mean = weighted_mean(self.ukf.Wm, self._prior_markers)
 
     def roi(self, width: int, height: int) -> tuple[int, int, int, int] | None:
         """Pixel box (u0, v0, u1, v1) around the predicted markers, or None (whole frame) when lost."""
         if self.lost or self._prior_markers is None:
             return None
-        mean = self.ukf.Wm @ self._prior_markers.reshape(len(self.ukf.Wm), -1)
-        return pixel_box(self.intrinsics.project(mean.reshape(N_MARKERS, 3)), self.s.roi_margin_px, width, height)
+        return pixel_box(self.intrinsics.project(self._prior_mean), self.s.roi_margin_px, width, height)
 
     def _noise_3d(self, xyz: np.ndarray, centroid_px: np.ndarray | None = None) -> np.ndarray:
         """(N, 3) detections → (N, 3, 3) covariance: lateral pixel noise, axial depth noise along the
@@ -304,9 +306,8 @@ class HandTracker:
         s = self.s
         if not len(p3):
             return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
-        H = self._prior_markers
-        mean3 = weighted_mean(self.ukf.Wm, H)
-        d2, logdet = mahalanobis_cost(mean3, weighted_cov(self.ukf.Wc, H - mean3), p3, r3)
+        mean3 = self._prior_mean
+        d2, logdet = mahalanobis_cost(mean3, weighted_cov(self.ukf.Wc, self._prior_markers - mean3), p3, r3)
         rows3, cols3 = assign(gated_cost(d2, logdet, s.gate_3d), np.inf)
         keep = ~partial[rows3] | unambiguous(d2 + logdet, rows3, cols3, s.ambiguity_nll)
         return rows3[keep], cols3[keep]
@@ -318,7 +319,7 @@ class HandTracker:
         marker_of = np.full(N_MARKERS, -1)
         marker_of[cols3] = rows3
         mcp_row = marker_of[CHAINS[:, 0]]
-        mcp = np.where((mcp_row >= 0)[:, None], p3[mcp_row], weighted_mean(self.ukf.Wm, self._prior_markers[:, CHAINS[:, 0]]))
+        mcp = np.where((mcp_row >= 0)[:, None], p3[mcp_row], self._prior_mean[CHAINS[:, 0]])
         marker_of, changed = consider_swaps(p3, marker_of, mcp, self.geometry.lengths, self.s.swaps)
         if not changed:
             return rows3, cols3
@@ -333,7 +334,7 @@ class HandTracker:
         and cols3 / cols2: the frame's pairs; area_ratio (N,) each blob's area over a whole marker's."""
         if not (self.s.shares.enabled and diameter_m and area_ratio is not None) or not (len(cols3) + len(cols2)):
             return _NO_SHARED
-        mean = weighted_mean(self.ukf.Wm, self._prior_markers)
+        mean = self._prior_mean
         pred_uv = self.intrinsics.project(mean)
         row = np.full(N_MARKERS, -1)
         row[cols3], row[cols2] = rows3, rows2
@@ -361,7 +362,7 @@ class HandTracker:
         U = self.intrinsics.project(H)
         mean2 = weighted_mean(wm, U)
         cov2 = weighted_cov(wc, U - mean2)
-        noise = self._noise_2d(weighted_mean(wm, H[:, :, 2]))
+        noise = self._noise_2d(self._prior_mean[:, 2])
         d2, logdet = mahalanobis_cost(mean2, cov2 + noise[:, None, None] * np.eye(2), q2, e2[:, None, None] * np.eye(2))
         rows2, c = assign(gated_cost(d2[:, free], logdet[:, free], s.gate_2d), np.inf)
         cols2 = free[c]
@@ -522,8 +523,7 @@ class HandTracker:
         A, target, sig = priors if priors is not None else (np.zeros((0, N_STATE)), np.zeros(0), np.zeros(0))
         sa, sb, sq, svar, _ = shared if shared is not None else _NO_SHARED
         H = self._prior_markers
-        wm = self.ukf.Wm
-        n_sig = len(wm)
+        n_sig = len(self.ukf.Wm)
         n3, n2, ns, nc = len(rows3), len(rows2), len(sa), len(target)
         m = 3 * n3 + 2 * n2 + 2 * ns + nc
         if not m:
@@ -545,7 +545,7 @@ class HandTracker:
         if n2:
             hs[:, 3 * n3 : 3 * n3 + 2 * n2] = self.intrinsics.project(H[:, cols2]).reshape(n_sig, -1)
             idx = 3 * n3 + np.arange(2 * n2)
-            var = self._noise_2d(weighted_mean(wm, H[:, cols2, 2])) + (0.0 if e2 is None else e2[rows2])
+            var = self._noise_2d(self._prior_mean[cols2, 2]) + (0.0 if e2 is None else e2[rows2])
             R[idx, idx] = np.repeat(var, 2)
         self.ukf.update(z, R=R, sigmas_h=hs)
         return self.ukf.nis / m
