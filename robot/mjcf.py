@@ -37,6 +37,9 @@ from synergrasp.hardware import P_TO_HAND, PAD_FRICTION, HandDatasheet, load_han
 from synergrasp.robot.hand import FINGERS, modified_dh
 from synergrasp.robot.hand import JOINT_NAMES as HAND_JOINTS
 
+#: A finger's link bodies in the planner's link order (robot_hand/model.py: 3 per finger, from the palm).
+_LINK_BODIES = ("proximal", "medial", "distal")
+
 STAND_RADIUS = 0.008
 STAND_NUB_RADIUS = 0.003
 ARM_LINK_MASSES = (2.35, 2.35, 2.35, 2.35, 2.35, 1.1, 0.25)   # URDF inertials, kg
@@ -167,10 +170,12 @@ def _hand_xml(hand: HandDatasheet, mount: np.ndarray, s: SceneSettings) -> str:
 
 def _hand_excludes() -> str:
     """The hand's body pairs whose contacts the planner's self-collision model leaves out (the
-    module docstring): the long fingers' proximal links against the palm, each finger's proximal
-    link against its distal one."""
-    long_fingers = [f for f in FINGERS if f != "thumb"]
-    return ("".join(f'<exclude body1="hand" body2="{f}_proximal"/>' for f in long_fingers)
+    module docstring), read from it: the links it does not check against the palm (``PALM_LINKS``)
+    and, as it checks no pair within a finger, each finger's proximal link against its distal one."""
+    from synergrasp.robot_hand.self_collision import PALM_LINKS
+
+    off_palm = [f"{FINGERS[i // 3]}_{_LINK_BODIES[i % 3]}" for i in range(3 * len(FINGERS)) if i not in PALM_LINKS]
+    return ("".join(f'<exclude body1="hand" body2="{b}"/>' for b in off_palm)
             + "".join(f'<exclude body1="{f}_proximal" body2="{f}_distal"/>' for f in FINGERS))
 
 
